@@ -1,0 +1,23 @@
+"""smoothcurve: the contact-implicit Smooth Curvature Model for soft continuum robots, in JAX.
+
+Importing smoothcurve switches JAX to float64 (``jax_enable_x64``): the physics and its
+tolerances assume it.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from ._energy import equilibrium_residual as equilibrium_residual  # noqa: E402
+from ._energy import length_residual as length_residual  # noqa: E402
+from ._energy import potential_energy as potential_energy  # noqa: E402
+from ._kinematics import backbone as backbone  # noqa: E402
+from ._kinematics import curvature as curvature  # noqa: E402
+from ._kinematics import heading as heading  # noqa: E402
+from ._kinematics import point as point  # noqa: E402
+from ._kinematics import point_jacobian as point_jacobian  # noqa: E402
+from ._kinematics import tip_jacobian as tip_jacobian  # noqa: E402
+from ._kinematics import tip_pose as tip_pose  # noqa: E402
+from ._segment import Segment as Segment  # noqa: E402
+
+__version__ = "0.1.0"

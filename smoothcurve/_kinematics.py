@@ -1,0 +1,111 @@
+"""Kinematics of one segment for one configuration q = [alpha_1 .. alpha_n, L].
+
+Public functions validate their input when it is concrete and then call jitted kernels;
+the underscored kernels take validated arrays and are what other modules compose and vmap.
+Lengths are in m, headings in rad, curvature in 1/m.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._basis import gauss_legendre01, heading_basis, legendre
+from ._segment import Segment
+from ._validate import check_q, check_sigma
+
+# --- kernels (one configuration, no checks) -------------------------------------------------
+
+
+def _heading(seg: Segment, q, sigma):
+    return jnp.tensordot(q[:-1], heading_basis(seg.n_modes, sigma), axes=1)
+
+
+def _curvature(seg: Segment, q, sigma):
+    return jnp.tensordot(q[:-1], legendre(seg.n_modes, sigma), axes=1) / q[-1]
+
+
+def _point(seg: Segment, q, sigma):
+    """P(sigma) = L * integral_0^sigma [cos phi, sin phi], by Gauss–Legendre on [0, sigma]."""
+    t, w = gauss_legendre01(seg.n_nodes)
+    phi = _heading(seg, q, sigma * t)
+    scale = q[-1] * sigma
+    return scale * jnp.stack([jnp.dot(w, jnp.cos(phi)), jnp.dot(w, jnp.sin(phi))])
+
+
+def _tip_pose(seg: Segment, q):
+    p = _point(seg, q, 1.0)
+    return jnp.stack([p[0], p[1], q[0]])
+
+
+def _backbone(seg: Segment, q, sigmas):
+    return jax.vmap(lambda s: _point(seg, q, s))(sigmas)
+
+
+def _point_jacobian(seg: Segment, q, sigma):
+    return jax.jacfwd(_point, argnums=1)(seg, q, sigma)
+
+
+def _tip_jacobian(seg: Segment, q):
+    return jax.jacfwd(_tip_pose, argnums=1)(seg, q)
+
+
+_heading_jit = jax.jit(_heading)
+_curvature_jit = jax.jit(_curvature)
+_point_jit = jax.jit(_point)
+_tip_pose_jit = jax.jit(_tip_pose)
+_backbone_jit = jax.jit(_backbone)
+_point_jacobian_jit = jax.jit(_point_jacobian)
+_tip_jacobian_jit = jax.jit(_tip_jacobian)
+
+
+# --- public API -------------------------------------------------------------------------------
+
+
+def heading(seg: Segment, q, sigma):
+    """Heading phi(sigma) [rad] of the backbone tangent at arc fraction sigma (scalar or array).
+
+    phi = sum_k alpha_k b_k(sigma); phi(0) = 0 and phi(1) = alpha_1.
+    """
+    return _heading_jit(seg, check_q(seg, q), check_sigma(sigma))
+
+
+def curvature(seg: Segment, q, sigma):
+    """Curvature kappa(sigma) = (1/L) sum_k alpha_k P~_{k-1}(sigma) [1/m]."""
+    return _curvature_jit(seg, check_q(seg, q), check_sigma(sigma))
+
+
+def point(seg: Segment, q, sigma):
+    """Backbone point (x, y) [m] at arc fraction sigma (a scalar), base at the origin along +x.
+
+    Gauss–Legendre quadrature with ``seg.n_nodes`` nodes on [0, sigma].
+    """
+    sigma = check_sigma(sigma)
+    if sigma.ndim != 0:
+        raise ValueError(f"point takes a scalar sigma; use backbone for many, got {sigma.shape}")
+    return _point_jit(seg, check_q(seg, q), sigma)
+
+
+def backbone(seg: Segment, q, n: int = 101):
+    """n >= 2 backbone points [m] from base to tip, equally spaced in arc length, shape (n, 2)."""
+    if not isinstance(n, int) or n < 2:
+        raise ValueError(f"backbone needs an integer n >= 2 points, got {n!r}")
+    return _backbone_jit(seg, check_q(seg, q), jnp.linspace(0.0, 1.0, n))
+
+
+def tip_pose(seg: Segment, q):
+    """Tip pose [x (m), y (m), heading (rad)]; the tip heading is exactly alpha_1."""
+    return _tip_pose_jit(seg, check_q(seg, q))
+
+
+def point_jacobian(seg: Segment, q, sigma):
+    """dP(sigma)/dq by forward-mode autodiff, shape (2, n_modes + 1) [m/rad and m/m]."""
+    sigma = check_sigma(sigma)
+    if sigma.ndim != 0:
+        raise ValueError(f"point_jacobian takes a scalar sigma, got shape {sigma.shape}")
+    return _point_jacobian_jit(seg, check_q(seg, q), sigma)
+
+
+def tip_jacobian(seg: Segment, q):
+    """d[x, y, heading]_tip / dq by autodiff, shape (3, n_modes + 1)."""
+    return _tip_jacobian_jit(seg, check_q(seg, q))

@@ -1,0 +1,54 @@
+"""Checks at the public boundary. Value checks run on concrete inputs; under jit only shapes are checked."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def is_concrete(x) -> bool:
+    """True when no leaf of x is a tracer, so its values can be checked eagerly."""
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
+
+
+def check_finite(name: str, x) -> None:
+    """Raise ValueError naming ``name`` if a concrete x holds NaN or infinity."""
+    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
+        raise ValueError(f"{name} must be finite, got {np.asarray(x)!r}")
+
+
+def check_positive(name: str, value) -> None:
+    """Raise ValueError naming ``name`` unless a concrete scalar is finite and > 0."""
+    if not is_concrete(value):
+        return
+    v = float(np.asarray(value))
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be a finite positive number, got {v!r}")
+
+
+def check_q(seg, q):
+    """q must be a float vector [alpha_1 .. alpha_n, L] with L > 0; returns it as an array."""
+    q = jnp.asarray(q, dtype=float)
+    n = seg.n_modes
+    if q.shape != (n + 1,):
+        raise ValueError(
+            f"q must have shape ({n + 1},) = [alpha_1..alpha_{n}, L] for n_modes={n}, got {q.shape}"
+        )
+    check_finite("q", q)
+    if is_concrete(q) and float(q[-1]) <= 0.0:
+        raise ValueError(f"the length q[-1] = L must be > 0, got {float(q[-1])!r}")
+    return q
+
+
+def check_sigma(sigma):
+    """sigma is an arc fraction: a scalar or array in [0, 1]."""
+    sigma = jnp.asarray(sigma, dtype=float)
+    check_finite("sigma", sigma)
+    if is_concrete(sigma):
+        s = np.asarray(sigma)
+        if np.any(s < 0.0) or np.any(s > 1.0):
+            raise ValueError(f"sigma is an arc fraction and must lie in [0, 1], got {s!r}")
+    return sigma
