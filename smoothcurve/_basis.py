@@ -45,7 +45,7 @@ def bending_weights(n: int) -> np.ndarray:
     return 1.0 / (2.0 * np.arange(1, n + 1) - 1.0)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def gauss_legendre01(m: int) -> tuple[np.ndarray, np.ndarray]:
     """m-point Gauss–Legendre nodes and weights on [0, 1] (float64 numpy arrays)."""
     x, w = np.polynomial.legendre.leggauss(m)

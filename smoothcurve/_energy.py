@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from ._basis import bending_weights
-from ._kinematics import _heading, _point, _point_jacobian
+from ._kinematics import _heading, _point_jacobian
 from ._segment import Segment
 from ._validate import check_finite, check_q, check_sigma
 

@@ -1,4 +1,4 @@
-"""Checks at the public boundary. Value checks run on concrete inputs; under jit only shapes are checked."""
+"""Checks at the public boundary: values are checked on concrete input, shapes always."""
 
 from __future__ import annotations
 
