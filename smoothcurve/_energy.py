@@ -102,8 +102,9 @@ def as_loads(loads):
         return jnp.zeros((0,)), jnp.zeros((0, 2))
     sigma, force = loads
     sigma = jnp.atleast_1d(check_sigma(sigma))
-    force = jnp.asarray(force, dtype=float).reshape(-1, 2) if jnp.size(force) else force
     force = jnp.asarray(force, dtype=float)
+    if force.ndim == 1 and force.shape == (2,) and sigma.shape == (1,):
+        force = force[None, :]
     if sigma.ndim != 1 or force.shape != (sigma.shape[0], 2):
         raise ValueError(
             f"loads must be (sigma (p,), [Fx, Fy] (p, 2)) arrays, got {sigma.shape} and "

@@ -1,0 +1,37 @@
+"""Shared test helpers: a small damped Newton solve of the static residual."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from smoothcurve._energy import _static_residual
+
+
+def newton_static(seg, forces, q0, loads=None, contacts=None, steps=1, iters=60, tol=1e-13):
+    """Solve equilibrium + length condition by Newton, stepping the loads in 1/steps increments."""
+    cs, cf = contacts if contacts is not None else (jnp.zeros(0), jnp.zeros(0))
+    ls, lf = loads if loads is not None else (jnp.zeros(0), jnp.zeros((0, 2)))
+    ls, lf = jnp.atleast_1d(jnp.asarray(ls, float)), jnp.asarray(lf, float).reshape(-1, 2)
+    cs, cf = jnp.atleast_1d(jnp.asarray(cs, float)), jnp.atleast_1d(jnp.asarray(cf, float))
+    forces = jnp.asarray(forces, float)
+
+    @jax.jit
+    def solve(q, scale):
+        def res(q):
+            return _static_residual(seg, q, scale * forces, cs, scale * cf, ls, scale * lf)
+
+        def body(_, q):
+            r = res(q)
+            dq = jnp.linalg.solve(jax.jacfwd(res)(q), r)
+            return q - dq
+
+        return jax.lax.fori_loop(0, iters, body, q)
+
+    q = jnp.asarray(q0, float)
+    for k in range(1, steps + 1):
+        q = solve(q, k / steps)
+    r = _static_residual(seg, q, forces, cs, cf, ls, lf)
+    assert np.max(np.abs(np.asarray(r))) < tol, f"Newton did not converge: |r| = {r}"
+    return q
