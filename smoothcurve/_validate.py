@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -10,8 +11,16 @@ import numpy as np
 
 
 def is_concrete(x) -> bool:
-    """True when no leaf of x is a tracer, so its values can be checked eagerly."""
-    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
+    """True when every leaf of x is a concrete number or array, so its values can be checked.
+
+    Inside a trace (jit, vmap, grad) or when JAX rebuilds a pytree from placeholders (as
+    ``jit(...).lower`` does), the leaves are not concrete and the checks are skipped.
+    """
+    return all(
+        isinstance(leaf, (numbers.Number, np.ndarray, np.generic, jax.Array))
+        and not isinstance(leaf, jax.core.Tracer)
+        for leaf in jax.tree_util.tree_leaves(x)
+    )
 
 
 def check_finite(name: str, x) -> None:

@@ -1,0 +1,560 @@
+"""Contact-implicit shape planning (report eq. 2, corrected as in model.md §5–6), batched multi-start.
+
+The decision vector of one start, scaled so that every entry is O(1):
+
+    z = [u (2), f (m), c (m), y (m), alpha (n)]
+
+with u = (N_a1, N_a2) / force_max, f the signed normal contact forces / contact force_max, c the
+contact arc fractions, y the complementarity slacks and alpha the curvature modes. The length is
+eliminated through the length condition L = L0 + N_a / k_axial.
+
+Constraints (all scaled by L0, EI/L0 or the force bounds):
+- equilibrium (n rows of report eq. 1) = 0;
+- tangency at each contact: lambda_i * dg/ds(c_i) = 0, so a loaded contact sits at a local
+  minimum of the gap and the backbone cannot dip into the obstacle beside it;
+- non-penetration gap >= 0 at N_check check points (every obstacle) and at each c_i;
+- repulsion lambda_i = F_i . n_out >= 0, n_out the outward normal of the nearest obstacle;
+- relaxed complementarity gap_i * lambda_i <= y_i, with the slack bound driven to zero.
+
+The solve runs in stages (a Scholtes-type schedule): the first stage keeps the report's
+heuristics (contact proximity Q_c, contact-force reward beta_2, slack penalty beta_1 with slack
+allowed), the last stage has no heuristics and y = 0, so the returned point satisfies the exact
+complementarity gap_i * lambda_i = 0. Every stage is the same compiled least-squares augmented
+Lagrangian (Levenberg–Marquardt inner solves) with different traced weights and bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._energy import _equilibrium_residual, _normal
+from ._kinematics import _heading, _point, _tip_pose
+from ._obstacles import Obstacles, dense_min_gap, gaps, nearest
+from ._segment import Segment
+from ._solver import SolverOptions, solve_constrained
+from ._validate import check_finite, is_concrete
+
+ALPHA_MAX = 2.0 * np.pi  # rad; the quadrature rule of Segment.n_nodes holds up to here
+
+
+@dataclasses.dataclass(frozen=True)
+class Weights:
+    """Cost weights (report eq. 2), applied to the scaled quantities (a pytree).
+
+    cost = R |u|^2 + e^T diag(Q) e + Q_c sum (gap_i / L0)^2 + beta_1 sum y_i^2
+           + beta_2 sum (1 - lambda_i / contact_force_max)^2
+
+    with u = forces / force_max and e = [dx / L0, dy / L0, wrapped dheading]. The report's
+    proximity term |P_o - P_c|^2 is measured here by the gap, whose minimum is at contact rather
+    than at the obstacle's centre, and its linear reward -beta_2 F_c and slack cost beta_1 y are
+    squared so that the subproblem stays a sum of squares. Q_c, beta_1 and beta_2 only act in the
+    first stage: they steer the starts towards contact, and are off when the answer is polished.
+    """
+
+    R: float = 1e-4
+    Q: tuple = (1e2, 1e2, 1e1)
+    Q_c: float = 1e-1
+    beta1: float = 1e2
+    beta2: float = 1e-2
+
+
+jax.tree_util.register_dataclass(
+    Weights, data_fields=["R", "Q", "Q_c", "beta1", "beta2"], meta_fields=[]
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanningProblem:
+    """A shape-planning problem: reach ``target`` with one segment among circular obstacles.
+
+    Attributes:
+        segment: the :class:`Segment`.
+        target: desired tip pose [x (m), y (m), heading (rad)].
+        obstacles: :class:`Obstacles` (zero or more circles).
+        force_max: upper bound on each actuator force [N]; 0 <= N_a1, N_a2 <= force_max.
+        contact_force_max: bound on each contact force magnitude [N].
+        n_contacts: number of contact points (static).
+        n_check: check points along the backbone for non-penetration during the solve (static).
+        weights: :class:`Weights`.
+    """
+
+    segment: Segment
+    target: jax.Array
+    obstacles: Obstacles
+    force_max: float = 60.0
+    contact_force_max: float = 20.0
+    n_contacts: int = 1
+    n_check: int = 20
+    weights: Weights = Weights()
+
+    def __post_init__(self):
+        if not is_concrete((self.target, self.force_max, self.contact_force_max)):
+            return  # rebuilt inside a trace (pytree unflatten): validated when it was made
+        target = jnp.asarray(self.target, dtype=float)
+        if target.shape != (3,):
+            raise ValueError(f"target must be [x, y, heading], got shape {target.shape}")
+        check_finite("target", target)
+        object.__setattr__(self, "target", target)
+        if not isinstance(self.obstacles, Obstacles):
+            object.__setattr__(self, "obstacles", Obstacles.from_list(self.obstacles))
+        for name in ("force_max", "contact_force_max"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be finite and > 0 N, got {v!r}")
+        for name in ("n_contacts", "n_check"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        seg = self.segment
+        # the base must lie outside every obstacle
+        base_gap = np.asarray(gaps(self.obstacles, jnp.zeros(2))) if self.obstacles.count else []
+        for i, g in enumerate(base_gap):
+            if g <= 0:
+                raise ValueError(f"obstacle {i} contains the base of the arm (gap {g:.3g} m)")
+        # the tip can be no farther than the longest length the actuators allow
+        L_max = seg.L0 + 2.0 * self.force_max / seg.k_axial
+        reach = float(jnp.linalg.norm(target[:2]))
+        if reach > L_max:
+            raise ValueError(
+                f"target is {reach:.4g} m from the base, farther than the longest length the "
+                f"segment can have ({L_max:.4g} m = L0 + 2 force_max / k_axial): unreachable"
+            )
+
+    @property
+    def key(self) -> tuple:
+        """The static shape of the problem: problems with equal keys share one compile."""
+        seg = self.segment
+        return (
+            seg.n_modes,
+            seg.n_nodes,
+            seg.follower_force,
+            self.n_contacts,
+            self.n_check,
+            self.obstacles.count,
+        )
+
+
+jax.tree_util.register_dataclass(
+    PlanningProblem,
+    data_fields=["segment", "target", "obstacles", "force_max", "contact_force_max", "weights"],
+    meta_fields=["n_contacts", "n_check"],
+)
+
+
+class PlanStatus(enum.IntEnum):
+    """Status of one start (and of a plan)."""
+
+    SOLVED = 0
+    NOT_REACHED = 1
+    PENETRATION = 2
+    NOT_IN_EQUILIBRIUM = 3
+    CONTACT_INVALID = 4
+    NONFINITE = 5
+
+    @property
+    def message(self) -> str:
+        return _PLAN_MESSAGES[self]
+
+
+_PLAN_MESSAGES = {
+    PlanStatus.SOLVED: "solved: target reached by a feasible equilibrium",
+    PlanStatus.NOT_REACHED: "feasible equilibrium, but the tip misses the target beyond tolerance",
+    PlanStatus.PENETRATION: "the backbone penetrates an obstacle on the dense check",
+    PlanStatus.NOT_IN_EQUILIBRIUM: "equilibrium residual above tolerance",
+    PlanStatus.CONTACT_INVALID: "a contact force pulls, or acts away from its obstacle "
+    "(repulsion or complementarity violated)",
+    PlanStatus.NONFINITE: "the solve produced NaN or infinity",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Tolerances:
+    """What "solved" means (issue 4). Lengths relative to L0, angles in rad."""
+
+    position: float = 1e-3
+    heading: float = 1e-2
+    equilibrium: float = 1e-8
+    penetration: float = 1e-9
+    complementarity: float = 1e-8
+    dense_points: int = 1001
+
+
+# --- the formulation, for one start -------------------------------------------------------------
+
+
+def _unpack(problem: PlanningProblem, z):
+    m, n = problem.n_contacts, problem.segment.n_modes
+    u = z[0:2]
+    f = z[2 : 2 + m]
+    c = z[2 + m : 2 + 2 * m]
+    y = z[2 + 2 * m : 2 + 3 * m]
+    alpha = z[2 + 3 * m : 2 + 3 * m + n]
+    return u, f, c, y, alpha
+
+
+def _physical(problem: PlanningProblem, z):
+    """(forces [N], q, contact sigma, contact force [N]) from the scaled decision vector."""
+    seg = problem.segment
+    u, f, c, _, alpha = _unpack(problem, z)
+    forces = u * problem.force_max
+    L = seg.L0 + jnp.sum(forces) / seg.k_axial
+    return forces, jnp.append(alpha, L), c, f * problem.contact_force_max
+
+
+def _contact_geometry(problem: PlanningProblem, q, c, f_scaled):
+    """Per contact: gap [m], scaled repulsion lambda, d gap / d sigma [m], obstacle index."""
+    seg = problem.segment
+
+    def one(ci, fi):
+        p = _point(seg, q, ci)
+        phi = _heading(seg, q, ci)
+        g, n_out, j = nearest(problem.obstacles, p)
+        lam = fi * jnp.dot(_normal(phi), n_out)
+        dg = q[-1] * jnp.dot(n_out, jnp.stack([jnp.cos(phi), jnp.sin(phi)]))
+        return g, lam, dg, j
+
+    return jax.vmap(one)(c, f_scaled)
+
+
+def _pose_error(problem: PlanningProblem, q):
+    tip = _tip_pose(problem.segment, q)
+    d = tip - problem.target
+    return jnp.stack([d[0], d[1], jnp.arctan2(jnp.sin(d[2]), jnp.cos(d[2]))]), tip
+
+
+def _residual(z, params):
+    problem, stage = params
+    w, L0 = problem.weights, problem.segment.L0
+    u, f, c, y, _ = _unpack(problem, z)
+    _, q, _, _ = _physical(problem, z)
+    e, _ = _pose_error(problem, q)
+    e = e.at[:2].divide(L0)
+    g, lam, _, _ = _contact_geometry(problem, q, c, f)
+    heur = stage["heuristics"]
+    return jnp.concatenate(
+        [
+            jnp.sqrt(jnp.asarray(w.Q)) * e,
+            jnp.sqrt(w.R) * u,
+            heur * jnp.sqrt(w.Q_c) * g / L0,
+            heur * jnp.sqrt(w.beta2) * (1.0 - lam),
+            jnp.sqrt(w.beta1) * y,
+        ]
+    )
+
+
+def _equalities(z, params):
+    problem, _ = params
+    seg = problem.segment
+    _, f, c, _, _ = _unpack(problem, z)
+    forces, q, cs, cf = _physical(problem, z)
+    empty = jnp.zeros((0,))
+    r = _equilibrium_residual(seg, q, forces, cs, cf, empty, jnp.zeros((0, 2)))
+    _, lam, dg, _ = _contact_geometry(problem, q, c, f)
+    return jnp.concatenate([r * (seg.L0 / seg.EI), lam * dg / seg.L0])
+
+
+def _inequalities(z, params):
+    problem, _ = params
+    seg = problem.segment
+    _, f, c, y, _ = _unpack(problem, z)
+    _, q, _, _ = _physical(problem, z)
+    sig = jnp.arange(1, problem.n_check + 1) / problem.n_check
+    check = jax.vmap(lambda s: gaps(problem.obstacles, _point(seg, q, s)))(sig).ravel()
+    g, lam, _, _ = _contact_geometry(problem, q, c, f)
+    return jnp.concatenate([-check / seg.L0, -g / seg.L0, -lam, g / seg.L0 * lam - y])
+
+
+def _bounds(problem: PlanningProblem, contact, y_max):
+    m, n = problem.n_contacts, problem.segment.n_modes
+    f_hi = 1.0 if contact else 0.0
+    lower = jnp.concatenate(
+        [jnp.zeros(2), -f_hi * jnp.ones(m), jnp.zeros(m), jnp.zeros(m), -ALPHA_MAX * jnp.ones(n)]
+    )
+    upper = jnp.concatenate(
+        [
+            jnp.ones(2),
+            f_hi * jnp.ones(m),
+            jnp.ones(m),
+            y_max * jnp.ones(m),
+            ALPHA_MAX * jnp.ones(n),
+        ]
+    )
+    return lower, upper
+
+
+def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
+    m, n = problem.n_contacts, problem.segment.n_modes
+    ku, kf, kc, ka, kb = jax.random.split(key, 5)
+    u = jax.random.uniform(ku, (n_starts, 2))
+    f = jax.random.uniform(kf, (n_starts, m), minval=-1.0, maxval=1.0) * (1.0 if contact else 0.0)
+    c = jax.random.uniform(kc, (n_starts, m), minval=0.05, maxval=0.95)
+    y = jnp.zeros((n_starts, m))
+    a1 = problem.target[2] + jax.random.uniform(ka, (n_starts, 1), minval=-0.5, maxval=0.5)
+    rest = jax.random.uniform(kb, (n_starts, n - 1), minval=-1.5, maxval=1.5)
+    return jnp.concatenate([u, f, c, y, jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=1)
+
+
+_OPTIONS = SolverOptions(
+    least_squares=True,
+    max_steps=40,
+    max_inner_steps=40,
+    feasibility_tol=1e-11,
+    complementarity_tol=1e-11,
+    stationarity_tol=1e-7,
+)
+_STAGES = (dict(heuristics=1.0, y_max=1.0), dict(heuristics=0.0, y_max=0.0))
+
+
+def _solve_one(problem: PlanningProblem, z0, contact: bool):
+    z = z0
+    for stage in _STAGES:
+        lower, upper = _bounds(problem, contact, stage["y_max"])
+        params = (problem, {"heuristics": jnp.asarray(stage["heuristics"])})
+        sol = solve_constrained(
+            _residual,
+            jnp.clip(z, lower, upper),
+            params,
+            eq=_equalities,
+            ineq=_inequalities,
+            lower=lower,
+            upper=upper,
+            options=_OPTIONS,
+        )
+        z = sol.x
+    return sol
+
+
+def _assess(problem: PlanningProblem, sol, tol: Tolerances):
+    """Check one candidate in physical units, the non-penetration on a dense backbone."""
+    seg = problem.segment
+    z = sol.x
+    _, f, c, _, _ = _unpack(problem, z)
+    forces, q, cs, cf = _physical(problem, z)
+    e, tip = _pose_error(problem, q)
+    r = _equilibrium_residual(seg, q, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
+    g, lam, _, obstacle = _contact_geometry(problem, q, c, f)
+    lam_N = lam * problem.contact_force_max
+    pos_err = jnp.linalg.norm(e[:2])
+    head_err = jnp.abs(e[2])
+    eq_res = jnp.max(jnp.abs(r))
+    min_gap = dense_min_gap(seg, q, problem.obstacles, tol.dense_points)
+    comp = jnp.max(jnp.abs(g * lam_N)) if problem.n_contacts else jnp.asarray(0.0)
+    repulsion_ok = jnp.all(lam_N >= -tol.complementarity)
+    finite = jnp.all(jnp.isfinite(z)) & jnp.isfinite(pos_err) & jnp.isfinite(eq_res)
+    status = jnp.where(
+        ~finite, PlanStatus.NONFINITE,
+        jnp.where(eq_res > tol.equilibrium, PlanStatus.NOT_IN_EQUILIBRIUM,
+        jnp.where(min_gap < -tol.penetration * seg.L0, PlanStatus.PENETRATION,
+        jnp.where(~repulsion_ok | (comp > tol.complementarity), PlanStatus.CONTACT_INVALID,
+        jnp.where((pos_err > tol.position * seg.L0) | (head_err > tol.heading),
+                  PlanStatus.NOT_REACHED, PlanStatus.SOLVED)))))  # fmt: skip
+    return dict(
+        status=status,
+        cost=2.0 * sol.stats.objective,
+        forces=forces,
+        q=q,
+        tip=tip,
+        position_error=pos_err,
+        heading_error=head_err,
+        equilibrium_residual=eq_res,
+        min_gap=min_gap,
+        complementarity=comp,
+        contact_sigma=cs,
+        contact_force=cf,
+        contact_obstacle=obstacle,
+        contact_gap=g,
+        solver_result=sol.result,
+        outer_steps=sol.stats.outer_steps,
+    )
+
+
+def _plan_batch(problem: PlanningProblem, z0s, contact: bool, tol: Tolerances):
+    def one(z0):
+        return _assess(problem, _solve_one(problem, z0, contact), tol)
+
+    return jax.vmap(one)(z0s)
+
+
+_plan_batch_jit = jax.jit(_plan_batch, static_argnames=("contact", "tol"))
+_compiled: dict = {}
+
+
+# --- results -----------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Contact:
+    """A contact of a plan: arc fraction, signed normal force [N] along [sin phi, -cos phi]."""
+
+    sigma: float
+    force: float
+    obstacle: int
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanResult:
+    """The outcome of :func:`plan`.
+
+    ``status`` is the plan's: SOLVED when at least one start is solved (``best`` is then the
+    solved start of lowest cost); otherwise NOT_REACHED with ``best`` the closest feasible start
+    when one exists, else the status of the start with the smallest error. ``starts`` holds every
+    start's arrays (status, cost, errors, forces, q, ...), one row a start.
+    """
+
+    problem: PlanningProblem
+    status: PlanStatus
+    best: int
+    forces: np.ndarray
+    q: np.ndarray
+    contacts: list
+    tip_pose: np.ndarray
+    position_error: float
+    heading_error: float
+    n_starts: int
+    n_solved: int
+    starts: dict
+    compile_s: float
+    solve_s: float
+    contact_enabled: bool
+
+    @property
+    def message(self) -> str:
+        return self.status.message
+
+    def summary(self) -> str:
+        f = self.forces
+        lines = [
+            f"status: {self.status.name.lower()} ({self.message})",
+            f"starts: {self.n_solved} of {self.n_starts} solved"
+            + ("" if self.contact_enabled else " (contact disabled)"),
+            f"forces: N_a1 = {f[0]:.4f} N, N_a2 = {f[1]:.4f} N",
+            "q: [" + ", ".join(f"{v:.6g}" for v in self.q) + "]",
+            f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
+            f"{self.tip_pose[2]:.6f} rad]",
+            f"tip error: position {self.position_error:.3e} m, heading {self.heading_error:.3e} rad",
+        ]
+        for k in self.contacts:
+            lines.append(
+                f"contact: sigma = {k.sigma:.4f}, force = {k.force:.4f} N, obstacle {k.obstacle}"
+            )
+        lines.append(f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        seg = self.problem.segment
+        return {
+            "status": self.status.name.lower(),
+            "message": self.message,
+            "segment": {
+                "EI": float(seg.EI),
+                "k_axial": float(seg.k_axial),
+                "L0": float(seg.L0),
+                "d": float(seg.d),
+                "n_modes": seg.n_modes,
+                "follower_force": seg.follower_force,
+            },
+            "forces": {"N_a1": float(self.forces[0]), "N_a2": float(self.forces[1])},
+            "q": [float(v) for v in self.q],
+            "contacts": [dataclasses.asdict(k) for k in self.contacts],
+            "tip_pose": [float(v) for v in self.tip_pose],
+            "target": [float(v) for v in self.problem.target],
+            "tip_error": {"position": self.position_error, "heading": self.heading_error},
+            "starts": {
+                "total": self.n_starts,
+                "solved": self.n_solved,
+                "status": [PlanStatus(int(s)).name.lower() for s in self.starts["status"]],
+            },
+            "timing": {"compile_s": self.compile_s, "solve_s": self.solve_s},
+            "contact_enabled": self.contact_enabled,
+        }
+
+
+def plan(
+    problem: PlanningProblem,
+    key,
+    n_starts: int = 64,
+    *,
+    contact: bool = True,
+    tolerances: Tolerances = Tolerances(),
+) -> PlanResult:  # noqa: B008
+    """Plan forces, contacts and shape so the tip reaches ``problem.target``.
+
+    Runs ``n_starts`` random initial guesses drawn from the PRNG ``key`` in one jitted ``vmap``
+    call and checks each candidate on a dense backbone. The same key gives the same result; a
+    second problem with the same :attr:`PlanningProblem.key` and ``n_starts`` reuses the compile.
+
+    Args:
+        problem: the :class:`PlanningProblem`.
+        key: a ``jax.random`` key, or an int seed.
+        n_starts: number of random starts, >= 1.
+        contact: False fixes every contact force at zero (obstacles stay solid): report Fig. 4a.
+        tolerances: what counts as solved.
+    """
+    if not isinstance(n_starts, int) or n_starts < 1:
+        raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
+    if isinstance(key, int):
+        key = jax.random.key(key)
+    z0s = _initial_guesses(problem, key, n_starts, contact)
+    cache_key = (problem.key, n_starts, contact, tolerances)
+    t0 = time.perf_counter()
+    compiled = _compiled.get(cache_key)
+    if compiled is None:
+        compiled = _plan_batch_jit.lower(problem, z0s, contact=contact, tol=tolerances).compile()
+        _compiled[cache_key] = compiled
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(problem, z0s))
+    solve_s = time.perf_counter() - t0
+    starts = {k: np.asarray(v) for k, v in out.items()}
+    return _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
+
+
+def _summarise(problem, starts, compile_s, solve_s, contact, n_starts) -> PlanResult:
+    status = starts["status"]
+    solved = np.flatnonzero(status == PlanStatus.SOLVED)
+    if solved.size:
+        best = int(solved[np.argmin(starts["cost"][solved])])
+        plan_status = PlanStatus.SOLVED
+    else:
+        feasible = np.flatnonzero(status == PlanStatus.NOT_REACHED)
+        pool = feasible if feasible.size else np.arange(n_starts)
+        err = (
+            starts["position_error"][pool] / float(problem.segment.L0)
+            + starts["heading_error"][pool]
+        )
+        err = np.where(np.isfinite(err), err, np.inf)
+        best = int(pool[np.argmin(err)])
+        plan_status = PlanStatus(int(status[best]))
+    contacts = [
+        Contact(float(s), float(f), int(o))
+        for s, f, o in zip(
+            starts["contact_sigma"][best],
+            starts["contact_force"][best],
+            starts["contact_obstacle"][best],
+            strict=True,
+        )
+        if abs(f) > 1e-9 * float(problem.contact_force_max)
+    ]
+    return PlanResult(
+        problem=problem,
+        status=plan_status,
+        best=best,
+        forces=starts["forces"][best],
+        q=starts["q"][best],
+        contacts=contacts,
+        tip_pose=starts["tip"][best],
+        position_error=float(starts["position_error"][best]),
+        heading_error=float(starts["heading_error"][best]),
+        n_starts=n_starts,
+        n_solved=int(solved.size),
+        starts=starts,
+        compile_s=compile_s,
+        solve_s=solve_s,
+        contact_enabled=contact,
+    )
