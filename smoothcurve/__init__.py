@@ -8,6 +8,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from ._config import load_problem as load_problem  # noqa: E402
 from ._energy import equilibrium_residual as equilibrium_residual  # noqa: E402
 from ._energy import length_residual as length_residual  # noqa: E402
 from ._energy import potential_energy as potential_energy  # noqa: E402
@@ -18,6 +19,18 @@ from ._kinematics import point as point  # noqa: E402
 from ._kinematics import point_jacobian as point_jacobian  # noqa: E402
 from ._kinematics import tip_jacobian as tip_jacobian  # noqa: E402
 from ._kinematics import tip_pose as tip_pose  # noqa: E402
+from ._obstacles import Obstacles as Obstacles  # noqa: E402
+from ._planning import PlanningProblem as PlanningProblem  # noqa: E402
+from ._planning import PlanResult as PlanResult  # noqa: E402
+from ._planning import PlanStatus as PlanStatus  # noqa: E402
+from ._planning import Tolerances as Tolerances  # noqa: E402
+from ._planning import Weights as Weights  # noqa: E402
+from ._planning import plan as plan  # noqa: E402
 from ._segment import Segment as Segment  # noqa: E402
+from ._solver import Solution as Solution  # noqa: E402
+from ._solver import SolverOptions as SolverOptions  # noqa: E402
+from ._solver import SolveStatus as SolveStatus  # noqa: E402
+from ._solver import solve_constrained as solve_constrained  # noqa: E402
+from ._solver import status_message as status_message  # noqa: E402
 
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Contact-implicit shape planning (report eq. 2, corrected as in model.md §5–6), batched multi-start.
+"""Contact-implicit shape planning (report eq. 2, corrected as in model.md §5–6), multi-start.
 
 The decision vector of one start, scaled so that every entry is O(1):
 
@@ -300,7 +300,7 @@ def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
     return jnp.concatenate([u, f, c, y, jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=1)
 
 
-_OPTIONS = SolverOptions(
+PLAN_OPTIONS = SolverOptions(
     least_squares=True,
     max_steps=40,
     max_inner_steps=40,
@@ -308,26 +308,30 @@ _OPTIONS = SolverOptions(
     complementarity_tol=1e-11,
     stationarity_tol=1e-7,
 )
-_STAGES = (dict(heuristics=1.0, y_max=1.0), dict(heuristics=0.0, y_max=0.0))
+# (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity
+_STAGES = ((1.0, 1.0), (0.0, 0.0))
 
 
-def _solve_one(problem: PlanningProblem, z0, contact: bool):
-    z = z0
-    for stage in _STAGES:
-        lower, upper = _bounds(problem, contact, stage["y_max"])
-        params = (problem, {"heuristics": jnp.asarray(stage["heuristics"])})
+def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptions):
+    """Run the stages with one compiled solve (a scan over the stage parameters)."""
+    stages = jnp.asarray(_STAGES)
+
+    def stage(z, s):
+        lower, upper = _bounds(problem, contact, s[1])
         sol = solve_constrained(
             _residual,
             jnp.clip(z, lower, upper),
-            params,
+            (problem, {"heuristics": s[0]}),
             eq=_equalities,
             ineq=_inequalities,
             lower=lower,
             upper=upper,
-            options=_OPTIONS,
+            options=options,
         )
-        z = sol.x
-    return sol
+        return sol.x, sol
+
+    _, sols = jax.lax.scan(stage, z0, stages)
+    return jax.tree_util.tree_map(lambda a: a[-1], sols)
 
 
 def _assess(problem: PlanningProblem, sol, tol: Tolerances):
@@ -374,14 +378,16 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
     )
 
 
-def _plan_batch(problem: PlanningProblem, z0s, contact: bool, tol: Tolerances):
+def _plan_batch(
+    problem: PlanningProblem, z0s, contact: bool, tol: Tolerances, options: SolverOptions
+):
     def one(z0):
-        return _assess(problem, _solve_one(problem, z0, contact), tol)
+        return _assess(problem, _solve_one(problem, z0, contact, options), tol)
 
     return jax.vmap(one)(z0s)
 
 
-_plan_batch_jit = jax.jit(_plan_batch, static_argnames=("contact", "tol"))
+_plan_batch_jit = jax.jit(_plan_batch, static_argnames=("contact", "tol", "options"))
 _compiled: dict = {}
 
 
@@ -437,7 +443,8 @@ class PlanResult:
             "q: [" + ", ".join(f"{v:.6g}" for v in self.q) + "]",
             f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
             f"{self.tip_pose[2]:.6f} rad]",
-            f"tip error: position {self.position_error:.3e} m, heading {self.heading_error:.3e} rad",
+            f"tip error: position {self.position_error:.3e} m, "
+            f"heading {self.heading_error:.3e} rad",
         ]
         for k in self.contacts:
             lines.append(
@@ -481,8 +488,9 @@ def plan(
     n_starts: int = 64,
     *,
     contact: bool = True,
-    tolerances: Tolerances = Tolerances(),
-) -> PlanResult:  # noqa: B008
+    tolerances: Tolerances = Tolerances(),  # noqa: B008
+    options: SolverOptions = PLAN_OPTIONS,
+) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
     Runs ``n_starts`` random initial guesses drawn from the PRNG ``key`` in one jitted ``vmap``
@@ -495,17 +503,20 @@ def plan(
         n_starts: number of random starts, >= 1.
         contact: False fixes every contact force at zero (obstacles stay solid): report Fig. 4a.
         tolerances: what counts as solved.
+        options: the augmented-Lagrangian settings of every stage.
     """
     if not isinstance(n_starts, int) or n_starts < 1:
         raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
     if isinstance(key, int):
         key = jax.random.key(key)
     z0s = _initial_guesses(problem, key, n_starts, contact)
-    cache_key = (problem.key, n_starts, contact, tolerances)
+    cache_key = (problem.key, n_starts, contact, tolerances, options)
     t0 = time.perf_counter()
     compiled = _compiled.get(cache_key)
     if compiled is None:
-        compiled = _plan_batch_jit.lower(problem, z0s, contact=contact, tol=tolerances).compile()
+        compiled = _plan_batch_jit.lower(
+            problem, z0s, contact=contact, tol=tolerances, options=options
+        ).compile()
         _compiled[cache_key] = compiled
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -1,0 +1,99 @@
+"""The command line: ``smoothcurve plan PROBLEM.toml`` (see ``smoothcurve --help``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def _enable_compilation_cache() -> Path:
+    """Turn on JAX's persistent compilation cache, so a repeat run does not compile again."""
+    import jax
+
+    cache = Path(
+        os.environ.get("SMOOTHCURVE_CACHE_DIR", Path.home() / ".cache" / "smoothcurve" / "jax")
+    )
+    cache.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(cache))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return cache
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _cmd_plan(args) -> int:
+    import jax
+
+    from ._config import ConfigError, example_path, load_problem
+    from ._planning import plan
+
+    path = example_path() if args.example else args.problem
+    if path is None:
+        _progress("error: give a PROBLEM.toml or --example")
+        return 2
+    try:
+        problem, settings = load_problem(path)
+    except ConfigError as err:
+        _progress(f"error: {err}")
+        return 2
+    starts = args.starts if args.starts is not None else settings["starts"]
+    seed = args.seed if args.seed is not None else settings["seed"]
+    if starts < 1:
+        _progress(f"error: --starts must be >= 1, got {starts}")
+        return 2
+    cache = _enable_compilation_cache()
+    contact = not args.no_contact
+    _progress(
+        f"planning {path}: {starts} starts, seed {seed}, contact "
+        f"{'on' if contact else 'off'} (first run compiles; cache in {cache})"
+    )
+    result = plan(problem, jax.random.key(seed), starts, contact=contact)
+    print(result.summary())
+    if args.json:
+        Path(args.json).write_text(json.dumps(result.to_dict(), indent=2))
+        _progress(f"wrote {args.json}")
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from .plotting import plot_plan, plot_starts
+
+        fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+        plot_plan(result, axes[0])
+        plot_starts(result, axes[1])
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=120)
+        _progress(f"wrote {args.plot}")
+    return 0 if result.status.name == "SOLVED" else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="smoothcurve", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="plan forces, contacts and shape for a target pose")
+    p.add_argument("problem", nargs="?", help="problem file (TOML)")
+    p.add_argument("--example", action="store_true", help="use the built-in example problem")
+    p.add_argument("--starts", type=int, help="number of random starts (default 64)")
+    p.add_argument("--seed", type=int, help="PRNG seed of the starts (default 0)")
+    p.add_argument("--no-contact", action="store_true", help="fix all contact forces at zero")
+    p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
+    p.add_argument("--plot", metavar="OUT.png", help="draw the plan and the spread of starts")
+    p.set_defaults(func=_cmd_plan)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
