@@ -1,0 +1,222 @@
+"""The planner on planted scenarios, checked independently of its own bookkeeping."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import smoothcurve as sc
+from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve._planning import _compiled
+from smoothcurve._scenarios import arc_pose_distance, planted_suite
+
+N_STARTS = 8  # every test here shares one compile per contact mode
+
+
+@pytest.fixture(scope="module")
+def example():
+    problem, _ = load_problem(example_path())
+    return problem
+
+
+@pytest.fixture(scope="module")
+def example_plan(example):
+    return sc.plan(example, jax.random.key(0), N_STARTS)
+
+
+def _independent_check(problem, result):
+    """Recompute what 'solved' means from the public model functions."""
+    seg = problem.segment
+    q = jnp.asarray(result.q)
+    forces = jnp.asarray(result.forces)
+    sig = [k.sigma for k in result.contacts]
+    f = [k.force for k in result.contacts]
+    contacts = (sig, f) if sig else None
+    r = sc.equilibrium_residual(seg, q, forces, contacts=contacts)
+    assert np.max(np.abs(np.asarray(r))) <= 1e-8
+    assert abs(float(sc.length_residual(seg, q, forces))) <= 1e-12
+    tip = np.asarray(sc.tip_pose(seg, q))
+    target = np.asarray(problem.target)
+    assert np.hypot(*(tip[:2] - target[:2])) <= 1e-3 * float(seg.L0)
+    assert abs(np.angle(np.exp(1j * (tip[2] - target[2])))) <= 1e-2
+    pts = np.asarray(sc.backbone(seg, q, 3001))
+    for c, rad in zip(
+        np.asarray(problem.obstacles.centers), np.asarray(problem.obstacles.radii), strict=True
+    ):
+        gap = np.linalg.norm(pts - c, axis=1) - rad
+        assert gap.min() >= -1e-9 * float(seg.L0)
+    assert np.all(np.asarray(result.forces) >= 0)
+    assert np.all(np.asarray(result.forces) <= float(problem.force_max) + 1e-12)
+    for k in result.contacts:
+        p = np.asarray(sc.point(seg, q, k.sigma))
+        phi = float(sc.heading(seg, q, k.sigma))
+        c = np.asarray(problem.obstacles.centers[k.obstacle])
+        rad = float(problem.obstacles.radii[k.obstacle])
+        out = (p - c) / np.linalg.norm(p - c)
+        lam = k.force * np.dot([np.sin(phi), -np.cos(phi)], out)
+        assert lam > 0, "the contact force must push the arm away from the obstacle"
+        assert abs((np.linalg.norm(p - c) - rad) * lam) <= 1e-8
+
+
+def test_example_is_solved_with_contact(example, example_plan):
+    res = example_plan
+    assert res.status == sc.PlanStatus.SOLVED
+    assert 1 <= res.n_solved <= N_STARTS
+    assert len(res.contacts) >= 1
+    _independent_check(example, res)
+    # every start the planner calls solved passes the same independent check
+    for i in np.flatnonzero(res.starts["status"] == 0):
+        assert res.starts["position_error"][i] <= 1e-3
+    assert res.starts["status"].shape == (N_STARTS,)
+    assert res.compile_s >= 0 and res.solve_s > 0
+
+
+def test_example_needs_contact(example):
+    # no contact-free arc comes near the target (the scenario is planted that way)...
+    assert arc_pose_distance(example.segment, float(example.force_max), example.target) > 0.05
+    # ...so the contact-free planner cannot solve it, and says so with its closest feasible plan
+    res = sc.plan(example, jax.random.key(0), N_STARTS, contact=False)
+    assert res.n_solved == 0 and res.contacts == []
+    assert res.status in (sc.PlanStatus.NOT_REACHED, sc.PlanStatus.PENETRATION)
+    assert res.position_error > 1e-2
+    # contact-free equilibria are arcs: alpha_2 = alpha_3 = 0 and the residual holds
+    q = jnp.asarray(res.q)
+    r = sc.equilibrium_residual(example.segment, q, jnp.asarray(res.forces))
+    assert np.max(np.abs(np.asarray(r))) < 1e-8
+    np.testing.assert_allclose(res.q[1:3], 0.0, atol=1e-8)
+    if res.status == sc.PlanStatus.PENETRATION:  # no start cleared the dense check
+        assert np.all(res.starts["status"] != sc.PlanStatus.NOT_REACHED)
+
+
+def test_same_key_same_result_and_no_recompile(example, example_plan):
+    again = sc.plan(example, jax.random.key(0), N_STARTS)
+    np.testing.assert_array_equal(again.q, example_plan.q)
+    np.testing.assert_array_equal(again.starts["status"], example_plan.starts["status"])
+    size = len(_compiled)
+    other = planted_suite(1, seed=5)[0].problem
+    assert other.key == example.key
+    res = sc.plan(other, jax.random.key(1), N_STARTS)
+    assert len(_compiled) == size  # the same compiled batch served a new problem
+    assert res.compile_s < 1.0
+    assert res.status == sc.PlanStatus.SOLVED
+    _independent_check(other, res)
+
+
+def test_json_result_keys(example_plan):
+    d = json.loads(json.dumps(example_plan.to_dict()))
+    for key in (
+        "status",
+        "segment",
+        "forces",
+        "q",
+        "contacts",
+        "tip_pose",
+        "target",
+        "tip_error",
+        "starts",
+        "timing",
+    ):
+        assert key in d
+    assert d["status"] == "solved"
+    assert set(d["forces"]) == {"N_a1", "N_a2"}
+    assert d["starts"]["total"] == N_STARTS and d["starts"]["solved"] == example_plan.n_solved
+    assert {"sigma", "force", "obstacle"} <= set(d["contacts"][0])
+    assert len(d["q"]) == 4
+
+
+def _base_config():
+    return {
+        "segment": {"EI": 1.0, "k_axial": 300.0, "L0": 1.0, "d": 0.05},
+        "target": {"pose": [0.3, 0.75, 2.67]},
+        "obstacles": [{"center": [0.22, 0.22], "radius": 0.18}],
+    }
+
+
+@pytest.mark.parametrize(
+    "mutate,match",
+    [
+        (lambda c: c["segment"].pop("EI"), "segment.EI: missing"),
+        (lambda c: c["segment"].update(EI=-1.0), "segment.EI"),
+        (lambda c: c["segment"].update(stiffness=1.0), "segment.stiffness: unknown"),
+        (lambda c: c.update(extra={}), "extra: unknown section"),
+        (lambda c: c.pop("target"), "target: missing"),
+        (lambda c: c["target"].update(pose=[1.0, "a", 0.0]), r"target.pose\[1\]"),
+        (lambda c: c["target"].update(pose=[float("nan"), 0.0, 0.0]), r"target.pose\[0\]"),
+        (lambda c: c["obstacles"][0].update(radius=-0.1), r"obstacles\[0\].radius"),
+        (lambda c: c["obstacles"][0].pop("center"), r"obstacles\[0\].center: missing"),
+        (lambda c: c.update(actuators={"force_max": 0.0}), "actuators.force_max"),
+        (lambda c: c.update(contact={"points": 0}), "contact.points"),
+        (lambda c: c.update(solver={"starts": 0}), "solver.starts"),
+        (lambda c: c["obstacles"][0].update(center=[0.0, 0.0]), "contains the base"),
+        (lambda c: c["target"].update(pose=[3.0, 0.0, 0.0]), "unreachable"),
+        (lambda c: c["segment"].update(n_modes=0), "n_modes"),
+    ],
+)
+def test_config_errors_name_the_key(mutate, match):
+    cfg = _base_config()
+    mutate(cfg)
+    with pytest.raises(ConfigError, match=match):
+        parse_problem(cfg)
+
+
+def test_config_defaults_and_file_errors(tmp_path):
+    problem, settings = parse_problem(_base_config())
+    assert float(problem.force_max) == 60.0 and float(problem.contact_force_max) == 20.0
+    assert problem.n_contacts == 1 and problem.n_check == 20 and problem.segment.n_modes == 3
+    assert settings == {"starts": 64, "seed": 0}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[segment\nEI = 1")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_problem(bad)
+    with pytest.raises(ConfigError, match="no such file"):
+        load_problem(tmp_path / "missing.toml")
+
+
+def test_bad_problem_input():
+    seg = sc.Segment()
+    obs = [((0.5, 0.3), 0.1)]
+    with pytest.raises(ValueError, match="target"):
+        sc.PlanningProblem(seg, [np.nan, 0.2, 0.0], obs)
+    with pytest.raises(ValueError, match="radius"):
+        sc.PlanningProblem(seg, [0.5, 0.2, 0.0], [((0.5, 0.3), -0.1)])
+    with pytest.raises(ValueError, match="contains the base"):
+        sc.PlanningProblem(seg, [0.5, 0.2, 0.0], [((0.05, 0.0), 0.1)])
+    with pytest.raises(ValueError, match="force_max"):
+        sc.PlanningProblem(seg, [0.5, 0.2, 0.0], obs, force_max=0.0)
+    with pytest.raises(ValueError, match="unreachable"):
+        sc.PlanningProblem(seg, [1.5, 0.0, 0.0], obs)
+    problem = sc.PlanningProblem(seg, [0.5, 0.2, 0.0], obs)
+    with pytest.raises(ValueError, match="n_starts"):
+        sc.plan(problem, 0, 0)
+
+
+def test_cli_plan_writes_json_and_plot(tmp_path, capsys):
+    from smoothcurve.cli import main
+
+    out, png = tmp_path / "r.json", tmp_path / "r.png"
+    code = main(
+        [
+            "plan",
+            str(example_path()),
+            "--starts",
+            str(N_STARTS),
+            "--json",
+            str(out),
+            "--plot",
+            str(png),
+        ]
+    )
+    assert code == 0
+    d = json.loads(out.read_text())
+    assert d["status"] == "solved" and d["starts"]["total"] == N_STARTS
+    assert png.stat().st_size > 10_000
+    assert "status: solved" in capsys.readouterr().out
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        "[segment]\nEI = 1.0\nk_axial = 300.0\nL0 = 1.0\nd = 0.05\nbogus = 1\n"
+        "[target]\npose = [0.5, 0.2, 0.0]\n"
+    )
+    assert main(["plan", str(bad)]) == 2
+    assert "segment.bogus: unknown key" in capsys.readouterr().err
