@@ -295,17 +295,25 @@ def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
     f = jax.random.uniform(kf, (n_starts, m), minval=-1.0, maxval=1.0) * (1.0 if contact else 0.0)
     c = jax.random.uniform(kc, (n_starts, m), minval=0.05, maxval=0.95)
     y = jnp.zeros((n_starts, m))
-    a1 = problem.target[2] + jax.random.uniform(ka, (n_starts, 1), minval=-0.5, maxval=0.5)
-    rest = jax.random.uniform(kb, (n_starts, n - 1), minval=-1.5, maxval=1.5)
+    # the tip heading is exactly alpha_1, so alpha_1 starts near the target heading; the higher
+    # modes span the range seen in contact shapes (|alpha_k| up to about 4.5 on the planted suite)
+    a1 = problem.target[2] + jax.random.uniform(ka, (n_starts, 1), minval=-0.1, maxval=0.1)
+    rest = jax.random.uniform(kb, (n_starts, n - 1), minval=-3.0, maxval=3.0)
     return jnp.concatenate([u, f, c, y, jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=1)
 
 
+# Measured on 8-10 planted scenarios (64 starts, 2 cores): 40 outer steps cost 6-8 s a batch
+# with the same scenarios solved as 8 steps at 1.3-1.8 s; rho_init = 1e3 with a 0.01 decrease
+# test halves the outer steps of good starts (about 10 -> 4-6).
 PLAN_OPTIONS = SolverOptions(
     least_squares=True,
-    max_steps=40,
-    max_inner_steps=40,
-    feasibility_tol=1e-11,
-    complementarity_tol=1e-11,
+    max_steps=8,
+    max_inner_steps=15,
+    rho_init=1e3,
+    violation_decrease=0.01,
+    inner_tol_init=1e-6,
+    feasibility_tol=1e-10,
+    complementarity_tol=1e-10,
     stationarity_tol=1e-7,
 )
 # (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity

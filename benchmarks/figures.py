@@ -1,0 +1,38 @@
+"""The figures the README quotes: the built-in example's plan and its spread of starts.
+
+python benchmarks/figures.py      # writes benchmarks/results/plan_example.png
+"""
+
+from pathlib import Path
+
+import jax
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import smoothcurve as sc  # noqa: E402
+from smoothcurve._config import example_path  # noqa: E402
+from smoothcurve.plotting import plot_comparison, plot_plan, plot_starts  # noqa: E402
+
+OUT = Path(__file__).parent / "results"
+
+
+def main():
+    problem, settings = sc.load_problem(example_path())
+    result = sc.plan(problem, jax.random.key(settings["seed"]), settings["starts"])
+    print(result.summary())
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+    plot_plan(result, axes[0])
+    plot_starts(result, axes[1])
+    fig.tight_layout()
+    OUT.mkdir(exist_ok=True)
+    fig.savefig(OUT / "plan_example.png", dpi=110)
+    free = sc.plan(problem, jax.random.key(settings["seed"]), settings["starts"], contact=False)
+    print(free.summary())
+    plot_comparison(free, result).savefig(OUT / "plan_contact_vs_free.png", dpi=110)
+    print(f"wrote {OUT / 'plan_example.png'} and {OUT / 'plan_contact_vs_free.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""The planted-scenario suite of issue 4: success rate and solve time of ``smoothcurve.plan``.
+
+    python benchmarks/planning_suite.py [--scenarios 20] [--starts 64] [--seed 0]
+
+Builds (or reloads) the suite from a fixed seed under ``benchmarks/data/``, plans every scenario
+with contact and with contact disabled, and writes ``benchmarks/results/planning_suite.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import smoothcurve as sc
+from smoothcurve._scenarios import planted_suite
+
+HERE = Path(__file__).parent
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()}, jax {jax.__version__}"
+
+
+def load_or_build(n: int, seed: int):
+    path = HERE / "data" / f"planted_suite_seed{seed}_n{n}.json"
+    suite = planted_suite(n, seed=seed)
+    rows = [
+        {
+            "target": np.asarray(s.problem.target).tolist(),
+            "center": np.asarray(s.problem.obstacles.centers[0]).tolist(),
+            "radius": float(s.problem.obstacles.radii[0]),
+            "forces": s.forces.tolist(),
+            "q": s.q.tolist(),
+            "contact_sigma": s.contact_sigma,
+            "contact_force": s.contact_force,
+            "arc_distance": s.arc_distance,
+        }
+        for s in suite
+    ]
+    path.parent.mkdir(exist_ok=True)
+    if path.exists():
+        saved = json.loads(path.read_text())
+        if not np.allclose([r["target"] for r in saved], [r["target"] for r in rows], atol=1e-12):
+            raise RuntimeError(f"{path} differs from the regenerated suite: regenerate it")
+    else:
+        path.write_text(json.dumps(rows, indent=1))
+    return suite, path
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scenarios", type=int, default=20)
+    ap.add_argument("--starts", type=int, default=64)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    suite, path = load_or_build(args.scenarios, args.seed)
+    print(
+        f"suite: {len(suite)} planted scenarios ({path}), built in {time.perf_counter() - t0:.1f} s"
+    )
+    rows, compile_s = [], {}
+    for i, s in enumerate(suite):
+        r = sc.plan(s.problem, jax.random.key(i), args.starts)
+        free = sc.plan(s.problem, jax.random.key(i), args.starts, contact=False)
+        compile_s.setdefault("contact", r.compile_s)
+        compile_s.setdefault("free", free.compile_s)
+        rows.append(
+            (
+                i,
+                r.status.name,
+                r.n_solved,
+                r.solve_s,
+                r.position_error,
+                free.status.name,
+                free.n_solved,
+                free.solve_s,
+            )
+        )
+        print(
+            f"{i:3d} contact: {r.status.name:12s} {r.n_solved:3d}/{args.starts} "
+            f"{r.solve_s:6.2f} s | contact off: {free.status.name:12s} {free.n_solved:3d} "
+            f"{free.solve_s:6.2f} s",
+            flush=True,
+        )
+    solved = sum(r[1] == "SOLVED" for r in rows)
+    free_solved = sum(r[5] == "SOLVED" for r in rows)
+    times = np.array([r[3] for r in rows])
+    starts_frac = np.mean([r[2] / args.starts for r in rows])
+    lines = [
+        f"# Planted planning suite ({len(rows)} scenarios, {args.starts} starts, seed {args.seed})",
+        "",
+        f"Machine: {machine()}. Command: `python benchmarks/planning_suite.py --scenarios "
+        f"{args.scenarios} --starts {args.starts} --seed {args.seed}`.",
+        "",
+        "| measure | value |",
+        "| --- | --- |",
+        f"| scenarios solved (contact on) | {solved}/{len(rows)} "
+        f"({100 * solved / len(rows):.0f}%) |",
+        f"| scenarios solved (contact off) | {free_solved}/{len(rows)} |",
+        f"| mean fraction of starts solved | {100 * starts_frac:.0f}% |",
+        f"| median solve time per scenario (after compile) | {np.median(times):.2f} s |",
+        f"| worst solve time per scenario | {times.max():.2f} s |",
+        f"| compile time (contact on, once) | {compile_s['contact']:.1f} s |",
+        f"| compile time (contact off, once) | {compile_s['free']:.1f} s |",
+        "",
+        "| # | contact on | starts solved | solve [s] | tip error [m] | contact off | "
+        "starts solved | solve [s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for i, st, ns, t, e, fst, fns, ft in rows:
+        lines.append(
+            f"| {i} | {st.lower()} | {ns} | {t:.2f} | {e:.1e} | {fst.lower()} | {fns} | {ft:.2f} |"
+        )
+    out = HERE / "results" / "planning_suite.md"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines[:14]))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
