@@ -70,7 +70,7 @@ def plot_plan(result, ax=None, title=None, n_points=201):
 
 def plot_comparison(free_result, contact_result):
     """Side by side: the contact-free plan (report Fig. 4a) and the contact-using plan."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharex=True, sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5))
     plot_plan(
         free_result,
         axes[0],
