@@ -558,7 +558,7 @@ def _summarise(problem, starts, compile_s, solve_s, contact, n_starts) -> PlanRe
             starts["contact_obstacle"][best],
             strict=True,
         )
-        if abs(f) > 1e-9 * float(problem.contact_force_max)
+        if abs(f) > 1e-10 * float(problem.contact_force_max)  # below this it moves nothing
     ]
     return PlanResult(
         problem=problem,
