@@ -44,7 +44,9 @@ class Segment:
             raise ValueError(f"n_modes must be an integer >= 1, got {self.n_modes!r}")
         if self.n_nodes is None:
             object.__setattr__(self, "n_nodes", default_nodes(self.n_modes))
-        elif not isinstance(self.n_nodes, int) or self.n_nodes < 1:
+        elif (
+            not isinstance(self.n_nodes, int) or isinstance(self.n_nodes, bool) or self.n_nodes < 1
+        ):
             raise ValueError(f"n_nodes must be an integer >= 1, got {self.n_nodes!r}")
         if not isinstance(self.follower_force, bool):
             raise ValueError(f"follower_force must be True or False, got {self.follower_force!r}")

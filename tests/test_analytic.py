@@ -1,0 +1,396 @@
+"""The closed-form derivatives in smoothcurve.analytic against autodiff, finite differences,
+the report's Leibniz form (integrated independently by scipy) and the report's n = 3 formulas."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+from numpy.polynomial import legendre as npleg
+from scipy.integrate import quad
+
+import smoothcurve as sc
+from smoothcurve import analytic as an
+from smoothcurve._energy import _potential_energy
+from smoothcurve._kinematics import _heading, _point, _point_jacobian, _tip_jacobian, _tip_pose
+
+SIGMAS = np.array([0.0, 0.13, 0.5, 0.77, 1.0])
+SEG_PARAMS = dict(EI=0.7, k_axial=250.0, L0=0.8)
+
+
+def random_q(n_modes, count, seed):
+    """count configurations with |alpha_k| <= 2 pi and L in [0.3, 2] m, plus two edge cases."""
+    rng = np.random.default_rng(seed)
+    alpha = rng.uniform(-2 * np.pi, 2 * np.pi, (count, n_modes))
+    corner = np.where(np.arange(n_modes) % 2 == 0, 2 * np.pi, -2 * np.pi)
+    alpha = np.vstack([alpha, np.zeros(n_modes), corner])
+    L = np.concatenate([rng.uniform(0.3, 2.0, count), [0.8, 1.7]])
+    return np.column_stack([alpha, L])
+
+
+# --- the shared sin/cos ----------------------------------------------------------------------
+
+
+def test_sincos_matches_libm():
+    rng = np.random.default_rng(0)
+    near_multiples = np.arange(-4000, 4001) * (np.pi / 2) + rng.uniform(-1e-9, 1e-9, 8001)
+    for x in (rng.uniform(-10, 10, 10**5), rng.uniform(-1e6, 1e6, 10**5), near_multiples):
+        s, c = jax.jit(an._sincos)(x)
+        # libm is correctly rounded here; the fdlibm kernels stay within 2 ulp of 1.
+        np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=4.5e-16)
+        np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
+    # Up to 2^49 the three-part reduction still holds to about 1e-15.
+    x = rng.uniform(-(2.0**49), 2.0**49, 10**4)
+    s, c = jax.jit(an._sincos)(x)
+    np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=2e-15)
+    np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=2e-15)
+    # Where the reduction cannot hold, it says so.
+    s, c = an._sincos(np.array([1e20, -1e300]))
+    assert np.all(np.isnan(s)) and np.all(np.isnan(c))
+    # Its custom JVP is (cos, -sin).
+    x = jnp.array(0.7)
+    assert jax.grad(lambda x: an._sincos(x)[0])(x) == pytest.approx(np.cos(0.7), abs=2.3e-16)
+    assert jax.grad(lambda x: an._sincos(x)[1])(x) == pytest.approx(-np.sin(0.7), abs=2.3e-16)
+
+
+# --- analytic vs autodiff --------------------------------------------------------------------
+
+
+@jax.jit
+def _grid(seg, qs, sigmas):
+    """Closed forms and autodiff on a (configuration, sigma) grid in one compiled call."""
+
+    def per_point(q, sigma):
+        s = sigma * q[-1]
+        return {
+            "dphi_dalpha": (
+                an._dheading_dalpha(seg, q, sigma),
+                jax.grad(_heading, argnums=1)(seg, q, sigma)[:-1],
+            ),
+            "dphi_dL_fixed_s": (
+                an._dheading_dL(seg, q, sigma),
+                jax.grad(lambda q: _heading(seg, q, s / q[-1]))(q)[-1],
+            ),
+            "dphi_dL_fixed_sigma": (0.0, jax.grad(_heading, argnums=1)(seg, q, sigma)[-1]),
+            "point_jacobian": (
+                an._point_jacobian_analytic(seg, q, sigma),
+                _point_jacobian(seg, q, sigma),
+            ),
+            "dpoint_dalpha": (
+                an._dpoint_dalpha(seg, q, sigma),
+                _point_jacobian(seg, q, sigma)[:, :-1],
+            ),
+            "dpoint_dL": (an._dpoint_dL(seg, q, sigma), _point(seg, q, sigma) / q[-1]),
+        }
+
+    def per_q(q):
+        pose, jac = an._tip_pose_and_jacobian(seg, q)
+        lag = lambda q: -_potential_energy(seg, q)  # noqa: E731
+        return {
+            "tip_jacobian": (an._tip_jacobian_analytic(seg, q), _tip_jacobian(seg, q)),
+            "fused_pose": (pose, _tip_pose(seg, q)),
+            "fused_jacobian": (jac, _tip_jacobian(seg, q)),
+            "dlagrangian_dq": (an._dlagrangian_dq(seg, q), jax.grad(lag)(q)),
+            "lagrangian_hessian": (an._lagrangian_hessian(seg, q), jax.hessian(lag)(q)),
+        }
+
+    points = jax.vmap(lambda q: jax.vmap(lambda s: per_point(q, s))(sigmas))(qs)
+    return points, jax.vmap(per_q)(qs)
+
+
+@pytest.mark.parametrize("n_modes", [1, 2, 3, 4, 5, 6])
+def test_analytic_matches_autodiff(n_modes):
+    seg = sc.Segment(n_modes=n_modes, **SEG_PARAMS)
+    points, configs = _grid(seg, jnp.asarray(random_q(n_modes, 6, n_modes)), jnp.asarray(SIGMAS))
+    for name, (analytic, autodiff) in {**points, **configs}.items():
+        analytic = np.broadcast_to(analytic, np.shape(autodiff))
+        np.testing.assert_allclose(analytic, autodiff, rtol=0, atol=1e-10, err_msg=name)
+
+
+def test_public_functions_match_kernels_and_autodiff():
+    seg = sc.Segment(**SEG_PARAMS)
+    q = random_q(3, 1, 7)[0]
+    for sigma in (0.0, 0.4, 1.0):
+        jac = an.point_jacobian(seg, q, sigma)
+        np.testing.assert_allclose(jac, sc.point_jacobian(seg, q, sigma), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(an.dpoint_dalpha(seg, q, sigma), jac[:, :-1], rtol=0, atol=0)
+        np.testing.assert_allclose(an.dpoint_dL(seg, q, sigma), jac[:, -1], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(an.tip_jacobian(seg, q), sc.tip_jacobian(seg, q), atol=1e-12)
+    pose, jac = an.tip_pose_and_jacobian(seg, q)
+    np.testing.assert_allclose(pose, sc.tip_pose(seg, q), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jac, an.tip_jacobian(seg, q), rtol=0, atol=1e-15)
+    sigmas = np.linspace(0.0, 1.0, 7)
+    assert an.dheading_dalpha(seg, q, sigmas).shape == (3, 7)
+    assert an.dheading_dL(seg, q, sigmas).shape == (7,)
+    np.testing.assert_allclose(
+        an.dheading_dL(seg, q, sigmas), -sigmas * sc.curvature(seg, q, sigmas)
+    )
+
+
+def test_hessian_is_symmetric_and_matches_jax_hessian():
+    for n_modes in (1, 3, 5):
+        seg = sc.Segment(n_modes=n_modes, **SEG_PARAMS)
+        qs = random_q(n_modes, 3, 100 + n_modes)
+        ref = jax.jit(jax.vmap(jax.hessian(lambda q, seg=seg: -sc.potential_energy(seg, q))))(qs)
+        for q, expected in zip(qs, ref, strict=True):
+            h = np.asarray(an.lagrangian_hessian(seg, q))
+            np.testing.assert_array_equal(h, h.T)
+            np.testing.assert_allclose(h, expected, rtol=1e-13, atol=1e-10)
+
+
+def test_vmap_and_jit_agree_with_single_calls():
+    seg = sc.Segment(n_modes=4)
+    qs = random_q(4, 5, 3)
+    batch = jax.jit(jax.vmap(an._tip_pose_and_jacobian, in_axes=(None, 0)))(seg, qs)
+    last = jax.jit(jax.vmap(an._tip_pose_and_jacobian, in_axes=(None, 1), out_axes=-1))(seg, qs.T)
+    traced = jax.jit(lambda q: an.tip_pose_and_jacobian(seg, q))
+    for i, q in enumerate(qs):
+        pose, jac = an.tip_pose_and_jacobian(seg, q)
+        for got_pose, got_jac in [
+            (batch[0][i], batch[1][i]),
+            (last[0][:, i], last[1][:, :, i]),
+            traced(q),
+        ]:
+            np.testing.assert_allclose(got_pose, pose, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(got_jac, jac, rtol=0, atol=1e-15)
+
+
+# --- against finite differences --------------------------------------------------------------
+
+# Finite-difference tolerances, relative to max(1, |closed form|). Central differences with
+# h = 1e-6 max(1, |q_i|) err by h^2 |f'''|/6 + eps |f|/h: measured up to 2e-10 over random q
+# with |alpha_k| <= 2 pi and L in [0.3, 2], so 1e-8 leaves a factor of 50. The Hessian's
+# second differences of V (h = 1e-4) are truncation-bound where L is small, since
+# d^4 V/dL^4 ~ 12 EI sum alpha^2/((2k-1) L^5): measured up to 2e-7, tolerance 2e-6. The
+# equilibrium residual nearly cancels, so its finite-difference error scales with the bending
+# moments in it, not with the residual: measured up to 5e-9, tolerance 1e-7. A wrong formula
+# errs by the order of the quantity itself.
+FD_RTOL = {"lagrangian_hessian": 2e-6, "equilibrium": 1e-7}
+
+
+# The report's Appendix C follower force rides along for n = 3 (a static field, so one compile).
+FOLLOWER_SEG = sc.Segment(follower_force=True, **SEG_PARAMS)
+
+
+@pytest.mark.parametrize(
+    "seg", [sc.Segment(n_modes=1, **SEG_PARAMS), FOLLOWER_SEG, sc.Segment(n_modes=6, **SEG_PARAMS)]
+)
+def test_analytic_and_autodiff_match_finite_differences(seg):
+    qs = random_q(seg.n_modes, 2, 10 + seg.n_modes)  # two random, straight, the corner
+    for q, sigma in zip(qs, (0.63, 1.0, 0.5, 0.13), strict=True):
+        report = an.gradient_check(seg, q, sigma=sigma, forces=[0.4, 1.5])
+        assert set(report) == {
+            "heading",
+            "point_jacobian",
+            "tip_jacobian",
+            "dlagrangian_dq",
+            "lagrangian_hessian",
+            "equilibrium",
+        }
+        for name, gaps in report.items():
+            scale = max(1.0, gaps["scale"])
+            tol = FD_RTOL.get(name, 1e-8) * scale
+            assert gaps["analytic_vs_autodiff"] <= 1e-12 * scale, (name, gaps)
+            assert gaps["analytic_vs_fd"] <= tol, (name, gaps)
+            assert gaps["autodiff_vs_fd"] <= tol, (name, gaps)
+    if seg.follower_force:
+        # The follower term N_a J_tip^T t that the check covered is far from negligible.
+        tangent = np.array([np.cos(q[0]), np.sin(q[0])])
+        follower = (0.4 + 1.5) * np.asarray(an.tip_jacobian(seg, q))[:2, :-1].T @ tangent
+        assert np.max(np.abs(follower)) > 0.1
+
+
+def _flip_l_column(f):
+    return lambda seg, q, *a: jnp.asarray(f(seg, q, *a)).at[..., -1].multiply(-1.0)
+
+
+def _report_hessian(seg, q):
+    """The report's Appendix C Hessian for n = 3, typos included (EI/(4L^3), alpha_2/(2L^2))."""
+    h = np.array(an._lagrangian_hessian(seg, jnp.asarray(q)))
+    a1, a2, a3, L = q
+    h[3, 3] = -seg.EI / (4 * L**3) * (a1**2 + a2**2 / 3 + a3**2 / 5) - seg.k_axial
+    h[1, 3] = h[3, 1] = seg.EI * a2 / (2 * L**2)
+    return h
+
+
+@pytest.mark.parametrize(
+    "name, wrong",
+    [
+        ("dlagrangian_dq", lambda f: lambda seg, q: -f(seg, q)),
+        ("point_jacobian", _flip_l_column),
+        ("tip_jacobian", _flip_l_column),
+        ("lagrangian_hessian", lambda f: _report_hessian),
+        ("dheading_dL", lambda f: lambda seg, q, s: -f(seg, q, s)),
+    ],
+)
+def test_gradient_check_catches_a_wrong_derivative(monkeypatch, name, wrong):
+    seg = FOLLOWER_SEG
+    q = np.array([1.3, -0.9, 0.6, 0.95])
+    healthy = an.gradient_check(seg, q, sigma=0.6)
+    monkeypatch.setattr(an, name, wrong(getattr(an, name)))
+    broken = an.gradient_check(seg, q, sigma=0.6)
+    key = "heading" if name == "dheading_dL" else name
+    assert healthy[key]["analytic_vs_autodiff"] < 1e-12
+    gaps = broken[key]
+    # Caught: far above both rounding and the finite-difference noise, which stays small.
+    assert gaps["analytic_vs_autodiff"] > 1e-3 * gaps["scale"]
+    assert gaps["analytic_vs_fd"] > 1e-3 * gaps["scale"]
+    assert gaps["analytic_vs_fd"] > 1e4 * gaps["autodiff_vs_fd"]
+    for other in set(broken) - {key}:
+        assert broken[other]["analytic_vs_autodiff"] < 1e-12, other
+
+
+# --- jax.test_util.check_grads ----------------------------------------------------------------
+
+
+def test_check_grads():
+    seg = sc.Segment(**SEG_PARAMS)
+    q = jnp.asarray(random_q(3, 1, 23)[0])
+
+    # jit keeps this affordable: check_grads then compiles each transform once.
+    @jax.jit
+    def kinematics_and_energy(q):
+        return sc.point(seg, q, 0.37), sc.tip_pose(seg, q), sc.potential_energy(seg, q)
+
+    check_grads(kinematics_and_energy, (q,), order=2, modes=("fwd", "rev"))
+
+    # The closed forms are differentiable too: the shared sin/cos has its own JVP.
+    @jax.jit
+    def closed_forms(q):
+        return (
+            an.point_jacobian(seg, q, 0.37),
+            an.tip_pose_and_jacobian(seg, q),
+            an.dlagrangian_dq(seg, q),
+        )
+
+    check_grads(closed_forms, (q,), order=1, modes=("fwd", "rev"))
+
+
+# --- the report's Leibniz form, integrated independently --------------------------------------
+
+
+def _shifted_legendre(k):
+    """P~_k as a numpy Legendre series in sigma (independent of smoothcurve._basis)."""
+    return npleg.Legendre.basis(k, domain=[0.0, 1.0])
+
+
+def _reference_curve(alpha, L):
+    """phi(s) and dphi/dL|_s, built from numpy's Legendre series."""
+    basis = [_shifted_legendre(k - 1).integ(lbnd=0.0) for k in range(1, len(alpha) + 1)]
+    legendre = [_shifted_legendre(k - 1) for k in range(1, len(alpha) + 1)]
+
+    def phi(s):
+        return sum(a * b(s / L) for a, b in zip(alpha, basis, strict=True))
+
+    def dphi_dL(s):
+        # d/dL of b_k(s/L) = -(s/L^2) P~_{k-1}(s/L).
+        return -s / L**2 * sum(a * p(s / L) for a, p in zip(alpha, legendre, strict=True))
+
+    return phi, dphi_dL, basis
+
+
+def _integral(f, a, b):
+    value, error = quad(f, a, b, epsabs=1e-13, epsrel=0.0, limit=200)
+    assert error < 1e-12
+    return value
+
+
+def _leibniz_dpoint_dL(phi, dphi_dL, c, L):
+    """The report's eqs. 4-5: c [cos, sin] phi(cL) + int_0^{cL} [-sin phi, cos phi] dphi/dL ds."""
+    s_c = c * L
+    x = c * np.cos(phi(s_c)) + _integral(lambda s: -np.sin(phi(s)) * dphi_dL(s), 0.0, s_c)
+    y = c * np.sin(phi(s_c)) + _integral(lambda s: np.cos(phi(s)) * dphi_dL(s), 0.0, s_c)
+    return np.array([x, y])
+
+
+def _exact_dpoint_dalpha(phi, basis, c, L):
+    """L int_0^c [-sin phi, cos phi](sigma L) b_k(sigma) dsigma, shape (2, n)."""
+    rows = []
+    for trig in (lambda x: -np.sin(x), np.cos):
+        rows.append(
+            [L * _integral(lambda t, b=b, g=trig: g(phi(t * L)) * b(t), 0.0, c) for b in basis]
+        )
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("n_modes", [1, 3, 4])
+def test_dpoint_dL_equals_report_leibniz_form(n_modes):
+    seg = sc.Segment(n_modes=n_modes)
+    for q in random_q(n_modes, 2, 30 + n_modes):
+        alpha, L = q[:-1], q[-1]
+        phi, dphi_dL, basis = _reference_curve(alpha, L)
+        for c in (0.3, 0.8, 1.0):
+            # The Gauss–Legendre rule is within 1e-12 L of the exact integral (default nodes).
+            leibniz = _leibniz_dpoint_dL(phi, dphi_dL, c, L)
+            np.testing.assert_allclose(an.dpoint_dL(seg, q, c), leibniz, rtol=0, atol=1e-11)
+            exact = _exact_dpoint_dalpha(phi, basis, c, L)
+            np.testing.assert_allclose(an.dpoint_dalpha(seg, q, c), exact, rtol=0, atol=1e-11)
+
+
+# --- the report's n = 3 formulas, corrected ---------------------------------------------------
+
+
+def test_report_n3_formulas():
+    seg = sc.Segment(**SEG_PARAMS)
+    EI, k, L0 = seg.EI, seg.k_axial, seg.L0
+    a1, a2, a3, L = q = np.array([1.1, -0.7, 0.45, 0.9])
+    for sigma in (0.2, 0.55, 0.9):
+        s = sigma * L
+        report_b = [s / L, s**2 / L**2 - s / L, 2 * s**3 / L**3 - 3 * s**2 / L**2 + s / L]
+        np.testing.assert_allclose(an.dheading_dalpha(seg, q, sigma), report_b, atol=1e-15)
+        # The report's total dphi/dL (C.3) is right.
+        report_dphi_dL = (
+            -s / L**2 * (a1 - a2 + a3) - 2 * s**2 / L**3 * (a2 - 3 * a3) - 6 * s**3 / L**4 * a3
+        )
+        assert float(an.dheading_dL(seg, q, sigma)) == pytest.approx(report_dphi_dL, abs=1e-14)
+        # Its d^2phi/(dalpha_3 dL) is not: the middle term is 6 s^2/L^3, not 2 s^2/L^3.
+        mixed = jax.grad(an.dheading_dL, argnums=1)(seg, jnp.asarray(q), sigma)
+        assert float(mixed[2]) == pytest.approx(
+            -s / L**2 + 6 * s**2 / L**3 - 6 * s**3 / L**4, abs=1e-13
+        )
+        assert abs(float(mixed[2]) - (-s / L**2 + 2 * s**2 / L**3 - 6 * s**3 / L**4)) > 1e-2
+    bend = a1**2 + a2**2 / 3 + a3**2 / 5
+    grad = an.dlagrangian_dq(seg, q)
+    np.testing.assert_allclose(
+        grad,
+        [
+            -EI * a1 / L,
+            -EI * a2 / (3 * L),
+            -EI * a3 / (5 * L),
+            EI / (2 * L**2) * bend + k * (L0 - L),
+        ],
+        rtol=1e-14,
+    )
+    h = an.lagrangian_hessian(seg, q)
+    np.testing.assert_allclose(np.diag(h)[:3], [-EI / L, -EI / (3 * L), -EI / (5 * L)], rtol=1e-14)
+    np.testing.assert_allclose(
+        h[3, :3], [EI * a1 / L**2, EI * a2 / (3 * L**2), EI * a3 / (5 * L**2)]
+    )
+    assert float(h[3, 3]) == pytest.approx(-EI / L**3 * bend - k, rel=1e-14)
+    assert abs(float(h[3, 3]) - (-EI / (4 * L**3) * bend - k)) > 0.1
+
+
+# --- input checks -------------------------------------------------------------------------------
+
+
+def test_bad_input_raises():
+    seg = sc.Segment()
+    q = np.array([0.5, 0.1, 0.0, 1.0])
+    with pytest.raises(ValueError, match="shape"):
+        an.tip_pose_and_jacobian(seg, q[:3])
+    with pytest.raises(ValueError, match="L must be > 0"):
+        an.dlagrangian_dq(seg, np.array([0.5, 0.1, 0.0, -1.0]))
+    with pytest.raises(ValueError, match="finite"):
+        an.lagrangian_hessian(seg, np.array([np.nan, 0.1, 0.0, 1.0]))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        an.dheading_dalpha(seg, q, 1.5)
+    with pytest.raises(ValueError, match="scalar sigma"):
+        an.point_jacobian(seg, q, np.array([0.2, 0.4]))
+    with pytest.raises(ValueError, match="scalar sigma"):
+        an.gradient_check(seg, q, sigma=[0.2, 0.4])
+    with pytest.raises(ValueError, match="forces"):
+        an.gradient_check(seg, q, forces=[1.0])
+    with pytest.raises(ValueError, match="step"):
+        an.gradient_check(seg, q, step=0.0)
