@@ -12,6 +12,7 @@ import jax.numpy as jnp
 
 from ._basis import gauss_legendre01, heading_basis, legendre
 from ._segment import Segment
+from ._trig import _sincos
 from ._validate import check_q, check_sigma
 
 # --- kernels (one configuration, no checks) -------------------------------------------------
@@ -28,9 +29,8 @@ def _curvature(seg: Segment, q, sigma):
 def _point(seg: Segment, q, sigma):
     """P(sigma) = L * integral_0^sigma [cos phi, sin phi], by Gauss–Legendre on [0, sigma]."""
     t, w = gauss_legendre01(seg.n_nodes)
-    phi = _heading(seg, q, sigma * t)
-    scale = q[-1] * sigma
-    return scale * jnp.stack([jnp.dot(w, jnp.cos(phi)), jnp.dot(w, jnp.sin(phi))])
+    sin_phi, cos_phi = _sincos(_heading(seg, q, sigma * t))
+    return q[-1] * sigma * jnp.stack([jnp.dot(w, cos_phi), jnp.dot(w, sin_phi)])
 
 
 def _tip_pose(seg: Segment, q):
