@@ -28,9 +28,12 @@ from ._planning import Tolerances as Tolerances  # noqa: E402
 from ._planning import Weights as Weights  # noqa: E402
 from ._planning import plan as plan  # noqa: E402
 from ._segment import Segment as Segment  # noqa: E402
+from ._solver import RESULTS as RESULTS  # noqa: E402
+from ._solver import Multipliers as Multipliers  # noqa: E402
 from ._solver import Solution as Solution  # noqa: E402
 from ._solver import SolverOptions as SolverOptions  # noqa: E402
 from ._solver import SolveStatus as SolveStatus  # noqa: E402
+from ._solver import Stats as Stats  # noqa: E402
 from ._solver import solve_constrained as solve_constrained  # noqa: E402
 from ._solver import status_message as status_message  # noqa: E402
 

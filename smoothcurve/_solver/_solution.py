@@ -1,0 +1,109 @@
+"""What a constrained solve returns: a result code, the solution, its multipliers and statistics."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import jax
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+
+class SolveStatus(enum.IntEnum):
+    """Result codes of :func:`solve_constrained`; ``Solution.result`` holds one as an integer.
+
+    Use :func:`status_message` (or ``SolveStatus(code).message``) for a readable explanation.
+    """
+
+    SUCCESS = 0
+    MAX_STEPS = 1
+    INFEASIBLE = 2
+    NONFINITE = 3
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+RESULTS = SolveStatus
+"""Alias of :class:`SolveStatus`, in the spirit of optimistix's ``RESULTS``."""
+
+_MESSAGES = {
+    SolveStatus.SUCCESS: "converged: feasibility, stationarity and complementarity are within "
+    "their tolerances",
+    SolveStatus.MAX_STEPS: "the maximum number of outer (multiplier) steps was reached before the "
+    "KKT tolerances were met",
+    SolveStatus.INFEASIBLE: "stalled: the constraint violation stopped decreasing with the penalty "
+    "at its cap; the problem is probably (locally) infeasible",
+    SolveStatus.NONFINITE: "a NaN or infinity appeared in the objective, the constraints, their "
+    "gradients or the iterate; the last finite iterate is returned",
+}
+
+
+def status_message(code) -> str:
+    """Readable message for a result code (an int, a 0-d array or a :class:`SolveStatus`)."""
+    code = int(np.asarray(code))
+    try:
+        return SolveStatus(code).message
+    except ValueError:
+        return f"unknown result code {code}"
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Multipliers:
+    """Lagrange multipliers at the returned point.
+
+    The Lagrangian is ``f + eq . h + ineq . g + bounds . x`` (up to a constant), so at a KKT
+    point ``grad f + Jh^T eq + Jg^T ineq + bounds = 0`` with ``ineq >= 0``. ``bounds`` is signed:
+    positive where the upper bound is active, negative where the lower bound is active.
+    """
+
+    eq: Float[Array, " m_eq"]
+    ineq: Float[Array, " m_ineq"]
+    bounds: Float[Array, " n"]
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Stats:
+    """Statistics of a solve, measured at the returned point.
+
+    ``violation`` is ``max(max|h|, max g+, max bound violation)``; ``stationarity`` is the
+    inf-norm of the Lagrangian gradient divided by ``max(1, |grad f|_inf)``; ``complementarity``
+    is ``max |ineq_i * g_i|`` over inequalities and active bounds; ``objective`` is ``f(x)`` (for
+    the least-squares form ``0.5 |r(x)|^2``); ``rho`` is the final penalty parameter.
+    """
+
+    outer_steps: Int[Array, ""]
+    inner_steps: Int[Array, ""]
+    violation: Float[Array, ""]
+    stationarity: Float[Array, ""]
+    complementarity: Float[Array, ""]
+    objective: Float[Array, ""]
+    rho: Float[Array, ""]
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Solution:
+    """Result of :func:`solve_constrained`; a pytree, so it passes through ``jit`` and ``vmap``.
+
+    ``x`` and ``multipliers`` are differentiable with respect to ``params`` and the bounds
+    (implicitly, through the KKT conditions); ``result`` and ``stats`` are not.
+    """
+
+    x: Float[Array, " n"]
+    multipliers: Multipliers
+    result: Int[Array, ""]
+    stats: Stats
+
+    @property
+    def success(self):
+        """Boolean (array): ``result == SUCCESS``."""
+        return self.result == SolveStatus.SUCCESS
+
+    def message(self) -> str:
+        """Readable message for an unbatched, concrete result."""
+        return status_message(self.result)
