@@ -36,5 +36,10 @@ from ._solver import SolveStatus as SolveStatus  # noqa: E402
 from ._solver import Stats as Stats  # noqa: E402
 from ._solver import solve_constrained as solve_constrained  # noqa: E402
 from ._solver import status_message as status_message  # noqa: E402
+from ._statics import StaticsSolution as StaticsSolution  # noqa: E402
+from ._statics import StaticsStatus as StaticsStatus  # noqa: E402
+from ._statics import solve_statics as solve_statics  # noqa: E402
+from ._statics import solve_statics_batch as solve_statics_batch  # noqa: E402
+from ._statics import verify as verify  # noqa: E402
 
 __version__ = "0.1.0"

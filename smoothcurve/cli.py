@@ -1,4 +1,4 @@
-"""The command line: ``smoothcurve plan PROBLEM.toml`` (see ``smoothcurve --help``)."""
+"""The command line: ``smoothcurve plan PROBLEM.toml`` and ``smoothcurve statics PROBLEM.toml``."""
 
 from __future__ import annotations
 
@@ -75,6 +75,13 @@ def _cmd_plan(args) -> int:
     return 0 if result.status.name == "SOLVED" else 1
 
 
+def _cmd_statics(args) -> int:
+    from ._statics import statics_command
+
+    _enable_compilation_cache()
+    return statics_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="smoothcurve", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -87,6 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     p.add_argument("--plot", metavar="OUT.png", help="draw the plan and the spread of starts")
     p.set_defaults(func=_cmd_plan)
+    s = sub.add_parser("statics", help="equilibrium of given actuator forces among the obstacles")
+    s.add_argument("problem", help="problem file (TOML); [target] is optional")
+    s.add_argument("--forces", type=float, nargs=2, required=True, metavar=("N_A1", "N_A2"))
+    s.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
+    s.add_argument("--plot", metavar="OUT.png", help="draw the equilibrium")
+    s.set_defaults(func=_cmd_statics)
     return parser
 
 

@@ -1,0 +1,766 @@
+"""Forward contact statics (issue 5): the equilibrium of given actuator forces among obstacles.
+
+Default model (``segment.follower_force`` False). The actuation and the point loads are
+conservative, so a stable equilibrium is a local minimum of the total potential
+
+    Pi(alpha) = V(alpha, L) - M_a alpha_1 - sum_j F_j . P(sigma_j)     (dead loads F_j)
+
+with the length fixed by the length condition L = L0 + N_a / k_axial, subject to the gap
+g >= 0 of every obstacle along the backbone. It is solved in two stages inside one jitted kernel:
+
+1. ``solve_constrained`` (PHR augmented Lagrangian, BFGS inner) minimises Pi / (EI/L0) with
+   g >= 0 at ``n_check`` check points per obstacle. The multipliers of the active check points
+   give the contact forces approximately, at the check points.
+2. Newton on the exact contact KKT system with the contact location as an unknown. Each obstacle
+   has one contact slot, active when its stage-1 multipliers are positive; an active slot adds
+   its signed normal force f_k and arc fraction c_k to the unknowns and the equations g(c_k) = 0
+   and dg/dsigma(c_k) = 0 (tangency: the contact is a gap minimum) to the equilibrium rows.
+   Inactive slots are pinned at f_k = 0. The result satisfies
+   ``equilibrium_residual(seg, q, forces, contacts=(c, f))`` to rounding.
+
+The answer is then checked on a dense backbone (1001 points), for repulsion (the force pushes
+the backbone away from its obstacle) and for stability: the Hessian of the Lagrangian
+Pi - sum lambda_k G_k, G_k(alpha) = min_sigma g_k, restricted to the tangent space of the
+active contacts, must be positive definite.
+
+Follower variant (``segment.follower_force`` True): the tip follower force is not conservative;
+without obstacles the static residual is solved by Newton with load continuation and "stable"
+means no divergence instability (every eigenvalue of -dr/dalpha has a positive real part;
+flutter is not detected by a static analysis). Among obstacles the follower case is solved in
+residual form by a primal active-set loop in Python along the loading path (loads grown from 0 in
+16 steps; at each, Newton on equilibrium + gap = 0 + tangency for the active contacts, then
+contacts added where the dense backbone penetrates and dropped where they pull). That path is
+jitted per Newton solve but not as a whole, so it is not batched; its stability is not assessed.
+
+Batched sweeps: the kernel ``_statics_kernel(seg, forces, obstacles, load_sigma, load,
+alpha0, n_check)`` is pure JAX (``n_check`` static) and vmaps over ``forces`` and ``alpha0``:
+``jax.jit(jax.vmap(_statics_kernel, in_axes=(None, 0, None, None, None, 0, None)),
+static_argnums=6)``; :func:`solve_statics_batch` wraps that (``vectorize=True``) and a
+``lax.map`` over the same kernel (the default, faster on CPU when members differ).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._energy import (
+    _actuation,
+    _equilibrium_residual,
+    _normal,
+    _potential_energy,
+    as_loads,
+)
+from ._kinematics import _backbone, _heading, _point, _tip_pose
+from ._obstacles import Obstacles, dense_min_gap, gaps
+from ._segment import Segment
+from ._solver import SolverOptions, solve_constrained, status_message
+from ._validate import check_q
+
+DENSE_POINTS = 1001
+NEWTON_ITERS = 40
+FOLLOWER_STEPS = 8
+OBJ_SCALE = 1.0
+TRUST_BOX = 0.05  # rad: stage-1 box around the iterate, so the search cannot tunnel
+MAX_ROUNDS = 150
+MAX_STEP = 0.5  # largest Newton step entry (scaled unknowns)
+PENETRATION_TOL = 1e-9  # relative to L0
+STATICS_OPTIONS = SolverOptions(max_steps=30, max_inner_steps=200)
+
+
+class StaticsStatus(enum.IntEnum):
+    """Outcome of :func:`solve_statics`."""
+
+    SOLVED = 0
+    NOT_CONVERGED = 1
+    PENETRATION = 2
+    CONTACT_INVALID = 3
+    NONFINITE = 4
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    StaticsStatus.SOLVED: "solved: equilibrium, non-penetration and repulsion hold",
+    StaticsStatus.NOT_CONVERGED: "the equilibrium/contact Newton did not converge (residual "
+    "above tolerance); a contact at the tip end, or a poor initial guess, can cause this",
+    StaticsStatus.PENETRATION: "the backbone penetrates an obstacle on the dense check "
+    "(a contact between check points was missed; raise n_check)",
+    StaticsStatus.CONTACT_INVALID: "a contact force pulls the backbone towards its obstacle "
+    "(repulsion violated: wrong active set)",
+    StaticsStatus.NONFINITE: "the solve produced NaN or infinity",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class StaticsSolution:
+    """An equilibrium found by :func:`solve_statics`.
+
+    Attributes:
+        q: [alpha_1 .. alpha_n, L].
+        contacts: list of (sigma, f [N], obstacle index); the contact force is
+            f [sin phi, -cos phi] at arc fraction sigma.
+        tip_pose: [x (m), y (m), heading (rad)].
+        residuals: {"equilibrium": max |r| [N m], "length": |L - L0 - N_a/k_axial| [m]}.
+        status: a :class:`StaticsStatus`.
+        stable: True when the equilibrium is a strict local minimum (see the module docstring).
+        reason: why it is not stable, or why the status is not SOLVED ("" otherwise).
+        min_gap: smallest dense gap [m] (+inf without obstacles).
+        min_eigenvalue: smallest eigenvalue of the reduced Hessian [N m] (real part of
+            -dr/dalpha for the follower model).
+    """
+
+    q: np.ndarray
+    contacts: list
+    tip_pose: np.ndarray
+    residuals: dict
+    status: StaticsStatus
+    stable: bool
+    reason: str
+    min_gap: float
+    min_eigenvalue: float
+
+    @property
+    def message(self) -> str:
+        return self.status.message
+
+    def to_dict(self, segment: Segment, forces) -> dict:
+        return {
+            "status": self.status.name.lower(),
+            "message": self.message,
+            "segment": {
+                "EI": float(segment.EI),
+                "k_axial": float(segment.k_axial),
+                "L0": float(segment.L0),
+                "d": float(segment.d),
+                "n_modes": segment.n_modes,
+                "follower_force": segment.follower_force,
+            },
+            "forces": {"N_a1": float(forces[0]), "N_a2": float(forces[1])},
+            "q": [float(v) for v in self.q],
+            "contacts": [
+                {"sigma": float(s), "force": float(f), "obstacle": int(k)}
+                for s, f, k in self.contacts
+            ],
+            "tip_pose": [float(v) for v in self.tip_pose],
+            "stable": bool(self.stable),
+            "reason": self.reason,
+            "residuals": {k: float(v) for k, v in self.residuals.items()},
+        }
+
+
+# --- the kernel (pure JAX) ------------------------------------------------------------------
+
+
+def _length(seg, forces):
+    n_a, _ = _actuation(seg, forces)
+    return seg.L0 + n_a / seg.k_axial
+
+
+def _total_potential(alpha, p):
+    """Pi / (EI / L0) with L fixed by the length condition."""
+    seg, forces, _, ls, lf, _ = p
+    _, m_a = _actuation(seg, forces)
+    q = jnp.append(alpha, _length(seg, forces))
+    work = m_a * alpha[0]
+    work = work + jnp.sum(jax.vmap(lambda s, f: jnp.dot(f, _point(seg, q, s)))(ls, lf))
+    return (_potential_energy(seg, q) - work) / (seg.EI / seg.L0) * OBJ_SCALE
+
+
+def _neg_check_gaps(alpha, p):
+    """-g / L0 at the check points, shape (n_check * k,), check-point major."""
+    seg, forces, obs, _, _, sig = p
+    q = jnp.append(alpha, _length(seg, forces))
+    pts = _backbone(seg, q, sig)
+    return -jax.vmap(lambda pt: gaps(obs, pt))(pts).ravel() / seg.L0
+
+
+def _gap_at(seg, q, obs, k, s):
+    return jnp.linalg.norm(_point(seg, q, s) - obs.centers[k]) - obs.radii[k]
+
+
+def _kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin):
+    n, K = seg.n_modes, obs.radii.shape[0]
+    alpha, f, s = x[:n], x[n : n + K], x[n + K :]
+    q = jnp.append(alpha, _length(seg, forces))
+    fe = jnp.where(active, f, 0.0)
+    r = _equilibrium_residual(seg, q, forces, s, fe, ls, lf) / (seg.EI / seg.L0)
+    if K == 0:
+        return r
+    ks = jnp.arange(K)
+    g = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(ks, s)
+    dg = jax.vmap(jax.grad(lambda sk, k: _gap_at(seg, q, obs, k, sk)))(s, ks)
+    r_g = jnp.where(active, g / seg.L0, f * seg.L0**2 / seg.EI)
+    r_t = jnp.where(active, dg / seg.L0, s - s_pin)
+    return jnp.concatenate([r, r_g, r_t])
+
+
+def _newton(res, x0, clip_lo, clip_hi, iters=NEWTON_ITERS):
+    def body(_, x):
+        step = jnp.linalg.solve(jax.jacfwd(res)(x), res(x))
+        step = step * jnp.minimum(1.0, MAX_STEP / jnp.max(jnp.abs(step)))
+        x_new = jnp.clip(x - step, clip_lo, clip_hi)
+        return jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x)
+
+    return jax.lax.fori_loop(0, iters, body, x0)
+
+
+def _stability(seg, forces, obs, ls, lf, alpha, f, s, active):
+    """Smallest eigenvalue [N m] of the Lagrangian Hessian on the active contacts' tangent space,
+    and whether every active contact is a strict gap minimum (g_ss > 0)."""
+    n, K = seg.n_modes, obs.radii.shape[0]
+    scale = seg.EI / seg.L0
+    H = jax.hessian(_total_potential)(alpha, (seg, forces, obs, ls, lf, None)) * scale / OBJ_SCALE
+    L = _length(seg, forces)
+    if K == 0:
+        return jnp.min(jnp.linalg.eigvalsh(H)), jnp.asarray(True)
+
+    def one(k, sk, fk, act):
+        def g(a, t):
+            return _gap_at(seg, jnp.append(a, L), obs, k, t)
+
+        q = jnp.append(alpha, L)
+        p = _point(seg, q, sk)
+        n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
+        lam = fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
+        g_a = jax.grad(g, argnums=0)(alpha, sk)
+        g_aa = jax.hessian(g, argnums=0)(alpha, sk)
+        g_as = jax.jacfwd(jax.grad(g, argnums=0), argnums=1)(alpha, sk)
+        g_ss = jax.grad(jax.grad(g, argnums=1), argnums=1)(alpha, sk)
+        safe = jnp.where(g_ss > 0, g_ss, 1.0)
+        hess_G = g_aa - jnp.outer(g_as, g_as) / safe
+        w = jnp.where(act, 1.0, 0.0)
+        return w * lam * hess_G, w * g_a, ~act | (g_ss > 0)
+
+    lam_hess, A, minima = jax.vmap(one)(jnp.arange(K), s, f, active)
+    H = H - jnp.sum(lam_hess, axis=0)
+    P = jnp.eye(n) - jnp.linalg.pinv(A) @ A  # projector onto the null space of active rows
+    shift = 1.0 + jnp.max(jnp.abs(H))
+    Hr = P @ H @ P + shift * (jnp.eye(n) - P)
+    return jnp.min(jnp.linalg.eigvalsh(0.5 * (Hr + Hr.T))), jnp.all(minima)
+
+
+def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
+    K = obs.radii.shape[0]
+    L = _length(seg, forces)
+    q = jnp.append(alpha, L)
+    fe = jnp.where(active, f, 0.0)
+    r = _equilibrium_residual(seg, q, forces, s, fe, ls, lf)
+    eq_res = jnp.max(jnp.abs(r))
+    eq_tol = 1e-8 * jnp.maximum(1.0, seg.EI / seg.L0)
+    if K:
+        min_gap = dense_min_gap(seg, q, obs, DENSE_POINTS)
+
+        def lam_of(k, sk, fk):
+            p = _point(seg, q, sk)
+            n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
+            return fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
+
+        lam = jax.vmap(lam_of)(jnp.arange(K), s, fe)
+        repulsion_ok = jnp.all(lam >= -1e-10 * seg.EI / seg.L0**2)
+        contact_gap = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(jnp.arange(K), s)
+        comp = jnp.max(jnp.abs(jnp.where(active, contact_gap * lam, 0.0)))
+    else:
+        min_gap = jnp.asarray(jnp.inf)
+        repulsion_ok = jnp.asarray(True)
+        comp = jnp.asarray(0.0)
+    if seg.follower_force:
+
+        def res_a(a):
+            return _equilibrium_residual(seg, jnp.append(a, L), forces, s, fe, ls, lf)
+
+        min_eig = jnp.min(jnp.real(jnp.linalg.eigvals(-jax.jacfwd(res_a)(alpha))))
+        # with contacts the follower case is not assessed (NaN -> not stable, with a reason)
+        min_eig = jnp.where(jnp.any(active), jnp.nan, min_eig)
+        minima = jnp.asarray(True)
+    else:
+        min_eig, minima = _stability(seg, forces, obs, ls, lf, alpha, f, s, active)
+    finite = jnp.all(jnp.isfinite(q)) & jnp.isfinite(eq_res) & jnp.all(jnp.isfinite(fe))
+    status = jnp.where(
+        ~finite, StaticsStatus.NONFINITE,
+        jnp.where(eq_res > eq_tol, StaticsStatus.NOT_CONVERGED,
+        jnp.where(min_gap < -PENETRATION_TOL * seg.L0, StaticsStatus.PENETRATION,
+        jnp.where(~repulsion_ok, StaticsStatus.CONTACT_INVALID,
+                  StaticsStatus.SOLVED))))  # fmt: skip
+    return dict(
+        status=status,
+        q=q,
+        tip=_tip_pose(seg, q),
+        contact_sigma=s,
+        contact_force=fe,
+        active=active,
+        equilibrium_residual=eq_res,
+        length_residual=jnp.abs(L - _length(seg, forces)),
+        min_gap=min_gap,
+        complementarity=comp,
+        min_eigenvalue=min_eig,
+        contacts_are_minima=minima,
+        stage1_result=stage1_result,
+    )
+
+
+def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
+    """One forward statics solve, pure JAX (see the module docstring); returns a dict of arrays."""
+    n, K = seg.n_modes, obstacles.radii.shape[0]
+    L = _length(seg, forces)
+    empty_s = jnp.zeros((K,))
+    if seg.follower_force:
+        if K:
+            raise NotImplementedError(
+                "follower_force=True with obstacles is not implemented (the follower load is not "
+                "conservative, so the contact problem needs the residual/complementarity form); "
+                "use follower_force=False or no obstacles"
+            )
+
+        def res_t(a, t):
+            return _equilibrium_residual(
+                seg, jnp.append(a, L), t * forces, empty_s, empty_s, load_sigma, t * load
+            ) / (seg.EI / seg.L0)
+
+        def step(a, t):
+            return _newton(lambda x: res_t(x, t), a, -jnp.inf, jnp.inf, 20), None
+
+        ts = jnp.arange(1, FOLLOWER_STEPS + 1) / FOLLOWER_STEPS
+        alpha, _ = jax.lax.scan(step, alpha0, ts)
+        alpha = _newton(lambda x: res_t(x, 1.0), alpha, -jnp.inf, jnp.inf, 10)
+        out = _finish(
+            seg, forces, obstacles, load_sigma, load, alpha, empty_s, empty_s, empty_s > 0, 0
+        )
+        out["rounds"] = jnp.asarray(0)
+        return out
+
+    sig = jnp.arange(1, n_check + 1) / n_check
+    ks = jnp.arange(K)
+
+    def witnesses(a, w):
+        """Move each witness to the nearest local minimum of its obstacle's gap (1-D Newton)."""
+        q = jnp.append(a, L)
+
+        def g(t, k):
+            return _gap_at(seg, q, obstacles, k, t)
+
+        def newton_1d(_, t):
+            d1 = jax.vmap(jax.grad(g))(t, ks)
+            d2 = jax.vmap(jax.grad(jax.grad(g)))(t, ks)
+            step = jnp.where(d2 > 0, d1 / jnp.where(d2 > 0, d2, 1.0), jnp.sign(d1) * 0.02)
+            return jnp.clip(t - jnp.clip(step, -0.05, 0.05), 0.0, 1.0)
+
+        return jax.lax.fori_loop(0, 12, newton_1d, w)
+
+    def stage1(a, w):
+        params = (seg, forces, obstacles, load_sigma, load, jnp.concatenate([sig, w]))
+        return solve_constrained(
+            _total_potential,
+            a,
+            params,
+            ineq=_neg_check_gaps if K else None,
+            lower=a - TRUST_BOX,
+            upper=a + TRUST_BOX,
+            options=STATICS_OPTIONS,
+        )
+
+    def cond(carry):
+        _, _, k, again, _ = carry
+        return again & (k < MAX_ROUNDS)
+
+    def body(carry):
+        a, w, k, _, _ = carry
+        sol = stage1(a, w)
+        w_new = witnesses(sol.x, w) if K else w
+        at_box = jnp.any(jnp.abs(jnp.abs(sol.x - a) - TRUST_BOX) < 1e-6)
+        moved = jnp.any(jnp.abs(w_new - w) > 1e-6) | jnp.any(jnp.abs(sol.x - a) > 1e-6)
+        again = (at_box | moved) & jnp.all(jnp.isfinite(sol.x))
+        return sol.x, w_new, k + 1, again, sol
+
+    if K:
+        q0 = jnp.append(alpha0, L)
+        g0 = jax.vmap(lambda pt: gaps(obstacles, pt))(_backbone(seg, q0, sig))  # (n_check, K)
+        w0 = witnesses(alpha0, sig[jnp.argmin(g0, axis=0)])
+    else:
+        w0 = empty_s
+    sol0 = jax.tree_util.tree_map(
+        lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(stage1, alpha0, w0)
+    )
+    alpha1, w, rounds, _, sol = jax.lax.while_loop(
+        cond, body, (alpha0, w0, jnp.asarray(0), jnp.asarray(True), sol0)
+    )
+    if K:
+        sig_all = jnp.concatenate([sig, w])
+        q1 = jnp.append(alpha1, L)
+        # N per check point: the objective is Pi/(EI/L0) * OBJ_SCALE, the gaps g/L0
+        mu = sol.multipliers.ineq.reshape(n_check + K, K) * seg.EI / seg.L0**2 / OBJ_SCALE
+        pts = _backbone(seg, q1, sig_all)
+        diff = pts[:, None, :] - obstacles.centers[None, :, :]
+        n_out = diff / jnp.linalg.norm(diff, axis=-1, keepdims=True)
+        f_vec = jnp.sum(mu[:, :, None] * n_out, axis=0)  # (K, 2) total force per obstacle
+        active = jnp.sum(mu, axis=0) > 1e-8 * seg.EI / seg.L0**2
+        s0 = jnp.where(active, w, 0.5)
+        normals = jax.vmap(lambda t: _normal(_heading(seg, q1, t)))(s0)  # (K, 2)
+        f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0)
+    else:
+        active, s0, f0 = empty_s > 0, empty_s, empty_s
+    x0 = jnp.concatenate([alpha1, f0, s0])
+    lo = jnp.concatenate([jnp.full(n + K, -jnp.inf), jnp.zeros(K)])
+    hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.ones(K)])
+
+    def res(x):
+        return _kkt_residual(x, seg, forces, obstacles, load_sigma, load, active, s0)
+
+    x = _newton(res, x0, lo, hi)
+    out = _finish(
+        seg, forces, obstacles, load_sigma, load, x[:n], x[n : n + K], x[n + K :], active,
+        sol.result,
+    )  # fmt: skip
+    out["rounds"] = rounds
+    return out
+
+
+_statics_jit = jax.jit(_statics_kernel, static_argnums=6)
+_statics_batch_jit = jax.jit(
+    jax.vmap(_statics_kernel, in_axes=(None, 0, None, None, None, 0, None)), static_argnums=6
+)
+
+
+def _statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
+    def one(fa):
+        return _statics_kernel(seg, fa[0], obstacles, load_sigma, load, fa[1], n_check)
+
+    return jax.lax.map(one, (forces, alpha0))
+
+
+_statics_map_jit = jax.jit(_statics_map, static_argnums=6)
+
+
+# --- follower force among obstacles: residual form, active set along the loading path -------
+
+
+@jax.jit
+def _kkt_newton(seg, forces, obs, ls, lf, x0, active, s_pin):
+    n, K = seg.n_modes, obs.radii.shape[0]
+    lo = jnp.concatenate([jnp.full(n + K, -jnp.inf), jnp.zeros(K)])
+    hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.ones(K)])
+
+    def res(x):
+        return _kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin)
+
+    x = _newton(res, x0, lo, hi, 25)
+    return x, jnp.max(jnp.abs(res(x)))
+
+
+@jax.jit
+def _contact_state(seg, forces, obs, x, active, n_dense_sigma):
+    """Per obstacle: smallest gap on the dense points, its sigma, and the repulsion lambda."""
+    n, K = seg.n_modes, obs.radii.shape[0]
+    q = jnp.append(x[:n], _length(seg, forces))
+    g = jax.vmap(lambda pt: gaps(obs, pt))(_backbone(seg, q, n_dense_sigma))  # (m, K)
+    j = jnp.argmin(g, axis=0)
+
+    def lam_of(k, sk, fk):
+        p = _point(seg, q, sk)
+        n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
+        return fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
+
+    f = jnp.where(active, x[n : n + K], 0.0)
+    lam = jax.vmap(lam_of)(jnp.arange(K), x[n + K :], f)
+    return jnp.min(g, axis=0), n_dense_sigma[j], lam
+
+
+_finish_jit = jax.jit(_finish)
+
+
+def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_STEPS * 2):
+    """Follower force with obstacles: the loads grow from 0 to their values in ``steps``; at each
+    step Newton solves equilibrium + contact (gap = 0, tangency) for the current active set, then
+    contacts are added where the backbone penetrates and dropped where they pull (a primal
+    active-set method; the equilibrium found is the one on this loading path)."""
+    n, K = seg.n_modes, obs.count
+    dense = jnp.linspace(0.0, 1.0, max(4 * n_check, 201))
+    tol = PENETRATION_TOL * float(seg.L0)
+    x = jnp.concatenate([alpha0 * 0.0, jnp.zeros(K), jnp.full(K, 0.5)])
+    active = np.zeros(K, bool)
+    res = np.inf
+    for t in np.arange(1, steps + 1) / steps:
+        for _ in range(2 * K + 3):
+            s_pin = x[n + K :]
+            x, res = _kkt_newton(seg, t * forces, obs, ls, t * lf, x, jnp.asarray(active), s_pin)
+            gmin, smin, lam = map(
+                np.asarray, _contact_state(seg, t * forces, obs, x, active, dense)
+            )
+            x = np.asarray(x).copy()
+            changed = False
+            for k in range(K):
+                if not active[k] and gmin[k] < -tol:
+                    active[k], x[n + K + k], x[n + k], changed = True, smin[k], 0.0, True
+                elif active[k] and lam[k] < 0:
+                    active[k], x[n + k], changed = False, 0.0, True
+            x = jnp.asarray(x)
+            if not changed:
+                break
+    out = _finish_jit(
+        seg, forces, obs, ls, lf, x[:n], x[n : n + K], x[n + K :], jnp.asarray(active), 0
+    )
+    out = dict(out)
+    out["rounds"] = jnp.asarray(0)
+    return out
+
+
+# --- public API ---------------------------------------------------------------------------------
+
+
+def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False):
+    if not isinstance(segment, Segment):
+        raise TypeError(f"segment must be a Segment, got {type(segment).__name__}")
+    forces = np.asarray(forces, dtype=float)
+    want = forces.ndim == 2 and forces.shape[1] == 2 if batched else forces.shape == (2,)
+    if not want:
+        shape = "(b, 2)" if batched else "(2,)"
+        raise ValueError(f"forces must be (N_a1, N_a2) in N, shape {shape}, got {forces.shape}")
+    if not np.all(np.isfinite(forces)):
+        raise ValueError(f"forces must be finite, got {forces!r}")
+    if np.any(forces < 0):
+        raise ValueError(f"actuator forces must be >= 0 N (extension actuators), got {forces!r}")
+    if not isinstance(obstacles, Obstacles):
+        obstacles = Obstacles.from_list(obstacles)
+    if obstacles.count:
+        base_gap = np.asarray(gaps(obstacles, jnp.zeros(2)))
+        for i, g in enumerate(base_gap):
+            if g <= 0:
+                raise ValueError(f"obstacle {i} contains the base of the arm (gap {g:.3g} m)")
+    if segment.follower_force and obstacles.count and batched:
+        raise NotImplementedError(
+            "follower_force=True with obstacles is not batched (it is solved by a Python "
+            "active-set loop along the loading path); call solve_statics for each force"
+        )
+    if not isinstance(n_check, int) or isinstance(n_check, bool) or n_check < 2:
+        raise ValueError(f"n_check must be an integer >= 2, got {n_check!r}")
+    ls, lf = as_loads(loads)
+    n = segment.n_modes
+    if q0 is None:
+        f2 = forces.reshape(-1, 2)
+        L = float(segment.L0) + f2.sum(axis=1) / float(segment.k_axial)
+        a1 = float(segment.d) * (f2[:, 1] - f2[:, 0]) * L / float(segment.EI)
+        alpha0 = np.zeros((f2.shape[0], n))
+        alpha0[:, 0] = a1
+        alpha0 = alpha0 if batched else alpha0[0]
+    else:
+        q0 = np.asarray(q0, dtype=float)
+        if batched and q0.ndim == 2:
+            alpha0 = np.stack([np.asarray(check_q(segment, qi))[:-1] for qi in q0])
+        else:
+            alpha0 = np.asarray(check_q(segment, q0))[:-1]
+            if batched:
+                alpha0 = np.broadcast_to(alpha0, (forces.shape[0], n))
+    return jnp.asarray(forces), obstacles, ls, lf, jnp.asarray(alpha0)
+
+
+def _reason(out, i=None) -> tuple[StaticsStatus, bool, str]:
+    follower = bool(out.get("follower", False))
+    pick = (lambda a: np.asarray(a)) if i is None else (lambda a: np.asarray(a)[i])
+    status = StaticsStatus(int(pick(out["status"])))
+    min_eig = float(pick(out["min_eigenvalue"]))
+    minima = bool(pick(out["contacts_are_minima"]))
+    stable = status == StaticsStatus.SOLVED and bool(min_eig > 0) and minima
+    if status != StaticsStatus.SOLVED:
+        reason = status.message
+        code = int(pick(out["stage1_result"]))
+        if code:
+            reason += f" (stage 1: {status_message(code)})"
+    elif np.isnan(min_eig):
+        reason = "stability of a follower-force equilibrium in contact is not assessed"
+    elif not minima:
+        reason = "a contact point is not a strict minimum of its gap along the backbone"
+    elif min_eig <= 0 and follower:
+        reason = (
+            f"-dr/dalpha has an eigenvalue with real part {min_eig:.3g} N m <= 0: divergence "
+            "instability under the follower force"
+        )
+    elif min_eig <= 0:
+        reason = (
+            f"the reduced Hessian has a non-positive eigenvalue {min_eig:.3g} N m: a saddle or "
+            "maximum of the potential on the contact constraints (unstable, e.g. buckled)"
+        )
+    else:
+        reason = ""
+    return status, stable, reason
+
+
+def _to_solution(out, i=None) -> StaticsSolution:
+    out = dict(out)
+    pick = (lambda a: np.asarray(a)) if i is None else (lambda a: np.asarray(a)[i])
+    status, stable, reason = _reason(out, i)
+    active = pick(out["active"])
+    s, f = pick(out["contact_sigma"]), pick(out["contact_force"])
+    contacts = [(float(s[k]), float(f[k]), k) for k in range(active.shape[0]) if active[k]]
+    return StaticsSolution(
+        q=pick(out["q"]),
+        contacts=contacts,
+        tip_pose=pick(out["tip"]),
+        residuals={
+            "equilibrium": float(pick(out["equilibrium_residual"])),
+            "length": float(pick(out["length_residual"])),
+        },
+        status=status,
+        stable=stable,
+        reason=reason,
+        min_gap=float(pick(out["min_gap"])),
+        min_eigenvalue=float(pick(out["min_eigenvalue"])),
+    )
+
+
+def solve_statics(
+    segment: Segment, forces, obstacles=(), loads=None, q0=None, n_check: int = 40
+) -> StaticsSolution:
+    """The static equilibrium of actuator forces ``(N_a1, N_a2)`` [N] among circular obstacles.
+
+    Args:
+        segment: the :class:`Segment`.
+        forces: (N_a1, N_a2) >= 0 [N].
+        obstacles: an :class:`Obstacles` or a list accepted by ``Obstacles.from_list``; none of
+            them may contain the base.
+        loads: None or (sigma (p,), [Fx, Fy] (p, 2)): dead point loads [N].
+        q0: initial guess [alpha_1 .. alpha_n, L] (its L is ignored: the length condition fixes
+            L). Default: the contact-free arc. A local method: among obstacles, give a guess on
+            the side of each obstacle the backbone should rest on.
+        n_check: check points per obstacle in the first stage (the answer is checked densely).
+
+    Returns:
+        A :class:`StaticsSolution`. At most one contact per obstacle is located.
+    """
+    forces, obs, ls, lf, alpha0 = _check_inputs(segment, forces, obstacles, loads, q0, n_check)
+    if segment.follower_force and obs.count:
+        out = _follower_contact(segment, forces, obs, ls, lf, alpha0, n_check)
+    else:
+        out = dict(_statics_jit(segment, forces, obs, ls, lf, alpha0, n_check))
+    out["follower"] = segment.follower_force
+    return _to_solution(out)
+
+
+def solve_statics_batch(
+    segment: Segment,
+    forces,
+    obstacles=(),
+    loads=None,
+    q0=None,
+    n_check: int = 40,
+    vectorize: bool = False,
+) -> list[StaticsSolution]:
+    """:func:`solve_statics` for a batch of forces (b, 2) in one jitted call.
+
+    ``q0`` is None (arcs), one guess (n+1,) for all, or (b, n+1). ``vectorize=False`` (default)
+    runs the kernel over the batch with ``lax.map`` (sequential, one compile); ``True`` uses
+    ``jax.vmap`` of the same kernel.
+
+    Measured on 2 shared CPU cores with one obstacle: vmap is as fast as one solve when the
+    members need the same number of stage-1 rounds (2 equal members: 0.04 s), but members that
+    diverge cost far more (forces 40 and 60 N from one guess: 2.0 s; a sweep of 5: 12 s against
+    0.6 s for five single solves), since the batched nested while loops and line searches run
+    to the slowest member. On CPU use the default; vmap is for accelerators and similar members.
+    """
+    forces, obs, ls, lf, alpha0 = _check_inputs(
+        segment, forces, obstacles, loads, q0, n_check, batched=True
+    )
+    kernel = _statics_batch_jit if vectorize else _statics_map_jit
+    out = dict(kernel(segment, forces, obs, ls, lf, alpha0, n_check))
+    out["follower"] = segment.follower_force
+    return [_to_solution(out, i) for i in range(forces.shape[0])]
+
+
+@dataclasses.dataclass(frozen=True)
+class Verification:
+    """What :func:`verify` found for a plan.
+
+    Attributes:
+        statics: the :class:`StaticsSolution` of the plan's forces and obstacles.
+        position_difference: |tip position (statics) - tip position (plan)| [m].
+        heading_difference: |wrapped tip heading difference| [rad].
+        q_difference: max |q (statics) - q (plan)|.
+        stable: whether the solved equilibrium is stable.
+        reason: why not ("" when stable and solved).
+    """
+
+    statics: StaticsSolution
+    position_difference: float
+    heading_difference: float
+    q_difference: float
+    stable: bool
+    reason: str
+
+
+def verify(plan_result, n_check: int = 40) -> Verification:
+    """Apply a plan's forces among its obstacles, starting from the planned q, and compare."""
+    problem = plan_result.problem
+    sol = solve_statics(
+        problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q, n_check=n_check
+    )
+    planned_tip = np.asarray(plan_result.tip_pose)
+    d = sol.tip_pose - planned_tip
+    return Verification(
+        statics=sol,
+        position_difference=float(np.linalg.norm(d[:2])),
+        heading_difference=float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
+        q_difference=float(np.max(np.abs(sol.q - np.asarray(plan_result.q)))),
+        stable=sol.stable,
+        reason=sol.reason,
+    )
+
+
+def statics_command(args) -> int:
+    """``smoothcurve statics PROBLEM.toml --forces N1 N2 [--json OUT] [--plot OUT]``."""
+    import sys
+
+    from ._config import ConfigError, load_problem
+
+    try:
+        problem, _ = load_problem(args.problem, require_target=False)
+        seg = problem.segment
+        sol = solve_statics(seg, args.forces, problem.obstacles, n_check=max(problem.n_check, 40))
+    except (ConfigError, ValueError, NotImplementedError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    f = np.asarray(args.forces, dtype=float)
+    lines = [
+        f"status: {sol.status.name.lower()} ({sol.message})",
+        f"forces: N_a1 = {f[0]:.4f} N, N_a2 = {f[1]:.4f} N",
+        "q: [" + ", ".join(f"{v:.6g}" for v in sol.q) + "]",
+        f"tip pose: [{sol.tip_pose[0]:.6f} m, {sol.tip_pose[1]:.6f} m, {sol.tip_pose[2]:.6f} rad]",
+        f"stable: {'yes' if sol.stable else 'no'}" + (f" ({sol.reason})" if sol.reason else ""),
+        f"equilibrium residual: {sol.residuals['equilibrium']:.3e} N m",
+    ]
+    for s, fk, k in sol.contacts:
+        lines.append(f"contact: sigma = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
+    print("\n".join(lines))
+    if args.json:
+        Path(args.json).write_text(json.dumps(sol.to_dict(seg, f), indent=2))
+        print(f"wrote {args.json}", file=sys.stderr)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from ._kinematics import backbone
+
+        fig, ax = plt.subplots(figsize=(5, 5))
+        pts = np.asarray(backbone(seg, sol.q, 201))
+        ax.plot(pts[:, 0], pts[:, 1], "-", lw=2)
+        obs = problem.obstacles
+        for c, r in zip(np.asarray(obs.centers), np.asarray(obs.radii), strict=True):
+            ax.add_patch(plt.Circle(c, r, color="0.6"))
+        for s, _, _ in sol.contacts:
+            p = np.asarray(_point(seg, jnp.asarray(sol.q), s))
+            ax.plot(p[0], p[1], "r.", ms=10)
+        ax.set_aspect("equal")
+        ax.set_title(f"statics: {sol.status.name.lower()}")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        fig.savefig(args.plot, dpi=120)
+        print(f"wrote {args.plot}", file=sys.stderr)
+    return 0 if sol.status == StaticsStatus.SOLVED else 1

@@ -1,0 +1,213 @@
+"""Forward contact statics (issue 5), checked against exact references and the public model."""
+
+import sys
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import smoothcurve as sc
+from smoothcurve._scenarios import planted_suite
+from smoothcurve._statics import (
+    StaticsStatus,
+    solve_statics,
+    solve_statics_batch,
+    statics_command,
+    verify,
+)
+
+sys.path.insert(0, str(Path(__file__).parent))
+from elastica import elastica_tip  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def planted():
+    return planted_suite(1, seed=0)[0]
+
+
+@pytest.fixture(scope="module")
+def press():
+    """One obstacle above an upward-bending arm; F2 - F1 presses the arm into it."""
+    seg = sc.Segment()
+    obs = sc.Obstacles.from_list([((0.45, 0.35), 0.1)])
+    first = solve_statics(seg, [0.0, 40.0], obs)
+    sols = [first]
+    for f2 in (45.0, 50.0, 55.0, 60.0):
+        sols.append(solve_statics(seg, [0.0, f2], obs, q0=sols[-1].q))
+    return seg, obs, sols
+
+
+def _contact_checks(seg, q, obs, contacts):
+    """Repulsion, complementarity and tangency from the public model functions."""
+    centers, radii = np.asarray(obs.centers), np.asarray(obs.radii)
+    for s, f, k in contacts:
+        p = np.asarray(sc.point(seg, q, s))
+        phi = float(sc.heading(seg, q, s))
+        n_out = (p - centers[k]) / np.linalg.norm(p - centers[k])
+        lam = f * np.dot([np.sin(phi), -np.cos(phi)], n_out)
+        gap = np.linalg.norm(p - centers[k]) - radii[k]
+        assert lam > 0, "the contact force must push the backbone away from the obstacle"
+        assert abs(gap) < 1e-10 * seg.L0
+        assert abs(gap * lam) < 1e-9
+    pts = np.asarray(sc.backbone(seg, q, 2001))
+    dense = np.linalg.norm(pts[:, None, :] - centers[None], axis=-1) - radii[None]
+    assert dense.min() > -1e-9 * seg.L0
+
+
+def test_free_arc_is_exact():
+    # no obstacles, no loads: exact arcs; one jit(vmap) call over forces also checks batching
+    seg = sc.Segment()
+    forces = np.array([[10.0, 30.0], [0.0, 10.0], [20.0, 0.0]])
+    for f, sol in zip(forces, solve_statics_batch(seg, forces), strict=True):
+        L = seg.L0 + f.sum() / seg.k_axial
+        t = seg.d * (f[1] - f[0]) * L / seg.EI
+        assert sol.status == StaticsStatus.SOLVED and sol.stable and sol.contacts == []
+        np.testing.assert_allclose(sol.q, [t, 0, 0, L], atol=1e-10)
+        tip = [L * np.sin(t) / t, L * (1 - np.cos(t)) / t, t]
+        np.testing.assert_allclose(sol.tip_pose, tip, atol=1e-10)
+        assert sol.residuals["equilibrium"] < 1e-10
+    vmapped = solve_statics_batch(seg, forces, vectorize=True)
+    for a, b in zip(vmapped, solve_statics_batch(seg, forces), strict=True):
+        np.testing.assert_allclose(a.q, b.q, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "n_modes, alpha, expected", [(3, 1.0, 8e-7), (3, 10.0, 1e-3), (6, 10.0, None)]
+)
+def test_dead_tip_load_against_elastica(n_modes, alpha, expected):
+    seg = sc.Segment(EI=1.0, L0=1.0, k_axial=1e12, n_modes=n_modes)
+    loads = ([1.0], [[0.0, -alpha]])
+    sol = solve_statics(seg, [0.0, 0.0], loads=loads)
+    assert sol.status == StaticsStatus.SOLVED and sol.stable
+    r = sc.equilibrium_residual(seg, sol.q, [0.0, 0.0], loads=loads)
+    assert np.max(np.abs(np.asarray(r))) < 1e-10
+    err = np.linalg.norm(sol.tip_pose[:2] - np.asarray(elastica_tip(alpha)[:2]))
+    if expected is None:
+        assert err <= 1e-5
+    else:
+        assert expected / 3 < err < expected * 3
+
+
+def test_planted_contact_is_recovered(planted):
+    problem = planted.problem
+    for shift in (0.05, -0.05):
+        sol = solve_statics(
+            problem.segment, planted.forces, problem.obstacles, q0=planted.q + shift
+        )
+        assert sol.status == StaticsStatus.SOLVED and sol.stable, sol.reason
+        np.testing.assert_allclose(sol.q, planted.q, atol=1e-9)
+        assert len(sol.contacts) == 1
+        s, f, k = sol.contacts[0]
+        assert k == 0
+        assert abs(s - planted.contact_sigma) < 1e-9  # tangency located exactly, not a witness
+        assert abs(f - planted.contact_force) < 1e-6
+        r = sc.equilibrium_residual(problem.segment, sol.q, planted.forces, contacts=([s], [f]))
+        assert np.max(np.abs(np.asarray(r))) < 1e-8
+        _contact_checks(problem.segment, sol.q, problem.obstacles, sol.contacts)
+
+
+def test_pressing_harder_raises_the_contact_force(press):
+    seg, obs, sols = press
+    forces = []
+    for f2, sol in zip((40.0, 45.0, 50.0, 55.0, 60.0), sols, strict=True):
+        assert sol.status == StaticsStatus.SOLVED and sol.stable, sol.reason
+        assert len(sol.contacts) == 1
+        _contact_checks(seg, sol.q, obs, sol.contacts)
+        r = sc.equilibrium_residual(
+            seg, sol.q, [0.0, f2], contacts=([sol.contacts[0][0]], [sol.contacts[0][1]])
+        )
+        assert np.max(np.abs(np.asarray(r))) < 1e-8
+        forces.append(sol.contacts[0][1])
+    assert np.all(np.diff(forces) > 0), forces
+
+
+def test_buckled_equilibrium_is_flagged_unstable():
+    # a compressive dead tip load P L^2/EI = 4 > pi^2/4 on the straight arm: the straight shape
+    # is an equilibrium (Newton stays on it by symmetry) but not a minimum
+    seg = sc.Segment(EI=1.0, L0=1.0, k_axial=1e12)
+    sol = solve_statics(seg, [0.0, 0.0], loads=([1.0], [[-4.0, 0.0]]))
+    assert sol.status == StaticsStatus.SOLVED
+    np.testing.assert_allclose(sol.q[:-1], 0.0, atol=1e-12)
+    assert not sol.stable and "eigenvalue" in sol.reason
+
+
+def test_follower_force():
+    seg = sc.Segment(EI=5.0, d=0.2, follower_force=True)
+    forces = [0.0, 15.0]
+    sol = solve_statics(seg, forces)  # no obstacles: Newton with load continuation
+    assert sol.status == StaticsStatus.SOLVED and sol.stable, sol.reason
+    assert abs(sol.q[1]) > 0.1  # the follower load bends it away from an arc
+    r = sc.equilibrium_residual(seg, sol.q, forces)
+    assert np.max(np.abs(np.asarray(r))) < 1e-10
+    assert abs(float(sc.length_residual(seg, sol.q, forces))) < 1e-14
+    # among obstacles: residual form, contacts added/dropped along the loading path
+    obs = sc.Obstacles.from_list([((0.6, 0.3), 0.1)])
+    pushes = []
+    for f2 in (15.0, 20.0):
+        sol = solve_statics(seg, [0.0, f2], obs)
+        assert sol.status == StaticsStatus.SOLVED and len(sol.contacts) == 1
+        assert not sol.stable and "not assessed" in sol.reason
+        s, f, _ = sol.contacts[0]
+        r = sc.equilibrium_residual(seg, sol.q, [0.0, f2], contacts=([s], [f]))
+        assert np.max(np.abs(np.asarray(r))) < 1e-8
+        _contact_checks(seg, sol.q, obs, sol.contacts)
+        pushes.append(f)
+    assert pushes[1] > pushes[0] > 0
+    with pytest.raises(NotImplementedError, match="not batched"):
+        solve_statics_batch(seg, [[0.0, 15.0]], obs)
+
+
+def test_verify_a_planted_plan(planted):
+    class FakePlan:  # the fields of PlanResult that verify reads
+        problem = planted.problem
+        forces = planted.forces
+        q = planted.q
+        tip_pose = np.asarray(sc.tip_pose(planted.problem.segment, planted.q))
+
+    v = verify(FakePlan())
+    assert v.stable and v.reason == ""
+    assert v.position_difference < 1e-10 and v.heading_difference < 1e-10
+
+
+@pytest.mark.parametrize(
+    "forces, match",
+    [
+        ([1.0], "shape"),
+        ([1.0, 2.0, 3.0], "shape"),
+        ([-1.0, 2.0], ">= 0"),
+        ([np.nan, 1.0], "finite"),
+    ],
+)
+def test_bad_forces(forces, match):
+    with pytest.raises(ValueError, match=match):
+        solve_statics(sc.Segment(), forces)
+
+
+def test_bad_obstacles_and_loads():
+    with pytest.raises(ValueError, match="contains the base"):
+        solve_statics(sc.Segment(), [1.0, 2.0], [((0.0, 0.05), 0.1)])
+    with pytest.raises(ValueError, match="radius"):
+        solve_statics(sc.Segment(), [1.0, 2.0], [((0.5, 0.5), -0.1)])
+    with pytest.raises(ValueError, match="finite"):
+        solve_statics(sc.Segment(), [1.0, 2.0], loads=([1.0], [[np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        solve_statics(sc.Segment(), [1.0, 2.0], q0=[0.0, 1.0])
+
+
+def test_statics_command_writes_json(tmp_path):
+    import json
+    import types
+
+    toml = tmp_path / "p.toml"
+    toml.write_text(
+        "[segment]\nEI = 1.0\nk_axial = 300.0\nL0 = 1.0\nd = 0.05\n\n"
+        "[[obstacles]]\ncenter = [0.45, 0.35]\nradius = 0.1\n"
+    )
+    out = tmp_path / "out.json"
+    args = types.SimpleNamespace(problem=str(toml), forces=[0.0, 40.0], json=str(out), plot=None)
+    assert statics_command(args) == 0
+    data = json.loads(out.read_text())
+    assert {"status", "segment", "forces", "q", "contacts", "tip_pose", "stable"} <= set(data)
+    assert data["status"] == "solved" and len(data["contacts"]) == 1
+    assert jnp.isfinite(jnp.asarray(data["q"])).all()
