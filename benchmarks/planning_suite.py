@@ -73,10 +73,24 @@ def main():
     print(
         f"suite: {len(suite)} planted scenarios ({path}), built in {time.perf_counter() - t0:.1f} s"
     )
-    rows, compile_s = [], {}
+    rows, compile_s, verdicts, verify_s = [], {}, [], []
     for i, s in enumerate(suite):
-        r = sc.plan(s.problem, jax.random.key(i), args.starts)
+        r = sc.plan(s.problem, jax.random.key(i), args.starts, verify=False)
         free = sc.plan(s.problem, jax.random.key(i), args.starts, contact=False)
+        verdict = "-"
+        if r.status.name == "SOLVED":
+            t1 = time.perf_counter()
+            v = sc.verify(r)
+            verify_s.append(time.perf_counter() - t1)
+            held = v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6
+            verdict = (
+                "confirmed"
+                if held and v.stable
+                else "unstable"
+                if held
+                else f"moved {v.position_difference:.1e} m"
+            )
+            verdicts.append(verdict)
         compile_s.setdefault("contact", r.compile_s)
         compile_s.setdefault("free", free.compile_s)
         rows.append(
@@ -93,12 +107,13 @@ def main():
         )
         print(
             f"{i:3d} contact: {r.status.name:12s} {r.n_solved:3d}/{args.starts} "
-            f"{r.solve_s:6.2f} s | contact off: {free.status.name:12s} {free.n_solved:3d} "
+            f"{r.solve_s:6.2f} s {verdict:10s} | contact off: {free.status.name:12s} {free.n_solved:3d} "
             f"{free.solve_s:6.2f} s",
             flush=True,
         )
     solved = sum(r[1] == "SOLVED" for r in rows)
-    free_solved = sum(r[5] == "SOLVED" for r in rows)
+    free_solved = sum(r[6] == "SOLVED" for r in rows)
+    confirmed = sum(v == "confirmed" for v in verdicts)
     times = np.array([r[3] for r in rows])
     starts_frac = np.mean([r[2] / args.starts for r in rows])
     lines = [
@@ -115,12 +130,16 @@ def main():
         f"| mean fraction of starts solved | {100 * starts_frac:.0f}% |",
         f"| median solve time per scenario (after compile) | {np.median(times):.2f} s |",
         f"| worst solve time per scenario | {times.max():.2f} s |",
+        f"| solved plans confirmed by `verify` (forward statics holds the shape, stable) | "
+        f"{confirmed}/{len(verdicts)} |",
+        f"| time per `verify` (forward statics from the plan, after its compile) | "
+        f"{np.median(verify_s[1:] or verify_s):.3f} s median |",
         f"| compile time (contact on, once) | {compile_s['contact']:.1f} s |",
         f"| compile time (contact off, once) | {compile_s['free']:.1f} s |",
         "",
-        "| # | contact on | starts solved | solve [s] | tip error [m] | contact off | "
+        "| # | contact on | starts solved | solve [s] | tip error [m] | verify | contact off | "
         "starts solved | solve [s] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for i, st, ns, t, e, fst, fns, ft in rows:
         lines.append(
@@ -129,7 +148,7 @@ def main():
     out = HERE / "results" / "planning_suite.md"
     out.parent.mkdir(exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines[:14]))
+    print("\n".join(lines[:16]))
     print(f"wrote {out}")
 
 

@@ -436,6 +436,7 @@ class PlanResult:
     compile_s: float
     solve_s: float
     contact_enabled: bool
+    verification: object = None
 
     @property
     def message(self) -> str:
@@ -457,6 +458,16 @@ class PlanResult:
         for k in self.contacts:
             lines.append(
                 f"contact: sigma = {k.sigma:.4f}, force = {k.force:.4f} N, obstacle {k.obstacle}"
+            )
+        v = self.verification
+        if v is not None:
+            held = v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6 * float(
+                self.problem.segment.L0
+            )
+            lines.append(
+                f"verified by forward statics: {'holds' if held else 'does not hold'} "
+                f"(tip difference {v.position_difference:.1e} m), "
+                + ("stable" if v.stable else f"not stable: {v.reason}")
             )
         lines.append(f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s")
         return "\n".join(lines)
@@ -487,6 +498,14 @@ class PlanResult:
             },
             "timing": {"compile_s": self.compile_s, "solve_s": self.solve_s},
             "contact_enabled": self.contact_enabled,
+            "verification": None
+            if self.verification is None
+            else {
+                "statics_status": self.verification.statics.status.name.lower(),
+                "tip_difference": self.verification.position_difference,
+                "stable": bool(self.verification.stable),
+                "reason": self.verification.reason,
+            },
         }
 
 
@@ -498,6 +517,7 @@ def plan(
     contact: bool = True,
     tolerances: Tolerances = Tolerances(),  # noqa: B008
     options: SolverOptions = PLAN_OPTIONS,
+    verify: bool = True,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
@@ -512,6 +532,7 @@ def plan(
         contact: False fixes every contact force at zero (obstacles stay solid): report Fig. 4a.
         tolerances: what counts as solved.
         options: the augmented-Lagrangian settings of every stage.
+        verify: check the best solved plan with the forward statics (:func:`smoothcurve.verify`).
     """
     if not isinstance(n_starts, int) or n_starts < 1:
         raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
@@ -531,7 +552,12 @@ def plan(
     out = jax.block_until_ready(compiled(problem, z0s))
     solve_s = time.perf_counter() - t0
     starts = {k: np.asarray(v) for k, v in out.items()}
-    return _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
+    result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
+    if verify and result.status == PlanStatus.SOLVED:
+        from ._statics import verify as verify_plan
+
+        result = dataclasses.replace(result, verification=verify_plan(result))
+    return result
 
 
 def _summarise(problem, starts, compile_s, solve_s, contact, n_starts) -> PlanResult:

@@ -71,6 +71,10 @@ def test_example_is_solved_with_contact(example, example_plan):
         assert res.starts["position_error"][i] <= 1e-3
     assert res.starts["status"].shape == (N_STARTS,)
     assert res.compile_s >= 0 and res.solve_s > 0
+    # the forward statics of the plan's forces returns to the planned shape, stably
+    v = res.verification
+    assert v is not None and v.statics.status == sc.StaticsStatus.SOLVED
+    assert v.position_difference < 1e-6 and v.stable
 
 
 def test_example_needs_contact(example):
