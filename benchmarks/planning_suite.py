@@ -107,8 +107,8 @@ def main():
         )
         print(
             f"{i:3d} contact: {r.status.name:12s} {r.n_solved:3d}/{args.starts} "
-            f"{r.solve_s:6.2f} s {verdict:10s} | contact off: {free.status.name:12s} {free.n_solved:3d} "
-            f"{free.solve_s:6.2f} s",
+            f"{r.solve_s:6.2f} s {verdict:10s} | contact off: {free.status.name:12s} "
+            f"{free.n_solved:3d} {free.solve_s:6.2f} s",
             flush=True,
         )
     solved = sum(r[1] == "SOLVED" for r in rows)
