@@ -17,6 +17,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from _machine import cpu_model
 
 import smoothcurve as sc
 from smoothcurve._scenarios import planted_suite
@@ -25,15 +26,7 @@ HERE = Path(__file__).parent
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()}, jax {jax.__version__}"
+    return f"{cpu_model()}, {os.cpu_count()} cores, {platform.system()}, jax {jax.__version__}"
 
 
 def load_or_build(n: int, seed: int):
