@@ -49,7 +49,7 @@ NOTES = """
 Notes:
 - (d) is XLA's own float64 sin and cos. The fused kernel does not use them: it evaluates sin
   and cos together from one shared range reduction and fdlibm's polynomials, in plain
-  arithmetic that XLA vectorises and fuses (within 2 ulp of libm; `analytic._sincos`).
+  arithmetic that XLA vectorises and fuses (within 2 ulp of libm; `smoothcurve._trig._sincos`).
   (d') times that shared sin/cos alone on the same headings; it is why (b) can beat (d).
 - (e) bounds every method from below: at 1e6 the 120 MB of results land in fresh pages.
 - "chunked" maps the same vmapped kernel over slices of 8192 configurations, so the
