@@ -68,12 +68,13 @@ def main():
     )
     rows, compile_s, verdicts, verify_s = [], {}, [], []
     for i, s in enumerate(suite):
-        r = sc.plan(s.problem, jax.random.key(i), args.starts, verify=False)
+        r = sc.plan(s.problem, jax.random.key(i), args.starts)
         free = sc.plan(s.problem, jax.random.key(i), args.starts, contact=False)
         verdict = "-"
         if r.status.name == "SOLVED":
+            v = r.verification  # plan() checked up to 4 solved starts; time one check alone
             t1 = time.perf_counter()
-            v = sc.verify(r)
+            sc.verify(r)
             verify_s.append(time.perf_counter() - t1)
             held = v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6
             verdict = (
@@ -123,7 +124,7 @@ def main():
         f"| mean fraction of starts solved | {100 * starts_frac:.0f}% |",
         f"| median solve time per scenario (after compile) | {np.median(times):.2f} s |",
         f"| worst solve time per scenario | {times.max():.2f} s |",
-        f"| solved plans confirmed by `verify` (forward statics holds the shape, stable) | "
+        f"| best plans confirmed by `verify` (forward statics holds the shape, stable) | "
         f"{confirmed}/{len(verdicts)} |",
         f"| time per `verify` (forward statics from the plan, after its compile) | "
         f"{np.median(verify_s[1:] or verify_s):.3f} s median |",

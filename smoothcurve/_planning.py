@@ -554,17 +554,49 @@ def plan(
     starts = {k: np.asarray(v) for k, v in out.items()}
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
     if verify and result.status == PlanStatus.SOLVED:
-        from ._statics import verify as verify_plan
-
-        result = dataclasses.replace(result, verification=verify_plan(result))
+        result = _prefer_verified(result, compile_s, solve_s, contact, n_starts)
     return result
 
 
-def _summarise(problem, starts, compile_s, solve_s, contact, n_starts) -> PlanResult:
+def _holds(result: PlanResult) -> bool:
+    v = result.verification
+    return (
+        v.statics.status.name == "SOLVED"
+        and v.position_difference <= 1e-6 * float(result.problem.segment.L0)
+        and bool(v.stable)
+    )
+
+
+def _prefer_verified(result: PlanResult, compile_s, solve_s, contact, n_starts, tries=4):
+    """Best plan = the cheapest solved start whose forces, applied alone, hold a stable shape.
+
+    Checks the ``tries`` cheapest solved starts with the forward statics; when none holds, the
+    cheapest is returned with its (failed) verification, so the user sees why.
+    """
+    from ._statics import verify as verify_plan
+
+    first = None
+    for idx in _solved_by_cost(result.starts)[:tries]:
+        candidate = _summarise(
+            result.problem, result.starts, compile_s, solve_s, contact, n_starts, best=int(idx)
+        )
+        candidate = dataclasses.replace(candidate, verification=verify_plan(candidate))
+        if _holds(candidate):
+            return candidate
+        first = candidate if first is None else first
+    return first
+
+
+def _solved_by_cost(starts) -> np.ndarray:
+    solved = np.flatnonzero(starts["status"] == PlanStatus.SOLVED)
+    return solved[np.argsort(starts["cost"][solved], kind="stable")]
+
+
+def _summarise(problem, starts, compile_s, solve_s, contact, n_starts, best=None) -> PlanResult:
     status = starts["status"]
-    solved = np.flatnonzero(status == PlanStatus.SOLVED)
+    solved = _solved_by_cost(starts)
     if solved.size:
-        best = int(solved[np.argmin(starts["cost"][solved])])
+        best = int(solved[0]) if best is None else best
         plan_status = PlanStatus.SOLVED
     else:
         feasible = np.flatnonzero(status == PlanStatus.NOT_REACHED)
