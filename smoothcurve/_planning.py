@@ -208,8 +208,14 @@ def _physical(problem: PlanningProblem, z):
 
 
 def _contact_geometry(problem: PlanningProblem, q, c, f_scaled):
-    """Per contact: gap [m], scaled repulsion lambda, d gap / d sigma [m], obstacle index."""
+    """Per contact: gap [m], scaled repulsion lambda, d gap / d sigma [m], obstacle index.
+
+    With no obstacles there is nothing to touch: gaps are L0, forces are fixed at zero.
+    """
     seg = problem.segment
+    if problem.obstacles.count == 0:
+        zero = jnp.zeros_like(c)
+        return zero + seg.L0, zero, zero, jnp.zeros(c.shape, dtype=jnp.int32)
 
     def one(ci, fi):
         p = _point(seg, q, ci)
@@ -538,6 +544,7 @@ def plan(
         raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
     if isinstance(key, int):
         key = jax.random.key(key)
+    contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     z0s = _initial_guesses(problem, key, n_starts, contact)
     cache_key = (problem.key, n_starts, contact, tolerances, options)
     t0 = time.perf_counter()

@@ -224,3 +224,18 @@ def test_cli_plan_writes_json_and_plot(tmp_path, capsys):
     )
     assert main(["plan", str(bad)]) == 2
     assert "segment.bogus: unknown key" in capsys.readouterr().err
+
+
+def test_free_space_target_is_an_arc():
+    """No obstacles: the plan is the contact-free arc of the forces that reach the target."""
+    seg = sc.Segment()
+    forces = np.array([10.0, 35.0])
+    L = 1.0 + forces.sum() / 300.0
+    t = 0.05 * (forces[1] - forces[0]) * L
+    target = [L * np.sin(t) / t, 2 * L * np.sin(t / 2) ** 2 / t, t]
+    res = sc.plan(sc.PlanningProblem(seg, target, []), jax.random.key(3), N_STARTS)
+    assert res.status == sc.PlanStatus.SOLVED and res.contacts == []
+    assert res.position_error < 1e-3 and res.heading_error < 1e-2
+    # the arc condition and the length fix the forces up to the tiny cost of R u^2
+    np.testing.assert_allclose(res.q[1:3], 0.0, atol=1e-8)
+    np.testing.assert_allclose(res.forces[1] - res.forces[0], forces[1] - forces[0], rtol=1e-2)
