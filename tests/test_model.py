@@ -6,12 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from elastica import ELASTICA_TABLE, elastica_tip
 from helpers import newton_static
 from scipy.integrate import quad
 
 import smoothcurve as sc
 from smoothcurve._basis import heading_basis, legendre
+from smoothcurve.reference import ELASTICA_TABLE, elastica_tip
 
 
 def test_basis_matches_report_and_orthogonality():

@@ -18,7 +18,7 @@ from smoothcurve._statics import (
 )
 
 sys.path.insert(0, str(Path(__file__).parent))
-from elastica import elastica_tip  # noqa: E402
+from smoothcurve.reference import elastica_tip  # noqa: E402
 
 
 @pytest.fixture(scope="module")
