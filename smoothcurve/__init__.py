@@ -8,6 +8,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from . import actuators as actuators  # noqa: E402
 from . import analytic as analytic  # noqa: E402
 from ._config import load_problem as load_problem  # noqa: E402
 from ._energy import equilibrium_residual as equilibrium_residual  # noqa: E402

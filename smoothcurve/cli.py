@@ -1,4 +1,4 @@
-"""The command line: ``smoothcurve plan PROBLEM.toml`` and ``smoothcurve statics PROBLEM.toml``."""
+"""The command line: ``smoothcurve plan``, ``smoothcurve statics`` and ``smoothcurve calibrate``."""
 
 from __future__ import annotations
 
@@ -82,6 +82,12 @@ def _cmd_statics(args) -> int:
     return statics_command(args)
 
 
+def _cmd_calibrate(args) -> int:
+    from .actuators import calibrate_command
+
+    return calibrate_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="smoothcurve", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -100,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="draw the equilibrium")
     s.set_defaults(func=_cmd_statics)
+    c = sub.add_parser("calibrate", help="fit actuator and module parameters from bench CSVs")
+    c.add_argument("data_dir", metavar="DATA_DIR", help="folder with the calibration CSV files")
+    c.add_argument("--json", metavar="OUT.json", help="write the calibration as JSON")
+    c.add_argument("--plot", metavar="OUT.png", help="draw data against the fits")
+    c.set_defaults(func=_cmd_calibrate)
     return parser
 
 
