@@ -31,12 +31,17 @@ _SCHEMA = {
         "n_nodes": (False, "int+"),
         "follower_force": (False, "bool"),
     },
-    "actuators": {"force_max": (False, "pos")},
+    "actuators": {
+        "force_max": (False, "pos"),
+        "pressure_max": (False, "pos"),
+        "units": (False, "units"),
+    },
     "contact": {"force_max": (False, "pos"), "points": (False, "int+")},
     "target": {"pose": (True, "vec3")},
     "solver": {"starts": (False, "int+"), "seed": (False, "int"), "n_check": (False, "int+")},
 }
 _OBSTACLE = {"center": (True, "vec2"), "radius": (True, "pos")}
+_PRESSURE_UNITS = {"psi": 6894.757293168, "kPa": 1e3, "Pa": 1.0}  # Pa per unit
 DEFAULTS = {
     "force_max": 60.0,
     "contact_force_max": 20.0,
@@ -51,6 +56,10 @@ def _value(where: str, value, kind: str):
     def bad(what):
         raise ConfigError(f"{where}: {what}, got {value!r}")
 
+    if kind == "units":
+        if value not in _PRESSURE_UNITS:
+            bad(f"must be one of {', '.join(_PRESSURE_UNITS)}")
+        return value
     if kind == "bool":
         if not isinstance(value, bool):
             bad("must be true or false")
@@ -91,8 +100,20 @@ def _section(data: dict, name: str, schema: dict, where: str) -> dict:
     return out
 
 
-def parse_problem(data: dict, *, require_target: bool = True) -> tuple[PlanningProblem, dict]:
-    """(PlanningProblem, solver settings) from a parsed TOML document."""
+def pressure_to_pa(value, units: str):
+    """A pressure in ``units`` (psi, kPa or Pa) in Pa."""
+    return value * _PRESSURE_UNITS[units]
+
+
+def parse_problem(
+    data: dict, *, require_target: bool = True, area: float | None = None
+) -> tuple[PlanningProblem, dict]:
+    """(PlanningProblem, settings) from a parsed TOML document.
+
+    ``area`` is the calibrated piston area [m^2] (from ``smoothcurve calibrate``); it lets
+    ``[actuators] pressure_max`` (in ``units``, default psi) stand for the force bound
+    ``force_max = area * pressure_max``.
+    """
     allowed = set(_SCHEMA) | {"obstacles"}
     for key in data:
         if key not in allowed:
@@ -103,6 +124,16 @@ def parse_problem(data: dict, *, require_target: bool = True) -> tuple[PlanningP
     act = _section(data.get("actuators", {}), "actuators", _SCHEMA["actuators"], "actuators")
     con = _section(data.get("contact", {}), "contact", _SCHEMA["contact"], "contact")
     sol = _section(data.get("solver", {}), "solver", _SCHEMA["solver"], "solver")
+    units = act.get("units", "psi")
+    if "pressure_max" in act:
+        if "force_max" in act:
+            raise ConfigError("actuators: give force_max or pressure_max, not both")
+        if area is None:
+            raise ConfigError(
+                "actuators.pressure_max: converting a pressure to a force needs a module "
+                "calibration (--calibration FILE, written by smoothcurve calibrate)"
+            )
+        act["force_max"] = area * pressure_to_pa(act["pressure_max"], units)
     if "target" in data:
         target = _section(data["target"], "target", _SCHEMA["target"], "target")["pose"]
     elif require_target:
@@ -134,12 +165,15 @@ def parse_problem(data: dict, *, require_target: bool = True) -> tuple[PlanningP
     settings = {
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
+        "units": units,
     }
     return problem, settings
 
 
-def load_problem(path, *, require_target: bool = True) -> tuple[PlanningProblem, dict]:
-    """Read a problem file; errors name the file and the key."""
+def load_problem(
+    path, *, require_target: bool = True, area: float | None = None
+) -> tuple[PlanningProblem, dict]:
+    """Read a problem file; errors name the file and the key (see :func:`parse_problem`)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -148,7 +182,7 @@ def load_problem(path, *, require_target: bool = True) -> tuple[PlanningProblem,
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     try:
-        return parse_problem(data, require_target=require_target)
+        return parse_problem(data, require_target=require_target, area=area)
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from None
 

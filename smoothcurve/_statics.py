@@ -719,7 +719,8 @@ def statics_command(args) -> int:
     from ._config import ConfigError, load_problem
 
     try:
-        problem, _ = load_problem(args.problem, require_target=False)
+        area = getattr(args, "area", None)  # piston area [m^2] from --calibration
+        problem, _ = load_problem(args.problem, require_target=False, area=area)
         seg = problem.segment
         sol = solve_statics(seg, args.forces, problem.obstacles, n_check=max(problem.n_check, 40))
     except (ConfigError, ValueError, NotImplementedError) as err:

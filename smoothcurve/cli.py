@@ -23,6 +23,15 @@ def _enable_compilation_cache() -> Path:
     return cache
 
 
+def _calibrated_area(path):
+    """The piston area [m^2] of a calibration file, or None without one."""
+    if path is None:
+        return None
+    from .actuators import load_calibration
+
+    return float(load_calibration(path).value("area"))
+
+
 def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -30,7 +39,7 @@ def _progress(msg: str) -> None:
 def _cmd_plan(args) -> int:
     import jax
 
-    from ._config import ConfigError, example_path, load_problem
+    from ._config import ConfigError, example_path, load_problem, pressure_to_pa
     from ._planning import plan
 
     path = example_path() if args.example else args.problem
@@ -38,8 +47,9 @@ def _cmd_plan(args) -> int:
         _progress("error: give a PROBLEM.toml or --example")
         return 2
     try:
-        problem, settings = load_problem(path)
-    except ConfigError as err:
+        area = _calibrated_area(args.calibration)
+        problem, settings = load_problem(path, area=area)
+    except (ConfigError, ValueError, OSError) as err:
         _progress(f"error: {err}")
         return 2
     starts = args.starts if args.starts is not None else settings["starts"]
@@ -55,8 +65,16 @@ def _cmd_plan(args) -> int:
     )
     result = plan(problem, jax.random.key(seed), starts, contact=contact)
     print(result.summary())
+    out = result.to_dict()
+    if area is not None:
+        units = settings["units"]
+        p1, p2 = (float(f) / area / pressure_to_pa(1.0, units) for f in result.forces)
+        print(
+            f"pressures: P1 = {p1:.4f} {units}, P2 = {p2:.4f} {units} (piston area {area:.4g} m^2)"
+        )
+        out["pressures"] = {"P1": p1, "P2": p2, "units": units}
     if args.json:
-        Path(args.json).write_text(json.dumps(result.to_dict(), indent=2))
+        Path(args.json).write_text(json.dumps(out, indent=2))
         _progress(f"wrote {args.json}")
     if args.plot:
         import matplotlib
@@ -76,8 +94,24 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_statics(args) -> int:
+    from ._config import pressure_to_pa
     from ._statics import statics_command
 
+    if (args.forces is None) == (args.pressures is None):
+        _progress("error: give exactly one of --forces N_A1 N_A2 and --pressures P1 P2")
+        return 2
+    try:
+        args.area = _calibrated_area(args.calibration)
+    except (ValueError, OSError) as err:
+        _progress(f"error: {err}")
+        return 2
+    if args.pressures is not None:
+        area = args.area
+        if area is None:
+            _progress("error: --pressures needs --calibration FILE (smoothcurve calibrate)")
+            return 2
+        args.forces = [area * pressure_to_pa(p, args.units) for p in args.pressures]
+        _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
     _enable_compilation_cache()
     return statics_command(args)
 
@@ -99,10 +133,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-contact", action="store_true", help="fix all contact forces at zero")
     p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     p.add_argument("--plot", metavar="OUT.png", help="draw the plan and the spread of starts")
+    p.add_argument("--calibration", metavar="FILE", help="module calibration (JSON) for pressures")
     p.set_defaults(func=_cmd_plan)
     s = sub.add_parser("statics", help="equilibrium of given actuator forces among the obstacles")
     s.add_argument("problem", help="problem file (TOML); [target] is optional")
-    s.add_argument("--forces", type=float, nargs=2, required=True, metavar=("N_A1", "N_A2"))
+    s.add_argument("--forces", type=float, nargs=2, metavar=("N_A1", "N_A2"), help="in N")
+    s.add_argument(
+        "--pressures",
+        type=float,
+        nargs=2,
+        metavar=("P1", "P2"),
+        help="actuator pressures, with --calibration",
+    )
+    s.add_argument(
+        "--units",
+        default="psi",
+        choices=["psi", "kPa", "Pa"],
+        help="units of --pressures (default psi)",
+    )
+    s.add_argument("--calibration", metavar="FILE", help="module calibration (JSON)")
     s.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="draw the equilibrium")
     s.set_defaults(func=_cmd_statics)
