@@ -467,9 +467,7 @@ class PlanResult:
             )
         v = self.verification
         if v is not None:
-            held = v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6 * float(
-                self.problem.segment.L0
-            )
+            held = _returns_to_plan(v, float(self.problem.segment.L0))
             lines.append(
                 f"verified by forward statics: {'holds' if held else 'does not hold'} "
                 f"(tip difference {v.position_difference:.1e} m), "
@@ -565,13 +563,14 @@ def plan(
     return result
 
 
+def _returns_to_plan(v, L0: float) -> bool:
+    """The forward statics of the plan's forces lands on the planned tip (within 1e-6 L0)."""
+    return v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6 * L0
+
+
 def _holds(result: PlanResult) -> bool:
     v = result.verification
-    return (
-        v.statics.status.name == "SOLVED"
-        and v.position_difference <= 1e-6 * float(result.problem.segment.L0)
-        and bool(v.stable)
-    )
+    return _returns_to_plan(v, float(result.problem.segment.L0)) and bool(v.stable)
 
 
 def _prefer_verified(result: PlanResult, compile_s, solve_s, contact, n_starts, tries=4):

@@ -169,7 +169,7 @@ def test_config_defaults_and_file_errors(tmp_path):
     problem, settings = parse_problem(_base_config())
     assert float(problem.force_max) == 60.0 and float(problem.contact_force_max) == 20.0
     assert problem.n_contacts == 1 and problem.n_check == 20 and problem.segment.n_modes == 3
-    assert settings == {"starts": 64, "seed": 0}
+    assert settings == {"starts": 64, "seed": 0, "units": "psi"}
     bad = tmp_path / "bad.toml"
     bad.write_text("[segment\nEI = 1")
     with pytest.raises(ConfigError, match="not valid TOML"):
