@@ -365,13 +365,23 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
     comp = jnp.max(jnp.abs(g * lam_N)) if problem.n_contacts else jnp.asarray(0.0)
     repulsion_ok = jnp.all(lam_N >= -tol.complementarity)
     finite = jnp.all(jnp.isfinite(z)) & jnp.isfinite(pos_err) & jnp.isfinite(eq_res)
-    status = jnp.where(
-        ~finite, PlanStatus.NONFINITE,
-        jnp.where(eq_res > tol.equilibrium, PlanStatus.NOT_IN_EQUILIBRIUM,
-        jnp.where(min_gap < -tol.penetration * seg.L0, PlanStatus.PENETRATION,
-        jnp.where(~repulsion_ok | (comp > tol.complementarity), PlanStatus.CONTACT_INVALID,
-        jnp.where((pos_err > tol.position * seg.L0) | (head_err > tol.heading),
-                  PlanStatus.NOT_REACHED, PlanStatus.SOLVED)))))  # fmt: skip
+    status = jnp.select(
+        [
+            ~finite,
+            eq_res > tol.equilibrium,
+            min_gap < -tol.penetration * seg.L0,
+            ~repulsion_ok | (comp > tol.complementarity),
+            (pos_err > tol.position * seg.L0) | (head_err > tol.heading),
+        ],
+        [
+            PlanStatus.NONFINITE,
+            PlanStatus.NOT_IN_EQUILIBRIUM,
+            PlanStatus.PENETRATION,
+            PlanStatus.CONTACT_INVALID,
+            PlanStatus.NOT_REACHED,
+        ],
+        PlanStatus.SOLVED,
+    )
     return dict(
         status=status,
         cost=2.0 * sol.stats.objective,
