@@ -20,6 +20,7 @@ import numpy as np
 from _machine import cpu_model
 
 import smoothcurve as sc
+from smoothcurve._planning import _returns_to_plan
 from smoothcurve._scenarios import planted_suite
 
 HERE = Path(__file__).parent
@@ -76,7 +77,7 @@ def main():
             t1 = time.perf_counter()
             sc.verify(r)
             verify_s.append(time.perf_counter() - t1)
-            held = v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6
+            held = _returns_to_plan(v, float(s.problem.segment.L0))
             verdict = (
                 "confirmed"
                 if held and v.stable

@@ -748,20 +748,16 @@ def statics_command(args) -> int:
         import matplotlib.pyplot as plt
 
         from ._kinematics import backbone
+        from .plotting import _draw_obstacles, _setup
 
         fig, ax = plt.subplots(figsize=(5, 5))
         pts = np.asarray(backbone(seg, sol.q, 201))
-        ax.plot(pts[:, 0], pts[:, 1], "-", lw=2)
-        obs = problem.obstacles
-        for c, r in zip(np.asarray(obs.centers), np.asarray(obs.radii), strict=True):
-            ax.add_patch(plt.Circle(c, r, color="0.6"))
+        ax.plot(pts[:, 0], pts[:, 1], "-", color="black", lw=2)
+        _draw_obstacles(ax, problem.obstacles)
         for s, _, _ in sol.contacts:
             p = np.asarray(_point(seg, jnp.asarray(sol.q), s))
-            ax.plot(p[0], p[1], "r.", ms=10)
-        ax.set_aspect("equal")
-        ax.set_title(f"statics: {sol.status.name.lower()}")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+            ax.plot(p[0], p[1], "o", color="tab:blue", ms=5)
+        _setup(ax, f"statics: {sol.status.name.lower()}")
         fig.savefig(args.plot, dpi=120)
         print(f"wrote {args.plot}", file=sys.stderr)
     return 0 if sol.status == StaticsStatus.SOLVED else 1
