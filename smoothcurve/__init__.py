@@ -28,6 +28,7 @@ from ._planning import PlanStatus as PlanStatus  # noqa: E402
 from ._planning import Tolerances as Tolerances  # noqa: E402
 from ._planning import Weights as Weights  # noqa: E402
 from ._planning import plan as plan  # noqa: E402
+from ._planning import plan_batch as plan_batch  # noqa: E402
 from ._segment import Segment as Segment  # noqa: E402
 from ._solver import RESULTS as RESULTS  # noqa: E402
 from ._solver import Multipliers as Multipliers  # noqa: E402

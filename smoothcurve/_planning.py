@@ -411,7 +411,18 @@ def _plan_batch(
     return jax.vmap(one)(z0s)
 
 
-_plan_batch_jit = jax.jit(_plan_batch, static_argnames=("contact", "tol", "options"))
+_STATIC = ("contact", "tol", "options")
+_plan_batch_jit = jax.jit(_plan_batch, static_argnames=_STATIC)
+
+
+def _plan_many(leaves, z0s, treedef, contact, tol, options):
+    # the problems travel as stacked leaves: a PlanningProblem of batched arrays is only valid
+    # inside the trace (its fields are validated as scalars when concrete)
+    problems = jax.tree.unflatten(treedef, leaves)
+    return jax.vmap(lambda p, z: _plan_batch(p, z, contact, tol, options))(problems, z0s)
+
+
+_plan_many_jit = jax.jit(_plan_many, static_argnames=("treedef", *_STATIC))
 _compiled: dict = {}
 
 
@@ -548,25 +559,90 @@ def plan(
         options: the augmented-Lagrangian settings of every stage.
         verify: check the best solved plan with the forward statics (:func:`smoothcurve.verify`).
     """
-    if not isinstance(n_starts, int) or n_starts < 1:
-        raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
-    if isinstance(key, int):
-        key = jax.random.key(key)
+    _check_n_starts(n_starts)
+    key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     z0s = _initial_guesses(problem, key, n_starts, contact)
     cache_key = (problem.key, n_starts, contact, tolerances, options)
+    static = dict(contact=contact, tol=tolerances, options=options)
+    starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
+    return _finish(problem, starts, compile_s, solve_s, contact, n_starts, verify)
+
+
+def plan_batch(
+    problems,
+    key,
+    n_starts: int = 16,
+    *,
+    contact: bool = True,
+    tolerances: Tolerances = Tolerances(),  # noqa: B008
+    options: SolverOptions = PLAN_OPTIONS,
+    verify: bool = False,
+) -> list[PlanResult]:
+    """Plan many problems at once: one compiled call over problems x starts (a nested ``vmap``).
+
+    The problems must share :attr:`PlanningProblem.key` (modes, contacts, check points and the
+    number of obstacles); their targets, obstacles, bounds, weights and segment values may differ.
+    Problem ``i`` gets the starts of ``plan(problems[i], jax.random.fold_in(key, i), n_starts)``
+    and the same result, up to floating-point reassociation in the batch.
+
+    Returns one :class:`PlanResult` a problem; their ``compile_s`` and ``solve_s`` are those of
+    the whole batch [s]. ``verify=True`` runs the forward-statics check of every solved plan, one
+    after another (slow for large batches).
+    """
+    problems = list(problems)
+    if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
+        raise ValueError("problems must be a non-empty sequence of PlanningProblem")
+    keys = {p.key for p in problems}
+    if len(keys) > 1:
+        raise ValueError(
+            "plan_batch needs problems of one static shape (PlanningProblem.key: n_modes, "
+            f"n_nodes, follower_force, n_contacts, n_check, obstacle count); got {sorted(keys)}"
+        )
+    _check_n_starts(n_starts)
+    key = jax.random.key(key) if isinstance(key, int) else key
+    contact = contact and problems[0].obstacles.count > 0
+    flat = [jax.tree.flatten(p) for p in problems]
+    treedef = flat[0][1]
+    leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
+    z0s = jnp.stack(
+        [
+            _initial_guesses(p, jax.random.fold_in(key, i), n_starts, contact)
+            for i, p in enumerate(problems)
+        ]
+    )
+    cache_key = ("batch", len(problems), treedef, n_starts, contact, tolerances, options)
+    static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options)
+    out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, z0s), static)
+    return [
+        _finish(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts, verify)
+        for i, p in enumerate(problems)
+    ]
+
+
+def _check_n_starts(n_starts):
+    if not isinstance(n_starts, int) or isinstance(n_starts, bool) or n_starts < 1:
+        raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
+
+
+def _run(fn, cache_key, args, static):
+    """Compile the jitted ``fn`` for these shapes once (kept in ``_compiled``), run it on args.
+
+    Returns (the per-start arrays as numpy, compile seconds, run seconds).
+    """
     t0 = time.perf_counter()
     compiled = _compiled.get(cache_key)
     if compiled is None:
-        compiled = _plan_batch_jit.lower(
-            problem, z0s, contact=contact, tol=tolerances, options=options
-        ).compile()
-        _compiled[cache_key] = compiled
+        compiled = fn.lower(*args, **static)
+        compiled = _compiled[cache_key] = compiled.compile()
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(problem, z0s))
+    out = jax.block_until_ready(compiled(*args))
     solve_s = time.perf_counter() - t0
-    starts = {k: np.asarray(v) for k, v in out.items()}
+    return {k: np.asarray(v) for k, v in out.items()}, compile_s, solve_s
+
+
+def _finish(problem, starts, compile_s, solve_s, contact, n_starts, verify) -> PlanResult:
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
     if verify and result.status == PlanStatus.SOLVED:
         result = _prefer_verified(result, compile_s, solve_s, contact, n_starts)

@@ -239,3 +239,29 @@ def test_free_space_target_is_an_arc():
     # the arc condition and the length fix the forces up to the tiny cost of R u^2
     np.testing.assert_allclose(res.q[1:3], 0.0, atol=1e-8)
     np.testing.assert_allclose(res.forces[1] - res.forces[0], forces[1] - forces[0], rtol=1e-2)
+
+
+def test_plan_batch_matches_plan_one_at_a_time(example):
+    """One nested-vmap call over problems gives each problem the result of its own plan()."""
+    problems = [example] + [s.problem for s in planted_suite(2, seed=5)]
+    key = jax.random.key(7)
+    batch = sc.plan_batch(problems, key, N_STARTS)
+    assert len(batch) == len(problems)
+    for i, (problem, res) in enumerate(zip(problems, batch, strict=True)):
+        single = sc.plan(problem, jax.random.fold_in(key, i), N_STARTS, verify=False)
+        np.testing.assert_array_equal(res.starts["status"], single.starts["status"])
+        np.testing.assert_allclose(res.starts["q"], single.starts["q"], atol=1e-6)
+        assert res.problem is problem
+        if res.status == sc.PlanStatus.SOLVED:
+            _independent_check(problem, res)
+    assert sum(r.status == sc.PlanStatus.SOLVED for r in batch) >= 1
+
+
+def test_plan_batch_rejects_mixed_shapes(example):
+    free = sc.PlanningProblem(sc.Segment(), [0.5, 0.5, 1.0], [])
+    with pytest.raises(ValueError, match="one static shape"):
+        sc.plan_batch([example, free], 0, N_STARTS)
+    with pytest.raises(ValueError, match="non-empty"):
+        sc.plan_batch([], 0, N_STARTS)
+    with pytest.raises(ValueError, match="n_starts"):
+        sc.plan_batch([example], 0, 0)
