@@ -1,6 +1,7 @@
 """Writes and executes the notebooks: python notebooks/build_notebooks.py [NAME ...]."""
 from pathlib import Path
 import sys
+import time
 
 import nbformat as nbf
 from nbclient import NotebookClient
@@ -246,12 +247,381 @@ check_grads(my_cost, (q,), order=2, modes=["fwd", "rev"])
 print("check_grads passed (orders 1-2, forward and reverse)")"""),
 ]
 
-import sys
-which = sys.argv[1:] or ["01_model_tour", "02_gradient_checks"]
-for name, cells in [("01_model_tour", tour), ("02_gradient_checks", grad)]:
+planning = [
+("md", """# 03 · Planning behind an obstacle
+
+The built-in example (`smoothcurve/examples/behind_obstacle.toml`) puts the target pose behind a
+circular obstacle. Without contact the equilibria of the default model are circular arcs, and no
+arc the actuators can make reaches it; leaning the middle of the arm on the obstacle does
+(report Fig. 4). This notebook plans both ways, looks at the spread of the random starts,
+estimates how many starts a planted scenario needs, and checks what the planned forces do on
+their own in the forward statics. Lengths in m, forces in N, angles in rad."""),
+("code", """import math
+import time
+
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+
+import smoothcurve as sc
+from smoothcurve._config import example_path
+from smoothcurve._scenarios import planted_suite
+from smoothcurve.plotting import plot_comparison, plot_plan, plot_starts
+
+# one start count for the whole notebook: each new n_starts (or contact on/off) compiles again
+N_STARTS = 128"""),
+("md", """## Contact off and contact on (report Fig. 4)
+`plan(..., contact=False)` fixes every contact force at zero; the obstacle stays solid. The
+printed summaries give each plan's status, forces, tip error and contact (arc fraction σ and
+signed normal force); the first call of each kind compiles the planner."""),
+("code", """problem, settings = sc.load_problem(example_path())
+key = jax.random.key(settings["seed"])
+print("target pose [m, m, rad]:", np.asarray(problem.target))
+print("what counts as solved:", sc.Tolerances())
+print("obstacle: centre", np.asarray(problem.obstacles.centers[0]), "m, radius",
+      float(problem.obstacles.radii[0]), "m")
+t0 = time.perf_counter()
+free = sc.plan(problem, key, N_STARTS, contact=False)
+result = sc.plan(problem, key, N_STARTS)
+print(f"both plans in {time.perf_counter() - t0:.1f} s (compiles and forward-statics checks included)")
+for name, r in [("contact off", free), ("contact on", result)]:
+    print(f"\\n--- {name}\\n{r.summary()}")
+b = free.best
+print(f"\\ncontact off, best start: smallest dense gap {free.starts['min_gap'][b]:.2e} m, "
+      f"solver: {sc.status_message(free.starts['solver_result'][b])}")
+for k in result.contacts:
+    print(f"contact on: contact at sigma = {k.sigma:.4f} with force {k.force:.4f} N "
+          f"({abs(k.force) / problem.contact_force_max:.0%} of the bound)")
+plot_comparison(free, result)
+plt.show()"""),
+("md", """Without contact the best the planner finds is an arc that misses the target by the tip error
+printed above. If its status is `penetration` rather than `not_reached`, no start ended feasible:
+the plan then reports the start with the smallest error, and its smallest dense gap (printed
+above) says how far it pushes into the obstacle. Either way the target is out of reach of every
+contact-free shape. With contact, the arm presses on the obstacle near its base and the
+tip reaches the target within the tolerances printed at the top of the cell (`position` is
+relative to L0, `heading` in rad)."""),
+("md", """## The spread of the starts
+Every start's final backbone, solved in green; the starts that fail are drawn in the colour of
+their status. The table counts the statuses."""),
+("code", """STATUS_COLOURS = {
+    sc.PlanStatus.NOT_REACHED: "tab:gray",
+    sc.PlanStatus.PENETRATION: "tab:orange",
+    sc.PlanStatus.NOT_IN_EQUILIBRIUM: "tab:purple",
+    sc.PlanStatus.CONTACT_INVALID: "tab:brown",
+    sc.PlanStatus.NONFINITE: "black",
+}
+
+def plot_starts_by_status(r, ax, title):
+    \"\"\"plot_starts, with the starts that are not solved recoloured by their status.\"\"\"
+    plot_starts(r, ax)
+    seg, status = r.problem.segment, r.starts["status"]
+    for s, colour in STATUS_COLOURS.items():
+        idx = np.flatnonzero(status == s)
+        for i in idx:
+            pts = np.asarray(sc.backbone(seg, r.starts["q"][i], 101))
+            ax.plot(pts[:, 0], pts[:, 1], color=colour, lw=0.8, alpha=0.6)
+        if idx.size:
+            ax.plot([], [], color=colour, label=f"{s.name.lower()} ({idx.size})")
+    handles, labels = ax.get_legend_handles_labels()
+    keep = [i for i, lab in enumerate(labels) if not lab.startswith("not solved")]
+    ax.legend([handles[i] for i in keep], [labels[i] for i in keep], loc="best", fontsize=8)
+    ax.set_title(title, fontsize=10)
+
+fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+plot_starts_by_status(free, axes[0], f"contact off: {N_STARTS} starts")
+plot_starts_by_status(result, axes[1], f"contact on: {N_STARTS} starts")
+fig.tight_layout()
+plt.show()
+print(f"{'status':20s} {'contact off':>12s} {'contact on':>11s}")
+for s in sc.PlanStatus:
+    print(f"{s.name.lower():20s} {np.sum(free.starts['status'] == s):12d} "
+          f"{np.sum(result.starts['status'] == s):11d}")"""),
+("md", """## Success rate against the number of starts
+How many random starts does a scenario need? One run with many starts answers it without
+solving again. Of the N starts of a scenario, s are solved. A run with k starts drawn from the
+same distribution succeeds when at least one of its k starts is solved; treating the k starts as
+k of the N drawn without replacement, none is solved with the hypergeometric probability
+C(N − s, k) / C(N, k), so
+
+p(k) = 1 − C(N − s, k) / C(N, k),
+
+with p(1) = s/N and p(N) = 1 whenever s > 0. (For k ≪ N this is close to 1 − (1 − s/N)^k, the
+rate for independent starts.) The scenarios are planted (`planted_suite(6, seed=0)`): each has a
+hidden contact solution and no contact-free arc near its target. All use the compiled program of
+the contact plan above, since they have the same shape and start count."""),
+("code", """suite = planted_suite(6, seed=0)
+t0 = time.perf_counter()
+runs = [sc.plan(s.problem, jax.random.key(i), N_STARTS, verify=False) for i, s in enumerate(suite)]
+elapsed = time.perf_counter() - t0
+print(f"{len(runs)} scenarios x {N_STARTS} starts in {elapsed:.1f} s ({elapsed / len(runs):.2f} s a "
+      f"scenario; compile {sum(r.compile_s for r in runs):.2f} s: the program is reused)")
+
+def p_success(N, s, k):
+    \"\"\"P(at least one of k starts drawn from N, s of them solved, is solved).\"\"\"
+    return 1.0 - math.comb(N - s, k) / math.comb(N, k)
+
+ks = np.arange(1, N_STARTS + 1)
+p = np.array([[p_success(N_STARTS, r.n_solved, k) for k in ks] for r in runs])
+for i, r in enumerate(runs):
+    print(f"scenario {i}: {r.status.name.lower():12s} {r.n_solved:3d}/{N_STARTS} starts solved, "
+          f"p(1) = {p[i, 0]:.3f}, p(16) = {p[i, 15]:.3f}, p(64) = {p[i, 63]:.3f}")
+mean = p.mean(axis=0)
+for target in (0.5, 0.9, 0.99):
+    k = ks[np.argmax(mean >= target)] if np.any(mean >= target) else None
+    print(f"mean success rate reaches {target:.0%} at k = {k}")
+
+fig, ax = plt.subplots(figsize=(6.5, 4))
+for i, r in enumerate(runs):
+    ax.semilogx(ks, p[i], lw=1, alpha=0.7, label=f"scenario {i} (s = {r.n_solved})")
+ax.semilogx(ks, mean, color="black", lw=2.5, label="mean over scenarios")
+ax.set_xlabel("number of starts k [–]")
+ax.set_ylabel("P(at least one solved start) [–]")
+ax.set_title(f"estimated from one run of {N_STARTS} starts per scenario")
+ax.set_ylim(-0.02, 1.02)
+ax.grid(alpha=0.3, which="both")
+ax.legend(fontsize=7, loc="lower right")
+plt.show()"""),
+("md", """A scenario with few solved starts needs many more starts than one with a large s: the printed
+table lists s and p(k) per scenario (scenarios with equal s share one curve), and the start
+counts at which the mean reaches 50 %, 90 % and 99 % are printed above the figure. A
+scenario with s = 0 stays at p = 0 here, although a larger run might still solve it; and p(N) = 1
+holds by construction, so the estimate is trustworthy only well below k = N."""),
+("md", """## What the plan's forces do in the forward statics
+A plan is a shape, actuator forces and a contact force that together satisfy the equilibrium.
+`plan` checks the best plan (by default) with `sc.verify`: it applies only the planned actuator
+forces, with the obstacle solid and nothing else, starting from the planned shape, and solves
+the forward statics (`sc.solve_statics`). If the arm settles in the planned shape, the contact
+force is not an extra input: it is the reaction the obstacle supplies. The dashed line below is
+the forward statics' shape; the dotted one is what the same forces do with the obstacle removed
+(then the equilibrium is an arc, given in closed form in the cell)."""),
+("code", """v = result.verification
+seg = problem.segment
+print(f"statics status: {v.statics.status.name.lower()} ({v.statics.message})")
+print(f"tip difference to the plan: {v.position_difference:.1e} m, heading {v.heading_difference:.1e} rad, "
+      f"max |dq| {v.q_difference:.1e}")
+print(f"stable: {v.stable} (smallest eigenvalue of the reduced Hessian {v.statics.min_eigenvalue:.3g} N m)"
+      + (f": {v.reason}" if v.reason else ""))
+for (s_, f_, k_), k in zip(v.statics.contacts, result.contacts):
+    print(f"contact: statics sigma = {s_:.6f}, force = {f_:.6f} N; plan sigma = {k.sigma:.6f}, "
+          f"force = {k.force:.6f} N")
+# without the obstacle the same forces give the contact-free equilibrium, an arc:
+# L = L0 + (N_a1 + N_a2) / k_axial, alpha_1 = d (N_a2 - N_a1) L / EI, higher modes 0
+n1, n2 = result.forces
+L = seg.L0 + (n1 + n2) / seg.k_axial
+arc_q = np.array([seg.d * (n2 - n1) * L / seg.EI, 0.0, 0.0, L])
+arc_tip = np.asarray(sc.tip_pose(seg, arc_q))
+print(f"same forces, obstacle removed: tip {np.round(arc_tip, 4)} "
+      f"({np.linalg.norm(arc_tip[:2] - result.tip_pose[:2]):.3f} m from the planned tip)")
+
+fig, ax = plt.subplots(figsize=(6, 6))
+plot_plan(result, ax, title="plan and the forward statics of its forces")
+for q, style, label in [(v.statics.q, "--", "forward statics, obstacle in place"),
+                        (arc_q, ":", "same forces, obstacle removed (an arc)")]:
+    pts = np.asarray(sc.backbone(seg, q, 201))
+    ax.plot(pts[:, 0], pts[:, 1], style, color="tab:orange", lw=2, label=label)
+ax.legend(loc="best", fontsize=8)
+plt.show()"""),
+("md", """The forward statics lands on the planned tip (the tip difference printed above) and finds the
+contact where the plan put it, with the same force: the obstacle pushes back with exactly the
+planned contact force, and the equilibrium is stable when the smallest eigenvalue is positive.
+Remove the obstacle and the same actuator forces give a plain arc that passes through where the
+obstacle was and ends away from the target (the distance is printed): the contact force is what
+bends the arm behind it."""),
+]
+
+batch = [
+("md", """# 04 · Many problems at once: a map of reachable targets
+
+`sc.plan_batch(problems, key, n_starts)` plans a list of problems in one compiled call: a `vmap`
+over problems around the `vmap` over starts. The problems must share `PlanningProblem.key`
+(modes, contact points, check points, number of obstacles); targets, obstacles, bounds and
+weights may differ. Problem i gets the starts that `plan(problems[i], jax.random.fold_in(key, i),
+n_starts)` would use. Here the problems are a grid of targets around the obstacle of the
+built-in example, planned with contact and without, to map where leaning on the obstacle helps.
+Lengths in m, forces in N, angles in rad."""),
+("code", """import time
+
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+
+import smoothcurve as sc
+from smoothcurve._config import example_path
+from smoothcurve._scenarios import arc_pose_distance
+from smoothcurve.plotting import plot_plan
+
+example, _ = sc.load_problem(example_path())
+seg, obstacles = example.segment, example.obstacles
+centre, radius = np.asarray(obstacles.centers[0]), float(obstacles.radii[0])
+L_max = seg.L0 + 2 * example.force_max / seg.k_axial
+print(f"obstacle: centre {centre} m, radius {radius} m; longest length L_max = {L_max:.3f} m")"""),
+("md", """## Why the targets are tip positions, not poses
+Count the unknowns of an equilibrium: n = 3 modes, two actuator forces, and per contact a force
+and an arc fraction, 7 in all; the conditions are the 3 equilibrium rows plus, per contact,
+touching (gap = 0) and tangency, 5 in all. A two-parameter family of equilibria is left, with
+contact or without (the contact-free ones are the arcs set by (N_a1, N_a2)). Their tip poses
+form a surface in (x, y, heading): at a fixed heading the reachable targets are a curve, and a
+grid of (x, y) targets at one heading would hit it nowhere. So the heading is left free: its
+weight in the cost is 0 and its tolerance is wider than π, and a target is a tip position. Its
+third entry only seeds the starts' α₁ (the tip heading): it is set to the heading of the arc
+through the target, 2 atan2(y, x).
+
+The grid covers the obstacle's side of the workspace. Targets inside the obstacle are dropped
+here; `PlanningProblem` itself rejects, with a `ValueError`, targets farther from the base than
+L_max = L0 + 2 force_max / k_axial, so the loop catches that."""),
+("code", """xs, ys = np.linspace(0.0, 1.2, 13), np.linspace(0.0, 1.0, 11)  # 0.1 m apart
+grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+inside = np.hypot(*(grid - centre).T) <= radius
+weights = sc.Weights(Q=(1e2, 1e2, 0.0))  # position errors only
+tolerances = sc.Tolerances(heading=4.0)  # > pi: the wrapped heading error never fails
+problems, targets, too_far = [], [], []
+for x, y in grid[~inside]:
+    try:
+        problems.append(sc.PlanningProblem(seg, [x, y, 2 * np.arctan2(y, x)], obstacles,
+                                           weights=weights))
+        targets.append((x, y))
+    except ValueError as err:  # farther than L_max
+        too_far.append((x, y))
+        message = str(err)
+targets, too_far = np.array(targets), np.array(too_far)
+print(f"{len(grid)} grid points: {inside.sum()} inside the obstacle, {len(too_far)} out of reach, "
+      f"{len(problems)} problems")
+print("ValueError for one out of reach:", message)"""),
+("md", """## One batch with contact, one without
+Each call compiles once for its shape (number of problems, starts, contact on or off) and then
+solves every problem × start together; the cell prints both times."""),
+("code", """N_STARTS = 8
+key = jax.random.key(0)
+runs = {}
+for contact in (True, False):
+    t0 = time.perf_counter()
+    runs[contact] = sc.plan_batch(problems, key, N_STARTS, contact=contact, tolerances=tolerances)
+    r = runs[contact][0]
+    print(f"contact {'on ' if contact else 'off'}: {len(problems)} problems x {N_STARTS} starts, "
+          f"compile {r.compile_s:.1f} s, solve {r.solve_s:.2f} s = {1e3 * r.solve_s / len(problems):.0f} ms "
+          f"a problem, {1e3 * r.solve_s / (len(problems) * N_STARTS):.1f} ms a start "
+          f"(call {time.perf_counter() - t0:.1f} s)")
+solved = {c: np.array([r.status == sc.PlanStatus.SOLVED for r in rs]) for c, rs in runs.items()}
+both, contact_only = solved[True] & solved[False], solved[True] & ~solved[False]
+free_only, neither = ~solved[True] & solved[False], ~solved[True] & ~solved[False]
+print(f"reached with contact: {solved[True].sum()}, without: {solved[False].sum()}; "
+      f"both {both.sum()}, only with contact {contact_only.sum()}, only without {free_only.sum()}, "
+      f"neither {neither.sum()}")
+starts_solved = np.array([r.n_solved for r in runs[True]])[solved[True]]
+print(f"starts solved per reached target (contact on): min {starts_solved.min()}, "
+      f"median {np.median(starts_solved):.0f} of {N_STARTS}")"""),
+("md", """## Cross-check against the contact-free arcs
+Without contact the equilibria are arcs: the arc through the origin (pointing along +x) and a
+target (x, y) has tip heading t = 2 atan2(y, x) and length L = |(x, y)| · (t/2) / sin(t/2). The
+target is reachable without contact when such an arc exists within the force bounds, which
+`arc_pose_distance` (distance from a pose to the nearest arc on a lattice of forces) tests with
+the pose (x, y, t), and when that arc clears the obstacle. The printed table compares this
+prediction with the contact-free plans; the black line in the map bounds the arc tips over all
+forces in [0, force_max]², and the grey region inside it holds all arc tips."""),
+("code", """THRESHOLD = 5e-3  # pose distance; above the lattice spacing of arc_pose_distance(grid=601)
+t_arc = 2 * np.arctan2(targets[:, 1], targets[:, 0])
+dist = np.array([arc_pose_distance(seg, example.force_max, [x, y, t], grid=601)
+                 for (x, y), t in zip(targets, t_arc)])
+L_arc = np.hypot(*targets.T) / np.sinc(t_arc / (2 * np.pi))
+near = dist <= THRESHOLD
+clears = np.zeros(len(targets), bool)
+for i in np.flatnonzero(near):
+    pts = np.asarray(sc.backbone(seg, [t_arc[i], 0.0, 0.0, L_arc[i]], 201))
+    clears[i] = np.min(np.hypot(*(pts - centre).T)) > radius
+predicted = near & clears
+print(f"arc within {THRESHOLD} of the target: {near.sum()}, of which the arc clears the obstacle: "
+      f"{predicted.sum()}")
+print(f"{'':28s} {'planner: reached':>17s} {'not reached':>12s}")
+for name, m in [("arcs: reachable", predicted), ("arcs: not reachable", ~predicted)]:
+    print(f"{name:28s} {np.sum(m & solved[False]):17d} {np.sum(m & ~solved[False]):12d}")
+
+def arc_tips(n1, n2):
+    \"\"\"Tip positions [m] of the contact-free arcs of actuator forces n1, n2 [N].\"\"\"
+    L = seg.L0 + (n1 + n2) / seg.k_axial
+    t = seg.d * (n2 - n1) * L / seg.EI
+    return L * np.sinc(t / np.pi), L * np.sin(t / 2) * np.sinc(t / (2 * np.pi))
+
+side = np.linspace(0.0, example.force_max, 200)  # walk the boundary of the force square
+n1 = np.concatenate([side, np.full(200, example.force_max), side[::-1], np.zeros(200)])
+n2 = np.concatenate([np.zeros(200), side, np.full(200, example.force_max), side[::-1]])
+boundary = np.stack(arc_tips(n1, n2), axis=1)"""),
+("code", """fig, axes = plt.subplots(1, 2, figsize=(13, 6))
+ax = axes[0]
+ax.add_patch(plt.Circle(centre, radius, color="tab:red", alpha=0.35, lw=0))
+ax.fill(*boundary.T, color="0.85", alpha=0.6, lw=0)
+ax.plot(*boundary.T, color="black", lw=1, label="tips of all contact-free arcs (forces in bounds)")
+ring = np.linspace(0, np.pi / 2, 100)
+ax.plot(L_max * np.cos(ring), L_max * np.sin(ring), "--", color="0.5", lw=1, label="L_max from the base")
+for mask, style, label in [
+    (both, dict(color="tab:green", ms=8), "reached with and without contact"),
+    (contact_only, dict(color="tab:blue", ms=8), "reached only with contact"),
+    (free_only, dict(color="tab:orange", ms=8), "reached only without contact"),
+    (neither, dict(color="0.7", ms=4), "not reached"),
+]:
+    ax.plot(*targets[mask].T, "o", ls="none", label=f"{label} ({mask.sum()})", **style)
+ax.plot(*targets[predicted].T, "s", ms=12, mfc="none", mec="black", ls="none",
+        label=f"arcs predict reachable without contact ({predicted.sum()})")
+ax.plot(*targets[near & ~clears].T, "s", ms=12, mfc="none", mec="tab:red", ls="none",
+        label=f"an arc reaches it, through the obstacle ({np.sum(near & ~clears)})")
+ax.plot(*grid[inside].T, "x", color="tab:red", ls="none", label=f"excluded: in the obstacle ({inside.sum()})")
+if len(too_far):
+    ax.plot(*too_far.T, "x", color="0.4", ls="none", label=f"excluded: beyond L_max ({len(too_far)})")
+ax.set_xlim(xs[0] - 0.08, xs[-1] + 0.08)
+ax.set_ylim(ys[0] - 0.08, ys[-1] + 0.08)
+ax.set_aspect("equal")
+ax.set_xlabel("x [m]")
+ax.set_ylabel("y [m]")
+ax.set_title(f"tip positions reached ({N_STARTS} starts, heading free)", fontsize=10)
+ax.grid(alpha=0.3)
+ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)
+
+idx = np.flatnonzero(contact_only)
+rs = [runs[True][i] for i in idx]
+pick = rs[np.argmin([r.tip_pose[0] for r in rs])]  # the one farthest behind the obstacle
+plot_plan(pick, axes[1], title="plans of the targets reached only with contact\\n"
+          "(the red arrow is the seed heading, not enforced)")
+for r in rs:
+    if r is not pick:
+        pts = np.asarray(sc.backbone(seg, r.q, 101))
+        axes[1].plot(pts[:, 0], pts[:, 1], color="tab:blue", lw=0.8, alpha=0.6)
+axes[1].plot([], [], color="tab:blue", lw=0.8, label="other contact-only plans")
+axes[1].legend(fontsize=8, loc="lower right")
+fig.tight_layout()
+plt.show()"""),
+("md", """Targets reached only with contact lie in the sector whose arcs would pass through the obstacle
+(red squares), on or just inside the inner edge of the band of arc tips: pressed against the
+obstacle near its base, the arm bends more than an arc and its tip ends closer to the base. The contact-free map
+agrees with the arcs when the off-diagonal entries of the table above are zero; a grid point
+near the edge of the black line may fall on either side. These maps are lower bounds: a target
+counts as reached when one of its few starts is solved (the cell above prints how many starts
+solved the reached targets)."""),
+("md", """## How long it takes
+The batch's `compile_s` and `solve_s` are those of the whole call, the same on every result.
+Time per problem is the solve time over the number of problems (printed in the batch cell
+above); the cell below sums it up."""),
+("code", """for contact, rs in runs.items():
+    r = rs[0]
+    print(f"contact {'on ' if contact else 'off'}: compile {r.compile_s:.1f} s, solve {r.solve_s:.2f} s "
+          f"for {len(rs)} problems -> {1e3 * r.solve_s / len(rs):.0f} ms a problem; "
+          f"with the compile {(r.compile_s + r.solve_s) / len(rs):.2f} s a problem")"""),
+]
+
+NOTEBOOKS = {
+    "01_model_tour": tour,
+    "02_gradient_checks": grad,
+    "03_planning_behind_an_obstacle": planning,
+    "04_batch_and_sweep": batch,
+}
+which = sys.argv[1:] or list(NOTEBOOKS)
+unknown = sorted(set(which) - set(NOTEBOOKS))
+if unknown:
+    sys.exit(f"unknown notebook(s) {unknown}; choose from {list(NOTEBOOKS)}")
+for name, cells in NOTEBOOKS.items():
     if name not in which:
         continue
     n = nb(cells)
+    t0 = time.perf_counter()
     NotebookClient(n, timeout=300, kernel_name="python3").execute()
     nbf.write(n, Path(__file__).parent / f"{name}.ipynb")
-    print("wrote", name)
+    print(f"wrote {name} (executed in {time.perf_counter() - t0:.0f} s)")
