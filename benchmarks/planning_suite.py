@@ -95,6 +95,7 @@ def main():
                 r.n_solved,
                 r.solve_s,
                 r.position_error,
+                verdict,
                 free.status.name,
                 free.n_solved,
                 free.solve_s,
@@ -136,9 +137,10 @@ def main():
         "starts solved | solve [s] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for i, st, ns, t, e, fst, fns, ft in rows:
+    for i, st, ns, t, e, verdict, fst, fns, ft in rows:
         lines.append(
-            f"| {i} | {st.lower()} | {ns} | {t:.2f} | {e:.1e} | {fst.lower()} | {fns} | {ft:.2f} |"
+            f"| {i} | {st.lower()} | {ns} | {t:.2f} | {e:.1e} | {verdict} | {fst.lower()} | {fns} "
+            f"| {ft:.2f} |"
         )
     out = HERE / "results" / "planning_suite.md"
     out.parent.mkdir(exist_ok=True)

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from ._basis import bending_weights
-from ._kinematics import _heading, _point_jacobian
+from ._kinematics import _heading, _point_jacobian_closed
 from ._segment import Segment
 from ._validate import check_finite, check_q, check_sigma
 
@@ -32,7 +32,8 @@ def _normal(phi):
 
 
 def _alpha_jacobian(seg: Segment, q, sigma):
-    return _point_jacobian(seg, q, sigma)[:, :-1]
+    """dP(sigma)/dalpha [m/rad], closed form (tests compare it with autodiff)."""
+    return _point_jacobian_closed(seg, q, sigma)[:, :-1]
 
 
 def _equilibrium_residual(seg: Segment, q, forces, contact_sigma, contact_force, load_sigma, load):

@@ -19,7 +19,41 @@ from ._validate import check_q, check_sigma
 
 
 def _heading(seg: Segment, q, sigma):
-    return jnp.tensordot(q[:-1], heading_basis(seg.n_modes, sigma), axes=1)
+    return _phase(q[:-1], heading_basis(seg.n_modes, sigma))
+
+
+def _phase(alpha, b):
+    """phi at the nodes, sum_k alpha_k b_k, spelled out: under vmap, XLA's CPU dot over so few
+    terms is several times slower than these fused multiply-adds."""
+    return sum(alpha[k] * b[k] for k in range(alpha.shape[0]))
+
+
+def _moments(seg: Segment, q, sigma):
+    """The Gauss–Legendre moments sigma sum_j w_j [1, b_1..b_n](sigma t_j) [cos, sin] phi_j.
+
+    Returns (m_cos, m_sin), each (n+1,), dimensionless: P = L [m_cos[0], m_sin[0]],
+    dP/dalpha_k = L [-m_sin[k], m_cos[k]] and dP/dL = [m_cos[0], m_sin[0]].
+    """
+    t, w = gauss_legendre01(seg.n_nodes)
+    b = heading_basis(seg.n_modes, sigma * t)
+    s, c = _sincos(_phase(q[:-1], b))
+    wb = sigma * jnp.concatenate([w[None], w * b])
+    return wb @ c, wb @ s
+
+
+def _jacobian_from_moments(q, m_cos, m_sin):
+    L = q[-1]
+    return jnp.stack(
+        [
+            jnp.concatenate([-L * m_sin[1:], m_cos[:1]]),
+            jnp.concatenate([L * m_cos[1:], m_sin[:1]]),
+        ]
+    )
+
+
+def _point_jacobian_closed(seg: Segment, q, sigma):
+    """dP(sigma)/dq (2, n + 1) from the moments: one pass of first-order work (no nested AD)."""
+    return _jacobian_from_moments(q, *_moments(seg, q, sigma))
 
 
 def _curvature(seg: Segment, q, sigma):
@@ -40,6 +74,25 @@ def _tip_pose(seg: Segment, q):
 
 def _backbone(seg: Segment, q, sigmas):
     return jax.vmap(lambda s: _point(seg, q, s))(sigmas)
+
+
+def panel_nodes(seg: Segment, n_panels: int) -> int:
+    """Gauss nodes per panel of :func:`_grid_points`: the segment's rule spread over the panels,
+    plus 5 (within 1e-12 L of :func:`_point` for n_modes <= 6, |alpha_k| <= 2 pi; tested)."""
+    return 5 + -(-seg.n_nodes // n_panels)
+
+
+def _grid_points(seg: Segment, q, n_panels: int):
+    """Backbone points [m] at sigma = 0, 1/n_panels, ..., 1, shape (n_panels + 1, 2).
+
+    Composite Gauss–Legendre: each panel's integral once, then a cumulative sum, so the whole
+    grid costs n_panels * panel_nodes heading evaluations instead of one full rule a point.
+    """
+    t, w = gauss_legendre01(panel_nodes(seg, n_panels))
+    sigma = (jnp.arange(n_panels)[:, None] + t[None, :]) / n_panels
+    sin_phi, cos_phi = _sincos(_heading(seg, q, sigma))
+    panels = jnp.stack([cos_phi @ w, sin_phi @ w], axis=-1) * (q[-1] / n_panels)
+    return jnp.concatenate([jnp.zeros((1, 2), panels.dtype), jnp.cumsum(panels, axis=0)])
 
 
 def _point_jacobian(seg: Segment, q, sigma):

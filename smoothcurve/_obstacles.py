@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._kinematics import _backbone
+from ._kinematics import _grid_points
 from ._validate import check_finite
 
 
@@ -75,5 +75,5 @@ def dense_min_gap(seg, q, obstacles: Obstacles, n_points: int = 1001):
     """
     if obstacles.count == 0:
         return jnp.asarray(jnp.inf)
-    pts = _backbone(seg, q, jnp.linspace(0.0, 1.0, n_points))
+    pts = _grid_points(seg, q, n_points - 1)  # sigma = linspace(0, 1, n_points)
     return jnp.min(jax.vmap(lambda p: gaps(obstacles, p))(pts))

@@ -27,14 +27,16 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._energy import _equilibrium_residual, _normal
-from ._kinematics import _heading, _point, _tip_pose
+from ._basis import bending_weights
+from ._energy import _alpha_jacobian, _equilibrium_residual, _normal
+from ._kinematics import _grid_points, _heading, _point, _tip_pose
 from ._obstacles import Obstacles, dense_min_gap, gaps, nearest
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained
@@ -270,8 +272,8 @@ def _inequalities(z, params):
     seg = problem.segment
     _, f, c, y, _ = _unpack(problem, z)
     _, q, _, _ = _physical(problem, z)
-    sig = jnp.arange(1, problem.n_check + 1) / problem.n_check
-    check = jax.vmap(lambda s: gaps(problem.obstacles, _point(seg, q, s)))(sig).ravel()
+    pts = _grid_points(seg, q, problem.n_check)[1:]  # sigma = 1/n_check .. 1
+    check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts).ravel()
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
     return jnp.concatenate([-check / seg.L0, -g / seg.L0, -lam, g / seg.L0 * lam - y])
 
@@ -294,7 +296,7 @@ def _bounds(problem: PlanningProblem, contact, y_max):
     return lower, upper
 
 
-def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
+def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     m, n = problem.n_contacts, problem.segment.n_modes
     ku, kf, kc, ka, kb = jax.random.split(key, 5)
     u = jax.random.uniform(ku, (n_starts, 2))
@@ -308,13 +310,86 @@ def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
     return jnp.concatenate([u, f, c, y, jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=1)
 
 
-# Measured on 8-10 planted scenarios (64 starts, 2 cores): 40 outer steps cost 6-8 s a batch
-# with the same scenarios solved as 8 steps at 1.3-1.8 s; rho_init = 1e3 with a 0.01 decrease
-# test halves the outer steps of good starts (about 10 -> 4-6).
+_SEED_GRID = 100  # backbone points searched for each start's contact
+
+
+def _reaching_start(problem: PlanningProblem, z):
+    """Move one random start onto a shape whose tip is at the target, touching where it is
+    closest to an obstacle, with the forces that best balance it.
+
+    1. Keep alpha_1 (the tip heading) and alpha_3..alpha_n; Newton on (alpha_2, L) puts the tip
+       at the target position.
+    2. Put contact i at the i-th lowest local minimum of the gap along the backbone.
+    3. The equilibrium rows are linear in N_a2 - N_a1 and the contact forces (N_a1 + N_a2 is
+       fixed by L): solve them in the least-squares sense, then clip to the bounds.
+
+    Returns (z, ok); ok is False when Newton did not land within 1e-6 L0 with admissible L and
+    alpha_2, and the caller keeps the random start. Needs n_modes >= 2 and an obstacle.
+    """
+    seg = problem.segment
+    n, m = seg.n_modes, problem.n_contacts
+    u, f, c, y, alpha = _unpack(problem, z)
+    L_max = seg.L0 + 2.0 * problem.force_max / seg.k_axial
+
+    def shape(v):  # v = (alpha_2, L)
+        return jnp.concatenate([alpha[:1], v[:1], alpha[2:], v[1:]])
+
+    def tip_error(v):
+        return _tip_pose(seg, shape(v))[:2] - problem.target[:2]
+
+    def newton(_, v):
+        step = jnp.linalg.solve(jax.jacfwd(tip_error)(v), tip_error(v))
+        return v - jnp.clip(jnp.nan_to_num(step), -1.0, 1.0)
+
+    v = jax.lax.fori_loop(0, 12, newton, jnp.stack([alpha[1], 0.5 * (seg.L0 + L_max)]))
+    q = shape(v)
+    ok = (jnp.linalg.norm(tip_error(v)) <= 1e-6 * seg.L0) & (v[1] >= seg.L0) & (v[1] <= L_max)
+    ok = ok & (jnp.abs(v[0]) <= ALPHA_MAX)
+    # contacts at the lowest local minima of the gap (interior grid points, k = 1..grid-1)
+    pts = _grid_points(seg, q, _SEED_GRID)
+    g = jax.vmap(lambda p: nearest(problem.obstacles, p)[0])(pts)
+    interior = g[1:-1]
+    is_min = (interior <= g[:-2]) & (interior <= g[2:])
+    order = jnp.argsort(jnp.where(is_min, interior, jnp.inf))[:m]
+    found = jnp.take(is_min, order)
+    c_new = jnp.where(found, (order + 1) / _SEED_GRID, c)
+    # forces: -EI/L W alpha + d D e_1 + sum_i F_i J_i^T n_i = 0, with D = N_a2 - N_a1
+    phi = jax.vmap(lambda s: _heading(seg, q, s))(c_new)
+    cols = jax.vmap(lambda s, p: _alpha_jacobian(seg, q, s).T @ _normal(p))(c_new, phi)
+    A = jnp.concatenate([seg.d * jnp.eye(n)[:, :1], (cols * found[:, None]).T], axis=1)
+    b = seg.EI / q[-1] * bending_weights(n) * q[:-1]
+    sol = jnp.linalg.lstsq(A, b)[0]
+    total = seg.k_axial * (q[-1] - seg.L0)
+    forces = 0.5 * jnp.stack([total - sol[0], total + sol[0]])
+    u_new = jnp.clip(forces / problem.force_max, 0.0, 1.0)
+    f_new = jnp.where(found, jnp.clip(sol[1:] / problem.contact_force_max, -1.0, 1.0), f)
+    z_new = jnp.concatenate([u_new, f_new, c_new, y, q[:-1]])
+    ok = ok & jnp.all(jnp.isfinite(z_new))
+    return jnp.where(ok, z_new, z), ok
+
+
+@functools.partial(jax.jit, static_argnames=("n_starts", "contact"))
+def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
+    """The starts: random, then (with contact) moved onto target-reaching contact shapes.
+
+    On the 20-scenario planted suite (64 starts, seed i for scenario i) the reaching starts
+    raised the fraction of starts solved from 19% to 72%; a start whose Newton step fails stays
+    random (about a quarter of them).
+    """
+    z = _random_starts(problem, key, n_starts, contact)
+    if not contact or problem.segment.n_modes < 2:
+        return z
+    return jax.vmap(lambda zi: _reaching_start(problem, zi)[0])(z)
+
+
+# The budget, from benchmarks/plan_options.py (20 planted scenarios, 64 reaching starts, 2
+# cores): 8 x 15 (outer x inner) steps solved 20/20 at 0.45 s a batch, 6 x 10 20/20 at 0.25 s,
+# 4 x 10 17/20 at 0.19 s. rho_init = 1e3 with a 0.01 decrease test halves the outer steps of good
+# starts (about 10 -> 4-6).
 PLAN_OPTIONS = SolverOptions(
     least_squares=True,
-    max_steps=8,
-    max_inner_steps=15,
+    max_steps=6,
+    max_inner_steps=10,
     rho_init=1e3,
     violation_decrease=0.01,
     inner_tol_init=1e-6,
@@ -322,26 +397,40 @@ PLAN_OPTIONS = SolverOptions(
     complementarity_tol=1e-10,
     stationarity_tol=1e-7,
 )
+# Contact off, the best a start can do is an arc grazing the obstacle, which the check points
+# only approach slowly: it keeps the longer budget (8 x 15) the planner had before the reaching
+# starts, so that its plan is an equilibrium (at 6 x 10 the example's was not, to 1.4e-8 N m).
+FREE_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=15)
 # (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity
 _STAGES = ((1.0, 1.0), (0.0, 0.0))
 
 
 def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptions):
-    """Run the stages with one compiled solve (a scan over the stage parameters)."""
+    """Run the stages with one compiled solve (a scan over the stage parameters).
+
+    With contact off the contact forces are held at exactly zero: every function sees z with
+    its f entries masked, so a loosely converged bound cannot leak a small force into the plan.
+    """
     stages = jnp.asarray(_STAGES)
+    m = problem.n_contacts
+    keep = jnp.ones_like(z0) if contact else jnp.ones_like(z0).at[2 : 2 + m].set(0.0)
+
+    def masked(fn):
+        return fn if contact else (lambda z, p: fn(z * keep, p))
 
     def stage(z, s):
         lower, upper = _bounds(problem, contact, s[1])
         sol = solve_constrained(
-            _residual,
+            masked(_residual),
             jnp.clip(z, lower, upper),
             (problem, {"heuristics": s[0]}),
-            eq=_equalities,
-            ineq=_inequalities,
+            eq=masked(_equalities),
+            ineq=masked(_inequalities),
             lower=lower,
             upper=upper,
             options=options,
         )
+        sol = dataclasses.replace(sol, x=sol.x * keep)
         return sol.x, sol
 
     _, sols = jax.lax.scan(stage, z0, stages)
@@ -541,7 +630,7 @@ def plan(
     *,
     contact: bool = True,
     tolerances: Tolerances = Tolerances(),  # noqa: B008
-    options: SolverOptions = PLAN_OPTIONS,
+    options: SolverOptions | None = None,
     verify: bool = True,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
@@ -556,13 +645,15 @@ def plan(
         n_starts: number of random starts, >= 1.
         contact: False fixes every contact force at zero (obstacles stay solid): report Fig. 4a.
         tolerances: what counts as solved.
-        options: the augmented-Lagrangian settings of every stage.
+        options: the augmented-Lagrangian settings of every stage; by default
+            ``PLAN_OPTIONS``, or ``FREE_PLAN_OPTIONS`` with contact off.
         verify: check the best solved plan with the forward statics (:func:`smoothcurve.verify`).
     """
     _check_n_starts(n_starts)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     z0s = _initial_guesses(problem, key, n_starts, contact)
+    options = _default_options(options, contact)
     cache_key = (problem.key, n_starts, contact, tolerances, options)
     static = dict(contact=contact, tol=tolerances, options=options)
     starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
@@ -576,7 +667,7 @@ def plan_batch(
     *,
     contact: bool = True,
     tolerances: Tolerances = Tolerances(),  # noqa: B008
-    options: SolverOptions = PLAN_OPTIONS,
+    options: SolverOptions | None = None,
     verify: bool = False,
 ) -> list[PlanResult]:
     """Plan many problems at once: one compiled call over problems x starts (a nested ``vmap``).
@@ -611,6 +702,7 @@ def plan_batch(
             for i, p in enumerate(problems)
         ]
     )
+    options = _default_options(options, contact)
     cache_key = ("batch", len(problems), treedef, n_starts, contact, tolerances, options)
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options)
     out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, z0s), static)
@@ -618,6 +710,14 @@ def plan_batch(
         _finish(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts, verify)
         for i, p in enumerate(problems)
     ]
+
+
+def _default_options(options, contact):
+    if options is None:
+        return PLAN_OPTIONS if contact else FREE_PLAN_OPTIONS
+    if not isinstance(options, SolverOptions):
+        raise TypeError(f"options must be a SolverOptions, got {type(options).__name__}")
+    return options
 
 
 def _check_n_starts(n_starts):

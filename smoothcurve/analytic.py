@@ -38,7 +38,18 @@ import numpy as np
 
 from ._basis import bending_weights, gauss_legendre01, heading_basis
 from ._energy import _actuation, _check_forces, _equilibrium_residual, _potential_energy
-from ._kinematics import _curvature, _heading, _point, _point_jacobian, _tip_jacobian, _tip_pose
+from ._kinematics import (
+    _curvature,
+    _heading,
+    _jacobian_from_moments,
+    _moments,
+    _phase,
+    _point,
+    _point_jacobian,
+    _point_jacobian_closed,
+    _tip_jacobian,
+    _tip_pose,
+)
 from ._segment import Segment
 from ._trig import _sincos
 from ._validate import check_q, check_sigma
@@ -68,37 +79,7 @@ def _dheading_dL(seg: Segment, q, sigma):
     return -sigma * _curvature(seg, q, sigma)
 
 
-def _phase(alpha, b):
-    """phi at the nodes, sum_k alpha_k b_k, spelled out: under vmap, XLA's CPU dot over so few
-    terms is several times slower than these fused multiply-adds."""
-    return sum(alpha[k] * b[k] for k in range(alpha.shape[0]))
-
-
-def _moments(seg: Segment, q, sigma):
-    """The Gauss–Legendre moments sigma sum_j w_j [1, b_1..b_n](sigma t_j) [cos, sin] phi_j.
-
-    Returns (m_cos, m_sin), each (n+1,), dimensionless: P = L [m_cos[0], m_sin[0]],
-    dP/dalpha_k = L [-m_sin[k], m_cos[k]] and dP/dL = [m_cos[0], m_sin[0]].
-    """
-    t, w = gauss_legendre01(seg.n_nodes)
-    b = heading_basis(seg.n_modes, sigma * t)
-    s, c = _sincos(_phase(q[:-1], b))
-    wb = sigma * jnp.concatenate([w[None], w * b])
-    return wb @ c, wb @ s
-
-
-def _jacobian_from_moments(q, m_cos, m_sin):
-    L = q[-1]
-    return jnp.stack(
-        [
-            jnp.concatenate([-L * m_sin[1:], m_cos[:1]]),
-            jnp.concatenate([L * m_cos[1:], m_sin[:1]]),
-        ]
-    )
-
-
-def _point_jacobian_analytic(seg: Segment, q, sigma):
-    return _jacobian_from_moments(q, *_moments(seg, q, sigma))
+_point_jacobian_analytic = _point_jacobian_closed  # the kernel the equilibrium residual uses
 
 
 def _dpoint_dalpha(seg: Segment, q, sigma):

@@ -11,6 +11,7 @@ from scipy.integrate import quad
 
 import smoothcurve as sc
 from smoothcurve._basis import heading_basis, legendre
+from smoothcurve._kinematics import _grid_points
 from smoothcurve.reference import ELASTICA_TABLE, elastica_tip
 
 
@@ -55,6 +56,21 @@ def test_quadrature_accuracy_rule(n_modes):
                 ]
             )
             np.testing.assert_allclose(sc.point(seg, q, sigma), ref, rtol=0, atol=1e-12 * L)
+
+
+@pytest.mark.parametrize("n_modes", [1, 3, 6])
+def test_grid_points_match_the_full_rule(n_modes):
+    """Composite panels + cumulative sum (check points, dense check) agree with point()."""
+    rng = np.random.default_rng(10 + n_modes)
+    seg = sc.Segment(n_modes=n_modes)
+    corners = [np.array(c) * 2 * np.pi for c in itertools.product([-1, 1], repeat=n_modes)]
+    configs = corners[:8] + [rng.uniform(-2 * np.pi, 2 * np.pi, n_modes) for _ in range(30)]
+    grid = jax.jit(_grid_points, static_argnums=(0, 2))
+    for n_panels in (1, 7, 20, 1000):
+        for alpha in configs:
+            q = jnp.asarray(np.append(alpha, rng.uniform(0.3, 2.0)))
+            ref = np.asarray(sc.backbone(seg, q, n_panels + 1))  # one full rule a point
+            np.testing.assert_allclose(grid(seg, q, n_panels), ref, rtol=0, atol=1e-12 * q[-1])
 
 
 @pytest.mark.parametrize("t", [0.3, 1.7, np.pi, 4.0, 5.5, -3.6, 1e-9])
@@ -139,6 +155,9 @@ def test_equilibrium_residual_pieces():
         axis=1,
     )
     np.testing.assert_allclose(with_contact - bare, J.T @ (f * n), rtol=1e-7, atol=1e-9)
+    # ... and with J by forward-mode autodiff (the residual uses the closed-form moments)
+    J_ad = np.asarray(sc.point_jacobian(seg, q, c))[:, :3]
+    np.testing.assert_allclose(with_contact - bare, J_ad.T @ (f * n), rtol=1e-13, atol=1e-15)
     # a dead load equals a contact force with the same vector
     as_load = sc.equilibrium_residual(seg, q, forces, loads=([c], [f * n]))
     np.testing.assert_allclose(as_load, with_contact, rtol=1e-13, atol=1e-14)

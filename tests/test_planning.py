@@ -265,3 +265,36 @@ def test_plan_batch_rejects_mixed_shapes(example):
         sc.plan_batch([], 0, N_STARTS)
     with pytest.raises(ValueError, match="n_starts"):
         sc.plan_batch([example], 0, 0)
+
+
+def test_reaching_starts_touch_the_obstacle_at_the_target(example):
+    """The seeded starts: tip at the target, contact at a gap minimum, forces within bounds."""
+    from smoothcurve._planning import _physical, _random_starts, _reaching_start
+
+    seg = example.segment
+    z0 = _random_starts(example, jax.random.key(3), 32, True)
+    moved = jax.jit(jax.vmap(lambda z: _reaching_start(example, z)))
+    zs, ok = moved(z0)
+    assert 0.3 < float(np.mean(ok)) <= 1.0, "most random starts can be moved"
+    lower, upper = (np.asarray(b) for b in sc._planning._bounds(example, True, 1.0))
+    centre = np.asarray(example.obstacles.centers[0])
+    radius = float(example.obstacles.radii[0])
+    unclipped = 0
+    for z, good, z_random in zip(np.asarray(zs), np.asarray(ok), np.asarray(z0), strict=True):
+        if not good:
+            np.testing.assert_array_equal(z, z_random)  # a failed move keeps the random start
+            continue
+        assert np.all(z >= lower - 1e-15) and np.all(z <= upper + 1e-15)
+        forces, q, cs, _ = _physical(example, jnp.asarray(z))
+        tip = np.asarray(sc.tip_pose(seg, q))
+        assert tip[2] == float(z_random[-seg.n_modes])  # alpha_1 (the tip heading) is kept
+        if not np.all((z[:2] > 0) & (z[:2] < 1)):
+            continue  # clipped forces change L, and so the shape: the rest holds before clipping
+        unclipped += 1
+        assert np.hypot(*(tip[:2] - np.asarray(example.target[:2]))) <= 1e-6
+        # the contact sits where the backbone comes closest to the obstacle (locally)
+        sig = np.linspace(0.0, 1.0, 401)
+        gap = np.linalg.norm(np.asarray(sc.backbone(seg, q, 401)) - centre, axis=1) - radius
+        gap_c = np.linalg.norm(np.asarray(sc.point(seg, q, float(cs[0]))) - centre) - radius
+        assert gap[np.abs(sig - float(cs[0])) <= 0.02].min() >= gap_c - 1e-4
+    assert unclipped >= 3, "some starts need no clipping"
