@@ -268,8 +268,10 @@ from smoothcurve._config import example_path
 from smoothcurve._scenarios import planted_suite
 from smoothcurve.plotting import plot_comparison, plot_plan, plot_starts
 
+# the compiled planners are kept on disk: a second run of this notebook does not compile again
+print("compilation cache:", sc.enable_compilation_cache())
 # one start count for the whole notebook: each new n_starts (or contact on/off) compiles again
-N_STARTS = 128"""),
+N_STARTS = 16"""),
 ("md", """## Contact off and contact on (report Fig. 4)
 `plan(..., contact=False)` fixes every contact force at zero; the obstacle stays solid. The
 printed summaries give each plan's status, forces, tip error and contact (arc fraction σ and
@@ -347,10 +349,10 @@ C(N − s, k) / C(N, k), so
 p(k) = 1 − C(N − s, k) / C(N, k),
 
 with p(1) = s/N and p(N) = 1 whenever s > 0. (For k ≪ N this is close to 1 − (1 − s/N)^k, the
-rate for independent starts.) The scenarios are planted (`planted_suite(6, seed=0)`): each has a
+rate for independent starts.) The scenarios are planted (`planted_suite(12, seed=0)`): each has a
 hidden contact solution and no contact-free arc near its target. All use the compiled program of
 the contact plan above, since they have the same shape and start count."""),
-("code", """suite = planted_suite(6, seed=0)
+("code", """suite = planted_suite(12, seed=0)
 t0 = time.perf_counter()
 runs = [sc.plan(s.problem, jax.random.key(i), N_STARTS, verify=False) for i, s in enumerate(suite)]
 elapsed = time.perf_counter() - t0
@@ -365,7 +367,7 @@ ks = np.arange(1, N_STARTS + 1)
 p = np.array([[p_success(N_STARTS, r.n_solved, k) for k in ks] for r in runs])
 for i, r in enumerate(runs):
     print(f"scenario {i}: {r.status.name.lower():12s} {r.n_solved:3d}/{N_STARTS} starts solved, "
-          f"p(1) = {p[i, 0]:.3f}, p(16) = {p[i, 15]:.3f}, p(64) = {p[i, 63]:.3f}")
+          f"p(1) = {p[i, 0]:.3f}, p(2) = {p[i, 1]:.3f}, p(4) = {p[i, 3]:.3f}, p(8) = {p[i, 7]:.3f}")
 mean = p.mean(axis=0)
 for target in (0.5, 0.9, 0.99):
     k = ks[np.argmax(mean >= target)] if np.any(mean >= target) else None
@@ -451,6 +453,7 @@ from smoothcurve._config import example_path
 from smoothcurve._scenarios import arc_pose_distance
 from smoothcurve.plotting import plot_plan
 
+print("compilation cache:", sc.enable_compilation_cache())  # a second run does not compile again
 example, _ = sc.load_problem(example_path())
 seg, obstacles = example.segment, example.obstacles
 centre, radius = np.asarray(obstacles.centers[0]), float(obstacles.radii[0])

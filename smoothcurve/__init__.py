@@ -10,6 +10,7 @@ jax.config.update("jax_enable_x64", True)
 
 from . import actuators as actuators  # noqa: E402
 from . import analytic as analytic  # noqa: E402
+from ._cache import enable_compilation_cache as enable_compilation_cache  # noqa: E402
 from ._config import load_problem as load_problem  # noqa: E402
 from ._energy import equilibrium_residual as equilibrium_residual  # noqa: E402
 from ._energy import length_residual as length_residual  # noqa: E402

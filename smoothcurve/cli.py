@@ -4,23 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
-
-def _enable_compilation_cache() -> Path:
-    """Turn on JAX's persistent compilation cache, so a repeat run does not compile again."""
-    import jax
-
-    cache = Path(
-        os.environ.get("SMOOTHCURVE_CACHE_DIR", Path.home() / ".cache" / "smoothcurve" / "jax")
-    )
-    cache.mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(cache))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return cache
+from ._cache import enable_compilation_cache
 
 
 def _calibrated_area(path):
@@ -57,7 +44,7 @@ def _cmd_plan(args) -> int:
     if starts < 1:
         _progress(f"error: --starts must be >= 1, got {starts}")
         return 2
-    cache = _enable_compilation_cache()
+    cache = enable_compilation_cache()
     contact = not args.no_contact
     _progress(
         f"planning {path}: {starts} starts, seed {seed}, contact "
@@ -112,7 +99,7 @@ def _cmd_statics(args) -> int:
             return 2
         args.forces = [area * pressure_to_pa(p, args.units) for p in args.pressures]
         _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
-    _enable_compilation_cache()
+    enable_compilation_cache()
     return statics_command(args)
 
 

@@ -12,7 +12,7 @@ from smoothcurve._config import ConfigError, example_path, load_problem, parse_p
 from smoothcurve._planning import _compiled
 from smoothcurve._scenarios import arc_pose_distance, planted_suite
 
-N_STARTS = 8  # every test here shares one compile per contact mode
+N_STARTS = 16  # every test here shares one compile per contact mode (notebook 03 too)
 
 
 @pytest.fixture(scope="module")

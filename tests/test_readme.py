@@ -20,6 +20,6 @@ def test_readme_main_job_command_is_the_example(tmp_path, capsys):
 
     text = README.read_text()
     assert "smoothcurve plan --example --plot plan.png --json plan.json" in text
-    code = main(["plan", "--example", "--starts", "8", "--plot", str(tmp_path / "plan.png")])
+    code = main(["plan", "--example", "--starts", "16", "--plot", str(tmp_path / "plan.png")])
     assert code == 0 and (tmp_path / "plan.png").stat().st_size > 10_000
     assert "status: solved" in capsys.readouterr().out
