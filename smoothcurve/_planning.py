@@ -303,9 +303,11 @@ def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     f = jax.random.uniform(kf, (n_starts, m), minval=-1.0, maxval=1.0) * (1.0 if contact else 0.0)
     c = jax.random.uniform(kc, (n_starts, m), minval=0.05, maxval=0.95)
     y = jnp.zeros((n_starts, m))
-    # the tip heading is exactly alpha_1, so alpha_1 starts near the target heading; the higher
-    # modes span the range seen in contact shapes (|alpha_k| up to about 4.5 on the planted suite)
-    a1 = problem.target[2] + jax.random.uniform(ka, (n_starts, 1), minval=-0.1, maxval=0.1)
+    # the tip heading is exactly alpha_1, so alpha_1 starts near the target heading (anywhere
+    # within pi of it when the heading has no weight); the higher modes span the range seen in
+    # contact shapes (|alpha_k| up to about 4.5 on the planted suite)
+    spread = jnp.where(jnp.asarray(problem.weights.Q)[2] > 0, 0.1, jnp.pi)
+    a1 = problem.target[2] + spread * jax.random.uniform(ka, (n_starts, 1), minval=-1, maxval=1)
     rest = jax.random.uniform(kb, (n_starts, n - 1), minval=-3.0, maxval=3.0)
     return jnp.concatenate([u, f, c, y, jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=1)
 
