@@ -7,6 +7,8 @@ Lengths are in m, headings in rad, curvature in 1/m.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -82,17 +84,60 @@ def panel_nodes(seg: Segment, n_panels: int) -> int:
     return 5 + -(-seg.n_nodes // n_panels)
 
 
+def _grid_moments(seg: Segment, q, n_panels: int):
+    """Cumulative composite-rule moments on the grid sigma_k = k / n_panels, k = 0..n_panels.
+
+    Returns (m_cos, m_sin), each (n_panels + 1, n + 1), dimensionless: column 0 integrates
+    [cos, sin] phi and column i >= 1 integrates b_i [cos, sin] phi over [0, sigma_k], so that
+    P_k = L [m_cos[k, 0], m_sin[k, 0]] (the same layout as :func:`_moments`, a row a point).
+    Only the segment's static fields (n_modes, n_nodes) are used.
+    """
+    t, w = gauss_legendre01(panel_nodes(seg, n_panels))
+    sigma = (jnp.arange(n_panels)[:, None] + t[None, :]) / n_panels  # (n_panels, nodes)
+    b = heading_basis(seg.n_modes, sigma)
+    sin_phi, cos_phi = _sincos(_phase(q[:-1], b))
+    wb = jnp.concatenate([jnp.ones_like(b[:1]), b]) * (w / n_panels)  # (n + 1, n_panels, nodes)
+    zero = jnp.zeros((1, seg.n_modes + 1), sin_phi.dtype)
+
+    def cumulative(f):
+        return jnp.concatenate([zero, jnp.cumsum(jnp.sum(wb * f, axis=-1).T, axis=0)])
+
+    return cumulative(cos_phi), cumulative(sin_phi)
+
+
+def _grid_points_plain(seg: Segment, q, n_panels: int):
+    m_cos, m_sin = _grid_moments(seg, q, n_panels)
+    return q[-1] * jnp.stack([m_cos[:, 0], m_sin[:, 0]], axis=-1)
+
+
 def _grid_points(seg: Segment, q, n_panels: int):
     """Backbone points [m] at sigma = 0, 1/n_panels, ..., 1, shape (n_panels + 1, 2).
 
     Composite Gauss–Legendre: each panel's integral once, then a cumulative sum, so the whole
-    grid costs n_panels * panel_nodes heading evaluations instead of one full rule a point.
+    grid costs n_panels * panel_nodes heading evaluations instead of one full rule a point. Its
+    derivative in q comes from the same moments (one primal pass, then a (2, n + 1) Jacobian a
+    point times the tangent), which under ``jacfwd`` of the planner's constraints is cheaper
+    than pushing every tangent through the quadrature. The points depend on q and the static
+    fields only. tests/test_model.py checks the derivative against autodiff of
+    :func:`_grid_points_plain`.
     """
-    t, w = gauss_legendre01(panel_nodes(seg, n_panels))
-    sigma = (jnp.arange(n_panels)[:, None] + t[None, :]) / n_panels
-    sin_phi, cos_phi = _sincos(_heading(seg, q, sigma))
-    panels = jnp.stack([cos_phi @ w, sin_phi @ w], axis=-1) * (q[-1] / n_panels)
-    return jnp.concatenate([jnp.zeros((1, 2), panels.dtype), jnp.cumsum(panels, axis=0)])
+    return _grid_points_q(q, seg.n_modes, seg.n_nodes, n_panels)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1, 2, 3))
+def _grid_points_q(q, n_modes, n_nodes, n_panels):
+    return _grid_points_plain(Segment(n_modes=n_modes, n_nodes=n_nodes), q, n_panels)
+
+
+@_grid_points_q.defjvp
+def _grid_points_jvp(n_modes, n_nodes, n_panels, primals, tangents):
+    (q,), (q_dot,) = primals, tangents
+    m_cos, m_sin = _grid_moments(Segment(n_modes=n_modes, n_nodes=n_nodes), q, n_panels)
+    L = q[-1]
+    points = L * jnp.stack([m_cos[:, 0], m_sin[:, 0]], axis=-1)
+    d_alpha = L * jnp.stack([-m_sin[:, 1:], m_cos[:, 1:]], axis=1)  # (n_panels + 1, 2, n)
+    d_L = jnp.stack([m_cos[:, 0], m_sin[:, 0]], axis=-1)  # (n_panels + 1, 2)
+    return points, d_alpha @ q_dot[:-1] + d_L * q_dot[-1]
 
 
 def _point_jacobian(seg: Segment, q, sigma):

@@ -385,13 +385,15 @@ def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
 
 
 # The budget, from benchmarks/plan_options.py (20 planted scenarios, 64 reaching starts, 2
-# cores): 8 x 15 (outer x inner) steps solved 20/20 at 0.45 s a batch, 6 x 10 20/20 at 0.25 s,
-# 4 x 10 17/20 at 0.19 s. rho_init = 1e3 with a 0.01 decrease test halves the outer steps of good
-# starts (about 10 -> 4-6).
+# cores; outer x inner steps, scenarios solved, median batch): 8 x 15 20/20 0.38 s, 6 x 10 20/20
+# 0.21 s, 6 x 5 20/20 0.11 s, 6 x 3 20/20 0.09 s, 4 x 5 17/20 0.11 s. Short inexact inner solves
+# lose nothing (each outer step updates the multipliers anyway), and the batch runs as long as
+# its slowest start, so a small inner cap is what makes it fast. rho_init = 1e3 with a 0.01
+# decrease test halves the outer steps of good starts (about 10 -> 4-6).
 PLAN_OPTIONS = SolverOptions(
     least_squares=True,
     max_steps=6,
-    max_inner_steps=10,
+    max_inner_steps=5,
     rho_init=1e3,
     violation_decrease=0.01,
     inner_tol_init=1e-6,

@@ -11,7 +11,7 @@ from scipy.integrate import quad
 
 import smoothcurve as sc
 from smoothcurve._basis import heading_basis, legendre
-from smoothcurve._kinematics import _grid_points
+from smoothcurve._kinematics import _grid_points, _grid_points_plain
 from smoothcurve.reference import ELASTICA_TABLE, elastica_tip
 
 
@@ -71,6 +71,12 @@ def test_grid_points_match_the_full_rule(n_modes):
             q = jnp.asarray(np.append(alpha, rng.uniform(0.3, 2.0)))
             ref = np.asarray(sc.backbone(seg, q, n_panels + 1))  # one full rule a point
             np.testing.assert_allclose(grid(seg, q, n_panels), ref, rtol=0, atol=1e-12 * q[-1])
+    # its hand-written derivative (from the moments) against autodiff through the quadrature
+    q = jnp.asarray(np.append(configs[-1], 1.3))
+    for diff in (jax.jacfwd, jax.jacrev, jax.hessian):
+        mine = diff(lambda q: _grid_points(seg, q, 7).sum(axis=0))(q)
+        plain = diff(lambda q: _grid_points_plain(seg, q, 7).sum(axis=0))(q)
+        np.testing.assert_allclose(mine, plain, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("t", [0.3, 1.7, np.pi, 4.0, 5.5, -3.6, 1e-9])
