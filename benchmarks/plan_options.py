@@ -49,7 +49,7 @@ def main():
     ap.add_argument("--scenarios", type=int, default=20)
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--budgets", default="8x15,6x15,8x10,6x10,5x10,4x10")
+    ap.add_argument("--budgets", default="8x15,6x10,6x6,6x5,6x3,4x5")
     ap.add_argument("--n-check", default="20", help="comma-separated check-point counts")
     args = ap.parse_args()
     suite, path = load_or_build(args.scenarios, args.seed)

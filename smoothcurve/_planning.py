@@ -639,9 +639,11 @@ def plan(
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
-    Runs ``n_starts`` random initial guesses drawn from the PRNG ``key`` in one jitted ``vmap``
-    call and checks each candidate on a dense backbone. The same key gives the same result; a
-    second problem with the same :attr:`PlanningProblem.key` and ``n_starts`` reuses the compile.
+    Runs ``n_starts`` initial guesses drawn from the PRNG ``key`` (random, then moved onto
+    shapes whose tip is at the target and which touch an obstacle where they come closest to
+    it) in one jitted ``vmap`` call and checks each candidate on a dense backbone. The same key
+    gives the same result; a second problem with the same :attr:`PlanningProblem.key` and
+    ``n_starts`` reuses the compile. ``compile_s`` and ``solve_s`` include the starts.
 
     Args:
         problem: the :class:`PlanningProblem`.
@@ -656,11 +658,12 @@ def plan(
     _check_n_starts(n_starts)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
-    z0s = _initial_guesses(problem, key, n_starts, contact)
+    (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     options = _default_options(options, contact)
     cache_key = (problem.key, n_starts, contact, tolerances, options)
     static = dict(contact=contact, tol=tolerances, options=options)
     starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
+    compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     return _finish(problem, starts, compile_s, solve_s, contact, n_starts, verify)
 
 
@@ -682,8 +685,8 @@ def plan_batch(
     and the same result, up to floating-point reassociation in the batch.
 
     Returns one :class:`PlanResult` a problem; their ``compile_s`` and ``solve_s`` are those of
-    the whole batch [s]. ``verify=True`` runs the forward-statics check of every solved plan, one
-    after another (slow for large batches).
+    the whole batch [s] (the starts included). ``verify=True`` runs the forward-statics check of
+    every solved plan, one after another (slow for large batches).
     """
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
@@ -700,20 +703,27 @@ def plan_batch(
     flat = [jax.tree.flatten(p) for p in problems]
     treedef = flat[0][1]
     leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
-    z0s = jnp.stack(
-        [
-            _initial_guesses(p, jax.random.fold_in(key, i), n_starts, contact)
-            for i, p in enumerate(problems)
-        ]
-    )
+    keys = [jax.random.fold_in(key, i) for i in range(len(problems))]
+    z0s, seed_compile_s, seed_s = _timed_starts(problems, keys, n_starts, contact)
     options = _default_options(options, contact)
     cache_key = ("batch", len(problems), treedef, n_starts, contact, tolerances, options)
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options)
-    out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, z0s), static)
+    out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, jnp.stack(z0s)), static)
+    compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     return [
         _finish(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts, verify)
         for i, p in enumerate(problems)
     ]
+
+
+def _timed_starts(problems, keys, n_starts, contact):
+    """Every problem's starts, and the seconds spent (compile: the first call of a shape)."""
+    size = _initial_guesses._cache_size()
+    t0 = time.perf_counter()
+    z0s = [_initial_guesses(p, k, n_starts, contact) for p, k in zip(problems, keys, strict=True)]
+    seconds = time.perf_counter() - t0
+    compiled = _initial_guesses._cache_size() > size
+    return z0s, (seconds if compiled else 0.0), (0.0 if compiled else seconds)
 
 
 def _default_options(options, contact):
