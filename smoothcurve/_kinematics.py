@@ -134,10 +134,9 @@ def _grid_points_jvp(n_modes, n_nodes, n_panels, primals, tangents):
     (q,), (q_dot,) = primals, tangents
     m_cos, m_sin = _grid_moments(Segment(n_modes=n_modes, n_nodes=n_nodes), q, n_panels)
     L = q[-1]
-    points = L * jnp.stack([m_cos[:, 0], m_sin[:, 0]], axis=-1)
+    d_L = jnp.stack([m_cos[:, 0], m_sin[:, 0]], axis=-1)  # (n_panels + 1, 2): the points / L
     d_alpha = L * jnp.stack([-m_sin[:, 1:], m_cos[:, 1:]], axis=1)  # (n_panels + 1, 2, n)
-    d_L = jnp.stack([m_cos[:, 0], m_sin[:, 0]], axis=-1)  # (n_panels + 1, 2)
-    return points, d_alpha @ q_dot[:-1] + d_L * q_dot[-1]
+    return L * d_L, d_alpha @ q_dot[:-1] + d_L * q_dot[-1]
 
 
 def _point_jacobian(seg: Segment, q, sigma):

@@ -691,11 +691,11 @@ def plan_batch(
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
         raise ValueError("problems must be a non-empty sequence of PlanningProblem")
-    keys = {p.key for p in problems}
-    if len(keys) > 1:
+    shapes = {p.key for p in problems}
+    if len(shapes) > 1:
         raise ValueError(
             "plan_batch needs problems of one static shape (PlanningProblem.key: n_modes, "
-            f"n_nodes, follower_force, n_contacts, n_check, obstacle count); got {sorted(keys)}"
+            f"n_nodes, follower_force, n_contacts, n_check, obstacle count); got {sorted(shapes)}"
         )
     _check_n_starts(n_starts)
     key = jax.random.key(key) if isinstance(key, int) else key
