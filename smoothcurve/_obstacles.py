@@ -73,6 +73,8 @@ def dense_min_gap(seg, q, obstacles: Obstacles, n_points: int = 1001):
 
     This is the check every candidate must pass; it returns +inf with no obstacles.
     """
+    if not isinstance(n_points, int) or n_points < 2:
+        raise ValueError(f"the dense check needs an integer n_points >= 2, got {n_points!r}")
     if obstacles.count == 0:
         return jnp.asarray(jnp.inf)
     pts = _grid_points(seg, q, n_points - 1)  # sigma = linspace(0, 1, n_points)

@@ -194,6 +194,8 @@ def test_bad_problem_input():
     problem = sc.PlanningProblem(seg, [0.5, 0.2, 0.0], obs)
     with pytest.raises(ValueError, match="n_starts"):
         sc.plan(problem, 0, 0)
+    with pytest.raises(ValueError, match="n_points >= 2"):
+        sc.plan(problem, 0, N_STARTS, tolerances=sc.Tolerances(dense_points=1))
 
 
 def test_cli_plan_writes_json_and_plot(tmp_path, capsys):
