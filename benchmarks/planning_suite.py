@@ -20,7 +20,6 @@ import numpy as np
 from _machine import cpu_model
 
 import smoothcurve as sc
-from smoothcurve._planning import _returns_to_plan
 from smoothcurve._scenarios import planted_suite
 
 HERE = Path(__file__).parent
@@ -72,17 +71,16 @@ def main():
         r = sc.plan(s.problem, jax.random.key(i), args.starts)
         free = sc.plan(s.problem, jax.random.key(i), args.starts, contact=False)
         verdict = "-"
-        if r.status.name == "SOLVED":
+        if r.verification is not None:
             v = r.verification  # plan() checked up to 4 solved starts; time one check alone
             t1 = time.perf_counter()
             sc.verify(r)
             verify_s.append(time.perf_counter() - t1)
-            held = _returns_to_plan(v, float(s.problem.segment.L0))
             verdict = (
                 "confirmed"
-                if held and v.stable
+                if v.holds
                 else "unstable"
-                if held
+                if v.position_difference <= 1e-6 * float(s.problem.segment.L0)
                 else f"moved {v.position_difference:.1e} m"
             )
             verdicts.append(verdict)
@@ -126,7 +124,8 @@ def main():
         f"| mean fraction of starts solved | {100 * starts_frac:.0f}% |",
         f"| median solve time per scenario (after compile) | {np.median(times):.2f} s |",
         f"| worst solve time per scenario | {times.max():.2f} s |",
-        f"| best plans confirmed by `verify` (forward statics holds the shape, stable) | "
+        f"| plans verified (`verify` ran: the model solved them) | {len(verdicts)}/{len(rows)} |",
+        f"| of these, confirmed (forward statics holds the shape, stable) = SOLVED | "
         f"{confirmed}/{len(verdicts)} |",
         f"| time per `verify` (forward statics from the plan, after its compile) | "
         f"{np.median(verify_s[1:] or verify_s):.3f} s median |",

@@ -60,7 +60,8 @@ for n2 in [5.0, 20.0, 40.0, 60.0]:
     exact = np.array([L * np.sin(t) / t, 2 * L * np.sin(t / 2) ** 2 / t, t])
     worst = max(worst, float(np.max(np.abs(sol.tip_pose - exact))))
     print(f"N_a2 = {n2:4.0f} N: alpha = {np.round(sol.q[:3], 12)}, L = {sol.q[3]:.6f} m")
-print(f"largest difference from the exact arc: {worst:.1e}")"""),
+print(f"largest difference from the exact arc: {worst:.1e}")
+assert worst < 1e-10, "the statics must reproduce the exact arc"""),
 ("md", """## Tip moment and tip load
 Left: increasing actuator force difference (a tip moment). Right: a dead load P pointing down
 at the tip, in units of α = P L²/EI (an inextensible segment: k_axial is large)."""),
@@ -98,6 +99,9 @@ print(f"{6 * len(alphas)} forward solves in {time.perf_counter() - t0:.1f} s (co
 print("tip error / L:   " + "  ".join(f"α={a:<5g}" for a in alphas))
 for n, e in errors.items():
     print(f"n = {n}:  " + "  ".join(f"{v:.1e}" for v in e))
+# model.md §7: n = 3 about 8e-7 at α = 1 and 1e-3 at α = 10; constant curvature 7e-2 at α = 1
+assert errors[3][1] < 2e-6 and errors[3][-1] < 2e-3 and errors[1][1] > 5e-2
+assert all(errors[n + 1][-1] < errors[n][-1] for n in range(1, 6)), "more modes, smaller error"
 fig, ax = plt.subplots(figsize=(6, 4))
 for n, e in errors.items():
     ax.semilogy(alphas, np.maximum(e, 1e-16), "o-", label=f"n = {n}")
@@ -141,6 +145,7 @@ for ax, y, label in [(axes[0], tip[:, 2], "tip angle θ [rad]"),
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     print(f"{label}: R² of a straight line = {r2:.8f}")
+    assert r2 > 0.9999, "report Fig. 6: linear in the pressure difference"
 slope = np.polyfit(total, ext, 1)
 axes[2].plot(total, 1e3 * ext, "o", ms=4)
 axes[2].plot(total, 1e3 * np.polyval(slope, total), "-", lw=1,
@@ -151,7 +156,8 @@ axes[2].legend(fontsize=8)
 axes[2].grid(alpha=0.3)
 plt.tight_layout()
 plt.show()
-print(f"extension: largest deviation from the line {np.max(np.abs(ext - np.polyval(slope, total))):.1e} m")"""),
+print(f"extension: largest deviation from the line {np.max(np.abs(ext - np.polyval(slope, total))):.1e} m")
+assert np.max(np.abs(ext - np.polyval(slope, total))) < 1e-12, "the extension is exactly linear"""),
 ]
 
 grad = [
@@ -203,7 +209,8 @@ ax.legend(fontsize=8)
 ax.grid(alpha=0.3, which="both")
 plt.show()
 print("largest analytic-autodiff gap:", max(max(v) for v in ad.values()))
-print("largest analytic-FD gap:      ", max(max(v) for v in fd.values()))"""),
+print("largest analytic-FD gap:      ", max(max(v) for v in fd.values()))
+assert max(max(v) for v in ad.values()) < 1e-12 and max(max(v) for v in fd.values()) < 1e-8"""),
 ("md", """## Where finite differences lose accuracy
 Central differences have a truncation error ~h² and a rounding error ~ε/h: the error against
 the exact (autodiff) derivative is smallest near h ≈ ε^(1/3) ≈ 6e-6 and grows on either side."""),
@@ -226,7 +233,8 @@ ax.set_ylabel("max |FD - autodiff| of the tip Jacobian")
 ax.grid(alpha=0.3, which="both")
 ax.legend()
 plt.show()
-print(f"best step {steps[np.argmin(errs)]:.1e} with error {errs.min():.1e}")"""),
+print(f"best step {steps[np.argmin(errs)]:.1e} with error {errs.min():.1e}")
+assert 1e-7 < steps[np.argmin(errs)] < 1e-3 and errs.min() < 1e-9, "the best step is near ε^(1/3)"""),
 ("md", """## Checking the gradient of your own cost
 Write the cost for one configuration with the model's kernels, then compare `jax.grad` with
 central differences, or let `jax.test_util.check_grads` do it (it raises on a mismatch)."""),
@@ -243,6 +251,7 @@ g_fd = np.array([(my_cost(q.at[k].add(h)) - my_cost(q.at[k].add(-h))) / (2 * h) 
 print("autodiff:", np.asarray(g))
 print("central FD:", g_fd)
 print(f"max difference: {np.max(np.abs(np.asarray(g) - g_fd)):.1e}")
+assert np.max(np.abs(np.asarray(g) - g_fd)) < 1e-8
 check_grads(my_cost, (q,), order=2, modes=["fwd", "rev"])
 print("check_grads passed (orders 1-2, forward and reverse)")"""),
 ]
@@ -289,11 +298,15 @@ print(f"both plans in {time.perf_counter() - t0:.1f} s (compiles and forward-sta
 for name, r in [("contact off", free), ("contact on", result)]:
     print(f"\\n--- {name}\\n{r.summary()}")
 b = free.best
-print(f"\\ncontact off, best start: smallest dense gap {free.starts['min_gap'][b]:.2e} m, "
+print(f"\\ncontact off, best start: smallest gap along the backbone {free.starts['min_gap'][b]:.2e} m, "
       f"solver: {sc.status_message(free.starts['solver_result'][b])}")
 for k in result.contacts:
     print(f"contact on: contact at sigma = {k.sigma:.4f} with force {k.force:.4f} N "
           f"({abs(k.force) / problem.contact_force_max:.0%} of the bound)")
+# the headline: contact on reaches the target (and the statics holds it), contact off cannot
+assert result.status == sc.PlanStatus.SOLVED and result.verification.holds and result.contacts
+assert result.position_error < 1e-3 * problem.segment.L0
+assert free.status != sc.PlanStatus.SOLVED and free.position_error > 0.05
 plot_comparison(free, result)
 plt.show()"""),
 ("md", """Without contact the best the planner finds is an arc that misses the target by the tip error
@@ -368,6 +381,10 @@ p = np.array([[p_success(N_STARTS, r.n_solved, k) for k in ks] for r in runs])
 for i, r in enumerate(runs):
     print(f"scenario {i}: {r.status.name.lower():12s} {r.n_solved:3d}/{N_STARTS} starts solved, "
           f"p(1) = {p[i, 0]:.3f}, p(2) = {p[i, 1]:.3f}, p(4) = {p[i, 3]:.3f}, p(8) = {p[i, 7]:.3f}")
+# the closed form's own identities, and the headline: nearly every planted scenario is solved
+assert np.allclose(p[:, 0], [r.n_solved / N_STARTS for r in runs])
+assert all(p[i, -1] == 1.0 for i, r in enumerate(runs) if r.n_solved > 0)
+assert sum(r.status == sc.PlanStatus.SOLVED for r in runs) >= 10
 mean = p.mean(axis=0)
 for target in (0.5, 0.9, 0.99):
     k = ks[np.argmax(mean >= target)] if np.any(mean >= target) else None
@@ -415,6 +432,8 @@ arc_q = np.array([seg.d * (n2 - n1) * L / seg.EI, 0.0, 0.0, L])
 arc_tip = np.asarray(sc.tip_pose(seg, arc_q))
 print(f"same forces, obstacle removed: tip {np.round(arc_tip, 4)} "
       f"({np.linalg.norm(arc_tip[:2] - result.tip_pose[:2]):.3f} m from the planned tip)")
+assert v.holds and v.stable and v.position_difference < 1e-6 * seg.L0
+assert np.linalg.norm(arc_tip[:2] - result.tip_pose[:2]) > 0.1, "the obstacle's reaction matters"
 
 fig, ax = plt.subplots(figsize=(6, 6))
 plot_plan(result, ax, title="plan and the forward statics of its forces")
@@ -513,7 +532,10 @@ print(f"reached with contact: {solved[True].sum()}, without: {solved[False].sum(
       f"neither {neither.sum()}")
 starts_solved = np.array([r.n_solved for r in runs[True]])[solved[True]]
 print(f"starts solved per reached target (contact on): min {starts_solved.min()}, "
-      f"median {np.median(starts_solved):.0f} of {N_STARTS}")"""),
+      f"median {np.median(starts_solved):.0f} of {N_STARTS}")
+# contact reaches every target that the arcs reach, and more; every solved plan is verified
+assert solved[True].sum() > solved[False].sum() and free_only.sum() == 0
+assert all(r.verification.holds for rs in runs.values() for r in rs if r.status == sc.PlanStatus.SOLVED)"""),
 ("md", """## Cross-check against the contact-free arcs
 Without contact the equilibria are arcs: the arc through the origin (pointing along +x) and a
 target (x, y) has tip heading t = 2 atan2(y, x) and length L = |(x, y)| · (t/2) / sin(t/2). The
@@ -538,6 +560,7 @@ print(f"arc within {THRESHOLD} of the target: {near.sum()}, of which the arc cle
 print(f"{'':28s} {'planner: reached':>17s} {'not reached':>12s}")
 for name, m in [("arcs: reachable", predicted), ("arcs: not reachable", ~predicted)]:
     print(f"{name:28s} {np.sum(m & solved[False]):17d} {np.sum(m & ~solved[False]):12d}")
+assert np.sum(predicted != solved[False]) <= 2, "the contact-free planner agrees with the arcs"
 
 def arc_tips(n1, n2):
     \"\"\"Tip positions [m] of the contact-free arcs of actuator forces n1, n2 [N].\"\"\"

@@ -10,16 +10,21 @@ eliminated through the length condition L = L0 + N_a / k_axial.
 
 Constraints (all scaled by L0, EI/L0 or the force bounds):
 - equilibrium (n rows of report eq. 1) = 0;
-- tangency at each contact: lambda_i * dg/ds(c_i) = 0, so a loaded contact sits at a local
+- tangency at each contact: f_i * dg/ds(c_i) = 0, so a loaded contact sits at a local
   minimum of the gap and the backbone cannot dip into the obstacle beside it;
 - non-penetration gap >= 0 at N_check check points (every obstacle) and at each c_i;
 - repulsion lambda_i = F_i . n_out >= 0, n_out the outward normal of the nearest obstacle;
-- relaxed complementarity gap_i * lambda_i <= y_i, with the slack bound driven to zero.
+- relaxed complementarity |gap_i * f_i| <= y_i, with the slack bound driven to zero.
+
+Complementarity and tangency are written with the force f_i itself, not with lambda_i: lambda_i
+vanishes whenever the backbone normal is perpendicular to n_out, so conditions on lambda alone
+let a force float off its obstacle (issue 20). Together they make a nonzero force sit on its
+obstacle, tangent to it, where F_i is along n_out; :func:`_assess` checks exactly that.
 
 The solve runs in stages (a Scholtes-type schedule): the first stage keeps the report's
 heuristics (contact proximity Q_c, contact-force reward beta_2, slack penalty beta_1 with slack
 allowed), the last stage has no heuristics and y = 0, so the returned point satisfies the exact
-complementarity gap_i * lambda_i = 0. Every stage is the same compiled least-squares augmented
+complementarity gap_i * f_i = 0. Every stage is the same compiled least-squares augmented
 Lagrangian (Levenberg–Marquardt inner solves) with different traced weights and bounds.
 """
 
@@ -37,9 +42,18 @@ import numpy as np
 from ._basis import bending_weights
 from ._energy import _alpha_jacobian, _equilibrium_residual, _normal
 from ._kinematics import _grid_points, _heading, _point, _tip_pose
-from ._obstacles import Obstacles, dense_min_gap, gaps, nearest
+from ._obstacles import (
+    Obstacles,
+    _gap_derivatives,
+    check_base_outside,
+    check_resolvable,
+    gaps,
+    min_gap,
+    nearest,
+)
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained
+from ._tolerances import Tolerances
 from ._validate import check_finite, is_concrete
 
 ALPHA_MAX = 2.0 * np.pi  # rad; the quadrature rule of Segment.n_nodes holds up to here
@@ -114,11 +128,8 @@ class PlanningProblem:
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         seg = self.segment
-        # the base must lie outside every obstacle
-        base_gap = np.asarray(gaps(self.obstacles, jnp.zeros(2))) if self.obstacles.count else []
-        for i, g in enumerate(base_gap):
-            if g <= 0:
-                raise ValueError(f"obstacle {i} contains the base of the arm (gap {g:.3g} m)")
+        check_base_outside(self.obstacles)
+        check_resolvable(self.obstacles, seg.L0)
         # the tip can be no farther than the longest length the actuators allow
         L_max = seg.L0 + 2.0 * self.force_max / seg.k_axial
         reach = float(jnp.linalg.norm(target[:2]))
@@ -158,6 +169,7 @@ class PlanStatus(enum.IntEnum):
     NOT_IN_EQUILIBRIUM = 3
     CONTACT_INVALID = 4
     NONFINITE = 5
+    VERIFICATION_FAILED = 6
 
     @property
     def message(self) -> str:
@@ -169,22 +181,12 @@ _PLAN_MESSAGES = {
     PlanStatus.NOT_REACHED: "feasible equilibrium, but the tip misses the target beyond tolerance",
     PlanStatus.PENETRATION: "the backbone penetrates an obstacle on the dense check",
     PlanStatus.NOT_IN_EQUILIBRIUM: "equilibrium residual above tolerance",
-    PlanStatus.CONTACT_INVALID: "a contact force pulls, or acts away from its obstacle "
-    "(repulsion or complementarity violated)",
+    PlanStatus.CONTACT_INVALID: "a contact force does not sit on its obstacle, pulls, or acts "
+    "off the obstacle's normal (it must touch, be tangent and push along the outward normal)",
     PlanStatus.NONFINITE: "the solve produced NaN or infinity",
+    PlanStatus.VERIFICATION_FAILED: "the model's plan reaches the target, but its forces, applied "
+    "alone in the forward statics, do not hold that shape (see the verification's reason)",
 }
-
-
-@dataclasses.dataclass(frozen=True)
-class Tolerances:
-    """What "solved" means (issue 4). Lengths relative to L0, angles in rad."""
-
-    position: float = 1e-3
-    heading: float = 1e-2
-    equilibrium: float = 1e-8
-    penetration: float = 1e-9
-    complementarity: float = 1e-8
-    dense_points: int = 1001
 
 
 # --- the formulation, for one start -------------------------------------------------------------
@@ -263,8 +265,8 @@ def _equalities(z, params):
     forces, q, cs, cf = _physical(problem, z)
     empty = jnp.zeros((0,))
     r = _equilibrium_residual(seg, q, forces, cs, cf, empty, jnp.zeros((0, 2)))
-    _, lam, dg, _ = _contact_geometry(problem, q, c, f)
-    return jnp.concatenate([r * (seg.L0 / seg.EI), lam * dg / seg.L0])
+    _, _, dg, _ = _contact_geometry(problem, q, c, f)
+    return jnp.concatenate([r * (seg.L0 / seg.EI), f * dg / seg.L0])
 
 
 def _inequalities(z, params):
@@ -275,7 +277,8 @@ def _inequalities(z, params):
     pts = _grid_points(seg, q, problem.n_check)[1:]  # sigma = 1/n_check .. 1
     check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts).ravel()
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
-    return jnp.concatenate([-check / seg.L0, -g / seg.L0, -lam, g / seg.L0 * lam - y])
+    comp = g / seg.L0 * f
+    return jnp.concatenate([-check / seg.L0, -g / seg.L0, -lam, comp - y, -comp - y])
 
 
 def _bounds(problem: PlanningProblem, contact, y_max):
@@ -441,29 +444,81 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     return jax.tree_util.tree_map(lambda a: a[-1], sols)
 
 
+LOCAL_MIN_STEP = 1e-3  # arc fraction either side of a contact for its local-minimum test
+
+
+def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
+    """Judge each contact force itself (model.md §5, issue 20), in the problem's units.
+
+    A contact is active when |f| > ``tol.contact_force`` * contact_force_max. An active contact
+    must sit on the nearest obstacle (|gap| <= ``tol.contact_gap`` L0), push along that
+    obstacle's outward normal (the angle between F and n_out at most ``tol.contact_angle``; this
+    is the tangency too), and sit at a local minimum of the gap along the backbone (the gap
+    LOCAL_MIN_STEP either side is no lower, to ``tol.contact_gap`` L0).
+
+    Returns (active, ok, gap [m], angle [rad], obstacle index), one entry a contact; an inactive
+    contact is ok whatever its geometry.
+    """
+    seg = problem.segment
+    if problem.obstacles.count == 0:
+        zero = jnp.zeros_like(c)
+        return (
+            jnp.zeros(c.shape, bool),
+            jnp.ones(c.shape, bool),
+            zero + seg.L0,
+            zero,
+            jnp.zeros(c.shape, dtype=jnp.int32),
+        )
+    active = jnp.abs(f_N) > tol.contact_force * problem.contact_force_max
+
+    def one(ci, fi):
+        p = _point(seg, q, ci)
+        g, n_out, j = nearest(problem.obstacles, p)
+        normal = _normal(_heading(seg, q, ci))
+        angle = jnp.arctan2(
+            jnp.abs(fi * (normal[0] * n_out[1] - normal[1] * n_out[0])), fi * jnp.dot(normal, n_out)
+        )
+        centre, radius = problem.obstacles.centers[j], problem.obstacles.radii[j]
+        sides = jnp.clip(ci + jnp.array([-LOCAL_MIN_STEP, LOCAL_MIN_STEP]), 0.0, 1.0)
+        g_sides = jax.vmap(lambda t: _gap_derivatives(seg, q, centre, radius, t)[0])(sides)
+        is_min = jnp.min(g_sides) >= g - tol.contact_gap * seg.L0
+        ok = (jnp.abs(g) <= tol.contact_gap * seg.L0) & (angle <= tol.contact_angle) & is_min
+        return ok, g, angle, j
+
+    ok, g, angle, j = jax.vmap(one)(c, f_N)
+    return active, ok | ~active, g, angle, j
+
+
 def _assess(problem: PlanningProblem, sol, tol: Tolerances):
-    """Check one candidate in physical units, the non-penetration on a dense backbone."""
+    """Check one candidate in the problem's units (:mod:`smoothcurve._tolerances`).
+
+    Inactive contacts (|f| at most ``tol.contact_force`` of the bound) are dropped: their force
+    is reported as 0 and the equilibrium must hold without them. Non-penetration is the exact
+    check of :func:`min_gap` along the whole backbone.
+    """
     seg = problem.segment
     z = sol.x
-    _, f, c, _, _ = _unpack(problem, z)
     forces, q, cs, cf = _physical(problem, z)
     e, tip = _pose_error(problem, q)
+    active, contact_ok, g, angle, obstacle = _judge_contacts(problem, q, cs, cf, tol)
+    cf = jnp.where(active, cf, 0.0)
     r = _equilibrium_residual(seg, q, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
-    g, lam, _, obstacle = _contact_geometry(problem, q, c, f)
-    lam_N = lam * problem.contact_force_max
     pos_err = jnp.linalg.norm(e[:2])
     head_err = jnp.abs(e[2])
     eq_res = jnp.max(jnp.abs(r))
-    min_gap = dense_min_gap(seg, q, problem.obstacles, tol.dense_points)
-    comp = jnp.max(jnp.abs(g * lam_N)) if problem.n_contacts else jnp.asarray(0.0)
-    repulsion_ok = jnp.all(lam_N >= -tol.complementarity)
+    gap_min, gap_sigma, _ = min_gap(seg, q, problem.obstacles, tol.dense_points)
+    comp = (
+        jnp.max(jnp.abs(g * cf)) / (seg.L0 * problem.contact_force_max)
+        if problem.n_contacts
+        else jnp.asarray(0.0)
+    )
     finite = jnp.all(jnp.isfinite(z)) & jnp.isfinite(pos_err) & jnp.isfinite(eq_res)
     status = jnp.select(
         [
             ~finite,
-            eq_res > tol.equilibrium,
-            min_gap < -tol.penetration * seg.L0,
-            ~repulsion_ok | (comp > tol.complementarity),
+            eq_res > tol.equilibrium * seg.EI / seg.L0,
+            gap_min < -tol.penetration * seg.L0,
+            ~jnp.all(contact_ok),
             (pos_err > tol.position * seg.L0) | (head_err > tol.heading),
         ],
         [
@@ -484,12 +539,15 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
         position_error=pos_err,
         heading_error=head_err,
         equilibrium_residual=eq_res,
-        min_gap=min_gap,
+        min_gap=gap_min,
+        min_gap_sigma=gap_sigma,
         complementarity=comp,
         contact_sigma=cs,
         contact_force=cf,
+        contact_active=active,
         contact_obstacle=obstacle,
         contact_gap=g,
+        contact_angle=angle,
         solver_result=sol.result,
         outer_steps=sol.stats.outer_steps,
     )
@@ -535,10 +593,14 @@ class Contact:
 class PlanResult:
     """The outcome of :func:`plan`.
 
-    ``status`` is the plan's: SOLVED when at least one start is solved (``best`` is then the
-    solved start of lowest cost); otherwise NOT_REACHED with ``best`` the closest feasible start
-    when one exists, else the status of the start with the smallest error. ``starts`` holds every
-    start's arrays (status, cost, errors, forces, q, ...), one row a start.
+    ``status`` is the plan's. SOLVED when a start is solved and, when verification ran (the
+    default), the forward statics holds it: ``best`` is then the cheapest solved start whose
+    verification holds. VERIFICATION_FAILED when starts are solved in the model but none of the
+    cheapest ones checked holds (``best`` is the cheapest, with its failed ``verification``).
+    Otherwise NOT_REACHED with ``best`` the closest feasible start when one exists, else the
+    status of the start with the smallest error. ``starts`` holds every start's arrays (status,
+    cost, errors, forces, q, ...), one row a start. ``verification`` is None when it did not
+    run (``verify=False``, or no start solved); ``verify_s`` is its time [s], compile included.
     """
 
     problem: PlanningProblem
@@ -557,6 +619,7 @@ class PlanResult:
     solve_s: float
     contact_enabled: bool
     verification: object = None
+    verify_s: float = 0.0
 
     @property
     def message(self) -> str:
@@ -581,14 +644,27 @@ class PlanResult:
             )
         v = self.verification
         if v is not None:
-            held = _returns_to_plan(v, float(self.problem.segment.L0))
             lines.append(
-                f"verified by forward statics: {'holds' if held else 'does not hold'} "
-                f"(tip difference {v.position_difference:.1e} m), "
-                + ("stable" if v.stable else f"not stable: {v.reason}")
+                f"verified by forward statics: {'holds' if v.holds else 'does not hold'} "
+                f"(tip difference {v.position_difference:.1e} m"
+                + (", stable)" if v.holds else f"): {v.reason}")
             )
-        lines.append(f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s")
+        else:
+            lines.append(f"verification: {self.verification_note}")
+        lines.append(
+            f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s, "
+            f"verify {self.verify_s:.2f} s"
+        )
         return "\n".join(lines)
+
+    @property
+    def verification_note(self) -> str:
+        """Why there is no verification ("" when there is one)."""
+        if self.verification is not None:
+            return ""
+        if self.n_solved == 0:
+            return "not run: no start is solved"
+        return "not run (verify=False): the plan holds in the model, untested by the statics"
 
     def to_dict(self) -> dict:
         seg = self.problem.segment
@@ -614,16 +690,15 @@ class PlanResult:
                 "solved": self.n_solved,
                 "status": [PlanStatus(int(s)).name.lower() for s in self.starts["status"]],
             },
-            "timing": {"compile_s": self.compile_s, "solve_s": self.solve_s},
-            "contact_enabled": self.contact_enabled,
-            "verification": None
-            if self.verification is None
-            else {
-                "statics_status": self.verification.statics.status.name.lower(),
-                "tip_difference": self.verification.position_difference,
-                "stable": bool(self.verification.stable),
-                "reason": self.verification.reason,
+            "timing": {
+                "compile_s": self.compile_s,
+                "solve_s": self.solve_s,
+                "verify_s": self.verify_s,
             },
+            "contact_enabled": self.contact_enabled,
+            "verification": {"holds": None, "reason": self.verification_note}
+            if self.verification is None
+            else self.verification.to_dict(),
         }
 
 
@@ -653,7 +728,8 @@ def plan(
         tolerances: what counts as solved.
         options: the augmented-Lagrangian settings of every stage; by default
             ``PLAN_OPTIONS``, or ``FREE_PLAN_OPTIONS`` with contact off.
-        verify: check the best solved plan with the forward statics (:func:`smoothcurve.verify`).
+        verify: check the best solved plans with the forward statics
+            (:func:`smoothcurve.verify`); SOLVED then means that the statics holds the plan.
     """
     _check_n_starts(n_starts)
     key = jax.random.key(key) if isinstance(key, int) else key
@@ -664,7 +740,8 @@ def plan(
     static = dict(contact=contact, tol=tolerances, options=options)
     starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
-    return _finish(problem, starts, compile_s, solve_s, contact, n_starts, verify)
+    result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
+    return _verified([result], tolerances)[0] if verify else result
 
 
 def plan_batch(
@@ -675,7 +752,7 @@ def plan_batch(
     contact: bool = True,
     tolerances: Tolerances = Tolerances(),  # noqa: B008
     options: SolverOptions | None = None,
-    verify: bool = False,
+    verify: bool = True,
 ) -> list[PlanResult]:
     """Plan many problems at once: one compiled call over problems x starts (a nested ``vmap``).
 
@@ -685,8 +762,10 @@ def plan_batch(
     and the same result, up to floating-point reassociation in the batch.
 
     Returns one :class:`PlanResult` a problem; their ``compile_s`` and ``solve_s`` are those of
-    the whole batch [s] (the starts included). ``verify=True`` runs the forward-statics check of
-    every solved plan, one after another (slow for large batches).
+    the whole batch [s] (the starts included). ``verify=True`` (the default) checks every solved
+    plan with the forward statics, all problems in one compiled call a round (see
+    :func:`plan`); their ``verify_s`` is that of the whole batch. With ``verify=False`` each
+    result says that it was not verified.
     """
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
@@ -710,10 +789,11 @@ def plan_batch(
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options)
     out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, jnp.stack(z0s)), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
-    return [
-        _finish(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts, verify)
+    results = [
+        _summarise(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts)
         for i, p in enumerate(problems)
     ]
+    return _verified(results, tolerances) if verify else results
 
 
 def _timed_starts(problems, keys, n_starts, contact):
@@ -756,41 +836,54 @@ def _run(fn, cache_key, args, static):
     return {k: np.asarray(v) for k, v in out.items()}, compile_s, solve_s
 
 
-def _finish(problem, starts, compile_s, solve_s, contact, n_starts, verify) -> PlanResult:
-    result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
-    if verify and result.status == PlanStatus.SOLVED:
-        result = _prefer_verified(result, compile_s, solve_s, contact, n_starts)
-    return result
+VERIFY_TRIES = 4  # solved starts checked per problem, cheapest first
 
 
-def _returns_to_plan(v, L0: float) -> bool:
-    """The forward statics of the plan's forces lands on the planned tip (within 1e-6 L0)."""
-    return v.statics.status.name == "SOLVED" and v.position_difference <= 1e-6 * L0
-
-
-def _holds(result: PlanResult) -> bool:
-    v = result.verification
-    return _returns_to_plan(v, float(result.problem.segment.L0)) and bool(v.stable)
-
-
-def _prefer_verified(result: PlanResult, compile_s, solve_s, contact, n_starts, tries=4):
+def _verified(results: list, tol: Tolerances, tries: int = VERIFY_TRIES) -> list:
     """Best plan = the cheapest solved start whose forces, applied alone, hold a stable shape.
 
-    Checks the ``tries`` cheapest solved starts with the forward statics; when none holds, the
-    cheapest is returned with its (failed) verification, so the user sees why.
+    Checks up to ``tries`` solved starts of each problem, cheapest first, with the forward
+    statics: round r checks the r-th candidate of every problem that has none holding yet, all
+    in one compiled call (padded to one size, so that the rounds share a compile). A problem
+    whose candidates all fail becomes VERIFICATION_FAILED, with its cheapest start and that
+    start's verification, so the user sees why.
     """
-    from ._statics import verify as verify_plan
+    from ._statics import verify_many
 
-    first = None
-    for idx in _solved_by_cost(result.starts)[:tries]:
-        candidate = _summarise(
-            result.problem, result.starts, compile_s, solve_s, contact, n_starts, best=int(idx)
-        )
-        candidate = dataclasses.replace(candidate, verification=verify_plan(candidate))
-        if _holds(candidate):
-            return candidate
-        first = candidate if first is None else first
-    return first
+    t0 = time.perf_counter()
+    out = list(results)
+    order = [_solved_by_cost(r.starts)[:tries] for r in results]
+    pending = [i for i, r in enumerate(results) if r.status == PlanStatus.SOLVED]
+    size, first = len(pending), {}
+    for k in range(tries):
+        todo = [i for i in pending if k < len(order[i])]
+        if not todo:
+            break
+        cands = [_summarise_as(results[i], int(order[i][k])) for i in todo]
+        checks = verify_many(cands + [cands[-1]] * (size - len(cands)), tolerances=tol)
+        for i, cand, v in zip(todo, cands, checks, strict=False):
+            cand = dataclasses.replace(cand, verification=v)
+            first.setdefault(i, cand)
+            if v.holds:
+                out[i] = cand
+                pending.remove(i)
+    for i in pending:
+        out[i] = dataclasses.replace(first[i], status=PlanStatus.VERIFICATION_FAILED)
+    seconds = time.perf_counter() - t0
+    return [dataclasses.replace(r, verify_s=seconds) for r in out]
+
+
+def _summarise_as(result: PlanResult, best: int) -> PlanResult:
+    """The same plan, with start ``best`` as its answer."""
+    return _summarise(
+        result.problem,
+        result.starts,
+        result.compile_s,
+        result.solve_s,
+        result.contact_enabled,
+        result.n_starts,
+        best=best,
+    )
 
 
 def _solved_by_cost(starts) -> np.ndarray:
@@ -816,13 +909,14 @@ def _summarise(problem, starts, compile_s, solve_s, contact, n_starts, best=None
         plan_status = PlanStatus(int(status[best]))
     contacts = [
         Contact(float(s), float(f), int(o))
-        for s, f, o in zip(
+        for s, f, o, a in zip(
             starts["contact_sigma"][best],
             starts["contact_force"][best],
             starts["contact_obstacle"][best],
+            starts["contact_active"][best],
             strict=True,
         )
-        if abs(f) > 1e-10 * float(problem.contact_force_max)  # below this it moves nothing
+        if a  # an inactive contact's force is below Tolerances.contact_force: reported as 0
     ]
     return PlanResult(
         problem=problem,

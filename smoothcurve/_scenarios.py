@@ -18,7 +18,7 @@ import numpy as np
 
 from ._energy import _normal, _static_residual
 from ._kinematics import _heading, _point, _tip_pose
-from ._obstacles import Obstacles, dense_min_gap
+from ._obstacles import Obstacles, min_gap
 from ._planning import PlanningProblem
 from ._segment import Segment
 
@@ -48,7 +48,7 @@ def _solve_with_contact(seg, forces, sigma_c, f, steps=6):
     return q, res
 
 
-_dense_min_gap_jit = jax.jit(lambda seg, q, obs: dense_min_gap(seg, q, obs, 2001))
+_min_gap_jit = jax.jit(lambda seg, q, obs: min_gap(seg, q, obs, 2001)[0])
 _tip_pose_jit = jax.jit(_tip_pose)
 _point_heading_jit = jax.jit(lambda seg, q, s: (_point(seg, q, s), _heading(seg, q, s)))
 
@@ -104,7 +104,7 @@ def planted_scenario(
         obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
         if float(np.linalg.norm(center)) <= radius * 1.05:
             continue
-        if float(_dense_min_gap_jit(segment, q, obstacles)) < -1e-12 * float(segment.L0):
+        if float(_min_gap_jit(segment, q, obstacles)) < -1e-12 * float(segment.L0):
             continue
         tip = np.asarray(_tip_pose_jit(segment, q))
         dist = arc_pose_distance(segment, force_max, tip)

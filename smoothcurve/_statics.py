@@ -18,7 +18,9 @@ g >= 0 of every obstacle along the backbone. It is solved in two stages inside o
    Inactive slots are pinned at f_k = 0. The result satisfies
    ``equilibrium_residual(seg, q, forces, contacts=(c, f))`` to rounding.
 
-The answer is then checked on a dense backbone (1001 points), for repulsion (the force pushes
+The answer is then checked along the whole backbone (the exact non-penetration check of
+``min_gap``: 1001 samples, then each obstacle's lowest local minima refined), for repulsion
+(the force pushes
 the backbone away from its obstacle) and for stability: the Hessian of the Lagrangian
 Pi - sum lambda_k G_k, G_k(alpha) = min_sigma g_k, restricted to the tangent space of the
 active contacts, must be positive definite.
@@ -58,19 +60,19 @@ from ._energy import (
     as_loads,
 )
 from ._kinematics import _backbone, _heading, _point, _tip_pose
-from ._obstacles import Obstacles, dense_min_gap, gaps
+from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps, min_gap
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained, status_message
+from ._tolerances import Tolerances
 from ._validate import check_q
 
-DENSE_POINTS = 1001
+TOL = Tolerances()  # the verdicts' tolerances, shared with the planner (in the problem's units)
 NEWTON_ITERS = 40
 FOLLOWER_STEPS = 8
 OBJ_SCALE = 1.0
 TRUST_BOX = 0.05  # rad: stage-1 box around the iterate, so the search cannot tunnel
 MAX_ROUNDS = 150
 MAX_STEP = 0.5  # largest Newton step entry (scaled unknowns)
-PENETRATION_TOL = 1e-9  # relative to L0
 STATICS_OPTIONS = SolverOptions(max_steps=30, max_inner_steps=200)
 
 
@@ -187,18 +189,25 @@ def _gap_at(seg, q, obs, k, s):
     return jnp.linalg.norm(_point(seg, q, s) - obs.centers[k]) - obs.radii[k]
 
 
+def _force_unit(seg):
+    """EI / L0^2 [N]: the contact forces in the Newton unknowns are in this unit, so that its
+    step limit, and every verdict, is the same at any size of the arm."""
+    return seg.EI / seg.L0**2
+
+
 def _kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin):
+    """x = [alpha (n), f / (EI/L0^2) (K), sigma (K)]."""
     n, K = seg.n_modes, obs.radii.shape[0]
     alpha, f, s = x[:n], x[n : n + K], x[n + K :]
     q = jnp.append(alpha, _length(seg, forces))
-    fe = jnp.where(active, f, 0.0)
+    fe = jnp.where(active, f * _force_unit(seg), 0.0)
     r = _equilibrium_residual(seg, q, forces, s, fe, ls, lf) / (seg.EI / seg.L0)
     if K == 0:
         return r
     ks = jnp.arange(K)
     g = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(ks, s)
     dg = jax.vmap(jax.grad(lambda sk, k: _gap_at(seg, q, obs, k, sk)))(s, ks)
-    r_g = jnp.where(active, g / seg.L0, f * seg.L0**2 / seg.EI)
+    r_g = jnp.where(active, g / seg.L0, f)
     r_t = jnp.where(active, dg / seg.L0, s - s_pin)
     return jnp.concatenate([r, r_g, r_t])
 
@@ -255,9 +264,9 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     fe = jnp.where(active, f, 0.0)
     r = _equilibrium_residual(seg, q, forces, s, fe, ls, lf)
     eq_res = jnp.max(jnp.abs(r))
-    eq_tol = 1e-8 * jnp.maximum(1.0, seg.EI / seg.L0)
+    eq_tol = TOL.equilibrium * seg.EI / seg.L0
     if K:
-        min_gap = dense_min_gap(seg, q, obs, DENSE_POINTS)
+        gap_min = min_gap(seg, q, obs, TOL.dense_points)[0]
 
         def lam_of(k, sk, fk):
             p = _point(seg, q, sk)
@@ -265,11 +274,11 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
             return fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
 
         lam = jax.vmap(lam_of)(jnp.arange(K), s, fe)
-        repulsion_ok = jnp.all(lam >= -1e-10 * seg.EI / seg.L0**2)
+        repulsion_ok = jnp.all(lam >= -TOL.contact_force * _force_unit(seg))
         contact_gap = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(jnp.arange(K), s)
         comp = jnp.max(jnp.abs(jnp.where(active, contact_gap * lam, 0.0)))
     else:
-        min_gap = jnp.asarray(jnp.inf)
+        gap_min = jnp.asarray(jnp.inf)
         repulsion_ok = jnp.asarray(True)
         comp = jnp.asarray(0.0)
     if seg.follower_force:
@@ -287,7 +296,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     status = jnp.where(
         ~finite, StaticsStatus.NONFINITE,
         jnp.where(eq_res > eq_tol, StaticsStatus.NOT_CONVERGED,
-        jnp.where(min_gap < -PENETRATION_TOL * seg.L0, StaticsStatus.PENETRATION,
+        jnp.where(gap_min < -TOL.penetration * seg.L0, StaticsStatus.PENETRATION,
         jnp.where(~repulsion_ok, StaticsStatus.CONTACT_INVALID,
                   StaticsStatus.SOLVED))))  # fmt: skip
     return dict(
@@ -299,7 +308,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
         active=active,
         equilibrium_residual=eq_res,
         length_residual=jnp.abs(L - _length(seg, forces)),
-        min_gap=min_gap,
+        min_gap=gap_min,
         complementarity=comp,
         min_eigenvalue=min_eig,
         contacts_are_minima=minima,
@@ -404,7 +413,7 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         active = jnp.sum(mu, axis=0) > 1e-8 * seg.EI / seg.L0**2
         s0 = jnp.where(active, w, 0.5)
         normals = jax.vmap(lambda t: _normal(_heading(seg, q1, t)))(s0)  # (K, 2)
-        f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0)
+        f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0) / _force_unit(seg)
     else:
         active, s0, f0 = empty_s > 0, empty_s, empty_s
     x0 = jnp.concatenate([alpha1, f0, s0])
@@ -416,8 +425,8 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
 
     x = _newton(res, x0, lo, hi)
     out = _finish(
-        seg, forces, obstacles, load_sigma, load, x[:n], x[n : n + K], x[n + K :], active,
-        sol.result,
+        seg, forces, obstacles, load_sigma, load, x[:n], x[n : n + K] * _force_unit(seg),
+        x[n + K :], active, sol.result,
     )  # fmt: skip
     out["rounds"] = rounds
     return out
@@ -468,7 +477,7 @@ def _contact_state(seg, forces, obs, x, active, n_dense_sigma):
         n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
         return fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
 
-    f = jnp.where(active, x[n : n + K], 0.0)
+    f = jnp.where(active, x[n : n + K] * _force_unit(seg), 0.0)
     lam = jax.vmap(lam_of)(jnp.arange(K), x[n + K :], f)
     return jnp.min(g, axis=0), n_dense_sigma[j], lam
 
@@ -483,7 +492,7 @@ def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_
     active-set method; the equilibrium found is the one on this loading path)."""
     n, K = seg.n_modes, obs.count
     dense = jnp.linspace(0.0, 1.0, max(4 * n_check, 201))
-    tol = PENETRATION_TOL * float(seg.L0)
+    tol = TOL.penetration * float(seg.L0)
     x = jnp.concatenate([alpha0 * 0.0, jnp.zeros(K), jnp.full(K, 0.5)])
     active = np.zeros(K, bool)
     res = np.inf
@@ -505,8 +514,9 @@ def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_
             if not changed:
                 break
     out = _finish_jit(
-        seg, forces, obs, ls, lf, x[:n], x[n : n + K], x[n + K :], jnp.asarray(active), 0
-    )
+        seg, forces, obs, ls, lf, x[:n], x[n : n + K] * _force_unit(seg), x[n + K :],
+        jnp.asarray(active), 0,
+    )  # fmt: skip
     out = dict(out)
     out["rounds"] = jnp.asarray(0)
     return out
@@ -529,11 +539,8 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
         raise ValueError(f"actuator forces must be >= 0 N (extension actuators), got {forces!r}")
     if not isinstance(obstacles, Obstacles):
         obstacles = Obstacles.from_list(obstacles)
-    if obstacles.count:
-        base_gap = np.asarray(gaps(obstacles, jnp.zeros(2)))
-        for i, g in enumerate(base_gap):
-            if g <= 0:
-                raise ValueError(f"obstacle {i} contains the base of the arm (gap {g:.3g} m)")
+    check_base_outside(obstacles)
+    check_resolvable(obstacles, segment.L0)
     if segment.follower_force and obstacles.count and batched:
         raise NotImplementedError(
             "follower_force=True with obstacles is not batched (it is solved by a Python "
@@ -675,15 +682,18 @@ def solve_statics_batch(
 
 @dataclasses.dataclass(frozen=True)
 class Verification:
-    """What :func:`verify` found for a plan.
+    """What :func:`verify` found for a plan: do its forces, applied alone, hold its shape?
 
     Attributes:
-        statics: the :class:`StaticsSolution` of the plan's forces and obstacles.
+        statics: the :class:`StaticsSolution` of the plan's forces and obstacles, started from
+            the planned shape.
         position_difference: |tip position (statics) - tip position (plan)| [m].
         heading_difference: |wrapped tip heading difference| [rad].
         q_difference: max |q (statics) - q (plan)|.
         stable: whether the solved equilibrium is stable.
-        reason: why not ("" when stable and solved).
+        holds: the statics solved, is stable, and its tip is within
+            ``Tolerances.verify_position`` L0 of the planned tip.
+        reason: why it does not hold ("" when it holds).
     """
 
     statics: StaticsSolution
@@ -691,25 +701,96 @@ class Verification:
     heading_difference: float
     q_difference: float
     stable: bool
+    holds: bool
     reason: str
 
+    def to_dict(self) -> dict:
+        return {
+            "holds": bool(self.holds),
+            "reason": self.reason,
+            "statics_status": self.statics.status.name.lower(),
+            "tip_difference": self.position_difference,
+            "heading_difference": self.heading_difference,
+            "stable": bool(self.stable),
+        }
 
-def verify(plan_result, n_check: int = 40) -> Verification:
-    """Apply a plan's forces among its obstacles, starting from the planned q, and compare."""
+
+def _compare(sol: StaticsSolution, plan_result, tol: Tolerances) -> Verification:
+    L0 = float(plan_result.problem.segment.L0)
+    d = sol.tip_pose - np.asarray(plan_result.tip_pose)
+    distance = float(np.linalg.norm(d[:2]))
+    if sol.status != StaticsStatus.SOLVED:
+        reason = f"the forward statics did not solve: {sol.reason}"
+    elif distance > tol.verify_position * L0:
+        reason = (
+            f"the forward statics of the planned forces settles {distance:.3g} m "
+            f"({distance / L0:.3g} L0) from the planned tip, beyond {tol.verify_position:g} L0"
+        )
+    elif not sol.stable:
+        reason = f"the planned shape is not a stable equilibrium: {sol.reason}"
+    else:
+        reason = ""
+    return Verification(
+        statics=sol,
+        position_difference=distance,
+        heading_difference=float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
+        q_difference=float(np.max(np.abs(sol.q - np.asarray(plan_result.q)))),
+        stable=sol.stable,
+        holds=reason == "",
+        reason=reason,
+    )
+
+
+def verify(plan_result, n_check: int = 40, tolerances: Tolerances = TOL) -> Verification:
+    """Apply a plan's forces among its obstacles, starting from the planned q, and compare.
+
+    The verification holds when the forward statics solves, its equilibrium is stable, and its
+    tip lies within ``tolerances.verify_position`` L0 of the planned tip.
+    """
     problem = plan_result.problem
     sol = solve_statics(
         problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q, n_check=n_check
     )
-    planned_tip = np.asarray(plan_result.tip_pose)
-    d = sol.tip_pose - planned_tip
-    return Verification(
-        statics=sol,
-        position_difference=float(np.linalg.norm(d[:2])),
-        heading_difference=float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
-        q_difference=float(np.max(np.abs(sol.q - np.asarray(plan_result.q)))),
-        stable=sol.stable,
-        reason=sol.reason,
-    )
+    return _compare(sol, plan_result, tolerances)
+
+
+def _statics_many(leaves, treedef, forces, alpha0, n_check):
+    """The statics of many (segment, obstacles) pairs of one static shape, one after another."""
+    segs, obstacles = jax.tree.unflatten(treedef, leaves)
+    empty_s, empty_f = jnp.zeros((0,)), jnp.zeros((0, 2))
+
+    def one(args):
+        seg, obs, f, a = args
+        return _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
+
+    return jax.lax.map(one, (segs, obstacles, forces, alpha0))
+
+
+_statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check"))
+
+
+def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -> list:
+    """:func:`verify` for many plans of one static shape in one compiled call (a ``lax.map``).
+
+    Plans whose problems differ in their static shape (modes, nodes, follower force, obstacle
+    count) are verified one by one.
+    """
+    plan_results = list(plan_results)
+    if not plan_results:
+        return []
+    problems = [r.problem for r in plan_results]
+    keys = {(p.segment.n_modes, p.segment.n_nodes, p.obstacles.count) for p in problems}
+    if len(keys) > 1 or problems[0].segment.follower_force:
+        return [verify(r, n_check, tolerances) for r in plan_results]
+    for r in plan_results:  # the checks of solve_statics, on concrete input
+        _check_inputs(r.problem.segment, r.forces, r.problem.obstacles, None, r.q, n_check)
+    flat = [jax.tree.flatten((p.segment, p.obstacles)) for p in problems]
+    leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
+    forces = jnp.asarray(np.stack([r.forces for r in plan_results]))
+    alpha0 = jnp.asarray(np.stack([np.asarray(r.q)[:-1] for r in plan_results]))
+    out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, n_check))
+    out["follower"] = False
+    return [_compare(_to_solution(out, i), r, tolerances) for i, r in enumerate(plan_results)]
 
 
 def statics_command(args) -> int:

@@ -77,7 +77,12 @@ def _cmd_plan(args) -> int:
         fig.tight_layout()
         fig.savefig(args.plot, dpi=120)
         _progress(f"wrote {args.plot}")
-    return 0 if result.status.name == "SOLVED" else 1
+    return _plan_exit_code(result.status.name)
+
+
+def _plan_exit_code(status: str) -> int:
+    """0 solved (and verified), 3 solved in the model but not held by the statics, 1 otherwise."""
+    return {"SOLVED": 0, "VERIFICATION_FAILED": 3}.get(status, 1)
 
 
 def _cmd_statics(args) -> int:
@@ -112,7 +117,12 @@ def _cmd_calibrate(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="smoothcurve", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("plan", help="plan forces, contacts and shape for a target pose")
+    p = sub.add_parser(
+        "plan",
+        help="plan forces, contacts and shape for a target pose",
+        epilog="exit codes: 0 solved (and held by the forward statics), 1 not reached, 2 bad "
+        "input, 3 solved in the model but not held by the forward statics (verification_failed)",
+    )
     p.add_argument("problem", nargs="?", help="problem file (TOML)")
     p.add_argument("--example", action="store_true", help="use the built-in example problem")
     p.add_argument("--starts", type=int, help="number of random starts (default 64)")

@@ -9,7 +9,7 @@ import pytest
 
 import smoothcurve as sc
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._planning import _compiled
+from smoothcurve._planning import _compiled, _summarise_as
 from smoothcurve._scenarios import arc_pose_distance, planted_suite
 
 N_STARTS = 16  # every test here shares one compile per contact mode (notebook 03 too)
@@ -27,7 +27,7 @@ def example_plan(example):
 
 
 def _independent_check(problem, result):
-    """Recompute what 'solved' means from the public model functions."""
+    """Recompute what 'solved' means from the public model functions, in the problem's units."""
     seg = problem.segment
     q = jnp.asarray(result.q)
     forces = jnp.asarray(result.forces)
@@ -35,7 +35,7 @@ def _independent_check(problem, result):
     f = [k.force for k in result.contacts]
     contacts = (sig, f) if sig else None
     r = sc.equilibrium_residual(seg, q, forces, contacts=contacts)
-    assert np.max(np.abs(np.asarray(r))) <= 1e-8
+    assert np.max(np.abs(np.asarray(r))) <= 1e-8 * float(seg.EI / seg.L0)
     assert abs(float(sc.length_residual(seg, q, forces))) <= 1e-12
     tip = np.asarray(sc.tip_pose(seg, q))
     target = np.asarray(problem.target)
@@ -55,9 +55,11 @@ def _independent_check(problem, result):
         c = np.asarray(problem.obstacles.centers[k.obstacle])
         rad = float(problem.obstacles.radii[k.obstacle])
         out = (p - c) / np.linalg.norm(p - c)
-        lam = k.force * np.dot([np.sin(phi), -np.cos(phi)], out)
-        assert lam > 0, "the contact force must push the arm away from the obstacle"
-        assert abs((np.linalg.norm(p - c) - rad) * lam) <= 1e-8
+        F = k.force * np.array([np.sin(phi), -np.cos(phi)])
+        # the force sits on its obstacle and pushes along the outward normal (not merely with
+        # a positive normal component)
+        assert abs(np.linalg.norm(p - c) - rad) <= 1e-8 * float(seg.L0)
+        assert np.dot(F, out) >= np.cos(1e-6) * np.linalg.norm(F)
 
 
 def test_example_is_solved_with_contact(example, example_plan):
@@ -67,14 +69,16 @@ def test_example_is_solved_with_contact(example, example_plan):
     assert len(res.contacts) >= 1
     _independent_check(example, res)
     # every start the planner calls solved passes the same independent check
-    for i in np.flatnonzero(res.starts["status"] == 0):
-        assert res.starts["position_error"][i] <= 1e-3
+    solved = np.flatnonzero(res.starts["status"] == 0)
+    assert solved.size == res.n_solved
+    for i in solved:
+        _independent_check(example, _summarise_as(res, int(i)))
     assert res.starts["status"].shape == (N_STARTS,)
     assert res.compile_s >= 0 and res.solve_s > 0
     # the forward statics of the plan's forces returns to the planned shape, stably
     v = res.verification
     assert v is not None and v.statics.status == sc.StaticsStatus.SOLVED
-    assert v.position_difference < 1e-6 and v.stable
+    assert v.position_difference < 1e-6 and v.stable and v.holds and v.reason == ""
 
 
 def test_example_needs_contact(example):
@@ -121,9 +125,10 @@ def test_json_result_keys(example_plan):
         "tip_error",
         "starts",
         "timing",
+        "verification",
     ):
         assert key in d
-    assert d["status"] == "solved"
+    assert d["status"] == "solved" and d["verification"]["holds"] is True
     assert set(d["forces"]) == {"N_a1", "N_a2"}
     assert d["starts"]["total"] == N_STARTS and d["starts"]["solved"] == example_plan.n_solved
     assert {"sigma", "force", "obstacle"} <= set(d["contacts"][0])
@@ -196,6 +201,8 @@ def test_bad_problem_input():
         sc.plan(problem, 0, 0)
     with pytest.raises(ValueError, match="n_points >= 2"):
         sc.plan(problem, 0, N_STARTS, tolerances=sc.Tolerances(dense_points=1))
+    with pytest.raises(ValueError, match="Tolerances.equilibrium"):
+        sc.Tolerances(equilibrium=float("nan"))
 
 
 def test_cli_plan_writes_json_and_plot(tmp_path, capsys):

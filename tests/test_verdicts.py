@@ -1,0 +1,277 @@
+"""Issue 20: "solved" means physically right, at any scale.
+
+Each test builds its case from closed forms or the public model functions, and judges the answer
+independently of the planner's own bookkeeping.
+"""
+
+import dataclasses
+import json
+from collections import namedtuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import newton_static
+
+import smoothcurve as sc
+from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve._obstacles import min_gap
+from smoothcurve._planning import _assess
+
+N_STARTS = 16  # shares the compile of tests/test_planning.py (same problem shape)
+Stats = namedtuple("Stats", "objective outer_steps")
+SolLike = namedtuple("SolLike", "x stats result")
+
+
+def _candidate(problem, forces, q, sigma, force):
+    """The planner's verdict on a given (forces [N], q, one contact (sigma, f [N]))."""
+    n = problem.segment.n_modes
+    z = np.concatenate(
+        [
+            np.asarray(forces) / float(problem.force_max),
+            [force / float(problem.contact_force_max)],
+            [sigma],
+            [0.0],
+            np.asarray(q)[:n],
+        ]
+    )
+    sol = SolLike(jnp.asarray(z), Stats(jnp.asarray(0.0), jnp.asarray(0)), jnp.asarray(0))
+    out = jax.jit(_assess, static_argnums=2)(problem, sol, sc.Tolerances())
+    return sc.PlanStatus(int(out["status"])), out
+
+
+def _contact_is_real(problem, q, contact, tol_gap=1e-8, tol_angle=1e-6):
+    """A contact force sits on its obstacle and pushes along its outward normal (numpy)."""
+    seg = problem.segment
+    p = np.asarray(sc.point(seg, q, contact.sigma))
+    phi = float(sc.heading(seg, q, contact.sigma))
+    c = np.asarray(problem.obstacles.centers[contact.obstacle])
+    r = float(problem.obstacles.radii[contact.obstacle])
+    n_out = (p - c) / np.linalg.norm(p - c)
+    F = contact.force * np.array([np.sin(phi), -np.cos(phi)])
+    cos_angle = np.dot(F, n_out) / np.linalg.norm(F)
+    gap = np.linalg.norm(p - c) - r
+    return abs(gap) <= tol_gap * float(seg.L0) and cos_angle >= np.cos(tol_angle) - 1e-15
+
+
+@pytest.fixture(scope="module")
+def floating():
+    """Case 1 of the issue: forces 10/30 N plus a fake 3 N force at sigma = 0.5, and the only
+    obstacle (r = 0.5 m) with its surface 1.5 m away along the tangent there."""
+    seg = sc.Segment()
+    forces = np.array([10.0, 30.0])
+    L = 1.0 + forces.sum() / 300.0
+    q = newton_static(seg, forces, [0.05 * 20 * L, 0, 0, L], contacts=([0.5], [3.0]))
+    p = np.asarray(sc.point(seg, q, 0.5))
+    phi = float(sc.heading(seg, q, 0.5))
+    centre = p + 2.0 * np.array([np.cos(phi), np.sin(phi)])
+    problem = sc.PlanningProblem(seg, np.asarray(sc.tip_pose(seg, q)), [(tuple(centre), 0.5)])
+    return problem, forces, q
+
+
+def test_a_force_with_no_contact_is_judged_invalid(floating):
+    problem, forces, q = floating
+    status, out = _candidate(problem, forces, q, 0.5, 3.0)
+    # the candidate is a perfect model equilibrium at the target...
+    assert float(out["equilibrium_residual"]) < 1e-12 and float(out["position_error"]) < 1e-12
+    # ...whose force floats 1.5 L0 off the obstacle, so it is not a contact
+    assert abs(float(out["contact_gap"][0]) - 1.5) < 1e-9
+    assert status == sc.PlanStatus.CONTACT_INVALID
+
+
+def test_a_lambda_only_check_would_accept_the_floating_force(floating):
+    """The mutation the previous test must catch: the old checks used only lambda = F . n_out,
+    which is 0 here (the force is normal to the backbone, n_out along its tangent)."""
+    problem, forces, q = floating
+    seg = problem.segment
+    p = np.asarray(sc.point(seg, q, 0.5))
+    phi = float(sc.heading(seg, q, 0.5))
+    n_out = (p - np.asarray(problem.obstacles.centers[0])) / 2.0
+    lam = 3.0 * np.dot([np.sin(phi), -np.cos(phi)], n_out)
+    gap = 1.5
+    assert abs(lam) < 1e-12 and abs(gap * lam) < 1e-8  # repulsion and complementarity "hold"
+
+
+def test_a_force_off_the_normal_is_judged_invalid():
+    """A real contact, with the force's arc moved along the backbone: the gap there is still
+    small, but the backbone is no longer tangent, so the force is off the obstacle's normal."""
+    problem, _ = load_problem(example_path())
+    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    (k,) = res.contacts
+    good, _ = _candidate(problem, res.forces, res.q, k.sigma, k.force)
+    assert good == sc.PlanStatus.SOLVED
+    for shift in (1e-4, -1e-4):
+        bad, out = _candidate(problem, res.forces, res.q, k.sigma + shift, k.force)
+        assert float(out["contact_angle"][0]) > 1e-5
+        assert bad in (sc.PlanStatus.CONTACT_INVALID, sc.PlanStatus.NOT_IN_EQUILIBRIUM)
+
+
+def test_floating_force_target_is_never_solved(floating):
+    problem, _, _ = floating
+    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    for i in np.flatnonzero(res.starts["status"] == sc.PlanStatus.SOLVED):
+        q = res.starts["q"][i]
+        for s, f, o, a in zip(
+            res.starts["contact_sigma"][i],
+            res.starts["contact_force"][i],
+            res.starts["contact_obstacle"][i],
+            res.starts["contact_active"][i],
+            strict=True,
+        ):
+            if a:
+                assert _contact_is_real(problem, q, sc._planning.Contact(s, f, o))
+    if res.status == sc.PlanStatus.SOLVED:
+        assert res.verification.holds
+        assert all(_contact_is_real(problem, res.q, k) for k in res.contacts)
+    else:
+        assert res.status == sc.PlanStatus.NOT_REACHED
+        assert res.position_error > 1e-3
+
+
+def _perturbed_plan(res, factor=1.02):
+    """The same plan with every start's forces scaled: a model solution that does not hold."""
+    starts = dict(res.starts)
+    starts["forces"] = starts["forces"] * factor
+    return sc._planning._summarise_as(dataclasses.replace(res, starts=starts), res.best)
+
+
+def test_a_plan_that_fails_verification_is_not_solved(monkeypatch, tmp_path, capsys):
+    from smoothcurve import _planning
+    from smoothcurve.cli import main
+
+    problem, _ = load_problem(example_path())
+    good = sc.plan(problem, jax.random.key(0), N_STARTS)
+    assert good.status == sc.PlanStatus.SOLVED and good.verification.holds
+    bad = _planning._verified([_perturbed_plan(good)], sc.Tolerances())[0]
+    assert bad.status == sc.PlanStatus.VERIFICATION_FAILED
+    assert not bad.verification.holds and "from the planned tip" in bad.verification.reason
+    d = bad.to_dict()
+    assert d["status"] == "verification_failed"
+    assert d["verification"]["holds"] is False and d["verification"]["reason"]
+    assert good.to_dict()["verification"]["holds"] is True
+
+    # the CLI never exits 0 on it, and never prints "solved"
+    monkeypatch.setattr(_planning, "plan", lambda *a, **k: bad)
+    out = tmp_path / "r.json"
+    assert main(["plan", "--example", "--starts", "4", "--json", str(out)]) == 3
+    text = capsys.readouterr().out
+    assert "status: verification_failed" in text and "does not hold" in text
+    assert json.loads(out.read_text())["status"] == "verification_failed"
+
+
+def test_plan_batch_verifies_by_default():
+    problem, _ = load_problem(example_path())
+    (res,) = sc.plan_batch([problem], jax.random.key(0), N_STARTS)
+    assert res.verification is not None and res.verification.holds
+    (unverified,) = sc.plan_batch([problem], jax.random.key(0), N_STARTS, verify=False)
+    assert unverified.verification is None
+    assert unverified.to_dict()["verification"] == {
+        "holds": None,
+        "reason": unverified.verification_note,
+    }
+    assert "not run" in unverified.summary()
+    # verify_many gives what verify gives, one plan at a time
+    v1 = sc.verify(res)
+    (v2,) = sc.verify_many([res])
+    assert v1.holds == v2.holds and abs(v1.position_difference - v2.position_difference) < 1e-12
+
+
+# --- the exact non-penetration check -------------------------------------------------------
+
+
+def test_small_obstacles_are_refused():
+    seg = sc.Segment()
+    with pytest.raises(ValueError, match="below L0/500"):
+        sc.PlanningProblem(seg, [0.3, 0.7, 2.6], [((0.3, 0.4), 4e-4)])
+    with pytest.raises(ValueError, match="below L0/500"):
+        sc.solve_statics(seg, [0.0, 10.0], [((0.3, 0.4), 4e-4)])
+    cfg = {
+        "segment": {"EI": 1.0, "k_axial": 300.0, "L0": 1.0, "d": 0.05},
+        "target": {"pose": [0.3, 0.75, 2.67]},
+        "obstacles": [{"center": [0.22, 0.22], "radius": 4e-4}],
+    }
+    with pytest.raises(ConfigError, match="obstacle 0: radius"):
+        parse_problem(cfg)
+    # the rule scales with the arm: the same circle is fine on a 1 mm arm
+    micro = sc.Segment(EI=1e-10, k_axial=30.0, L0=1e-3, d=5e-5)
+    sc.PlanningProblem(micro, [3e-4, 7e-4, 2.6], [((3e-4, 1e-4), 4e-5)], force_max=6e-3)
+
+
+def test_exact_check_finds_penetration_between_samples():
+    """A circle that dips 1e-6 m into the backbone midway between two of the 1001 samples."""
+    seg = sc.Segment()
+    q = jnp.array([1.4, 0.6, -0.3, 1.1])
+    radius, depth = 3e-3, 1e-6
+    s_mid = 500.5 / 1000
+    p = np.asarray(sc.point(seg, q, s_mid))
+    phi = float(sc.heading(seg, q, s_mid))
+    left = np.array([-np.sin(phi), np.cos(phi)])
+    centre = p + (radius - depth) * left
+    obs = sc.Obstacles.from_list([(tuple(centre), radius)])
+    # the samples alone see no penetration...
+    pts = np.asarray(sc.backbone(seg, q, 1001))
+    assert (np.linalg.norm(pts - centre, axis=1) - radius).min() > 1e-5
+    # ...an independent fine sampling (200,001 points) sees it, and so does the exact check
+    fine = np.asarray(sc.backbone(seg, q, 200_001))
+    truth = (np.linalg.norm(fine - centre, axis=1) - radius).min()
+    assert truth < -0.9 * depth
+    g, s, k = jax.jit(min_gap, static_argnums=3)(seg, q, obs, 1001)
+    assert abs(float(g) - truth) < 1e-10 and abs(float(s) - s_mid) < 1e-4 and int(k) == 0
+
+
+def test_exact_check_on_the_example_plan_matches_fine_sampling():
+    problem, _ = load_problem(example_path())
+    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    fine = np.asarray(sc.backbone(problem.segment, res.q, 200_001))
+    c, r = np.asarray(problem.obstacles.centers[0]), float(problem.obstacles.radii[0])
+    truth = (np.linalg.norm(fine - c, axis=1) - r).min()
+    g, _, _ = jax.jit(min_gap, static_argnums=3)(
+        problem.segment, jnp.asarray(res.q), problem.obstacles, 1001
+    )
+    assert abs(float(g) - truth) < 1e-10
+    assert float(g) >= -1e-9 * float(problem.segment.L0)
+
+
+# --- scale-free verdicts -------------------------------------------------------------------
+
+
+def _scaled_example(a, b):
+    """The example with lengths x a and forces x b (EI x a^2 b, k_axial x b / a)."""
+    base, _ = load_problem(example_path())
+    seg = sc.Segment(EI=a * a * b, k_axial=300.0 * b / a, L0=a, d=0.05 * a)
+    target = np.asarray(base.target) * np.array([a, a, 1.0])
+    centre = tuple(np.asarray(base.obstacles.centers[0]) * a)
+    radius = float(base.obstacles.radii[0]) * a
+    return sc.PlanningProblem(
+        seg, target, [(centre, radius)], force_max=60.0 * b, contact_force_max=20.0 * b
+    )
+
+
+@pytest.mark.parametrize("a, b", [(1e-3, 1e-4), (10.0, 1e3)])
+def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(a, b):
+    reference = sc.plan(_scaled_example(1.0, 1.0), jax.random.key(0), N_STARTS)
+    problem = _scaled_example(a, b)
+    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    assert res.status == sc.PlanStatus.SOLVED and res.verification.holds
+    assert res.n_solved == reference.n_solved
+    np.testing.assert_array_equal(res.starts["status"], reference.starts["status"])
+    # the same plan in scaled units
+    np.testing.assert_allclose(res.forces / b, reference.forces, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(res.q[:-1], reference.q[:-1], atol=1e-6)
+    np.testing.assert_allclose(res.q[-1] / a, reference.q[-1], rtol=1e-9)
+    (k,) = res.contacts
+    assert _contact_is_real(problem, res.q, k)
+    # a 2% change of the actuation is rejected by the planner's check and by the statics
+    forces = np.asarray(res.forces) * np.array([1.0, 1.02])
+    status, out = _candidate(problem, forces, res.q, k.sigma, k.force)
+    assert status != sc.PlanStatus.SOLVED
+    v = sc.verify(dataclasses.replace(res, forces=forces))
+    assert not v.holds and v.position_difference > 1e-3 * a
+    # the statics of the plan's forces is the reference's, scaled
+    sol = sc.solve_statics(problem.segment, res.forces, problem.obstacles, q0=res.q)
+    ref = sc.solve_statics(reference.problem.segment, reference.forces, reference.problem.obstacles,
+                           q0=reference.q)  # fmt: skip
+    assert sol.status == ref.status == sc.StaticsStatus.SOLVED and sol.stable
+    np.testing.assert_allclose(sol.tip_pose[:2] / a, ref.tip_pose[:2], atol=1e-6)
+    np.testing.assert_allclose(sol.contacts[0][1] / b, ref.contacts[0][1], rtol=1e-5)
