@@ -568,6 +568,12 @@ def calibrate(data_dir) -> CalibrationResult:
     s_c = abs(c) * math.hypot(s_k / k, s_tau / tau)
     fm = fit_module_tip(p1, p2, mt["x_m"], mt["z_m"], mt["theta_rad"], area, d)
 
+    def with_area(fitted):
+        # the module data fix only A/EI and A/k_axial (theta = d A dP L / EI, L - L0 =
+        # A sum P / k_axial), so EI and k_axial carry the area's relative uncertainty too
+        value, sigma = fitted
+        return value, math.hypot(sigma, abs(value) * s_area / area)
+
     params = {
         "area": (area, s_area),
         "k": (k, s_k),
@@ -575,8 +581,8 @@ def calibrate(data_dir) -> CalibrationResult:
         "c": (c, s_c),
         "F0": fr["F0"],
         "F_inf": fr["F_inf"],
-        "EI": fm["EI"],
-        "k_axial": fm["k_axial"],
+        "EI": with_area(fm["EI"]),
+        "k_axial": with_area(fm["k_axial"]),
         "L0": fm["L0"],
         "d": (d, 0.0),
     }

@@ -1,5 +1,6 @@
-"""The closed-form derivatives in smoothcurve.analytic against autodiff, finite differences,
-the report's Leibniz form (integrated independently by scipy) and the report's n = 3 formulas."""
+"""The closed-form derivatives in smoothcurve.analytic against autodiff, finite differences of
+the functions they differentiate, a pure arc's derivatives by hand, the report's Leibniz form
+(integrated independently by scipy) and the report's n = 3 formulas."""
 
 from __future__ import annotations
 
@@ -115,18 +116,113 @@ def test_public_functions_match_kernels_and_autodiff():
     for sigma in (0.0, 0.4, 1.0):
         jac = an.point_jacobian(seg, q, sigma)
         np.testing.assert_allclose(jac, sc.point_jacobian(seg, q, sigma), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(an.dpoint_dalpha(seg, q, sigma), jac[:, :-1], rtol=0, atol=0)
-        np.testing.assert_allclose(an.dpoint_dL(seg, q, sigma), jac[:, -1], rtol=0, atol=1e-15)
     np.testing.assert_allclose(an.tip_jacobian(seg, q), sc.tip_jacobian(seg, q), atol=1e-12)
-    pose, jac = an.tip_pose_and_jacobian(seg, q)
+    pose, _ = an.tip_pose_and_jacobian(seg, q)
     np.testing.assert_allclose(pose, sc.tip_pose(seg, q), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(jac, an.tip_jacobian(seg, q), rtol=0, atol=1e-15)
     sigmas = np.linspace(0.0, 1.0, 7)
     assert an.dheading_dalpha(seg, q, sigmas).shape == (3, 7)
     assert an.dheading_dL(seg, q, sigmas).shape == (7,)
-    np.testing.assert_allclose(
-        an.dheading_dL(seg, q, sigmas), -sigmas * sc.curvature(seg, q, sigmas)
-    )
+
+
+# --- the public derivatives against the functions they differentiate ------------------------
+
+# Central differences of sc.point, sc.tip_pose and sc.heading with h_i = 1e-6 max(1, |q_i|):
+# truncation h^2 |f'''|/6 and rounding ~eps |f|/h each stay below about 1e-10 here (measured
+# up to 1.6e-10 over random q with |alpha_k| <= 2 pi and L in [0.3, 2]; the heading at fixed s,
+# whose f''' ~ |alpha| sigma^3 / L^3, is the largest). Tolerance 1e-8 max(1, |derivative|): a
+# wrong formula errs by the order of the derivative itself.
+FD_STEP = 1e-6
+
+
+def _central_differences(f, q, h=FD_STEP):
+    """df/dq by central differences, one column per q_i (the last axis)."""
+    cols = []
+    for i in range(q.size):
+        e = np.zeros_like(q)
+        e[i] = h * max(1.0, abs(q[i]))
+        cols.append((np.asarray(f(q + e)) - np.asarray(f(q - e))) / (2 * e[i]))
+    return np.stack(cols, axis=-1)
+
+
+def _assert_fd_close(got, fd, what):
+    got = np.asarray(got)
+    tol = 1e-8 * max(1.0, float(np.max(np.abs(got))))
+    np.testing.assert_allclose(got, fd, rtol=0, atol=tol, err_msg=what)
+
+
+def test_public_derivatives_match_finite_differences_of_basic_functions():
+    seg = sc.Segment(**SEG_PARAMS)
+    for q in random_q(3, 2, 7):  # two random, straight, the corner (|alpha_k| = 2 pi)
+        for sigma in (0.0, 0.4, 0.9, 1.0):
+            fd = _central_differences(lambda q, c=sigma: sc.point(seg, q, c), q)
+            _assert_fd_close(an.dpoint_dalpha(seg, q, sigma), fd[:, :-1], f"dP/da {q} {sigma}")
+            _assert_fd_close(an.dpoint_dL(seg, q, sigma), fd[:, -1], f"dP/dL {q} {sigma}")
+            _assert_fd_close(an.point_jacobian(seg, q, sigma), fd, f"dP/dq {q} {sigma}")
+        fd = _central_differences(lambda q: sc.tip_pose(seg, q), q)
+        _assert_fd_close(an.tip_pose_and_jacobian(seg, q)[1], fd, f"fused tip Jacobian {q}")
+        _assert_fd_close(an.tip_jacobian(seg, q), fd, f"tip Jacobian {q}")
+        # dphi/dL at fixed arc length s = sigma L: perturb L and evaluate at s / L (sigma < 1,
+        # so that s / (L - h) stays in [0, 1]).
+        for sigma in (0.0, 0.13, 0.5, 0.9):
+            s = sigma * q[-1]
+            fd = _central_differences(lambda q, s=s: sc.heading(seg, q, s / q[-1]), q)
+            _assert_fd_close(an.dheading_dL(seg, q, sigma), fd[-1], f"dphi/dL|s {q} {sigma}")
+            fd = _central_differences(lambda q, c=sigma: sc.heading(seg, q, c), q)
+            _assert_fd_close(an.dheading_dalpha(seg, q, sigma), fd[:-1], f"dphi/da {q} {sigma}")
+
+
+# The report's n = 3 heading basis (model.md section 1), written out by hand.
+_REPORT_B = [
+    np.polynomial.Polynomial([0.0, 1.0]),  # sigma
+    np.polynomial.Polynomial([0.0, -1.0, 1.0]),  # sigma^2 - sigma
+    np.polynomial.Polynomial([0.0, 1.0, -3.0, 2.0]),  # 2 sigma^3 - 3 sigma^2 + sigma
+]
+
+
+def _poly_exp_integral(poly, a, sigma):
+    """int_0^sigma poly(t) e^{i a t} dt in closed form for a != 0. By parts, an antiderivative
+    is e^{i a t} sum_j (-1)^j poly^(j)(t) / (i a)^(j + 1)."""
+
+    def antiderivative(t):
+        derivs = [poly.deriv(j) for j in range(poly.degree() + 1)]
+        total = sum((-1) ** j * d(t) / (1j * a) ** (j + 1) for j, d in enumerate(derivs))
+        return np.exp(1j * a * t) * total
+
+    return antiderivative(sigma) - antiderivative(0.0)
+
+
+@pytest.mark.parametrize("a, L", [(1.3, 0.8), (-4.1, 1.7)])
+def test_public_derivatives_match_pure_arc_closed_forms(a, L):
+    """q = [a, 0, 0, L] is an arc: P(sigma) = (L sin(a sigma)/a, L (1 - cos(a sigma))/a) and
+    phi = a sigma. By hand, dP/dalpha_k = L int_0^sigma [-sin, cos](a t) b_k(t) dt, so
+
+        dP/dalpha_1 = L (sigma cos(a sigma)/a - sin(a sigma)/a^2,
+                         sigma sin(a sigma)/a - (1 - cos(a sigma))/a^2),
+
+    dP/dL = P/L, dphi/dL|_s = -a s/L^2 = -a sigma/L, and the tip heading's row is e_1."""
+    seg = sc.Segment(**SEG_PARAMS)
+    q = np.array([a, 0.0, 0.0, L])
+    for sigma in (0.0, 0.37, 0.8, 1.0):
+        sn, cs = np.sin(a * sigma), np.cos(a * sigma)
+        point = np.array([L * sn / a, L * (1 - cs) / a])
+        d_a1 = L * np.array([sigma * cs / a - sn / a**2, sigma * sn / a - (1 - cs) / a**2])
+        # alpha_2 and alpha_3 by the same integral with b_2, b_3 (alpha_1's checks the helper).
+        ints = [_poly_exp_integral(b, a, sigma) for b in _REPORT_B]
+        d_alpha = L * np.array([[-i.imag for i in ints], [i.real for i in ints]])
+        np.testing.assert_allclose(d_alpha[:, 0], d_a1, rtol=0, atol=1e-14)
+        jac = np.column_stack([d_alpha, point / L])
+        np.testing.assert_allclose(sc.point(seg, q, sigma), point, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(an.dpoint_dalpha(seg, q, sigma), d_alpha, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(an.dpoint_dL(seg, q, sigma), point / L, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(an.point_jacobian(seg, q, sigma), jac, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sc.heading(seg, q, sigma), a * sigma, rtol=0, atol=1e-14)
+        assert float(an.dheading_dL(seg, q, sigma)) == pytest.approx(-a * sigma / L, abs=1e-14)
+    # sigma = 1: the tip
+    tip_jac = np.vstack([jac, [1.0, 0.0, 0.0, 0.0]])
+    pose, fused = an.tip_pose_and_jacobian(seg, q)
+    np.testing.assert_allclose(pose, [*point, a], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(fused, tip_jac, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(an.tip_jacobian(seg, q), tip_jac, rtol=0, atol=1e-12)
 
 
 def test_hessian_is_symmetric_and_matches_jax_hessian():

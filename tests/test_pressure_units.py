@@ -10,7 +10,9 @@ from smoothcurve import actuators
 from smoothcurve._config import ConfigError, example_path, parse_problem
 from smoothcurve.cli import main
 
-PSI = 6894.757293168
+# 1 psi = 1 lbf/in^2, from its definition: the avoirdupois pound (0.45359237 kg, exact) under
+# standard gravity (9.80665 m/s^2, exact) on a square inch (0.0254 m, exact).
+PSI = 0.45359237 * 9.80665 / 0.0254**2
 CAL_DIR = Path(actuators.__file__).parent / "examples" / "calibration"
 
 
@@ -30,10 +32,17 @@ def _config(**actuator_keys):
     }
 
 
+def test_pa_per_psi_follows_its_definition():
+    np.testing.assert_allclose(actuators.PA_PER_PSI, PSI, rtol=1e-12)
+    np.testing.assert_allclose(actuators.psi_to_pa(40.0), 40.0 * PSI, rtol=1e-12)
+    np.testing.assert_allclose(actuators.pa_to_psi(275e3), 275e3 / PSI, rtol=1e-12)
+
+
 def test_pressure_bound_becomes_a_force_bound():
     area = 3e-4
     problem, settings = parse_problem(_config(pressure_max=40.0, units="psi"), area=area)
-    np.testing.assert_allclose(float(problem.force_max), area * 40.0 * PSI, rtol=1e-14)
+    # rtol 1e-12: the package's PA_PER_PSI is the definition rounded to 13 digits (5e-14)
+    np.testing.assert_allclose(float(problem.force_max), area * 40.0 * PSI, rtol=1e-12)
     assert settings["units"] == "psi"
     problem, _ = parse_problem(_config(pressure_max=275.0, units="kPa"), area=area)
     np.testing.assert_allclose(float(problem.force_max), area * 275e3, rtol=1e-14)
