@@ -9,7 +9,7 @@ Every method solves the same formulation of ``smoothcurve._planning`` (least-squ
 same initial guesses (``_initial_guesses`` with ``jax.random.key(i)`` for scenario i, as
 ``benchmarks/planning_suite.py`` passes to ``plan``), in the same two stages (``_STAGES``:
 heuristics on with slack bound 1, then heuristics off with slack bound 0, the second from the
-first's result). Every candidate is judged by the same ``_assess`` (dense non-penetration,
+first's result). Every candidate is judged by the same ``_assess`` (exact non-penetration,
 equilibrium, contact validity, tip error). A scenario is solved by a method if any start is.
 
 - smoothcurve: ``plan`` (one jitted vmap over the starts); compile time is reported apart.
@@ -231,12 +231,13 @@ class CasadiModel:
             h * float(np.sqrt(w.beta2)) * (1.0 - lam),
             float(np.sqrt(w.beta1)) * y,
         )
-        eqs = ca.vertcat(r_eq * (L0 / EI), lam * dg / L0)
+        eqs = ca.vertcat(r_eq * (L0 / EI), f * dg / L0)
         checks = []
         for j in range(1, self.n_check + 1):
             diff = point(j / self.n_check) - centre
             checks.append(ca.sqrt(ca.dot(diff, diff)) - radius)
-        ineqs = ca.vertcat(-ca.vertcat(*checks) / L0, -g / L0, -lam, g / L0 * lam - y)
+        comp = g / L0 * f
+        ineqs = ca.vertcat(-ca.vertcat(*checks) / L0, -g / L0, -lam, comp - y, -comp - y)
         self.n_eq, self.n_ineq = eqs.shape[0], ineqs.shape[0]
         self.functions = ca.Function("formulation", [z, p], [residual, eqs, ineqs])
         nlp = {"x": z, "p": p, "f": ca.sumsqr(residual), "g": ca.vertcat(eqs, ineqs)}

@@ -4,9 +4,9 @@ Importing smoothcurve switches JAX to float64 (``jax_enable_x64``): the physics 
 tolerances assume it.
 """
 
-import jax
+import jax as _jax
 
-jax.config.update("jax_enable_x64", True)
+_jax.config.update("jax_enable_x64", True)
 
 from . import actuators as actuators  # noqa: E402
 from . import analytic as analytic  # noqa: E402
@@ -48,3 +48,5 @@ from ._statics import verify_many as verify_many  # noqa: E402
 from ._tolerances import Tolerances as Tolerances  # noqa: E402
 
 __version__ = "0.1.0"
+
+__all__ = sorted(name for name in dir() if not name.startswith("_"))

@@ -130,6 +130,14 @@ class PlanningProblem:
         seg = self.segment
         check_base_outside(self.obstacles)
         check_resolvable(self.obstacles, seg.L0)
+        if self.obstacles.count:
+            inside = np.asarray(gaps(self.obstacles, target[:2]))
+            for i, g in enumerate(inside):
+                if g < -Tolerances().penetration * seg.L0:  # on the surface is fine
+                    raise ValueError(
+                        f"the target tip position ({float(target[0]):.4g}, {float(target[1]):.4g})"
+                        f" m lies inside obstacle {i} ({-g:.3g} m deep): no arm can reach it"
+                    )
         # the tip can be no farther than the longest length the actuators allow
         L_max = seg.L0 + 2.0 * self.force_max / seg.k_axial
         reach = float(jnp.linalg.norm(target[:2]))
@@ -441,7 +449,45 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
         return sol.x, sol
 
     _, sols = jax.lax.scan(stage, z0, stages)
-    return jax.tree_util.tree_map(lambda a: a[-1], sols)
+    sol = jax.tree_util.tree_map(lambda a: a[-1], sols)
+    if contact:
+        sol = dataclasses.replace(sol, x=_release_floating(problem, sol.x))
+    return sol
+
+
+RELEASE_GAP = 1e-6  # L0: a contact farther than this from every obstacle touches nothing
+RELEASE_STEPS = 8
+
+
+def _release_floating(problem: PlanningProblem, z):
+    """Drop the forces of contacts that touch nothing, and re-balance the shape without them.
+
+    The relaxed complementarity |gap f| <= y can end with a tiny force (say 1e-5 N) at a contact
+    that sits millimetres off the obstacle: a start that wants no contact at all. Such a force
+    is released (set to 0) and Newton on the equilibrium rows, with the actuator forces fixed,
+    moves alpha to the nearby equilibrium without it. The result is judged like any other by
+    :func:`_assess`; contacts that touch are left as they are.
+    """
+    seg = problem.segment
+    u, f, c, y, alpha = _unpack(problem, z)
+    forces, q, cs, _ = _physical(problem, z)
+    g, _, _, _ = _contact_geometry(problem, q, c, f)
+    off = jnp.abs(g) > RELEASE_GAP * seg.L0
+    f_kept = jnp.where(off, 0.0, f)
+
+    def residual(a):
+        q_a = jnp.append(a, q[-1])
+        cf = f_kept * problem.contact_force_max
+        r = _equilibrium_residual(seg, q_a, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
+        return r * (seg.L0 / seg.EI)
+
+    def newton(_, a):
+        step = jnp.linalg.solve(jax.jacfwd(residual)(a), residual(a))
+        return a - jnp.clip(jnp.nan_to_num(step), -0.5, 0.5)
+
+    released = jax.lax.fori_loop(0, RELEASE_STEPS, newton, alpha)
+    alpha = jnp.where(jnp.any(off), jnp.clip(released, -ALPHA_MAX, ALPHA_MAX), alpha)
+    return jnp.concatenate([u, f_kept, c, y, alpha])
 
 
 LOCAL_MIN_STEP = 1e-3  # arc fraction either side of a contact for its local-minimum test
@@ -553,24 +599,59 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
     )
 
 
+START_CHUNK = 256  # starts solved at once; more run one chunk after another (bounded memory)
+
+
+def _chunked_vmap(fn, xs, chunk: int):
+    """``vmap(fn)`` over the leading axis of the pytree ``xs``, at most ``chunk`` rows at a time.
+
+    Up to ``chunk`` rows this is a plain ``vmap``. Beyond, the rows are padded (with copies of
+    the first) to whole chunks and run by a ``lax.map`` over the chunks, so that peak memory
+    stays that of one chunk and the compiled body is the same for every chunk.
+    """
+    n = jax.tree.leaves(xs)[0].shape[0]
+    if n <= chunk:
+        return jax.vmap(fn)(xs)
+    k = -(-n // chunk)
+
+    def split(a):
+        pad = jnp.broadcast_to(a[:1], (k * chunk - n, *a.shape[1:]))
+        return jnp.concatenate([a, pad]).reshape(k, chunk, *a.shape[1:])
+
+    out = jax.lax.map(jax.vmap(fn), jax.tree.map(split, xs))
+    return jax.tree.map(lambda a: a.reshape(k * chunk, *a.shape[2:])[:n], out)
+
+
 def _plan_batch(
-    problem: PlanningProblem, z0s, contact: bool, tol: Tolerances, options: SolverOptions
+    problem: PlanningProblem,
+    z0s,
+    contact: bool,
+    tol: Tolerances,
+    options: SolverOptions,
+    chunk: int = START_CHUNK,
 ):
     def one(z0):
         return _assess(problem, _solve_one(problem, z0, contact, options), tol)
 
-    return jax.vmap(one)(z0s)
+    return _chunked_vmap(one, z0s, chunk)
 
 
-_STATIC = ("contact", "tol", "options")
+_STATIC = ("contact", "tol", "options", "chunk")
 _plan_batch_jit = jax.jit(_plan_batch, static_argnames=_STATIC)
 
 
-def _plan_many(leaves, z0s, treedef, contact, tol, options):
+def _plan_many(leaves, z0s, treedef, contact, tol, options, chunk=START_CHUNK):
     # the problems travel as stacked leaves: a PlanningProblem of batched arrays is only valid
-    # inside the trace (its fields are validated as scalars when concrete)
+    # inside the trace (its fields are validated as scalars when concrete). Problems x starts
+    # run in chunks of about ``chunk`` starts: whole problems at a time, or one problem's
+    # starts in chunks when it has more than ``chunk``.
     problems = jax.tree.unflatten(treedef, leaves)
-    return jax.vmap(lambda p, z: _plan_batch(p, z, contact, tol, options))(problems, z0s)
+    n_starts = z0s.shape[1]
+
+    def one(pz):
+        return _plan_batch(pz[0], pz[1], contact, tol, options, chunk)
+
+    return _chunked_vmap(one, (problems, z0s), max(1, chunk // n_starts))
 
 
 _plan_many_jit = jax.jit(_plan_many, static_argnames=("treedef", *_STATIC))
@@ -711,6 +792,7 @@ def plan(
     tolerances: Tolerances = Tolerances(),  # noqa: B008
     options: SolverOptions | None = None,
     verify: bool = True,
+    chunk: int = START_CHUNK,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
@@ -730,14 +812,17 @@ def plan(
             ``PLAN_OPTIONS``, or ``FREE_PLAN_OPTIONS`` with contact off.
         verify: check the best solved plans with the forward statics
             (:func:`smoothcurve.verify`); SOLVED then means that the statics holds the plan.
+        chunk: starts solved at once; more run one chunk after another, so that peak memory
+            is bounded whatever ``n_starts`` (the result is the same, up to rounding).
     """
     _check_n_starts(n_starts)
+    _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     options = _default_options(options, contact)
-    cache_key = (problem.key, n_starts, contact, tolerances, options)
-    static = dict(contact=contact, tol=tolerances, options=options)
+    cache_key = (problem.key, n_starts, contact, tolerances, options, chunk)
+    static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
     starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
@@ -753,6 +838,7 @@ def plan_batch(
     tolerances: Tolerances = Tolerances(),  # noqa: B008
     options: SolverOptions | None = None,
     verify: bool = True,
+    chunk: int = START_CHUNK,
 ) -> list[PlanResult]:
     """Plan many problems at once: one compiled call over problems x starts (a nested ``vmap``).
 
@@ -765,7 +851,8 @@ def plan_batch(
     the whole batch [s] (the starts included). ``verify=True`` (the default) checks every solved
     plan with the forward statics, all problems in one compiled call a round (see
     :func:`plan`); their ``verify_s`` is that of the whole batch. With ``verify=False`` each
-    result says that it was not verified.
+    result says that it was not verified. Problems x starts run in chunks of about ``chunk``
+    starts (see :func:`plan`).
     """
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
@@ -777,6 +864,7 @@ def plan_batch(
             f"n_nodes, follower_force, n_contacts, n_check, obstacle count); got {sorted(shapes)}"
         )
     _check_n_starts(n_starts)
+    _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problems[0].obstacles.count > 0
     flat = [jax.tree.flatten(p) for p in problems]
@@ -785,8 +873,8 @@ def plan_batch(
     keys = [jax.random.fold_in(key, i) for i in range(len(problems))]
     z0s, seed_compile_s, seed_s = _timed_starts(problems, keys, n_starts, contact)
     options = _default_options(options, contact)
-    cache_key = ("batch", len(problems), treedef, n_starts, contact, tolerances, options)
-    static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options)
+    cache_key = ("batch", len(problems), treedef, n_starts, contact, tolerances, options, chunk)
+    static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
     out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, jnp.stack(z0s)), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     results = [
@@ -817,6 +905,11 @@ def _default_options(options, contact):
 def _check_n_starts(n_starts):
     if not isinstance(n_starts, int) or isinstance(n_starts, bool) or n_starts < 1:
         raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
+
+
+def _check_chunk(chunk):
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
+        raise ValueError(f"chunk must be an integer >= 1 (starts solved at once), got {chunk!r}")
 
 
 def _run(fn, cache_key, args, static):

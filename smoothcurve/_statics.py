@@ -45,8 +45,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import json
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -791,54 +789,3 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
     out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, n_check))
     out["follower"] = False
     return [_compare(_to_solution(out, i), r, tolerances) for i, r in enumerate(plan_results)]
-
-
-def statics_command(args) -> int:
-    """``smoothcurve statics PROBLEM.toml --forces N1 N2 [--json OUT] [--plot OUT]``."""
-    import sys
-
-    from ._config import ConfigError, load_problem
-
-    try:
-        area = getattr(args, "area", None)  # piston area [m^2] from --calibration
-        problem, _ = load_problem(args.problem, require_target=False, area=area)
-        seg = problem.segment
-        sol = solve_statics(seg, args.forces, problem.obstacles, n_check=max(problem.n_check, 40))
-    except (ConfigError, ValueError, NotImplementedError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    f = np.asarray(args.forces, dtype=float)
-    lines = [
-        f"status: {sol.status.name.lower()} ({sol.message})",
-        f"forces: N_a1 = {f[0]:.4f} N, N_a2 = {f[1]:.4f} N",
-        "q: [" + ", ".join(f"{v:.6g}" for v in sol.q) + "]",
-        f"tip pose: [{sol.tip_pose[0]:.6f} m, {sol.tip_pose[1]:.6f} m, {sol.tip_pose[2]:.6f} rad]",
-        f"stable: {'yes' if sol.stable else 'no'}" + (f" ({sol.reason})" if sol.reason else ""),
-        f"equilibrium residual: {sol.residuals['equilibrium']:.3e} N m",
-    ]
-    for s, fk, k in sol.contacts:
-        lines.append(f"contact: sigma = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
-    print("\n".join(lines))
-    if args.json:
-        Path(args.json).write_text(json.dumps(sol.to_dict(seg, f), indent=2))
-        print(f"wrote {args.json}", file=sys.stderr)
-    if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        from ._kinematics import backbone
-        from .plotting import _draw_obstacles, _setup
-
-        fig, ax = plt.subplots(figsize=(5, 5))
-        pts = np.asarray(backbone(seg, sol.q, 201))
-        ax.plot(pts[:, 0], pts[:, 1], "-", color="black", lw=2)
-        _draw_obstacles(ax, problem.obstacles)
-        for s, _, _ in sol.contacts:
-            p = np.asarray(_point(seg, jnp.asarray(sol.q), s))
-            ax.plot(p[0], p[1], "o", color="tab:blue", ms=5)
-        _setup(ax, f"statics: {sol.status.name.lower()}")
-        fig.savefig(args.plot, dpi=120)
-        print(f"wrote {args.plot}", file=sys.stderr)
-    return 0 if sol.status == StaticsStatus.SOLVED else 1

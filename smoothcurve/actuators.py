@@ -48,15 +48,16 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
-import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._files import FileError, read_text, save_figure, write_text
 from ._segment import Segment
 
 jax.config.update("jax_enable_x64", True)
@@ -69,7 +70,6 @@ __all__ = [
     "CalibrationResult",
     "Module",
     "calibrate",
-    "calibrate_command",
     "fit_blocked_force",
     "fit_free_extension",
     "fit_module_tip",
@@ -283,14 +283,12 @@ def read_csv(path, columns, *, min_rows: int = 3) -> dict[str, np.ndarray]:
     ``pressure``).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: file not found")
-    with path.open(newline="") as fh:
-        rows = [
-            (i, row)
-            for i, row in enumerate(csv.reader(fh), start=1)
-            if row and any(f.strip() for f in row) and not row[0].lstrip().startswith("#")
-        ]
+    text = read_text(path, "CSV file")
+    rows = [
+        (i, row)
+        for i, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1)
+        if row and any(f.strip() for f in row) and not row[0].lstrip().startswith("#")
+    ]
     if not rows:
         raise ValueError(f"{path}: empty file (expected a header with {', '.join(columns)})")
     head_line, header = rows[0]
@@ -610,13 +608,28 @@ def calibrate(data_dir) -> CalibrationResult:
 
 
 def save_calibration(result: CalibrationResult, path) -> None:
-    """Write a calibration as JSON (parameters with sigma and unit, residual RMS, data)."""
-    Path(path).write_text(json.dumps(result.to_dict(), indent=2))
+    """Write a calibration as JSON (parameters with sigma and unit, residual RMS, data),
+    atomically: the file is complete or absent."""
+    write_text(path, json.dumps(result.to_dict(), indent=2))
 
 
 def load_calibration(path) -> CalibrationResult:
-    """Read a calibration written by :func:`save_calibration`."""
-    return CalibrationResult.from_dict(json.loads(Path(path).read_text()))
+    """Read a calibration written by :func:`save_calibration`; errors name the file."""
+    text = read_text(path, "calibration file")
+    try:
+        result = CalibrationResult.from_dict(json.loads(text))
+    except json.JSONDecodeError as err:
+        raise FileError(f"{path}: not valid JSON (line {err.lineno}: {err.msg})") from None
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        raise FileError(
+            f"{path}: not a calibration written by smoothcurve calibrate ({type(err).__name__}: "
+            f"{err})"
+        ) from None
+    for name in ("area", "EI", "k_axial", "L0", "d"):
+        if name not in result.params:
+            raise FileError(f"{path}: the calibration has no parameter {name!r}")
+        _check_positive_finite(f"{path}: {name}", result.value(name))
+    return result
 
 
 def plot_calibration(result: CalibrationResult, path=None):
@@ -671,26 +684,6 @@ def plot_calibration(result: CalibrationResult, path=None):
     ax.legend()
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=120)
+        save_figure(fig, path, dpi=120)
         plt.close(fig)
     return fig
-
-
-def calibrate_command(args) -> int:
-    """CLI: ``smoothcurve calibrate DATA_DIR [--json OUT] [--plot OUT.png]``.
-
-    ``args`` needs ``data_dir`` and optional ``json`` and ``plot``. Returns the exit status.
-    """
-    try:
-        result = calibrate(args.data_dir)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(result.summary())
-    if getattr(args, "json", None):
-        save_calibration(result, args.json)
-        print(f"wrote {args.json}", file=sys.stderr)
-    if getattr(args, "plot", None):
-        plot_calibration(result, args.plot)
-        print(f"wrote {args.plot}", file=sys.stderr)
-    return 0

@@ -1,13 +1,48 @@
-"""The command line: ``smoothcurve plan``, ``smoothcurve statics`` and ``smoothcurve calibrate``."""
+"""The command line: ``smoothcurve plan``, ``smoothcurve statics`` and ``smoothcurve calibrate``.
+
+Every command checks its inputs (files readable and decodable, the problem itself) and its
+outputs (writable paths in existing folders) before it compiles anything; a failure exits with
+code 2 and one line on stderr that names what to fix. Outputs are written atomically (a
+temporary file in the same folder, then renamed), so Ctrl-C (exit 130) or SIGTERM (exit 143)
+leaves no partial file. No traceback reaches the user; set SMOOTHCURVE_DEBUG=1 to see one.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
-from pathlib import Path
+import threading
 
-from ._cache import enable_compilation_cache
+from ._files import FileError, check_writable, save_figure, write_text
+
+EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT, EXIT_NOT_HELD = 0, 1, 2, 3
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
+
+class UsageError(ValueError):
+    """Bad input found by a command (exit 2)."""
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that the command unwinds like on Ctrl-C."""
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _one_line(err) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def _preflight_outputs(args) -> None:
+    for option in ("json", "plot"):
+        path = getattr(args, option, None)
+        if path:
+            check_writable(path, f"--{option}")
 
 
 def _calibrated_area(path):
@@ -19,31 +54,42 @@ def _calibrated_area(path):
     return float(load_calibration(path).value("area"))
 
 
-def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+def _figure(draw, path, size=(5, 5)) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = draw(plt, size)
+    save_figure(fig, path, dpi=120)
+    plt.close(fig)
+    _progress(f"wrote {path}")
+
+
+def _write_json(path, data) -> None:
+    write_text(path, json.dumps(data, indent=2))
+    _progress(f"wrote {path}")
 
 
 def _cmd_plan(args) -> int:
-    import jax
-
-    from ._config import ConfigError, example_path, load_problem, pressure_to_pa
-    from ._planning import plan
+    from ._config import example_path, load_problem, pressure_to_pa
 
     path = example_path() if args.example else args.problem
     if path is None:
-        _progress("error: give a PROBLEM.toml or --example")
-        return 2
-    try:
-        area = _calibrated_area(args.calibration)
-        problem, settings = load_problem(path, area=area)
-    except (ConfigError, ValueError, OSError) as err:
-        _progress(f"error: {err}")
-        return 2
+        raise UsageError("give a PROBLEM.toml or --example")
+    _preflight_outputs(args)
+    area = _calibrated_area(args.calibration)
+    problem, settings = load_problem(path, area=area)
     starts = args.starts if args.starts is not None else settings["starts"]
     seed = args.seed if args.seed is not None else settings["seed"]
     if starts < 1:
-        _progress(f"error: --starts must be >= 1, got {starts}")
-        return 2
+        raise UsageError(f"--starts must be >= 1, got {starts}")
+
+    import jax
+
+    from ._cache import enable_compilation_cache
+    from ._planning import plan
+
     cache = enable_compilation_cache()
     contact = not args.no_contact
     _progress(
@@ -61,67 +107,107 @@ def _cmd_plan(args) -> int:
         )
         out["pressures"] = {"P1": p1, "P2": p2, "units": units}
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2))
-        _progress(f"wrote {args.json}")
+        _write_json(args.json, out)
     if args.plot:
-        import matplotlib
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        def draw(plt, _):
+            from .plotting import plot_plan, plot_starts
 
-        from .plotting import plot_plan, plot_starts
+            fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+            plot_plan(result, axes[0])
+            plot_starts(result, axes[1])
+            fig.tight_layout()
+            return fig
 
-        fig, axes = plt.subplots(1, 2, figsize=(10, 5))
-        plot_plan(result, axes[0])
-        plot_starts(result, axes[1])
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=120)
-        _progress(f"wrote {args.plot}")
+        _figure(draw, args.plot)
     return _plan_exit_code(result.status.name)
 
 
 def _plan_exit_code(status: str) -> int:
     """0 solved (and verified), 3 solved in the model but not held by the statics, 1 otherwise."""
-    return {"SOLVED": 0, "VERIFICATION_FAILED": 3}.get(status, 1)
+    return {"SOLVED": EXIT_SOLVED, "VERIFICATION_FAILED": EXIT_NOT_HELD}.get(
+        status, EXIT_NOT_SOLVED
+    )
 
 
 def _cmd_statics(args) -> int:
-    from ._config import pressure_to_pa
-    from ._statics import statics_command
+    import numpy as np
+
+    from ._config import load_problem, pressure_to_pa
 
     if (args.forces is None) == (args.pressures is None):
-        _progress("error: give exactly one of --forces N_A1 N_A2 and --pressures P1 P2")
-        return 2
-    try:
-        args.area = _calibrated_area(args.calibration)
-    except (ValueError, OSError) as err:
-        _progress(f"error: {err}")
-        return 2
+        raise UsageError("give exactly one of --forces N_A1 N_A2 and --pressures P1 P2")
+    _preflight_outputs(args)
+    area = _calibrated_area(args.calibration)
     if args.pressures is not None:
-        area = args.area
         if area is None:
-            _progress("error: --pressures needs --calibration FILE (smoothcurve calibrate)")
-            return 2
+            raise UsageError("--pressures needs --calibration FILE (smoothcurve calibrate)")
         args.forces = [area * pressure_to_pa(p, args.units) for p in args.pressures]
         _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
+    problem, _ = load_problem(args.problem, require_target=False, area=area)
+
+    from ._cache import enable_compilation_cache
+    from ._statics import StaticsStatus, solve_statics
+
     enable_compilation_cache()
-    return statics_command(args)
+    seg = problem.segment
+    sol = solve_statics(seg, args.forces, problem.obstacles, n_check=max(problem.n_check, 40))
+    f = np.asarray(args.forces, dtype=float)
+    lines = [
+        f"status: {sol.status.name.lower()} ({sol.message})",
+        f"forces: N_a1 = {f[0]:.4f} N, N_a2 = {f[1]:.4f} N",
+        "q: [" + ", ".join(f"{v:.6g}" for v in sol.q) + "]",
+        f"tip pose: [{sol.tip_pose[0]:.6f} m, {sol.tip_pose[1]:.6f} m, {sol.tip_pose[2]:.6f} rad]",
+        f"stable: {'yes' if sol.stable else 'no'}" + (f" ({sol.reason})" if sol.reason else ""),
+        f"equilibrium residual: {sol.residuals['equilibrium']:.3e} N m",
+    ]
+    for s, fk, k in sol.contacts:
+        lines.append(f"contact: sigma = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
+    print("\n".join(lines))
+    if args.json:
+        _write_json(args.json, sol.to_dict(seg, f))
+    if args.plot:
+
+        def draw(plt, size):
+            from .plotting import plot_statics
+
+            fig, ax = plt.subplots(figsize=size)
+            plot_statics(seg, sol, problem.obstacles, ax)
+            return fig
+
+        _figure(draw, args.plot)
+    return EXIT_SOLVED if sol.status == StaticsStatus.SOLVED else EXIT_NOT_SOLVED
 
 
 def _cmd_calibrate(args) -> int:
-    from .actuators import calibrate_command
+    from .actuators import calibrate, plot_calibration, save_calibration
 
-    return calibrate_command(args)
+    _preflight_outputs(args)
+    result = calibrate(args.data_dir)
+    print(result.summary())
+    if args.json:
+        save_calibration(result, args.json)
+        _progress(f"wrote {args.json}")
+    if args.plot:
+        plot_calibration(result, args.plot)
+        _progress(f"wrote {args.plot}")
+    return EXIT_SOLVED
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse prints its usage too)
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="smoothcurve", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="smoothcurve", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser(
         "plan",
         help="plan forces, contacts and shape for a target pose",
         epilog="exit codes: 0 solved (and held by the forward statics), 1 not reached, 2 bad "
-        "input, 3 solved in the model but not held by the forward statics (verification_failed)",
+        "input, 3 solved in the model but not held by the forward statics (verification_failed), "
+        "130/143 interrupted",
     )
     p.add_argument("problem", nargs="?", help="problem file (TOML)")
     p.add_argument("--example", action="store_true", help="use the built-in example problem")
@@ -160,10 +246,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
 def main(argv=None) -> int:
+    """Run one command; returns its exit code (see the module docstring and ``--help``)."""
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    in_main = threading.current_thread() is threading.main_thread()  # signals: main only
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    try:
+        return args.func(args)
+    except (UsageError, FileError, ValueError, NotImplementedError) as err:
+        # ConfigError is a ValueError: every validation in the package raises one
+        _progress(f"error: {_one_line(err)}")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        _progress("interrupted (Ctrl-C): stopped, no partial output left")
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        _progress("terminated (SIGTERM): stopped, no partial output left")
+        return EXIT_TERMINATED
+    except Exception as err:
+        if os.environ.get("SMOOTHCURVE_DEBUG"):
+            raise
+        _progress(
+            f"error: unexpected {type(err).__name__}: {_one_line(err)} (a bug: please report it; "
+            "SMOOTHCURVE_DEBUG=1 shows the traceback)"
+        )
+        return EXIT_NOT_SOLVED
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def entry() -> None:
+    """The ``smoothcurve`` console script: :func:`main`, then exit with its code.
+
+    After an interrupt the process leaves at once (``os._exit``): JAX may still hold compiler
+    threads, and a normal interpreter shutdown beside them can crash. Outputs are atomic and
+    their temporary files are already removed, so nothing is lost by skipping the shutdown.
+    """
+    code = main()
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

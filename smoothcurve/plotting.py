@@ -111,3 +111,17 @@ def plot_starts(result, ax=None, n_points=101):
     _setup(ax, f"{result.n_starts} starts")
     ax.legend(loc="best", fontsize=8)
     return ax
+
+
+def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201):
+    """A forward-statics equilibrium: backbone, obstacles and contact points."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 5))
+    q = jnp.asarray(solution.q)
+    pts = np.asarray(_backbone(segment, q, jnp.linspace(0, 1, n_points)))
+    ax.plot(pts[:, 0], pts[:, 1], "-", color="black", lw=2)
+    _draw_obstacles(ax, obstacles)
+    for s, _, _ in solution.contacts:
+        ax.plot(*np.asarray(_point(segment, q, s)), "o", color="tab:blue", ms=5)
+    _setup(ax, title or f"statics: {solution.status.name.lower()}")
+    return ax

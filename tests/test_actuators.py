@@ -1,6 +1,5 @@
 """Actuator model, bending module kinematics, CSV reading and calibration (issue 8)."""
 
-import argparse
 import importlib.util
 import math
 from pathlib import Path
@@ -184,10 +183,14 @@ def test_bad_csv_too_few_and_missing_file(tmp_path):
     with pytest.raises(ValueError, match="need at least 3") as err:
         act.read_csv(p, ("pressure_psi", "force_N"))
     assert str(p) in str(err.value)
-    with pytest.raises(ValueError, match="file not found"):
+    with pytest.raises(ValueError, match="nope.csv: no such CSV file"):
         act.read_csv(tmp_path / "nope.csv", ("a",))
-    with pytest.raises(ValueError, match="blocked_force.csv: file not found"):
+    with pytest.raises(ValueError, match="blocked_force.csv: no such CSV file"):
         act.calibrate(tmp_path / "empty")
+    latin = tmp_path / "latin.csv"
+    latin.write_bytes(b"pressure_psi,force_N\n0,0\n1,2\xb0\n2,4\n")
+    with pytest.raises(ValueError, match="latin.csv: not UTF-8"):
+        act.read_csv(latin, ("pressure_psi", "force_N"))
 
 
 # --- bench data from closed forms written here ---------------------------------------------------
@@ -515,9 +518,14 @@ def test_save_load_plot_and_command(result, tmp_path, capsys):
     png = tmp_path / "cal.png"
     act.plot_calibration(back, png)
     assert png.stat().st_size > 10_000
-    ns = argparse.Namespace(data_dir=str(tmp_path / "missing"), json=None, plot=None)
-    assert act.calibrate_command(ns) == 2
+    from smoothcurve.cli import main
+
+    assert main(["calibrate", str(tmp_path / "missing")]) == 2
     assert "error:" in capsys.readouterr().err
+    # a file that is not a calibration is named in one line
+    out.write_text('{"params": {"area": 1}}')
+    with pytest.raises(ValueError, match="not a calibration"):
+        act.load_calibration(out)
 
 
 def test_generator_reproduces_committed_csvs(tmp_path):

@@ -13,7 +13,6 @@ from smoothcurve._statics import (
     StaticsStatus,
     solve_statics,
     solve_statics_batch,
-    statics_command,
     verify,
 )
 
@@ -197,7 +196,8 @@ def test_bad_obstacles_and_loads():
 
 def test_statics_command_writes_json(tmp_path):
     import json
-    import types
+
+    from smoothcurve.cli import main
 
     toml = tmp_path / "p.toml"
     toml.write_text(
@@ -205,8 +205,10 @@ def test_statics_command_writes_json(tmp_path):
         "[[obstacles]]\ncenter = [0.45, 0.35]\nradius = 0.1\n"
     )
     out = tmp_path / "out.json"
-    args = types.SimpleNamespace(problem=str(toml), forces=[0.0, 40.0], json=str(out), plot=None)
-    assert statics_command(args) == 0
+    png = tmp_path / "out.png"
+    argv = ["statics", str(toml), "--forces", "0", "40", "--json", str(out), "--plot", str(png)]
+    assert main(argv) == 0
+    assert png.stat().st_size > 5_000
     data = json.loads(out.read_text())
     assert {"status", "segment", "forces", "q", "contacts", "tip_pose", "stable"} <= set(data)
     assert data["status"] == "solved" and len(data["contacts"]) == 1

@@ -1,0 +1,89 @@
+"""Files in and out: inputs read with errors that name the file, outputs checked before any work
+(preflight) and written whole or not at all (atomic).
+
+No physics here, and no JAX: the CLI calls these before it compiles anything.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+
+class FileError(ValueError):
+    """A file that cannot be read or written; the one-line message names it."""
+
+
+def read_text(path, what: str = "file") -> str:
+    """The text of a UTF-8 file; a missing, unreadable or undecodable one is a FileError."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise FileError(f"{path}: is a folder, not a {what}") from None
+    except PermissionError:
+        raise FileError(f"{path}: permission denied (cannot read the {what})") from None
+    except UnicodeDecodeError as err:
+        raise FileError(
+            f"{path}: not UTF-8 text (byte 0x{err.object[err.start]:02x} at position "
+            f"{err.start}); save the {what} as UTF-8"
+        ) from None
+    except OSError as err:
+        raise FileError(f"{path}: cannot read the {what} ({err.strerror or err})") from None
+
+
+def check_writable(path, option: str) -> Path:
+    """Refuse, before any work, an output path that could not be written.
+
+    The folder must exist and be writable, and the path must not be a folder itself.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise FileError(f"{option} {path}: is a folder, give a file name")
+    if not folder.is_dir():
+        raise FileError(f"{option} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise FileError(f"{option} {path}: the folder {folder} is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise FileError(f"{option} {path}: the file exists and is not writable")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """A temporary path in the same folder, renamed onto ``path`` when the block succeeds.
+
+    On any exception (KeyboardInterrupt included) the temporary file is removed, so ``path`` is
+    either the complete new file or untouched. The temporary name keeps the suffix, so writers
+    that pick a format from it (matplotlib's ``savefig``) still do.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; the result is an ordinary file
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (UTF-8)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def save_figure(fig, path, **kwargs) -> None:
+    """``fig.savefig`` to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **kwargs)
