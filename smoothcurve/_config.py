@@ -1,15 +1,21 @@
 """Problem files: the TOML schema of ``smoothcurve plan`` (and ``statics``).
 
 Unknown keys, missing required keys and invalid values raise :class:`ConfigError`, whose message
-names the key (e.g. ``segment.EI``).
+is one line and names the key (e.g. ``segment.EI``), and, from :func:`load_problem`, the file.
+Numbers must be finite and at most ``MAX_MAGNITUDE`` (1e150) in size, so that their squares (in
+the distances the checks compute) stay finite in float64; integers must fit in 64 bits, the range
+TOML defines.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import reprlib
 import tomllib
 from pathlib import Path
 
+from ._files import FileError, read_text, show_path
 from ._obstacles import Obstacles
 from ._planning import PlanningProblem
 from ._segment import Segment
@@ -52,12 +58,52 @@ DEFAULTS = {
 }
 
 
+MAX_MAGNITUDE = 1e150  # largest |number| accepted: its square stays finite in float64
+_INT_MIN, _INT_MAX = -(2**63), 2**63 - 1  # TOML integers are 64-bit
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+class _Repr(reprlib.Repr):
+    """A short one-line repr: long strings, lists, tables and integers are cut."""
+
+    def __init__(self):
+        super().__init__()
+        self.maxlevel, self.maxlist, self.maxdict = 3, 8, 6
+        self.maxstring, self.maxother, self.maxlong = 60, 60, 40
+
+    def repr_int(self, x, level):
+        if abs(x) >= 10**self.maxlong:  # repr of a huge int is slow, or refused (> 4300 digits)
+            return f"<an integer of about {round(x.bit_length() * math.log10(2))} digits>"
+        return repr(x)
+
+
+_REPR = _Repr()
+
+
+def _show(value) -> str:
+    """A value for a message: one line, short, never raising."""
+    try:
+        return _one_line(_REPR.repr(value))
+    except Exception:
+        return f"<a {type(value).__name__}>"
+
+
+def _key(key) -> str:
+    """A key for a message: bare keys as they are, others quoted (so a message stays one line)."""
+    return key if isinstance(key, str) and _BARE_KEY.fullmatch(key) else _show(key)
+
+
+def _one_line(text) -> str:
+    """Text with its line breaks (newlines, and the others str.splitlines knows) as spaces."""
+    return " ".join(str(text).splitlines())
+
+
 def _value(where: str, value, kind: str):
     def bad(what):
-        raise ConfigError(f"{where}: {what}, got {value!r}")
+        raise ConfigError(f"{where}: {what}, got {_show(value)}")
 
     if kind == "units":
-        if value not in _PRESSURE_UNITS:
+        if not isinstance(value, str) or value not in _PRESSURE_UNITS:
             bad(f"must be one of {', '.join(_PRESSURE_UNITS)}")
         return value
     if kind == "bool":
@@ -69,6 +115,8 @@ def _value(where: str, value, kind: str):
             bad("must be an integer")
         if kind == "int+" and value < 1:
             bad("must be >= 1")
+        if not _INT_MIN <= value <= _INT_MAX:
+            bad(f"must fit in a 64-bit integer ({_INT_MIN} .. {_INT_MAX})")
         return value
     if kind in ("vec2", "vec3"):
         n = int(kind[-1])
@@ -77,20 +125,21 @@ def _value(where: str, value, kind: str):
         return [_value(f"{where}[{i}]", v, "float") for i, v in enumerate(value)]
     if not isinstance(value, (int, float)) or isinstance(value, bool):
         bad("must be a number")
-    value = float(value)
-    if not math.isfinite(value):
+    if isinstance(value, float) and not math.isfinite(value):
         bad("must be finite")
     if kind == "pos" and value <= 0:
         bad("must be > 0")
-    return value
+    if abs(value) > MAX_MAGNITUDE:  # exact for any int, so no OverflowError below
+        bad(f"must be at most {MAX_MAGNITUDE:g} in magnitude")
+    return float(value)
 
 
 def _section(data: dict, name: str, schema: dict, where: str) -> dict:
     if not isinstance(data, dict):
-        raise ConfigError(f"{where} must be a table")
+        raise ConfigError(f"{where}: must be a table, got {_show(data)}")
     for key in data:
         if key not in schema:
-            raise ConfigError(f"{where}.{key}: unknown key (allowed: {', '.join(schema)})")
+            raise ConfigError(f"{where}.{_key(key)}: unknown key (allowed: {', '.join(schema)})")
     out = {}
     for key, (required, kind) in schema.items():
         if key in data:
@@ -114,10 +163,14 @@ def parse_problem(
     ``[actuators] pressure_max`` (in ``units``, default psi) stand for the force bound
     ``force_max = area * pressure_max``.
     """
+    if not isinstance(data, dict):
+        raise ConfigError(f"the problem must be a table of sections, got {_show(data)}")
     allowed = set(_SCHEMA) | {"obstacles"}
     for key in data:
         if key not in allowed:
-            raise ConfigError(f"{key}: unknown section (allowed: {', '.join(sorted(allowed))})")
+            raise ConfigError(
+                f"{_key(key)}: unknown section (allowed: {', '.join(sorted(allowed))})"
+            )
     if "segment" not in data:
         raise ConfigError("segment: missing required section")
     seg = _section(data["segment"], "segment", _SCHEMA["segment"], "segment")
@@ -133,7 +186,19 @@ def parse_problem(
                 "actuators.pressure_max: converting a pressure to a force needs a module "
                 "calibration (--calibration FILE, written by smoothcurve calibrate)"
             )
-        act["force_max"] = area * pressure_to_pa(act["pressure_max"], units)
+        try:
+            area = float(area)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"actuators.pressure_max: the piston area must be a number [m^2], got {_show(area)}"
+            ) from None
+        force = area * pressure_to_pa(act["pressure_max"], units)
+        if not math.isfinite(force) or force <= 0:
+            raise ConfigError(
+                f"actuators.pressure_max: {act['pressure_max']!r} {units} on the calibrated piston "
+                f"area {area!r} m^2 gives force_max = {force!r} N, which must be finite and > 0"
+            )
+        act["force_max"] = force
     if "target" in data:
         target = _section(data["target"], "target", _SCHEMA["target"], "target")["pose"]
     elif require_target:
@@ -142,14 +207,16 @@ def parse_problem(
         target = [seg["L0"], 0.0, 0.0]
     obstacles_raw = data.get("obstacles", [])
     if not isinstance(obstacles_raw, list):
-        raise ConfigError("obstacles must be an array of tables ([[obstacles]])")
+        raise ConfigError(
+            f"obstacles: must be an array of tables ([[obstacles]]), got {_show(obstacles_raw)}"
+        )
     circles = [
         _section(o, "obstacles", _OBSTACLE, f"obstacles[{i}]") for i, o in enumerate(obstacles_raw)
     ]
     try:
         segment = Segment(**seg)
     except ValueError as err:
-        raise ConfigError(f"segment: {err}") from None
+        raise ConfigError(_one_line(f"segment: {err}")) from None
     try:
         problem = PlanningProblem(
             segment=segment,
@@ -160,8 +227,8 @@ def parse_problem(
             n_contacts=con.get("points", DEFAULTS["points"]),
             n_check=sol.get("n_check", DEFAULTS["n_check"]),
         )
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
+    except ValueError as err:  # the obstacles and the target, checked against the segment
+        raise ConfigError(_one_line(err)) from None
     settings = {
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
@@ -175,16 +242,21 @@ def load_problem(
 ) -> tuple[PlanningProblem, dict]:
     """Read a problem file; errors name the file and the key (see :func:`parse_problem`)."""
     path = Path(path)
+    shown = show_path(path)
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+        text = read_text(path, "problem file")
+    except FileError as err:
+        raise ConfigError(str(err)) from None
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:
+        raise ConfigError(f"{shown}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError as err:  # TOMLDecodeError, or an integer of over 4300 digits
+        raise ConfigError(f"{shown}: not valid TOML: {_one_line(err)}") from None
     try:
         return parse_problem(data, require_target=require_target, area=area)
     except ConfigError as err:
-        raise ConfigError(f"{path}: {err}") from None
+        raise ConfigError(f"{shown}: {err}") from None
 
 
 def example_path(name: str = "behind_obstacle") -> Path:

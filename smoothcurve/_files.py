@@ -16,24 +16,44 @@ class FileError(ValueError):
     """A file that cannot be read or written; the one-line message names it."""
 
 
+def show_path(path) -> str:
+    """A path for a message: as it is, or quoted (whole) where it holds a line break or a NUL."""
+    text = str(path)
+    return text if text.isprintable() else repr(text)
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).splitlines())
+
+
 def read_text(path, what: str = "file") -> str:
-    """The text of a UTF-8 file; a missing, unreadable or undecodable one is a FileError."""
+    """The text of a UTF-8 file (whatever the locale; universal newlines).
+
+    A missing, unreadable or undecodable file is a one-line :class:`FileError` that names it.
+    """
     path = Path(path)
+    shown = show_path(path)
     try:
-        return path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
-        raise FileError(f"{path}: no such {what}") from None
+        raise FileError(f"{shown}: no such file") from None
     except IsADirectoryError:
-        raise FileError(f"{path}: is a folder, not a {what}") from None
+        raise FileError(f"{shown}: is a folder, not a {what}") from None
     except PermissionError:
-        raise FileError(f"{path}: permission denied (cannot read the {what})") from None
+        raise FileError(f"{shown}: permission denied (cannot read the {what})") from None
+    except OSError as err:  # a link loop, a parent that is a file, a name too long, ...
+        reason = _one_line(err.strerror or err)
+        raise FileError(f"{shown}: cannot read the {what} ({reason})") from None
+    except ValueError as err:  # a NUL byte in the path
+        raise FileError(f"{shown}: cannot read the {what} ({_one_line(err)})") from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
         raise FileError(
-            f"{path}: not UTF-8 text (byte 0x{err.object[err.start]:02x} at position "
-            f"{err.start}); save the {what} as UTF-8"
+            f"{shown}: not UTF-8 text (byte 0x{raw[err.start]:02x} at position {err.start}); "
+            f"save the {what} as UTF-8"
         ) from None
-    except OSError as err:
-        raise FileError(f"{path}: cannot read the {what} ({err.strerror or err})") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 def check_writable(path, option: str) -> Path:

@@ -183,9 +183,9 @@ def test_bad_csv_too_few_and_missing_file(tmp_path):
     with pytest.raises(ValueError, match="need at least 3") as err:
         act.read_csv(p, ("pressure_psi", "force_N"))
     assert str(p) in str(err.value)
-    with pytest.raises(ValueError, match="nope.csv: no such CSV file"):
+    with pytest.raises(ValueError, match="nope.csv: no such file"):
         act.read_csv(tmp_path / "nope.csv", ("a",))
-    with pytest.raises(ValueError, match="blocked_force.csv: no such CSV file"):
+    with pytest.raises(ValueError, match="blocked_force.csv: no such file"):
         act.calibrate(tmp_path / "empty")
     latin = tmp_path / "latin.csv"
     latin.write_bytes(b"pressure_psi,force_N\n0,0\n1,2\xb0\n2,4\n")
