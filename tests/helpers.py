@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from smoothcurve import heading, point
 from smoothcurve._energy import _static_residual
 
 
@@ -35,3 +36,17 @@ def newton_static(seg, forces, q0, loads=None, contacts=None, steps=1, iters=60,
     r = _static_residual(seg, q, forces, cs, cf, ls, lf)
     assert np.max(np.abs(np.asarray(r))) < tol, f"Newton did not converge: |r| = {r}"
     return q
+
+
+def contact_is_real(problem, q, contact, tol_gap=1e-8, tol_angle=1e-6):
+    """A contact force sits on its obstacle and pushes along its outward normal (numpy)."""
+    seg = problem.segment
+    p = np.asarray(point(seg, q, contact.sigma))
+    phi = float(heading(seg, q, contact.sigma))
+    c = np.asarray(problem.obstacles.centers[contact.obstacle])
+    r = float(problem.obstacles.radii[contact.obstacle])
+    n_out = (p - c) / np.linalg.norm(p - c)
+    F = contact.force * np.array([np.sin(phi), -np.cos(phi)])
+    cos_angle = np.dot(F, n_out) / np.linalg.norm(F)
+    gap = np.linalg.norm(p - c) - r
+    return abs(gap) <= tol_gap * float(seg.L0) and cos_angle >= np.cos(tol_angle) - 1e-15

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import contact_is_real
 
 import smoothcurve as sc
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
@@ -50,16 +51,9 @@ def _independent_check(problem, result):
     assert np.all(np.asarray(result.forces) >= 0)
     assert np.all(np.asarray(result.forces) <= float(problem.force_max) + 1e-12)
     for k in result.contacts:
-        p = np.asarray(sc.point(seg, q, k.sigma))
-        phi = float(sc.heading(seg, q, k.sigma))
-        c = np.asarray(problem.obstacles.centers[k.obstacle])
-        rad = float(problem.obstacles.radii[k.obstacle])
-        out = (p - c) / np.linalg.norm(p - c)
-        F = k.force * np.array([np.sin(phi), -np.cos(phi)])
         # the force sits on its obstacle and pushes along the outward normal (not merely with
         # a positive normal component)
-        assert abs(np.linalg.norm(p - c) - rad) <= 1e-8 * float(seg.L0)
-        assert np.dot(F, out) >= np.cos(1e-6) * np.linalg.norm(F)
+        assert contact_is_real(problem, q, k)
 
 
 def test_example_is_solved_with_contact(example, example_plan):

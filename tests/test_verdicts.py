@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import newton_static
+from helpers import contact_is_real, newton_static
 
 import smoothcurve as sc
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
@@ -39,20 +39,6 @@ def _candidate(problem, forces, q, sigma, force):
     sol = SolLike(jnp.asarray(z), Stats(jnp.asarray(0.0), jnp.asarray(0)), jnp.asarray(0))
     out = jax.jit(_assess, static_argnums=2)(problem, sol, sc.Tolerances())
     return sc.PlanStatus(int(out["status"])), out
-
-
-def _contact_is_real(problem, q, contact, tol_gap=1e-8, tol_angle=1e-6):
-    """A contact force sits on its obstacle and pushes along its outward normal (numpy)."""
-    seg = problem.segment
-    p = np.asarray(sc.point(seg, q, contact.sigma))
-    phi = float(sc.heading(seg, q, contact.sigma))
-    c = np.asarray(problem.obstacles.centers[contact.obstacle])
-    r = float(problem.obstacles.radii[contact.obstacle])
-    n_out = (p - c) / np.linalg.norm(p - c)
-    F = contact.force * np.array([np.sin(phi), -np.cos(phi)])
-    cos_angle = np.dot(F, n_out) / np.linalg.norm(F)
-    gap = np.linalg.norm(p - c) - r
-    return abs(gap) <= tol_gap * float(seg.L0) and cos_angle >= np.cos(tol_angle) - 1e-15
 
 
 @pytest.fixture(scope="module")
@@ -120,10 +106,10 @@ def test_floating_force_target_is_never_solved(floating):
             strict=True,
         ):
             if a:
-                assert _contact_is_real(problem, q, sc._planning.Contact(s, f, o))
+                assert contact_is_real(problem, q, sc._planning.Contact(s, f, o))
     if res.status == sc.PlanStatus.SOLVED:
         assert res.verification.holds
-        assert all(_contact_is_real(problem, res.q, k) for k in res.contacts)
+        assert all(contact_is_real(problem, res.q, k) for k in res.contacts)
     else:
         assert res.status == sc.PlanStatus.NOT_REACHED
         assert res.position_error > 1e-3
@@ -261,7 +247,7 @@ def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(a, b):
     np.testing.assert_allclose(res.q[:-1], reference.q[:-1], atol=1e-6)
     np.testing.assert_allclose(res.q[-1] / a, reference.q[-1], rtol=1e-9)
     (k,) = res.contacts
-    assert _contact_is_real(problem, res.q, k)
+    assert contact_is_real(problem, res.q, k)
     # a 2% change of the actuation is rejected by the planner's check and by the statics
     forces = np.asarray(res.forces) * np.array([1.0, 1.02])
     status, out = _candidate(problem, forces, res.q, k.sigma, k.force)
