@@ -730,6 +730,15 @@ class PlanResult:
                 f"(tip difference {v.position_difference:.1e} m"
                 + (", stable)" if v.holds else f"): {v.reason}")
             )
+            rod = v.exact_rod
+            if rod is not None:
+                L0 = float(self.problem.segment.L0)
+                lines.append(
+                    f"on an exact elastic rod the tip lands {1e3 * rod['tip_deviation_m']:.2f} mm "
+                    f"from the target ({rod['tip_deviation_m'] / L0:.1e} L0), "
+                    f"{rod['heading_deviation_rad']:.1e} rad off"
+                    + ("" if rod["converged"] else " (the exact rod did not converge)")
+                )
         else:
             lines.append(f"verification: {self.verification_note}")
         lines.append(
@@ -793,6 +802,7 @@ def plan(
     options: SolverOptions | None = None,
     verify: bool = True,
     chunk: int = START_CHUNK,
+    exact: bool | None = None,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
@@ -814,6 +824,10 @@ def plan(
             (:func:`smoothcurve.verify`); SOLVED then means that the statics holds the plan.
         chunk: starts solved at once; more run one chunk after another, so that peak memory
             is bounded whatever ``n_starts`` (the result is the same, up to rounding).
+        exact: with ``verify``, also apply the plan's forces to the exact elastic rod
+            (``verification.exact_rod``, :func:`smoothcurve._statics.exact_rod_check`); None
+            (default) does so when SciPy is installed. It measures the model's error on the
+            real rod and does not change the status.
     """
     _check_n_starts(n_starts)
     _check_chunk(chunk)
@@ -826,7 +840,20 @@ def plan(
     starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
-    return _verified([result], tolerances)[0] if verify else result
+    if not verify:
+        return result
+    result = _verified([result], tolerances)[0]
+    if result.verification is None:
+        return result
+    from ._statics import _exact_rod_or_none
+
+    t0 = time.perf_counter()
+    rod = _exact_rod_or_none(result, exact)
+    return dataclasses.replace(
+        result,
+        verification=dataclasses.replace(result.verification, exact_rod=rod),
+        verify_s=result.verify_s + time.perf_counter() - t0,
+    )
 
 
 def plan_batch(

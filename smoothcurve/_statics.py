@@ -692,6 +692,8 @@ class Verification:
         holds: the statics solved, is stable, and its tip is within
             ``Tolerances.verify_position`` L0 of the planned tip.
         reason: why it does not hold ("" when it holds).
+        exact_rod: the plan's forces on the exact elastic rod (:func:`exact_rod_check`), or
+            None when it was not run (``exact=False``, no SciPy, or the follower model).
     """
 
     statics: StaticsSolution
@@ -701,6 +703,7 @@ class Verification:
     stable: bool
     holds: bool
     reason: str
+    exact_rod: dict | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -710,6 +713,7 @@ class Verification:
             "tip_difference": self.position_difference,
             "heading_difference": self.heading_difference,
             "stable": bool(self.stable),
+            "exact_rod": self.exact_rod,
         }
 
 
@@ -739,17 +743,73 @@ def _compare(sol: StaticsSolution, plan_result, tol: Tolerances) -> Verification
     )
 
 
-def verify(plan_result, n_check: int = 40, tolerances: Tolerances = TOL) -> Verification:
+def verify(
+    plan_result, n_check: int = 40, tolerances: Tolerances = TOL, exact: bool | None = False
+) -> Verification:
     """Apply a plan's forces among its obstacles, starting from the planned q, and compare.
 
     The verification holds when the forward statics solves, its equilibrium is stable, and its
-    tip lies within ``tolerances.verify_position`` L0 of the planned tip.
+    tip lies within ``tolerances.verify_position`` L0 of the planned tip. ``exact=True`` also
+    applies the forces to the exact elastic rod (:func:`exact_rod_check`); None does so when
+    SciPy is installed. The exact rod reports how far the model is from the real rod; it does
+    not change ``holds``.
     """
     problem = plan_result.problem
     sol = solve_statics(
         problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q, n_check=n_check
     )
-    return _compare(sol, plan_result, tolerances)
+    v = _compare(sol, plan_result, tolerances)
+    return dataclasses.replace(v, exact_rod=_exact_rod_or_none(plan_result, exact))
+
+
+def _exact_rod_or_none(plan_result, exact):
+    if exact is False or plan_result.problem.segment.follower_force:
+        return None
+    try:
+        return exact_rod_check(plan_result)
+    except ImportError:
+        if exact:
+            raise
+        return None
+
+
+def exact_rod_check(plan_result) -> dict:
+    """A plan's actuator forces on the exact elastic rod (:func:`smoothcurve.reference.exact_rod`).
+
+    The rod has the planned length L, the segment's EI, the couple M_a = d (N_a2 - N_a1) and the
+    plan's obstacles, and finds its own contacts (model.md §11). Needs SciPy. Returns a dict:
+    ``tip_deviation_m`` (|rod tip - target| [m]), ``heading_deviation_rad`` (wrapped),
+    ``plan_difference_m`` (|rod tip - planned tip| [m]), ``contacts`` (``sigma``, ``force``
+    [N] along the outward normal, ``obstacle``), ``converged``.
+    """
+    from .reference import exact_rod
+
+    problem = plan_result.problem
+    seg = problem.segment
+    q = np.asarray(plan_result.q, dtype=float)
+    n1, n2 = (float(v) for v in plan_result.forces)
+    L = float(q[-1])
+    circles = [
+        (np.asarray(c), float(r))
+        for c, r in zip(
+            np.asarray(problem.obstacles.centers), np.asarray(problem.obstacles.radii), strict=True
+        )
+    ]
+    rod = exact_rod(L, float(seg.EI), float(seg.d) * (n2 - n1), circles)
+    target = np.asarray(problem.target, dtype=float)
+    d = rod.tip_pose - target
+    return {
+        "tip_deviation_m": float(np.hypot(d[0], d[1])),
+        "heading_deviation_rad": float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
+        "plan_difference_m": float(
+            np.linalg.norm(rod.tip_pose[:2] - np.asarray(plan_result.tip_pose)[:2])
+        ),
+        "contacts": [
+            {"sigma": float(k.s / L), "force": float(k.force), "obstacle": int(k.obstacle)}
+            for k in rod.contacts
+        ],
+        "converged": bool(rod.converged),
+    }
 
 
 def _statics_many(leaves, treedef, forces, alpha0, n_check):

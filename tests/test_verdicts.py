@@ -261,3 +261,24 @@ def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(a, b):
     assert sol.status == ref.status == sc.StaticsStatus.SOLVED and sol.stable
     np.testing.assert_allclose(sol.tip_pose[:2] / a, ref.tip_pose[:2], atol=1e-6)
     np.testing.assert_allclose(sol.contacts[0][1] / b, ref.contacts[0][1], rtol=1e-5)
+
+
+def test_plan_reports_its_forces_on_the_exact_rod():
+    """The example's plan on the exact elastic rod (issue 19's measurement): the n = 3 model
+    misses by about 27 mm there, and the rod's contact sits near the planned one. The rod is
+    checked independently in tests/test_exact_rod.py; here, that the plan carries its numbers."""
+    from smoothcurve.reference import exact_rod
+
+    problem, _ = load_problem(example_path())
+    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    rod = res.verification.exact_rod
+    assert rod is not None and rod["converged"]
+    n1, n2 = res.forces
+    direct = exact_rod(res.q[-1], 1.0, 0.05 * (n2 - n1), [((0.223671, 0.223591), 0.179477)])
+    d = direct.tip_pose - np.asarray(problem.target)
+    assert abs(rod["tip_deviation_m"] - np.hypot(d[0], d[1])) < 1e-12
+    assert 0.02 < rod["tip_deviation_m"] < 0.035  # the model error the issue measured: 27 mm
+    assert abs(rod["contacts"][0]["sigma"] - res.contacts[0].sigma) < 0.02
+    assert "on an exact elastic rod the tip lands" in res.summary()
+    assert res.to_dict()["verification"]["exact_rod"]["tip_deviation_m"] == rod["tip_deviation_m"]
+    assert sc.verify(res).exact_rod is None  # verify() runs it only when asked
