@@ -61,7 +61,7 @@ for n2 in [5.0, 20.0, 40.0, 60.0]:
     worst = max(worst, float(np.max(np.abs(sol.tip_pose - exact))))
     print(f"N_a2 = {n2:4.0f} N: alpha = {np.round(sol.q[:3], 12)}, L = {sol.q[3]:.6f} m")
 print(f"largest difference from the exact arc: {worst:.1e}")
-assert worst < 1e-10, "the statics must reproduce the exact arc"""),
+assert worst < 1e-10, 'the statics must reproduce the exact arc'"""),
 ("md", """## Tip moment and tip load
 Left: increasing actuator force difference (a tip moment). Right: a dead load P pointing down
 at the tip, in units of α = P L²/EI (an inextensible segment: k_axial is large)."""),
@@ -157,7 +157,7 @@ axes[2].grid(alpha=0.3)
 plt.tight_layout()
 plt.show()
 print(f"extension: largest deviation from the line {np.max(np.abs(ext - np.polyval(slope, total))):.1e} m")
-assert np.max(np.abs(ext - np.polyval(slope, total))) < 1e-12, "the extension is exactly linear"""),
+assert np.max(np.abs(ext - np.polyval(slope, total))) < 1e-12, 'the extension is exactly linear'"""),
 ]
 
 grad = [
@@ -234,7 +234,7 @@ ax.grid(alpha=0.3, which="both")
 ax.legend()
 plt.show()
 print(f"best step {steps[np.argmin(errs)]:.1e} with error {errs.min():.1e}")
-assert 1e-7 < steps[np.argmin(errs)] < 1e-3 and errs.min() < 1e-9, "the best step is near ε^(1/3)"""),
+assert 1e-7 < steps[np.argmin(errs)] < 1e-3 and errs.min() < 1e-9, 'the best step is near ε^(1/3)'"""),
 ("md", """## Checking the gradient of your own cost
 Write the cost for one configuration with the model's kernels, then compare `jax.grad` with
 central differences, or let `jax.test_util.check_grads` do it (it raises on a mismatch)."""),
