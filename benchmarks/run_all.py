@@ -29,6 +29,7 @@ BENCHMARKS = {
         ["--starts", "16,32,64,256", "--fd-starts", "16,64", "--max-seconds-per-scenario", "120"],
         ["planning.md", "planning_success_vs_time.png"],
     ),
+    "memory": ([], ["memory.md"]),
     "figures": ([], ["plan_example.png", "plan_contact_vs_free.png"]),
 }
 

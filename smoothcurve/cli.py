@@ -38,8 +38,11 @@ def _one_line(err) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
+OUTPUT_OPTIONS = ("json", "plot", "csv", "animate", "out")  # every option that names a file
+
+
 def _preflight_outputs(args) -> None:
-    for option in ("json", "plot"):
+    for option in OUTPUT_OPTIONS:
         path = getattr(args, option, None)
         if path:
             check_writable(path, f"--{option}")
