@@ -731,7 +731,9 @@ class PlanResult:
                 + (", stable)" if v.holds else f"): {v.reason}")
             )
             rod = v.exact_rod
-            if rod is not None:
+            if rod is not None and "error" in rod:
+                lines.append(f"exact elastic rod: not solved ({rod['error']})")
+            elif rod is not None:
                 L0 = float(self.problem.segment.L0)
                 lines.append(
                     f"on an exact elastic rod the tip lands {1e3 * rod['tip_deviation_m']:.2f} mm "

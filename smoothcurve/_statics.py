@@ -771,6 +771,10 @@ def _exact_rod_or_none(plan_result, exact):
         if exact:
             raise
         return None
+    except (ValueError, ArithmeticError, RuntimeError) as err:  # the reference failed: say so
+        if exact:
+            raise
+        return {"converged": False, "error": " ".join(str(err).split())}
 
 
 def exact_rod_check(plan_result) -> dict:
