@@ -30,6 +30,8 @@ BENCHMARKS = {
         ["planning.md", "planning_success_vs_time.png"],
     ),
     "memory": ([], ["memory.md"]),
+    "verdicts": ([], ["verdicts.md"]),
+    "latency": ([], ["latency.md"]),
     "figures": ([], ["plan_example.png", "plan_contact_vs_free.png"]),
 }
 
