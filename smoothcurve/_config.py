@@ -15,7 +15,7 @@ import reprlib
 import tomllib
 from pathlib import Path
 
-from ._files import FileError, read_text, show_path
+from ._files import FileError, one_line, read_text, show_path
 from ._obstacles import Obstacles
 from ._planning import PlanningProblem
 from ._segment import Segment
@@ -83,7 +83,7 @@ _REPR = _Repr()
 def _show(value) -> str:
     """A value for a message: one line, short, never raising."""
     try:
-        return _one_line(_REPR.repr(value))
+        return one_line(_REPR.repr(value))
     except Exception:
         return f"<a {type(value).__name__}>"
 
@@ -91,11 +91,6 @@ def _show(value) -> str:
 def _key(key) -> str:
     """A key for a message: bare keys as they are, others quoted (so a message stays one line)."""
     return key if isinstance(key, str) and _BARE_KEY.fullmatch(key) else _show(key)
-
-
-def _one_line(text) -> str:
-    """Text with its line breaks (newlines, and the others str.splitlines knows) as spaces."""
-    return " ".join(str(text).splitlines())
 
 
 def _value(where: str, value, kind: str):
@@ -216,7 +211,7 @@ def parse_problem(
     try:
         segment = Segment(**seg)
     except ValueError as err:
-        raise ConfigError(_one_line(f"segment: {err}")) from None
+        raise ConfigError(one_line(f"segment: {err}")) from None
     try:
         problem = PlanningProblem(
             segment=segment,
@@ -228,7 +223,7 @@ def parse_problem(
             n_check=sol.get("n_check", DEFAULTS["n_check"]),
         )
     except ValueError as err:  # the obstacles and the target, checked against the segment
-        raise ConfigError(_one_line(err)) from None
+        raise ConfigError(one_line(err)) from None
     settings = {
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
@@ -252,7 +247,7 @@ def load_problem(
     except RecursionError:
         raise ConfigError(f"{shown}: not valid TOML: arrays or tables nested too deeply") from None
     except ValueError as err:  # TOMLDecodeError, or an integer of over 4300 digits
-        raise ConfigError(f"{shown}: not valid TOML: {_one_line(err)}") from None
+        raise ConfigError(f"{shown}: not valid TOML: {one_line(err)}") from None
     try:
         return parse_problem(data, require_target=require_target, area=area)
     except ConfigError as err:

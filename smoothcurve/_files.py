@@ -22,7 +22,8 @@ def show_path(path) -> str:
     return text if text.isprintable() else repr(text)
 
 
-def _one_line(text) -> str:
+def one_line(text) -> str:
+    """Text with its line breaks (newlines, and the others str.splitlines knows) as spaces."""
     return " ".join(str(text).splitlines())
 
 
@@ -42,10 +43,10 @@ def read_text(path, what: str = "file") -> str:
     except PermissionError:
         raise FileError(f"{shown}: permission denied (cannot read the {what})") from None
     except OSError as err:  # a link loop, a parent that is a file, a name too long, ...
-        reason = _one_line(err.strerror or err)
+        reason = one_line(err.strerror or err)
         raise FileError(f"{shown}: cannot read the {what} ({reason})") from None
     except ValueError as err:  # a NUL byte in the path
-        raise FileError(f"{shown}: cannot read the {what} ({_one_line(err)})") from None
+        raise FileError(f"{shown}: cannot read the {what} ({one_line(err)})") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -62,7 +63,7 @@ def check_writable(path, option: str) -> Path:
     The folder must exist and be writable, and the path must not be a folder itself.
     """
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
+    folder = path.parent
     if path.is_dir():
         raise FileError(f"{option} {path}: is a folder, give a file name")
     if not folder.is_dir():
@@ -83,7 +84,7 @@ def atomic_path(path):
     that pick a format from it (matplotlib's ``savefig``) still do.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=path.suffix)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)

@@ -44,7 +44,6 @@ from ._energy import _alpha_jacobian, _equilibrium_residual, _normal
 from ._kinematics import _grid_points, _heading, _point, _tip_pose
 from ._obstacles import (
     Obstacles,
-    _gap_derivatives,
     check_base_outside,
     check_resolvable,
     gaps,
@@ -524,9 +523,8 @@ def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
         angle = jnp.arctan2(
             jnp.abs(fi * (normal[0] * n_out[1] - normal[1] * n_out[0])), fi * jnp.dot(normal, n_out)
         )
-        centre, radius = problem.obstacles.centers[j], problem.obstacles.radii[j]
         sides = jnp.clip(ci + jnp.array([-LOCAL_MIN_STEP, LOCAL_MIN_STEP]), 0.0, 1.0)
-        g_sides = jax.vmap(lambda t: _gap_derivatives(seg, q, centre, radius, t)[0])(sides)
+        g_sides = jax.vmap(lambda t: gaps(problem.obstacles, _point(seg, q, t))[j])(sides)
         is_min = jnp.min(g_sides) >= g - tol.contact_gap * seg.L0
         ok = (jnp.abs(g) <= tol.contact_gap * seg.L0) & (angle <= tol.contact_angle) & is_min
         return ok, g, angle, j

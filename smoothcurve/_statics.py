@@ -57,6 +57,7 @@ from ._energy import (
     _potential_energy,
     as_loads,
 )
+from ._files import one_line
 from ._kinematics import _backbone, _heading, _point, _tip_pose
 from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps, min_gap
 from ._segment import Segment
@@ -774,7 +775,7 @@ def _exact_rod_or_none(plan_result, exact):
     except (ValueError, ArithmeticError, RuntimeError) as err:  # the reference failed: say so
         if exact:
             raise
-        return {"converged": False, "error": " ".join(str(err).split())}
+        return {"converged": False, "error": one_line(err)}
 
 
 def exact_rod_check(plan_result) -> dict:

@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 
-from ._files import FileError, check_writable, save_figure, write_text
+from ._files import FileError, check_writable, one_line, save_figure, write_text
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT, EXIT_NOT_HELD = 0, 1, 2, 3
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
@@ -35,7 +35,7 @@ def _progress(msg: str) -> None:
 
 
 def _one_line(err) -> str:
-    return " ".join(str(err).split()) or type(err).__name__
+    return one_line(err) or type(err).__name__
 
 
 OUTPUT_OPTIONS = ("json", "plot", "csv", "animate", "out")  # every option that names a file
