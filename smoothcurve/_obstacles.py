@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._kinematics import _curvature, _grid_points, _heading, _point
+from . import _body as body
 from ._validate import check_finite
 
 
@@ -106,13 +106,13 @@ def _gap_derivatives(seg, q, center, radius, sigma):
     Closed form: P' = L t and P'' = L^2 kappa n_left, with t the unit tangent and n_left the
     tangent turned by +90 degrees.
     """
-    L = q[-1]
-    phi = _heading(seg, q, sigma)
+    L = body.module_length(seg, q, sigma)
+    phi = body.heading(seg, q, sigma)
     t = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
-    d = _point(seg, q, sigma) - center
+    d = body.point(seg, q, sigma) - center
     rho = jnp.linalg.norm(d)
     d1 = L * t
-    d2 = L**2 * _curvature(seg, q, sigma) * jnp.stack([-t[1], t[0]])
+    d2 = L**2 * body.curvature(seg, q, sigma) * jnp.stack([-t[1], t[0]])
     g1 = jnp.dot(d, d1) / rho
     g2 = (jnp.dot(d1, d1) + jnp.dot(d, d2)) / rho - g1**2 / rho
     return rho - radius, g1, g2
@@ -149,8 +149,10 @@ def min_gap(seg, q, obstacles: Obstacles, n_points: int = 1001):
         raise ValueError(f"the dense check needs an integer n_points >= 2, got {n_points!r}")
     if obstacles.count == 0:
         return jnp.asarray(jnp.inf), jnp.asarray(0.0), jnp.asarray(0, dtype=jnp.int32)
-    sig = jnp.linspace(0.0, 1.0, n_points)
-    pts = _grid_points(seg, q, n_points - 1)  # at sig
+    span = body.span(seg)  # an arm samples each of its M modules at n_points
+    sig = jnp.linspace(0.0, span, span * (n_points - 1) + 1)
+    pts = body.grid_points(seg, q, n_points - 1)  # at sig
+    n_points = sig.shape[0]
     g = jax.vmap(lambda p: gaps(obstacles, p))(pts).T  # (k, n_points)
     padded = jnp.pad(g, ((0, 0), (1, 1)), constant_values=jnp.inf)
     is_min = (g <= padded[:, :-2]) & (g <= padded[:, 2:])

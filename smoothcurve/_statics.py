@@ -50,16 +50,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._energy import (
-    _actuation,
-    _equilibrium_residual,
-    _normal,
-    _potential_energy,
-    as_loads,
-)
+from . import _body as body
+from . import _chain as chain
+from ._energy import _normal, as_loads
 from ._files import one_line
-from ._kinematics import _backbone, _heading, _point, _tip_pose
 from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps, min_gap
+from ._output import body_json, shape_json
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained, status_message
 from ._tolerances import Tolerances
@@ -106,9 +102,10 @@ class StaticsSolution:
     """An equilibrium found by :func:`solve_statics`.
 
     Attributes:
-        q: [alpha_1 .. alpha_n, L].
-        contacts: list of (sigma, f [N], obstacle index); the contact force is
-            f [sin phi, -cos phi] at arc fraction sigma.
+        q: [alpha_1 .. alpha_n, L], or an arm's Q (M, n + 1).
+        contacts: list of (s, f [N], obstacle index); the contact force is
+            f [sin phi, -cos phi] at s (the arc fraction sigma of a segment, the arm coordinate
+            s in [0, M] of an arm).
         tip_pose: [x (m), y (m), heading (rad)].
         residuals: {"equilibrium": max |r| [N m], "length": |L - L0 - N_a/k_axial| [m]}.
         status: a :class:`StaticsStatus`.
@@ -133,24 +130,12 @@ class StaticsSolution:
     def message(self) -> str:
         return self.status.message
 
-    def to_dict(self, segment: Segment, forces) -> dict:
+    def to_dict(self, segment, forces) -> dict:
         return {
             "status": self.status.name.lower(),
             "message": self.message,
-            "segment": {
-                "EI": float(segment.EI),
-                "k_axial": float(segment.k_axial),
-                "L0": float(segment.L0),
-                "d": float(segment.d),
-                "n_modes": segment.n_modes,
-                "follower_force": segment.follower_force,
-            },
-            "forces": {"N_a1": float(forces[0]), "N_a2": float(forces[1])},
-            "q": [float(v) for v in self.q],
-            "contacts": [
-                {"sigma": float(s), "force": float(f), "obstacle": int(k)}
-                for s, f, k in self.contacts
-            ],
+            **body_json(segment),
+            **shape_json(segment, self.q, forces, self.contacts),
             "tip_pose": [float(v) for v in self.tip_pose],
             "stable": bool(self.stable),
             "reason": self.reason,
@@ -161,53 +146,59 @@ class StaticsSolution:
 # --- the kernel (pure JAX) ------------------------------------------------------------------
 
 
-def _length(seg, forces):
-    n_a, _ = _actuation(seg, forces)
-    return seg.L0 + n_a / seg.k_axial
+def _q_of(seg, forces, alpha):
+    """q (or an arm's Q) of the flat modes, the lengths fixed by the length condition."""
+    return body.assemble(seg, alpha, body.lengths(seg, forces))
 
 
 def _total_potential(alpha, p):
     """Pi / (EI / L0) with L fixed by the length condition."""
     seg, forces, _, ls, lf, _ = p
-    _, m_a = _actuation(seg, forces)
-    q = jnp.append(alpha, _length(seg, forces))
-    work = m_a * alpha[0]
-    work = work + jnp.sum(jax.vmap(lambda s, f: jnp.dot(f, _point(seg, q, s)))(ls, lf))
-    return (_potential_energy(seg, q) - work) / (seg.EI / seg.L0) * OBJ_SCALE
+    q = _q_of(seg, forces, alpha)
+    work = jnp.dot(body.actuator_moments(seg, forces), alpha[body.turn_index(seg)])
+    work = work + jnp.sum(jax.vmap(lambda s, f: jnp.dot(f, body.point(seg, q, s)))(ls, lf))
+    return (body.potential_energy(seg, q) - work) / body.moment_scale(seg) * OBJ_SCALE
 
 
 def _neg_check_gaps(alpha, p):
     """-g / L0 at the check points, shape (n_check * k,), check-point major."""
     seg, forces, obs, _, _, sig = p
-    q = jnp.append(alpha, _length(seg, forces))
-    pts = _backbone(seg, q, sig)
-    return -jax.vmap(lambda pt: gaps(obs, pt))(pts).ravel() / seg.L0
+    pts = body.points(seg, _q_of(seg, forces, alpha), sig)
+    return -jax.vmap(lambda pt: gaps(obs, pt))(pts).ravel() / body.length_scale(seg)
 
 
 def _gap_at(seg, q, obs, k, s):
-    return jnp.linalg.norm(_point(seg, q, s) - obs.centers[k]) - obs.radii[k]
+    return jnp.linalg.norm(body.point(seg, q, s) - obs.centers[k]) - obs.radii[k]
+
+
+def _repulsion(seg, q, obs, k, s, f):
+    """lambda = F . n_out [N]: the contact force at s along obstacle k's outward normal."""
+    p = body.point(seg, q, s)
+    n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
+    return f * jnp.dot(_normal(body.heading(seg, q, s)), n_out)
 
 
 def _force_unit(seg):
     """EI / L0^2 [N]: the contact forces in the Newton unknowns are in this unit, so that its
     step limit, and every verdict, is the same at any size of the arm."""
-    return seg.EI / seg.L0**2
+    return body.stiffness_scale(seg) / body.length_scale(seg) ** 2
 
 
 def _kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin):
     """x = [alpha (n), f / (EI/L0^2) (K), sigma (K)]."""
-    n, K = seg.n_modes, obs.radii.shape[0]
+    n, K = body.n_alpha(seg), obs.radii.shape[0]
     alpha, f, s = x[:n], x[n : n + K], x[n + K :]
-    q = jnp.append(alpha, _length(seg, forces))
+    q = _q_of(seg, forces, alpha)
     fe = jnp.where(active, f * _force_unit(seg), 0.0)
-    r = _equilibrium_residual(seg, q, forces, s, fe, ls, lf) / (seg.EI / seg.L0)
+    r = body.equilibrium_residual(seg, q, forces, s, fe, ls, lf) / body.moment_scale(seg)
     if K == 0:
         return r
     ks = jnp.arange(K)
     g = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(ks, s)
     dg = jax.vmap(jax.grad(lambda sk, k: _gap_at(seg, q, obs, k, sk)))(s, ks)
-    r_g = jnp.where(active, g / seg.L0, f)
-    r_t = jnp.where(active, dg / seg.L0, s - s_pin)
+    scale = body.length_scale(seg)
+    r_g = jnp.where(active, g / scale, f)
+    r_t = jnp.where(active, dg / scale, s - s_pin)
     return jnp.concatenate([r, r_g, r_t])
 
 
@@ -224,21 +215,17 @@ def _newton(res, x0, clip_lo, clip_hi, iters=NEWTON_ITERS):
 def _stability(seg, forces, obs, ls, lf, alpha, f, s, active):
     """Smallest eigenvalue [N m] of the Lagrangian Hessian on the active contacts' tangent space,
     and whether every active contact is a strict gap minimum (g_ss > 0)."""
-    n, K = seg.n_modes, obs.radii.shape[0]
-    scale = seg.EI / seg.L0
+    n, K = body.n_alpha(seg), obs.radii.shape[0]
+    scale = body.moment_scale(seg)
     H = jax.hessian(_total_potential)(alpha, (seg, forces, obs, ls, lf, None)) * scale / OBJ_SCALE
-    L = _length(seg, forces)
     if K == 0:
         return jnp.min(jnp.linalg.eigvalsh(H)), jnp.asarray(True)
 
     def one(k, sk, fk, act):
         def g(a, t):
-            return _gap_at(seg, jnp.append(a, L), obs, k, t)
+            return _gap_at(seg, _q_of(seg, forces, a), obs, k, t)
 
-        q = jnp.append(alpha, L)
-        p = _point(seg, q, sk)
-        n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
-        lam = fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
+        lam = _repulsion(seg, _q_of(seg, forces, alpha), obs, k, sk, fk)
         g_a = jax.grad(g, argnums=0)(alpha, sk)
         g_aa = jax.hessian(g, argnums=0)(alpha, sk)
         g_as = jax.jacfwd(jax.grad(g, argnums=0), argnums=1)(alpha, sk)
@@ -258,21 +245,15 @@ def _stability(seg, forces, obs, ls, lf, alpha, f, s, active):
 
 def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     K = obs.radii.shape[0]
-    L = _length(seg, forces)
-    q = jnp.append(alpha, L)
+    L = body.lengths(seg, forces)
+    q = body.assemble(seg, alpha, L)
     fe = jnp.where(active, f, 0.0)
-    r = _equilibrium_residual(seg, q, forces, s, fe, ls, lf)
+    r = body.equilibrium_residual(seg, q, forces, s, fe, ls, lf)
     eq_res = jnp.max(jnp.abs(r))
-    eq_tol = TOL.equilibrium * seg.EI / seg.L0
+    eq_tol = TOL.equilibrium * body.moment_scale(seg)
     if K:
         gap_min = min_gap(seg, q, obs, TOL.dense_points)[0]
-
-        def lam_of(k, sk, fk):
-            p = _point(seg, q, sk)
-            n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
-            return fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
-
-        lam = jax.vmap(lam_of)(jnp.arange(K), s, fe)
+        lam = jax.vmap(lambda k, sk, fk: _repulsion(seg, q, obs, k, sk, fk))(jnp.arange(K), s, fe)
         repulsion_ok = jnp.all(lam >= -TOL.contact_force * _force_unit(seg))
         contact_gap = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(jnp.arange(K), s)
         comp = jnp.max(jnp.abs(jnp.where(active, contact_gap * lam, 0.0)))
@@ -283,7 +264,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     if seg.follower_force:
 
         def res_a(a):
-            return _equilibrium_residual(seg, jnp.append(a, L), forces, s, fe, ls, lf)
+            return body.equilibrium_residual(seg, body.assemble(seg, a, L), forces, s, fe, ls, lf)
 
         min_eig = jnp.min(jnp.real(jnp.linalg.eigvals(-jax.jacfwd(res_a)(alpha))))
         # with contacts the follower case is not assessed (NaN -> not stable, with a reason)
@@ -295,18 +276,18 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     status = jnp.where(
         ~finite, StaticsStatus.NONFINITE,
         jnp.where(eq_res > eq_tol, StaticsStatus.NOT_CONVERGED,
-        jnp.where(gap_min < -TOL.penetration * seg.L0, StaticsStatus.PENETRATION,
+        jnp.where(gap_min < -TOL.penetration * body.length_scale(seg), StaticsStatus.PENETRATION,
         jnp.where(~repulsion_ok, StaticsStatus.CONTACT_INVALID,
                   StaticsStatus.SOLVED))))  # fmt: skip
     return dict(
         status=status,
         q=q,
-        tip=_tip_pose(seg, q),
+        tip=body.tip_pose(seg, q),
         contact_sigma=s,
         contact_force=fe,
         active=active,
         equilibrium_residual=eq_res,
-        length_residual=jnp.abs(L - _length(seg, forces)),
+        length_residual=jnp.max(jnp.abs(L - body.lengths(seg, forces))),
         min_gap=gap_min,
         complementarity=comp,
         min_eigenvalue=min_eig,
@@ -317,8 +298,8 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
 
 def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     """One forward statics solve, pure JAX (see the module docstring); returns a dict of arrays."""
-    n, K = seg.n_modes, obstacles.radii.shape[0]
-    L = _length(seg, forces)
+    n, K = body.n_alpha(seg), obstacles.radii.shape[0]
+    L = body.lengths(seg, forces)
     empty_s = jnp.zeros((K,))
     if seg.follower_force:
         if K:
@@ -329,9 +310,9 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
             )
 
         def res_t(a, t):
-            return _equilibrium_residual(
-                seg, jnp.append(a, L), t * forces, empty_s, empty_s, load_sigma, t * load
-            ) / (seg.EI / seg.L0)
+            return body.equilibrium_residual(
+                seg, body.assemble(seg, a, L), t * forces, empty_s, empty_s, load_sigma, t * load
+            ) / body.moment_scale(seg)
 
         def step(a, t):
             return _newton(lambda x: res_t(x, t), a, -jnp.inf, jnp.inf, 20), None
@@ -345,12 +326,13 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         out["rounds"] = jnp.asarray(0)
         return out
 
-    sig = jnp.arange(1, n_check + 1) / n_check
+    span = body.span(seg)
+    sig = jnp.arange(1, span * n_check + 1) / n_check
     ks = jnp.arange(K)
 
     def witnesses(a, w):
         """Move each witness to the nearest local minimum of its obstacle's gap (1-D Newton)."""
-        q = jnp.append(a, L)
+        q = body.assemble(seg, a, L)
 
         def g(t, k):
             return _gap_at(seg, q, obstacles, k, t)
@@ -359,7 +341,7 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
             d1 = jax.vmap(jax.grad(g))(t, ks)
             d2 = jax.vmap(jax.grad(jax.grad(g)))(t, ks)
             step = jnp.where(d2 > 0, d1 / jnp.where(d2 > 0, d2, 1.0), jnp.sign(d1) * 0.02)
-            return jnp.clip(t - jnp.clip(step, -0.05, 0.05), 0.0, 1.0)
+            return jnp.clip(t - jnp.clip(step, -0.05, 0.05), 0.0, span)
 
         return jax.lax.fori_loop(0, 12, newton_1d, w)
 
@@ -379,7 +361,7 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         _, _, k, again, _ = carry
         return again & (k < MAX_ROUNDS)
 
-    def body(carry):
+    def one_round(carry):
         a, w, k, _, _ = carry
         sol = stage1(a, w)
         w_new = witnesses(sol.x, w) if K else w
@@ -389,8 +371,8 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         return sol.x, w_new, k + 1, again, sol
 
     if K:
-        q0 = jnp.append(alpha0, L)
-        g0 = jax.vmap(lambda pt: gaps(obstacles, pt))(_backbone(seg, q0, sig))  # (n_check, K)
+        q0 = body.assemble(seg, alpha0, L)
+        g0 = jax.vmap(lambda pt: gaps(obstacles, pt))(body.points(seg, q0, sig))  # (n_check, K)
         w0 = witnesses(alpha0, sig[jnp.argmin(g0, axis=0)])
     else:
         w0 = empty_s
@@ -398,26 +380,26 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(stage1, alpha0, w0)
     )
     alpha1, w, rounds, _, sol = jax.lax.while_loop(
-        cond, body, (alpha0, w0, jnp.asarray(0), jnp.asarray(True), sol0)
+        cond, one_round, (alpha0, w0, jnp.asarray(0), jnp.asarray(True), sol0)
     )
     if K:
         sig_all = jnp.concatenate([sig, w])
-        q1 = jnp.append(alpha1, L)
+        q1 = body.assemble(seg, alpha1, L)
         # N per check point: the objective is Pi/(EI/L0) * OBJ_SCALE, the gaps g/L0
-        mu = sol.multipliers.ineq.reshape(n_check + K, K) * seg.EI / seg.L0**2 / OBJ_SCALE
-        pts = _backbone(seg, q1, sig_all)
+        mu = sol.multipliers.ineq.reshape(sig.shape[0] + K, K) * _force_unit(seg) / OBJ_SCALE
+        pts = body.points(seg, q1, sig_all)
         diff = pts[:, None, :] - obstacles.centers[None, :, :]
         n_out = diff / jnp.linalg.norm(diff, axis=-1, keepdims=True)
         f_vec = jnp.sum(mu[:, :, None] * n_out, axis=0)  # (K, 2) total force per obstacle
-        active = jnp.sum(mu, axis=0) > 1e-8 * seg.EI / seg.L0**2
-        s0 = jnp.where(active, w, 0.5)
-        normals = jax.vmap(lambda t: _normal(_heading(seg, q1, t)))(s0)  # (K, 2)
+        active = jnp.sum(mu, axis=0) > 1e-8 * _force_unit(seg)
+        s0 = jnp.where(active, w, 0.5 * span)
+        normals = jax.vmap(lambda t: _normal(body.heading(seg, q1, t)))(s0)  # (K, 2)
         f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0) / _force_unit(seg)
     else:
         active, s0, f0 = empty_s > 0, empty_s, empty_s
     x0 = jnp.concatenate([alpha1, f0, s0])
     lo = jnp.concatenate([jnp.full(n + K, -jnp.inf), jnp.zeros(K)])
-    hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.ones(K)])
+    hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.full(K, span)])
 
     def res(x):
         return _kkt_residual(x, seg, forces, obstacles, load_sigma, load, active, s0)
@@ -467,17 +449,13 @@ def _kkt_newton(seg, forces, obs, ls, lf, x0, active, s_pin):
 def _contact_state(seg, forces, obs, x, active, n_dense_sigma):
     """Per obstacle: smallest gap on the dense points, its sigma, and the repulsion lambda."""
     n, K = seg.n_modes, obs.radii.shape[0]
-    q = jnp.append(x[:n], _length(seg, forces))
-    g = jax.vmap(lambda pt: gaps(obs, pt))(_backbone(seg, q, n_dense_sigma))  # (m, K)
+    q = _q_of(seg, forces, x[:n])
+    g = jax.vmap(lambda pt: gaps(obs, pt))(body.points(seg, q, n_dense_sigma))  # (m, K)
     j = jnp.argmin(g, axis=0)
-
-    def lam_of(k, sk, fk):
-        p = _point(seg, q, sk)
-        n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
-        return fk * jnp.dot(_normal(_heading(seg, q, sk)), n_out)
-
     f = jnp.where(active, x[n : n + K] * _force_unit(seg), 0.0)
-    lam = jax.vmap(lam_of)(jnp.arange(K), x[n + K :], f)
+    lam = jax.vmap(lambda k, sk, fk: _repulsion(seg, q, obs, k, sk, fk))(
+        jnp.arange(K), x[n + K :], f
+    )
     return jnp.min(g, axis=0), n_dense_sigma[j], lam
 
 
@@ -525,13 +503,21 @@ def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_
 
 
 def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False):
-    if not isinstance(segment, Segment):
-        raise TypeError(f"segment must be a Segment, got {type(segment).__name__}")
+    segment = body.check_body(segment)
     forces = np.asarray(forces, dtype=float)
-    want = forces.ndim == 2 and forces.shape[1] == 2 if batched else forces.shape == (2,)
+    shape = body.force_shape(segment)
+    if body.is_arm(segment) and forces.shape[-1:] == (2 * segment.M,):
+        forces = forces.reshape(forces.shape[:-1] + shape)  # flat (N_a1, N_a2) per module
+    want = (
+        forces.ndim == len(shape) + 1 and forces.shape[1:] == shape
+        if batched
+        else (forces.shape == shape)
+    )
     if not want:
-        shape = "(b, 2)" if batched else "(2,)"
-        raise ValueError(f"forces must be (N_a1, N_a2) in N, shape {shape}, got {forces.shape}")
+        expect = f"(b, {', '.join(map(str, shape))})" if batched else str(shape)
+        raise ValueError(
+            f"forces must be (N_a1, N_a2) in N per module, shape {expect}, got {forces.shape}"
+        )
     if not np.all(np.isfinite(forces)):
         raise ValueError(f"forces must be finite, got {forces!r}")
     if np.any(forces < 0):
@@ -539,7 +525,7 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
     if not isinstance(obstacles, Obstacles):
         obstacles = Obstacles.from_list(obstacles)
     check_base_outside(obstacles)
-    check_resolvable(obstacles, segment.L0)
+    check_resolvable(obstacles, float(body.length_scale(segment)))
     if segment.follower_force and obstacles.count and batched:
         raise NotImplementedError(
             "follower_force=True with obstacles is not batched (it is solved by a Python "
@@ -547,24 +533,30 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
         )
     if not isinstance(n_check, int) or isinstance(n_check, bool) or n_check < 2:
         raise ValueError(f"n_check must be an integer >= 2, got {n_check!r}")
-    ls, lf = as_loads(loads)
-    n = segment.n_modes
+    if body.is_arm(segment):
+        ls, lf = chain._as_points(segment, loads, "loads", 2)
+    else:
+        ls, lf = as_loads(loads)
+    many = forces.reshape((-1,) + shape)
     if q0 is None:
-        f2 = forces.reshape(-1, 2)
-        L = float(segment.L0) + f2.sum(axis=1) / float(segment.k_axial)
-        a1 = float(segment.d) * (f2[:, 1] - f2[:, 0]) * L / float(segment.EI)
-        alpha0 = np.zeros((f2.shape[0], n))
-        alpha0[:, 0] = a1
+        alpha0 = np.stack([np.asarray(_arc_modes(segment, jnp.asarray(f))) for f in many])
         alpha0 = alpha0 if batched else alpha0[0]
     else:
         q0 = np.asarray(q0, dtype=float)
-        if batched and q0.ndim == 2:
-            alpha0 = np.stack([np.asarray(check_q(segment, qi))[:-1] for qi in q0])
+        check = chain.check_Q if body.is_arm(segment) else check_q
+        if batched and q0.ndim == len(shape):
+            alpha0 = np.stack([np.asarray(body.alpha_of(segment, check(segment, qi))) for qi in q0])
         else:
-            alpha0 = np.asarray(check_q(segment, q0))[:-1]
+            alpha0 = np.asarray(body.alpha_of(segment, check(segment, q0)))
             if batched:
-                alpha0 = np.broadcast_to(alpha0, (forces.shape[0], n))
+                alpha0 = np.broadcast_to(alpha0, (forces.shape[0], alpha0.shape[0]))
     return jnp.asarray(forces), obstacles, ls, lf, jnp.asarray(alpha0)
+
+
+def _arc_modes(seg, forces):
+    """The contact-free equilibrium: each module an arc of angle M_a,j L_j / EI_j (flat modes)."""
+    turns = body.actuator_moments(seg, forces) * body.lengths(seg, forces) / seg.EI
+    return jnp.zeros(body.n_alpha(seg)).at[body.turn_index(seg)].set(jnp.ravel(turns))
 
 
 def _reason(out, i=None) -> tuple[StaticsStatus, bool, str]:
