@@ -136,9 +136,7 @@ def equilibrium_residual(body, q, forces, contact_s, contact_force, load_s, load
     if is_arm(body):
         r = chain._equilibrium_residual(body, q, forces, contact_s, contact_force, load_s, load)
         return r.ravel()
-    return seg_energy._equilibrium_residual(
-        body, q, forces, contact_s, contact_force, load_s, load
-    )
+    return seg_energy._equilibrium_residual(body, q, forces, contact_s, contact_force, load_s, load)
 
 
 def alpha_jacobian(body, q, s):

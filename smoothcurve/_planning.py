@@ -39,9 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._basis import bending_weights
-from ._energy import _alpha_jacobian, _equilibrium_residual, _normal
-from ._kinematics import _grid_points, _heading, _point, _tip_pose
+from . import _body as body
+from ._energy import _normal
 from ._obstacles import (
     Obstacles,
     check_base_outside,
@@ -50,7 +49,7 @@ from ._obstacles import (
     min_gap,
     nearest,
 )
-from ._segment import Segment
+from ._output import body_json, locate, module_rows, shape_json
 from ._solver import SolverOptions, solve_constrained
 from ._tolerances import Tolerances
 from ._validate import check_finite, is_concrete
@@ -86,20 +85,21 @@ jax.tree_util.register_dataclass(
 
 @dataclasses.dataclass(frozen=True)
 class PlanningProblem:
-    """A shape-planning problem: reach ``target`` with one segment among circular obstacles.
+    """A shape-planning problem: reach ``target`` with a segment or an arm among obstacles.
 
     Attributes:
-        segment: the :class:`Segment`.
+        segment: the :class:`Segment`, or an :class:`Arm` of M modules.
         target: desired tip pose [x (m), y (m), heading (rad)].
         obstacles: :class:`Obstacles` (zero or more circles).
-        force_max: upper bound on each actuator force [N]; 0 <= N_a1, N_a2 <= force_max.
+        force_max: upper bound on each actuator force [N]; 0 <= N_a1, N_a2 <= force_max. For
+            an arm, one value for all modules or one per module (M,).
         contact_force_max: bound on each contact force magnitude [N].
         n_contacts: number of contact points (static).
         n_check: check points along the backbone for non-penetration during the solve (static).
         weights: :class:`Weights`.
     """
 
-    segment: Segment
+    segment: object  # Segment | Arm
     target: jax.Array
     obstacles: Obstacles
     force_max: float = 60.0
@@ -118,32 +118,41 @@ class PlanningProblem:
         object.__setattr__(self, "target", target)
         if not isinstance(self.obstacles, Obstacles):
             object.__setattr__(self, "obstacles", Obstacles.from_list(self.obstacles))
+        seg = body.check_body(self.segment)
+        fmax = np.asarray(self.force_max, dtype=float)
+        if fmax.shape not in ((), (body.n_modules(seg),)):
+            raise ValueError(
+                f"force_max must be one number or one per module ({body.n_modules(seg)},), got "
+                f"shape {fmax.shape}"
+            )
+        if body.is_arm(seg):
+            object.__setattr__(self, "force_max", jnp.broadcast_to(fmax, (seg.M,)))
         for name in ("force_max", "contact_force_max"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v <= 0:
+            v = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(v)) or np.any(v <= 0):
                 raise ValueError(f"{name} must be finite and > 0 N, got {v!r}")
         for name in ("n_contacts", "n_check"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        seg = self.segment
+        L0 = float(body.length_scale(seg))
         check_base_outside(self.obstacles)
-        check_resolvable(self.obstacles, seg.L0)
+        check_resolvable(self.obstacles, L0)
         if self.obstacles.count:
             inside = np.asarray(gaps(self.obstacles, target[:2]))
             for i, g in enumerate(inside):
-                if g < -Tolerances().penetration * seg.L0:  # on the surface is fine
+                if g < -Tolerances().penetration * L0:  # on the surface is fine
                     raise ValueError(
                         f"the target tip position ({float(target[0]):.4g}, {float(target[1]):.4g})"
                         f" m lies inside obstacle {i} ({-g:.3g} m deep): no arm can reach it"
                     )
         # the tip can be no farther than the longest length the actuators allow
-        L_max = seg.L0 + 2.0 * self.force_max / seg.k_axial
+        L_max = float(jnp.sum(seg.L0 + 2.0 * self.force_max / seg.k_axial))
         reach = float(jnp.linalg.norm(target[:2]))
         if reach > L_max:
             raise ValueError(
                 f"target is {reach:.4g} m from the base, farther than the longest length the "
-                f"segment can have ({L_max:.4g} m = L0 + 2 force_max / k_axial): unreachable"
+                f"arm can have ({L_max:.4g} m = L0 + 2 force_max / k_axial): unreachable"
             )
 
     @property
@@ -151,6 +160,7 @@ class PlanningProblem:
         """The static shape of the problem: problems with equal keys share one compile."""
         seg = self.segment
         return (
+            body.n_modules(seg),
             seg.n_modes,
             seg.n_nodes,
             seg.follower_force,
@@ -200,22 +210,32 @@ _PLAN_MESSAGES = {
 
 
 def _unpack(problem: PlanningProblem, z):
-    m, n = problem.n_contacts, problem.segment.n_modes
-    u = z[0:2]
-    f = z[2 : 2 + m]
-    c = z[2 + m : 2 + 2 * m]
-    y = z[2 + 2 * m : 2 + 3 * m]
-    alpha = z[2 + 3 * m : 2 + 3 * m + n]
+    m, n, a = problem.n_contacts, body.n_alpha(problem.segment), _n_forces(problem)
+    u = z[0:a]
+    f = z[a : a + m]
+    c = z[a + m : a + 2 * m]
+    y = z[a + 2 * m : a + 3 * m]
+    alpha = z[a + 3 * m : a + 3 * m + n]
     return u, f, c, y, alpha
+
+
+def _n_forces(problem: PlanningProblem) -> int:
+    return 2 * body.n_modules(problem.segment)
+
+
+def _force_max(problem: PlanningProblem):
+    """The actuator bound [N] in the shape of the forces: a scalar, or (M, 1) for an arm."""
+    fmax = jnp.asarray(problem.force_max)
+    return fmax[:, None] if body.is_arm(problem.segment) else fmax
 
 
 def _physical(problem: PlanningProblem, z):
     """(forces [N], q, contact sigma, contact force [N]) from the scaled decision vector."""
     seg = problem.segment
     u, f, c, _, alpha = _unpack(problem, z)
-    forces = u * problem.force_max
-    L = seg.L0 + jnp.sum(forces) / seg.k_axial
-    return forces, jnp.append(alpha, L), c, f * problem.contact_force_max
+    forces = u.reshape(body.force_shape(seg)) * _force_max(problem)
+    q = body.assemble(seg, alpha, body.lengths(seg, forces))
+    return forces, q, c, f * problem.contact_force_max
 
 
 def _contact_geometry(problem: PlanningProblem, q, c, f_scaled):
@@ -226,28 +246,29 @@ def _contact_geometry(problem: PlanningProblem, q, c, f_scaled):
     seg = problem.segment
     if problem.obstacles.count == 0:
         zero = jnp.zeros_like(c)
-        return zero + seg.L0, zero, zero, jnp.zeros(c.shape, dtype=jnp.int32)
+        return zero + body.length_scale(seg), zero, zero, jnp.zeros(c.shape, dtype=jnp.int32)
 
     def one(ci, fi):
-        p = _point(seg, q, ci)
-        phi = _heading(seg, q, ci)
+        p = body.point(seg, q, ci)
+        phi = body.heading(seg, q, ci)
         g, n_out, j = nearest(problem.obstacles, p)
         lam = fi * jnp.dot(_normal(phi), n_out)
-        dg = q[-1] * jnp.dot(n_out, jnp.stack([jnp.cos(phi), jnp.sin(phi)]))
+        tangent = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
+        dg = body.module_length(seg, q, ci) * jnp.dot(n_out, tangent)
         return g, lam, dg, j
 
     return jax.vmap(one)(c, f_scaled)
 
 
 def _pose_error(problem: PlanningProblem, q):
-    tip = _tip_pose(problem.segment, q)
+    tip = body.tip_pose(problem.segment, q)
     d = tip - problem.target
     return jnp.stack([d[0], d[1], jnp.arctan2(jnp.sin(d[2]), jnp.cos(d[2]))]), tip
 
 
 def _residual(z, params):
     problem, stage = params
-    w, L0 = problem.weights, problem.segment.L0
+    w, L0 = problem.weights, body.length_scale(problem.segment)
     u, f, c, y, _ = _unpack(problem, z)
     _, q, _, _ = _physical(problem, z)
     e, _ = _pose_error(problem, q)
@@ -271,9 +292,9 @@ def _equalities(z, params):
     _, f, c, _, _ = _unpack(problem, z)
     forces, q, cs, cf = _physical(problem, z)
     empty = jnp.zeros((0,))
-    r = _equilibrium_residual(seg, q, forces, cs, cf, empty, jnp.zeros((0, 2)))
+    r = body.equilibrium_residual(seg, q, forces, cs, cf, empty, jnp.zeros((0, 2)))
     _, _, dg, _ = _contact_geometry(problem, q, c, f)
-    return jnp.concatenate([r * (seg.L0 / seg.EI), f * dg / seg.L0])
+    return jnp.concatenate([r / body.moment_scale(seg), f * dg / body.length_scale(seg)])
 
 
 def _inequalities(z, params):
@@ -281,24 +302,25 @@ def _inequalities(z, params):
     seg = problem.segment
     _, f, c, y, _ = _unpack(problem, z)
     _, q, _, _ = _physical(problem, z)
-    pts = _grid_points(seg, q, problem.n_check)[1:]  # sigma = 1/n_check .. 1
+    pts = body.grid_points(seg, q, problem.n_check)[1:]  # s = 1/n_check .. span
     check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts).ravel()
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
-    comp = g / seg.L0 * f
-    return jnp.concatenate([-check / seg.L0, -g / seg.L0, -lam, comp - y, -comp - y])
+    L0 = body.length_scale(seg)
+    comp = g / L0 * f
+    return jnp.concatenate([-check / L0, -g / L0, -lam, comp - y, -comp - y])
 
 
 def _bounds(problem: PlanningProblem, contact, y_max):
-    m, n = problem.n_contacts, problem.segment.n_modes
+    m, n, a = problem.n_contacts, body.n_alpha(problem.segment), _n_forces(problem)
     f_hi = 1.0 if contact else 0.0
     lower = jnp.concatenate(
-        [jnp.zeros(2), -f_hi * jnp.ones(m), jnp.zeros(m), jnp.zeros(m), -ALPHA_MAX * jnp.ones(n)]
+        [jnp.zeros(a), -f_hi * jnp.ones(m), jnp.zeros(m), jnp.zeros(m), -ALPHA_MAX * jnp.ones(n)]
     )
     upper = jnp.concatenate(
         [
-            jnp.ones(2),
+            jnp.ones(a),
             f_hi * jnp.ones(m),
-            jnp.ones(m),
+            body.span(problem.segment) * jnp.ones(m),
             y_max * jnp.ones(m),
             ALPHA_MAX * jnp.ones(n),
         ]
@@ -307,75 +329,94 @@ def _bounds(problem: PlanningProblem, contact, y_max):
 
 
 def _random_starts(problem: PlanningProblem, key, n_starts, contact):
-    m, n = problem.n_contacts, problem.segment.n_modes
+    seg = problem.segment
+    m, n, M = problem.n_contacts, seg.n_modes, body.n_modules(seg)
     ku, kf, kc, ka, kb = jax.random.split(key, 5)
-    u = jax.random.uniform(ku, (n_starts, 2))
+    u = jax.random.uniform(ku, (n_starts, 2 * M))
     f = jax.random.uniform(kf, (n_starts, m), minval=-1.0, maxval=1.0) * (1.0 if contact else 0.0)
-    c = jax.random.uniform(kc, (n_starts, m), minval=0.05, maxval=0.95)
+    c = jax.random.uniform(kc, (n_starts, m), minval=0.05, maxval=M - 0.05)
     y = jnp.zeros((n_starts, m))
-    # the tip heading is exactly alpha_1, so alpha_1 starts near the target heading (anywhere
-    # within pi of it when the heading has no weight); the higher modes span the range seen in
-    # contact shapes (|alpha_k| up to about 4.5 on the planted suite)
+    # the tip heading is exactly the sum of the modules' alpha_1, so each starts near its share
+    # of the target heading (anywhere within pi of it when the heading has no weight); the
+    # higher modes span the range seen in contact shapes (|alpha_k| up to about 4.5 on the
+    # planted suite)
     spread = jnp.where(jnp.asarray(problem.weights.Q)[2] > 0, 0.1, jnp.pi)
-    a1 = problem.target[2] + spread * jax.random.uniform(ka, (n_starts, 1), minval=-1, maxval=1)
-    rest = jax.random.uniform(kb, (n_starts, n - 1), minval=-3.0, maxval=3.0)
-    return jnp.concatenate([u, f, c, y, jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=1)
+    a1 = problem.target[2] / M + spread * jax.random.uniform(
+        ka, (n_starts, M, 1), minval=-1, maxval=1
+    )
+    rest = jax.random.uniform(kb, (n_starts, M, n - 1), minval=-3.0, maxval=3.0)
+    alpha = jnp.concatenate([jnp.clip(a1, -ALPHA_MAX, ALPHA_MAX), rest], axis=2)
+    return jnp.concatenate([u, f, c, y, alpha.reshape(n_starts, M * n)], axis=1)
 
 
-_SEED_GRID = 100  # backbone points searched for each start's contact
+_SEED_GRID = 100  # backbone points per module searched for each start's contact
 
 
 def _reaching_start(problem: PlanningProblem, z):
     """Move one random start onto a shape whose tip is at the target, touching where it is
     closest to an obstacle, with the forces that best balance it.
 
-    1. Keep alpha_1 (the tip heading) and alpha_3..alpha_n; Newton on (alpha_2, L) puts the tip
-       at the target position.
+    1. Keep every alpha_1 (the turns) and alpha_3..alpha_n; Newton on (a, L) puts the tip at
+       the target position, with alpha_2 = a in every module and the total length L shared
+       among the modules in proportion to their L0 (for one segment: alpha_2 and L).
     2. Put contact i at the i-th lowest local minimum of the gap along the backbone.
-    3. The equilibrium rows are linear in N_a2 - N_a1 and the contact forces (N_a1 + N_a2 is
-       fixed by L): solve them in the least-squares sense, then clip to the bounds.
+    3. The equilibrium rows are linear in each module's N_a2 - N_a1 and in the contact forces
+       (N_a1 + N_a2 is fixed by L): solve them in the least-squares sense, then clip to the
+       bounds.
 
-    Returns (z, ok); ok is False when Newton did not land within 1e-6 L0 with admissible L and
-    alpha_2, and the caller keeps the random start. Needs n_modes >= 2 and an obstacle.
+    Returns (z, ok); ok is False when Newton did not land within 1e-6 L0 with admissible
+    lengths and alpha_2, and the caller keeps the random start. Needs n_modes >= 2 and an
+    obstacle.
     """
     seg = problem.segment
-    n, m = seg.n_modes, problem.n_contacts
+    n, m, M = seg.n_modes, problem.n_contacts, body.n_modules(seg)
     u, f, c, y, alpha = _unpack(problem, z)
-    L_max = seg.L0 + 2.0 * problem.force_max / seg.k_axial
+    A = alpha.reshape(M, n)
+    L0 = jnp.atleast_1d(seg.L0)
+    L0_total = jnp.sum(L0)
+    L_max = L0 + 2.0 * jnp.atleast_1d(problem.force_max) / seg.k_axial
+    share = L0 / L0_total
 
-    def shape(v):  # v = (alpha_2, L)
-        return jnp.concatenate([alpha[:1], v[:1], alpha[2:], v[1:]])
+    def shape(v):  # v = (a, L): alpha_2 of every module and the total length
+        modes = A.at[:, 1].set(v[0])
+        L = L0 + (v[1] - L0_total) * share
+        return body.assemble(seg, modes.ravel(), L if body.is_arm(seg) else L[0])
 
     def tip_error(v):
-        return _tip_pose(seg, shape(v))[:2] - problem.target[:2]
+        return body.tip_pose(seg, shape(v))[:2] - problem.target[:2]
 
     def newton(_, v):
         step = jnp.linalg.solve(jax.jacfwd(tip_error)(v), tip_error(v))
         return v - jnp.clip(jnp.nan_to_num(step), -1.0, 1.0)
 
-    v = jax.lax.fori_loop(0, 12, newton, jnp.stack([alpha[1], 0.5 * (seg.L0 + L_max)]))
+    v0 = jnp.stack([A[0, 1], 0.5 * (L0_total + jnp.sum(L_max))])
+    v = jax.lax.fori_loop(0, 12, newton, v0)
     q = shape(v)
-    ok = (jnp.linalg.norm(tip_error(v)) <= 1e-6 * seg.L0) & (v[1] >= seg.L0) & (v[1] <= L_max)
-    ok = ok & (jnp.abs(v[0]) <= ALPHA_MAX)
-    # contacts at the lowest local minima of the gap (interior grid points, k = 1..grid-1)
-    pts = _grid_points(seg, q, _SEED_GRID)
+    L = L0 + (v[1] - L0_total) * share
+    ok = jnp.linalg.norm(tip_error(v)) <= 1e-6 * L0_total
+    ok = ok & jnp.all(L >= L0) & jnp.all(L <= L_max) & (jnp.abs(v[0]) <= ALPHA_MAX)
+    # contacts at the lowest local minima of the gap (interior grid points)
+    pts = body.grid_points(seg, q, _SEED_GRID)
     g = jax.vmap(lambda p: nearest(problem.obstacles, p)[0])(pts)
     interior = g[1:-1]
     is_min = (interior <= g[:-2]) & (interior <= g[2:])
     order = jnp.argsort(jnp.where(is_min, interior, jnp.inf))[:m]
     found = jnp.take(is_min, order)
     c_new = jnp.where(found, (order + 1) / _SEED_GRID, c)
-    # forces: -EI/L W alpha + d D e_1 + sum_i F_i J_i^T n_i = 0, with D = N_a2 - N_a1
-    phi = jax.vmap(lambda s: _heading(seg, q, s))(c_new)
-    cols = jax.vmap(lambda s, p: _alpha_jacobian(seg, q, s).T @ _normal(p))(c_new, phi)
-    A = jnp.concatenate([seg.d * jnp.eye(n)[:, :1], (cols * found[:, None]).T], axis=1)
-    b = seg.EI / q[-1] * bending_weights(n) * q[:-1]
-    sol = jnp.linalg.lstsq(A, b)[0]
-    total = seg.k_axial * (q[-1] - seg.L0)
-    forces = 0.5 * jnp.stack([total - sol[0], total + sol[0]])
-    u_new = jnp.clip(forces / problem.force_max, 0.0, 1.0)
-    f_new = jnp.where(found, jnp.clip(sol[1:] / problem.contact_force_max, -1.0, 1.0), f)
-    z_new = jnp.concatenate([u_new, f_new, c_new, y, q[:-1]])
+    # forces: -EI_j/L_j W alpha_j + d_j D_j e_1 + sum_i F_i J_ij^T n_i = 0, D_j = N_a2 - N_a1
+    phi = jax.vmap(lambda s: body.heading(seg, q, s))(c_new)
+    cols = jax.vmap(lambda s, p: body.alpha_jacobian(seg, q, s).T @ _normal(p))(c_new, phi)
+    turns = jnp.zeros((M * n, M)).at[body.turn_index(seg), jnp.arange(M)].set(jnp.atleast_1d(seg.d))
+    A_eq = jnp.concatenate([turns, (cols * found[:, None]).T], axis=1)
+    stiff = jnp.repeat(jnp.atleast_1d(seg.EI) / L, n)
+    b = stiff * body.weights(seg) * body.alpha_of(seg, q)
+    sol = jnp.linalg.lstsq(A_eq, b)[0]
+    total = jnp.atleast_1d(seg.k_axial) * (L - L0)
+    forces = 0.5 * jnp.stack([total - sol[:M], total + sol[:M]], axis=1)  # (M, 2)
+    fmax = jnp.atleast_1d(problem.force_max)[:, None]
+    u_new = jnp.clip(forces / fmax, 0.0, 1.0).ravel()
+    f_new = jnp.where(found, jnp.clip(sol[M:] / problem.contact_force_max, -1.0, 1.0), f)
+    z_new = jnp.concatenate([u_new, f_new, c_new, y, body.alpha_of(seg, q)])
     ok = ok & jnp.all(jnp.isfinite(z_new))
     return jnp.where(ok, z_new, z), ok
 
@@ -426,8 +467,8 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     its f entries masked, so a loosely converged bound cannot leak a small force into the plan.
     """
     stages = jnp.asarray(_STAGES)
-    m = problem.n_contacts
-    keep = jnp.ones_like(z0) if contact else jnp.ones_like(z0).at[2 : 2 + m].set(0.0)
+    m, a = problem.n_contacts, _n_forces(problem)
+    keep = jnp.ones_like(z0) if contact else jnp.ones_like(z0).at[a : a + m].set(0.0)
 
     def masked(fn):
         return fn if contact else (lambda z, p: fn(z * keep, p))
@@ -471,14 +512,16 @@ def _release_floating(problem: PlanningProblem, z):
     u, f, c, y, alpha = _unpack(problem, z)
     forces, q, cs, _ = _physical(problem, z)
     g, _, _, _ = _contact_geometry(problem, q, c, f)
-    off = jnp.abs(g) > RELEASE_GAP * seg.L0
+    off = jnp.abs(g) > RELEASE_GAP * body.length_scale(seg)
     f_kept = jnp.where(off, 0.0, f)
+    L = body.lengths(seg, forces)
 
     def residual(a):
-        q_a = jnp.append(a, q[-1])
+        q_a = body.assemble(seg, a, L)
         cf = f_kept * problem.contact_force_max
-        r = _equilibrium_residual(seg, q_a, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
-        return r * (seg.L0 / seg.EI)
+        empty = jnp.zeros((0,))
+        r = body.equilibrium_residual(seg, q_a, forces, cs, cf, empty, jnp.zeros((0, 2)))
+        return r / body.moment_scale(seg)
 
     def newton(_, a):
         step = jnp.linalg.solve(jax.jacfwd(residual)(a), residual(a))
@@ -505,28 +548,30 @@ def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
     contact is ok whatever its geometry.
     """
     seg = problem.segment
+    L0 = body.length_scale(seg)
     if problem.obstacles.count == 0:
         zero = jnp.zeros_like(c)
         return (
             jnp.zeros(c.shape, bool),
             jnp.ones(c.shape, bool),
-            zero + seg.L0,
+            zero + L0,
             zero,
             jnp.zeros(c.shape, dtype=jnp.int32),
         )
     active = jnp.abs(f_N) > tol.contact_force * problem.contact_force_max
 
     def one(ci, fi):
-        p = _point(seg, q, ci)
+        p = body.point(seg, q, ci)
         g, n_out, j = nearest(problem.obstacles, p)
-        normal = _normal(_heading(seg, q, ci))
+        normal = _normal(body.heading(seg, q, ci))
         angle = jnp.arctan2(
             jnp.abs(fi * (normal[0] * n_out[1] - normal[1] * n_out[0])), fi * jnp.dot(normal, n_out)
         )
-        sides = jnp.clip(ci + jnp.array([-LOCAL_MIN_STEP, LOCAL_MIN_STEP]), 0.0, 1.0)
-        g_sides = jax.vmap(lambda t: gaps(problem.obstacles, _point(seg, q, t))[j])(sides)
-        is_min = jnp.min(g_sides) >= g - tol.contact_gap * seg.L0
-        ok = (jnp.abs(g) <= tol.contact_gap * seg.L0) & (angle <= tol.contact_angle) & is_min
+        steps = jnp.array([-LOCAL_MIN_STEP, LOCAL_MIN_STEP])
+        sides = jnp.clip(ci + steps, 0.0, body.span(seg))
+        g_sides = jax.vmap(lambda t: gaps(problem.obstacles, body.point(seg, q, t))[j])(sides)
+        is_min = jnp.min(g_sides) >= g - tol.contact_gap * L0
+        ok = (jnp.abs(g) <= tol.contact_gap * L0) & (angle <= tol.contact_angle) & is_min
         return ok, g, angle, j
 
     ok, g, angle, j = jax.vmap(one)(c, f_N)
@@ -546,13 +591,14 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
     e, tip = _pose_error(problem, q)
     active, contact_ok, g, angle, obstacle = _judge_contacts(problem, q, cs, cf, tol)
     cf = jnp.where(active, cf, 0.0)
-    r = _equilibrium_residual(seg, q, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
+    r = body.equilibrium_residual(seg, q, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
+    L0 = body.length_scale(seg)
     pos_err = jnp.linalg.norm(e[:2])
     head_err = jnp.abs(e[2])
     eq_res = jnp.max(jnp.abs(r))
     gap_min, gap_sigma, _ = min_gap(seg, q, problem.obstacles, tol.dense_points)
     comp = (
-        jnp.max(jnp.abs(g * cf)) / (seg.L0 * problem.contact_force_max)
+        jnp.max(jnp.abs(g * cf)) / (L0 * problem.contact_force_max)
         if problem.n_contacts
         else jnp.asarray(0.0)
     )
@@ -560,10 +606,10 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
     status = jnp.select(
         [
             ~finite,
-            eq_res > tol.equilibrium * seg.EI / seg.L0,
-            gap_min < -tol.penetration * seg.L0,
+            eq_res > tol.equilibrium * body.moment_scale(seg),
+            gap_min < -tol.penetration * L0,
             ~jnp.all(contact_ok),
-            (pos_err > tol.position * seg.L0) | (head_err > tol.heading),
+            (pos_err > tol.position * L0) | (head_err > tol.heading),
         ],
         [
             PlanStatus.NONFINITE,
@@ -661,11 +707,18 @@ _compiled: dict = {}
 
 @dataclasses.dataclass(frozen=True)
 class Contact:
-    """A contact of a plan: arc fraction, signed normal force [N] along [sin phi, -cos phi]."""
+    """A contact of a plan: arc fraction sigma of module ``module`` (0-based), signed normal
+    force [N] along [sin phi, -cos phi], obstacle index. ``s = module + sigma`` is its arm
+    coordinate (for a segment, s = sigma)."""
 
     sigma: float
     force: float
     obstacle: int
+    module: int = 0
+
+    @property
+    def s(self) -> float:
+        return self.module + self.sigma
 
 
 @dataclasses.dataclass(frozen=True)
@@ -705,21 +758,28 @@ class PlanResult:
         return self.status.message
 
     def summary(self) -> str:
-        f = self.forces
+        seg = self.problem.segment
+        Q, F, _ = module_rows(seg, self.q, self.forces)
         lines = [
             f"status: {self.status.name.lower()} ({self.message})",
             f"starts: {self.n_solved} of {self.n_starts} solved"
             + ("" if self.contact_enabled else " (contact disabled)"),
-            f"forces: N_a1 = {f[0]:.4f} N, N_a2 = {f[1]:.4f} N",
-            "q: [" + ", ".join(f"{v:.6g}" for v in self.q) + "]",
+        ]
+        for j in range(Q.shape[0]):
+            name = f"module {j + 1} " if body.is_arm(seg) else ""
+            lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
+            lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in Q[j]) + "]")
+        lines += [
             f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
             f"{self.tip_pose[2]:.6f} rad]",
             f"tip error: position {self.position_error:.3e} m, "
             f"heading {self.heading_error:.3e} rad",
         ]
         for k in self.contacts:
+            where = f"module {k.module + 1}, " if body.is_arm(seg) else ""
             lines.append(
-                f"contact: sigma = {k.sigma:.4f}, force = {k.force:.4f} N, obstacle {k.obstacle}"
+                f"contact: {where}sigma = {k.sigma:.4f}, force = {k.force:.4f} N, "
+                f"obstacle {k.obstacle}"
             )
         v = self.verification
         if v is not None:
@@ -732,7 +792,7 @@ class PlanResult:
             if rod is not None and "error" in rod:
                 lines.append(f"exact elastic rod: not solved ({rod['error']})")
             elif rod is not None:
-                L0 = float(self.problem.segment.L0)
+                L0 = float(body.length_scale(seg))
                 lines.append(
                     f"on an exact elastic rod the tip lands {1e3 * rod['tip_deviation_m']:.2f} mm "
                     f"from the target ({rod['tip_deviation_m'] / L0:.1e} L0), "
@@ -758,20 +818,12 @@ class PlanResult:
 
     def to_dict(self) -> dict:
         seg = self.problem.segment
+        contacts = [(k.s, k.force, k.obstacle) for k in self.contacts]
         return {
             "status": self.status.name.lower(),
             "message": self.message,
-            "segment": {
-                "EI": float(seg.EI),
-                "k_axial": float(seg.k_axial),
-                "L0": float(seg.L0),
-                "d": float(seg.d),
-                "n_modes": seg.n_modes,
-                "follower_force": seg.follower_force,
-            },
-            "forces": {"N_a1": float(self.forces[0]), "N_a2": float(self.forces[1])},
-            "q": [float(v) for v in self.q],
-            "contacts": [dataclasses.asdict(k) for k in self.contacts],
+            **body_json(seg),
+            **shape_json(seg, self.q, self.forces, contacts),
             "tip_pose": [float(v) for v in self.tip_pose],
             "target": [float(v) for v in self.problem.target],
             "tip_error": {"position": self.position_error, "heading": self.heading_error},
@@ -1021,14 +1073,14 @@ def _summarise(problem, starts, compile_s, solve_s, contact, n_starts, best=None
         feasible = np.flatnonzero(status == PlanStatus.NOT_REACHED)
         pool = feasible if feasible.size else np.arange(n_starts)
         err = (
-            starts["position_error"][pool] / float(problem.segment.L0)
+            starts["position_error"][pool] / float(body.length_scale(problem.segment))
             + starts["heading_error"][pool]
         )
         err = np.where(np.isfinite(err), err, np.inf)
         best = int(pool[np.argmin(err)])
         plan_status = PlanStatus(int(status[best]))
     contacts = [
-        Contact(float(s), float(f), int(o))
+        Contact(locate(problem.segment, s)[1], float(f), int(o), locate(problem.segment, s)[0])
         for s, f, o, a in zip(
             starts["contact_sigma"][best],
             starts["contact_force"][best],

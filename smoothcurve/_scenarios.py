@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _body as body
+from ._arm import Arm
 from ._energy import _normal, _static_residual
 from ._kinematics import _heading, _point, _tip_pose
 from ._obstacles import Obstacles, min_gap
@@ -121,8 +123,106 @@ def planted_scenario(
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
 
 
-def planted_suite(n: int, seed: int = 0, segment: Segment | None = None, **kwargs):
-    """``n`` planted scenarios from a fixed seed (the reference segment by default)."""
+def planted_suite(n: int, seed: int = 0, segment: Segment | Arm | None = None, **kwargs):
+    """``n`` planted scenarios from a fixed seed (the reference segment by default; an
+    :class:`Arm` gives the arm's suite, :func:`planted_arm_scenario`)."""
     segment = Segment() if segment is None else segment
     rng = np.random.default_rng(seed)
-    return [planted_scenario(rng, segment, **kwargs) for _ in range(n)]
+    draw = planted_arm_scenario if isinstance(segment, Arm) else planted_scenario
+    return [draw(rng, segment, **kwargs) for _ in range(n)]
+
+
+# --- arms ---------------------------------------------------------------------------------------
+
+
+@jax.jit
+def _newton_arm(arm, forces, cs, cf, alpha0):
+    """Newton on the bending rows of an arm, lengths fixed by the length condition."""
+    L = body.lengths(arm, forces)
+    empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
+
+    def res(a):
+        return body.equilibrium_residual(arm, body.assemble(arm, a, L), forces, cs, cf, *empty)
+
+    def step(_, a):
+        return a - jnp.linalg.solve(jax.jacfwd(res)(a), res(a))
+
+    alpha = jax.lax.fori_loop(0, 50, step, alpha0)
+    return body.assemble(arm, alpha, L), jnp.max(jnp.abs(res(alpha)))
+
+
+_arm_min_gap_jit = jax.jit(lambda arm, q, obs: min_gap(arm, q, obs, 2001)[0])
+_arm_geometry_jit = jax.jit(
+    lambda arm, q, s: (body.point(arm, q, s), body.heading(arm, q, s), body.tip_pose(arm, q))
+)
+
+
+def arm_arc_pose_distance(arm: Arm, force_max, pose, samples: int = 200_000, seed: int = 0):
+    """Smallest distance sqrt(|dp|^2 / L0^2 + dheading^2) from pose to contact-free arm shapes
+    (each module an arc; L0 the arm's rest length), over ``samples`` random force vectors and
+    the corners of the force box, so it is an upper bound on the true smallest distance."""
+    M = arm.M
+    rng = np.random.default_rng(seed)
+    fmax = np.broadcast_to(np.asarray(force_max, dtype=float), (M,))
+    n = rng.uniform(0.0, 1.0, (samples, M, 2)) * fmax[None, :, None]
+    corners = np.array(np.meshgrid(*[[0.0, 1.0]] * (2 * M))).reshape(2 * M, -1).T
+    n = np.concatenate([n, corners.reshape(-1, M, 2) * fmax[None, :, None]])
+    EI, k, L0, d = (np.asarray(getattr(arm, f), dtype=float) for f in ("EI", "k_axial", "L0", "d"))
+    L = L0 + n.sum(axis=2) / k
+    t = d * (n[:, :, 1] - n[:, :, 0]) * L / EI
+    ts = np.where(np.abs(t) < 1e-12, 1e-12, t)
+    local = (L * np.sin(ts) / ts) + 1j * (2 * L * np.sin(ts / 2) ** 2 / ts)
+    theta = np.cumsum(t, axis=1) - t
+    tip = np.sum(np.exp(1j * theta) * local, axis=1)
+    dh = np.angle(np.exp(1j * (t.sum(axis=1) - pose[2])))
+    dist = np.sqrt(np.abs(tip - (pose[0] + 1j * pose[1])) ** 2 / L0.sum() ** 2 + dh**2)
+    return float(dist.min())
+
+
+def planted_arm_scenario(
+    rng: np.random.Generator,
+    arm: Arm,
+    force_max=60.0,
+    contact_force_max=20.0,
+    arc_margin=0.05,
+    max_tries=200,
+) -> PlantedScenario:
+    """A planted scenario for an arm: random forces of every module, one contact force on a
+    random module at sigma in [0.25, 0.85], a circle tangent there on the force's side, kept
+    when the backbone clears it and no sampled contact-free shape comes within ``arc_margin``
+    of the tip pose (:func:`arm_arc_pose_distance`). ``contact_sigma`` is the arm coordinate."""
+    L0 = float(np.sum(arm.L0))
+    for _ in range(max_tries):
+        forces = rng.uniform(0.0, force_max, (arm.M, 2))
+        s_c = rng.integers(arm.M) + rng.uniform(0.25, 0.85)
+        f = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0) * contact_force_max
+        radius = rng.uniform(0.05, 0.2) * L0
+        F = jnp.asarray(forces)
+        turns = body.actuator_moments(arm, F) * body.lengths(arm, F) / arm.EI
+        alpha0 = jnp.zeros(body.n_alpha(arm)).at[body.turn_index(arm)].set(turns)
+        q = None
+        for k in range(1, 7):  # step the contact force up from the free shape
+            q, res = _newton_arm(arm, F, jnp.array([s_c]), jnp.array([f * k / 6]), alpha0)
+            alpha0 = body.alpha_of(arm, q)
+        if not np.isfinite(float(res)) or float(res) > 1e-10 or np.any(np.abs(q[:, :-1]) > 6.0):
+            continue
+        p, phi, tip = _arm_geometry_jit(arm, q, s_c)
+        center = np.asarray(p) - radius * np.sign(f) * np.asarray(_normal(phi))
+        obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
+        if float(np.linalg.norm(center)) <= radius * 1.05:
+            continue
+        if float(_arm_min_gap_jit(arm, q, obstacles)) < -1e-12 * L0:
+            continue
+        tip = np.asarray(tip)
+        dist = arm_arc_pose_distance(arm, force_max, tip)
+        if dist < arc_margin:
+            continue
+        problem = PlanningProblem(
+            segment=arm,
+            target=jnp.asarray(tip),
+            obstacles=obstacles,
+            force_max=force_max,
+            contact_force_max=contact_force_max,
+        )
+        return PlantedScenario(problem, forces, np.asarray(q), float(s_c), f, dist)
+    raise RuntimeError(f"no planted scenario kept in {max_tries} tries")

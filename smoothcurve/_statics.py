@@ -55,7 +55,7 @@ from . import _chain as chain
 from ._energy import _normal, as_loads
 from ._files import one_line
 from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps, min_gap
-from ._output import body_json, shape_json
+from ._output import body_json, contact_json, module_rows, shape_json
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained, status_message
 from ._tolerances import Tolerances
@@ -711,7 +711,7 @@ class Verification:
 
 
 def _compare(sol: StaticsSolution, plan_result, tol: Tolerances) -> Verification:
-    L0 = float(plan_result.problem.segment.L0)
+    L0 = float(body.length_scale(plan_result.problem.segment))
     d = sol.tip_pose - np.asarray(plan_result.tip_pose)
     distance = float(np.linalg.norm(d[:2]))
     if sol.status != StaticsStatus.SOLVED:
@@ -783,16 +783,16 @@ def exact_rod_check(plan_result) -> dict:
 
     problem = plan_result.problem
     seg = problem.segment
-    q = np.asarray(plan_result.q, dtype=float)
-    n1, n2 = (float(v) for v in plan_result.forces)
-    L = float(q[-1])
+    Q, F, _ = module_rows(seg, plan_result.q, plan_result.forces)
+    L = Q[:, -1]
     circles = [
         (np.asarray(c), float(r))
         for c, r in zip(
             np.asarray(problem.obstacles.centers), np.asarray(problem.obstacles.radii), strict=True
         )
     ]
-    rod = exact_rod(L, float(seg.EI), float(seg.d) * (n2 - n1), circles)
+    couples = np.atleast_1d(seg.d) * (F[:, 1] - F[:, 0])
+    rod = exact_rod(list(L), list(np.atleast_1d(seg.EI)), list(couples), circles)
     target = np.asarray(problem.target, dtype=float)
     d = rod.tip_pose - target
     return {
@@ -802,11 +802,17 @@ def exact_rod_check(plan_result) -> dict:
             np.linalg.norm(rod.tip_pose[:2] - np.asarray(plan_result.tip_pose)[:2])
         ),
         "contacts": [
-            {"sigma": float(k.s / L), "force": float(k.force), "obstacle": int(k.obstacle)}
-            for k in rod.contacts
+            contact_json(seg, _arm_coordinate(L, k.s), k.force, k.obstacle) for k in rod.contacts
         ],
         "converged": bool(rod.converged),
     }
+
+
+def _arm_coordinate(lengths, metres: float) -> float:
+    """The arm coordinate s (module + sigma) of a point ``metres`` [m] along the modules."""
+    ends = np.cumsum(lengths)
+    j = min(int(np.searchsorted(ends, metres, side="right")), len(lengths) - 1)
+    return j + (metres - (ends[j] - lengths[j])) / lengths[j]
 
 
 def _statics_many(leaves, treedef, forces, alpha0, n_check):
@@ -834,7 +840,7 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
     if not plan_results:
         return []
     problems = [r.problem for r in plan_results]
-    keys = {(p.segment.n_modes, p.segment.n_nodes, p.obstacles.count) for p in problems}
+    keys = {(p.key[:3], p.obstacles.count) for p in problems}
     if len(keys) > 1 or problems[0].segment.follower_force:
         return [verify(r, n_check, tolerances) for r in plan_results]
     for r in plan_results:  # the checks of solve_statics, on concrete input
@@ -842,7 +848,11 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
     flat = [jax.tree.flatten((p.segment, p.obstacles)) for p in problems]
     leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
     forces = jnp.asarray(np.stack([r.forces for r in plan_results]))
-    alpha0 = jnp.asarray(np.stack([np.asarray(r.q)[:-1] for r in plan_results]))
+    alpha0 = jnp.asarray(
+        np.stack(
+            [np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in plan_results]
+        )
+    )
     out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, n_check))
     out["follower"] = False
     return [_compare(_to_solution(out, i), r, tolerances) for i, r in enumerate(plan_results)]
