@@ -92,12 +92,19 @@ def turn_index(body):
     return np.arange(n_modules(body)) * body.n_modes
 
 
-def point(body, q, s):
-    return chain._point(body, q, s) if is_arm(body) else seg_kin._point(body, q, s)
+def frames(body, q):
+    """What every point of one shape shares, computed once: an arm's module frames (see
+    :func:`smoothcurve._chain._frames`); None for a segment. Pass it to point and heading when
+    evaluating many points of one shape, so the program holds it once."""
+    return chain._frames(body, q) if is_arm(body) else None
 
 
-def heading(body, q, s):
-    return chain._heading(body, q, s) if is_arm(body) else seg_kin._heading(body, q, s)
+def point(body, q, s, fr=None):
+    return chain._point(body, q, s, fr) if is_arm(body) else seg_kin._point(body, q, s)
+
+
+def heading(body, q, s, fr=None):
+    return chain._heading(body, q, s, fr) if is_arm(body) else seg_kin._heading(body, q, s)
 
 
 def curvature(body, q, s):

@@ -81,7 +81,13 @@ def _grid_points(arm: Arm, Q, n_panels: int):
     return jnp.concatenate([jnp.zeros((1, 2), pts.dtype), pts.reshape(-1, 2)])
 
 
-def _point_jacobian(arm: Arm, Q, s, frames=None):
+def _tip_jacobians(arm: Arm, Q):
+    """Every module's local tip Jacobian dP_loc(q_j, 1)/dq_j, (M, 2, n + 1), closed form."""
+    seg = proto(arm)
+    return jax.vmap(lambda q: seg_kin._point_jacobian_closed(seg, q, 1.0))(Q)
+
+
+def _point_jacobian(arm: Arm, Q, s, frames=None, tip_jacobians=None):
     """dP(s)/dQ (2, M, n + 1) by the chain rule of model.md §8 (closed form, no nested AD).
 
     Module j's own rows are its local Jacobian turned into the world frame. A module i nearer
@@ -93,7 +99,7 @@ def _point_jacobian(arm: Arm, Q, s, frames=None):
     _, theta_base, p_tip, _ = frames
     j, sigma = arm.locate(s)
     P = _point(arm, Q, s, frames)
-    local_tip_jac = jax.vmap(lambda q: seg_kin._point_jacobian_closed(seg, q, 1.0))(Q)
+    local_tip_jac = _tip_jacobians(arm, Q) if tip_jacobians is None else tip_jacobians
     turned = _rotate(theta_base[:, None], jnp.swapaxes(local_tip_jac, 1, 2))  # (M, n + 1, 2)
     arm_to_point = P[None, :] - p_tip  # (M, 2)
     e1 = jnp.zeros(Q.shape[1]).at[0].set(1.0)
@@ -125,10 +131,11 @@ def _equilibrium_residual(arm: Arm, Q, forces, contact_s, contact_force, load_s,
     _, m_a = _actuation(arm, forces)
     r = -(arm.EI / L)[:, None] * bending_weights(arm.n_modes) * alpha
     r = r.at[:, 0].add(m_a)
-    frames = _frames(arm, Q)
+    frames, tip_jacobians = _frames(arm, Q), _tip_jacobians(arm, Q)
 
     def work(s, F):
-        return jnp.einsum("d,dmk->mk", F, _point_jacobian(arm, Q, s, frames)[:, :, :-1])
+        J = _point_jacobian(arm, Q, s, frames, tip_jacobians)
+        return jnp.einsum("d,dmk->mk", F, J[:, :, :-1])
 
     def contact_term(s, f):
         return work(s, f * _normal(_heading(arm, Q, s, frames)))

@@ -248,9 +248,11 @@ def _contact_geometry(problem: PlanningProblem, q, c, f_scaled):
         zero = jnp.zeros_like(c)
         return zero + body.length_scale(seg), zero, zero, jnp.zeros(c.shape, dtype=jnp.int32)
 
+    fr = body.frames(seg, q)
+
     def one(ci, fi):
-        p = body.point(seg, q, ci)
-        phi = body.heading(seg, q, ci)
+        p = body.point(seg, q, ci, fr)
+        phi = body.heading(seg, q, ci, fr)
         g, n_out, j = nearest(problem.obstacles, p)
         lam = fi * jnp.dot(_normal(phi), n_out)
         tangent = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
@@ -404,7 +406,8 @@ def _reaching_start(problem: PlanningProblem, z):
     found = jnp.take(is_min, order)
     c_new = jnp.where(found, (order + 1) / _SEED_GRID, c)
     # forces: -EI_j/L_j W alpha_j + d_j D_j e_1 + sum_i F_i J_ij^T n_i = 0, D_j = N_a2 - N_a1
-    phi = jax.vmap(lambda s: body.heading(seg, q, s))(c_new)
+    fr = body.frames(seg, q)
+    phi = jax.vmap(lambda s: body.heading(seg, q, s, fr))(c_new)
     cols = jax.vmap(lambda s, p: body.alpha_jacobian(seg, q, s).T @ _normal(p))(c_new, phi)
     turns = jnp.zeros((M * n, M)).at[body.turn_index(seg), jnp.arange(M)].set(jnp.atleast_1d(seg.d))
     A_eq = jnp.concatenate([turns, (cols * found[:, None]).T], axis=1)
@@ -560,16 +563,18 @@ def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
         )
     active = jnp.abs(f_N) > tol.contact_force * problem.contact_force_max
 
+    fr = body.frames(seg, q)
+
     def one(ci, fi):
-        p = body.point(seg, q, ci)
+        p = body.point(seg, q, ci, fr)
         g, n_out, j = nearest(problem.obstacles, p)
-        normal = _normal(body.heading(seg, q, ci))
+        normal = _normal(body.heading(seg, q, ci, fr))
         angle = jnp.arctan2(
             jnp.abs(fi * (normal[0] * n_out[1] - normal[1] * n_out[0])), fi * jnp.dot(normal, n_out)
         )
         steps = jnp.array([-LOCAL_MIN_STEP, LOCAL_MIN_STEP])
         sides = jnp.clip(ci + steps, 0.0, body.span(seg))
-        g_sides = jax.vmap(lambda t: gaps(problem.obstacles, body.point(seg, q, t))[j])(sides)
+        g_sides = jax.vmap(lambda t: gaps(problem.obstacles, body.point(seg, q, t, fr))[j])(sides)
         is_min = jnp.min(g_sides) >= g - tol.contact_gap * L0
         ok = (jnp.abs(g) <= tol.contact_gap * L0) & (angle <= tol.contact_angle) & is_min
         return ok, g, angle, j

@@ -506,7 +506,8 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
     segment = body.check_body(segment)
     forces = np.asarray(forces, dtype=float)
     shape = body.force_shape(segment)
-    if body.is_arm(segment) and forces.shape[-1:] == (2 * segment.M,):
+    flat_ndim = 2 if batched else 1
+    if body.is_arm(segment) and forces.ndim == flat_ndim and forces.shape[-1] == 2 * segment.M:
         forces = forces.reshape(forces.shape[:-1] + shape)  # flat (N_a1, N_a2) per module
     want = (
         forces.ndim == len(shape) + 1 and forces.shape[1:] == shape
