@@ -15,6 +15,9 @@ import reprlib
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
+from ._arm import Arm
 from ._files import FileError, one_line, read_text, show_path
 from ._obstacles import Obstacles
 from ._planning import PlanningProblem
@@ -45,7 +48,9 @@ _SCHEMA = {
     "contact": {"force_max": (False, "pos"), "points": (False, "int+")},
     "target": {"pose": (True, "vec3")},
     "solver": {"starts": (False, "int+"), "seed": (False, "int"), "n_check": (False, "int+")},
+    "arm": {"modules": (True, "int+")},
 }
+MAX_MODULES = 64  # an arm of more modules is refused (its programs grow with M)
 _OBSTACLE = {"center": (True, "vec2"), "radius": (True, "pos")}
 _PRESSURE_UNITS = {"psi": 6894.757293168, "kPa": 1e3, "Pa": 1.0}  # Pa per unit
 DEFAULTS = {
@@ -160,15 +165,13 @@ def parse_problem(
     """
     if not isinstance(data, dict):
         raise ConfigError(f"the problem must be a table of sections, got {_show(data)}")
-    allowed = set(_SCHEMA) | {"obstacles"}
+    allowed = set(_SCHEMA) | {"obstacles", "modules"}
     for key in data:
         if key not in allowed:
             raise ConfigError(
                 f"{_key(key)}: unknown section (allowed: {', '.join(sorted(allowed))})"
             )
-    if "segment" not in data:
-        raise ConfigError("segment: missing required section")
-    seg = _section(data["segment"], "segment", _SCHEMA["segment"], "segment")
+    segment = _body(data)
     act = _section(data.get("actuators", {}), "actuators", _SCHEMA["actuators"], "actuators")
     con = _section(data.get("contact", {}), "contact", _SCHEMA["contact"], "contact")
     sol = _section(data.get("solver", {}), "solver", _SCHEMA["solver"], "solver")
@@ -181,25 +184,37 @@ def parse_problem(
                 "actuators.pressure_max: converting a pressure to a force needs a module "
                 "calibration (--calibration FILE, written by smoothcurve calibrate)"
             )
-        try:
-            area = float(area)
-        except (TypeError, ValueError):
+        areas = area if isinstance(area, (list, tuple)) else [area]
+        n_mod = segment.M if isinstance(segment, Arm) else 1
+        if len(areas) not in (1, n_mod):
             raise ConfigError(
-                f"actuators.pressure_max: the piston area must be a number [m^2], got {_show(area)}"
-            ) from None
-        force = area * pressure_to_pa(act["pressure_max"], units)
-        if not math.isfinite(force) or force <= 0:
-            raise ConfigError(
-                f"actuators.pressure_max: {act['pressure_max']!r} {units} on the calibrated piston "
-                f"area {area!r} m^2 gives force_max = {force!r} N, which must be finite and > 0"
+                f"actuators.pressure_max: {len(areas)} calibrations for {n_mod} modules; give one "
+                "for all modules or one per module"
             )
-        act["force_max"] = force
+        forces = []
+        for a in areas:
+            try:
+                a = float(a)
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    "actuators.pressure_max: the piston area must be a number [m^2], got "
+                    f"{_show(a)}"
+                ) from None
+            force = a * pressure_to_pa(act["pressure_max"], units)
+            if not math.isfinite(force) or force <= 0:
+                raise ConfigError(
+                    f"actuators.pressure_max: {act['pressure_max']!r} {units} on the calibrated "
+                    f"piston area {a!r} m^2 gives force_max = {force!r} N, which must be finite "
+                    "and > 0"
+                )
+            forces.append(force)
+        act["force_max"] = forces[0] if len(forces) == 1 else forces
     if "target" in data:
         target = _section(data["target"], "target", _SCHEMA["target"], "target")["pose"]
     elif require_target:
         raise ConfigError("target: missing required section")
     else:
-        target = [seg["L0"], 0.0, 0.0]
+        target = [float(np.sum(segment.L0)), 0.0, 0.0]  # the straight arm
     obstacles_raw = data.get("obstacles", [])
     if not isinstance(obstacles_raw, list):
         raise ConfigError(
@@ -208,10 +223,6 @@ def parse_problem(
     circles = [
         _section(o, "obstacles", _OBSTACLE, f"obstacles[{i}]") for i, o in enumerate(obstacles_raw)
     ]
-    try:
-        segment = Segment(**seg)
-    except ValueError as err:
-        raise ConfigError(one_line(f"segment: {err}")) from None
     try:
         problem = PlanningProblem(
             segment=segment,
@@ -222,7 +233,7 @@ def parse_problem(
             n_contacts=con.get("points", DEFAULTS["points"]),
             n_check=sol.get("n_check", DEFAULTS["n_check"]),
         )
-    except ValueError as err:  # the obstacles and the target, checked against the segment
+    except ValueError as err:  # the obstacles and the target, checked against the arm
         raise ConfigError(one_line(err)) from None
     settings = {
         "starts": sol.get("starts", DEFAULTS["starts"]),
@@ -230,6 +241,60 @@ def parse_problem(
         "units": units,
     }
     return problem, settings
+
+
+def _segment(table, where: str) -> Segment:
+    seg = _section(table, "segment", _SCHEMA["segment"], where)
+    try:
+        return Segment(**seg)
+    except ValueError as err:
+        raise ConfigError(one_line(f"{where}: {err}")) from None
+
+
+def _body(data: dict):
+    """The Segment or Arm of a problem: ``[segment]`` alone (one module), ``[segment]`` with
+    ``[arm] modules = M`` (M identical modules), or ``[[modules]]`` tables, base to tip."""
+    if "modules" in data:
+        if "segment" in data or "arm" in data:
+            other = "segment" if "segment" in data else "arm"
+            raise ConfigError(
+                f"{other}: give the modules either as [[modules]] tables or as [segment] "
+                "(with [arm] modules = M), not both"
+            )
+        tables = data["modules"]
+        if not isinstance(tables, list) or not tables:
+            raise ConfigError(
+                f"modules: must be an array of tables ([[modules]]), got {_show(tables)}"
+            )
+        if len(tables) > MAX_MODULES:
+            raise ConfigError(f"modules: at most {MAX_MODULES} modules, got {len(tables)}")
+        segs = [_segment(t, f"modules[{i}]") for i, t in enumerate(tables)]
+        for i, seg in enumerate(segs):
+            for field in ("n_modes", "n_nodes", "follower_force"):
+                if getattr(seg, field) != getattr(segs[0], field):
+                    raise ConfigError(
+                        f"modules[{i}].{field}: {getattr(seg, field)!r} differs from modules[0]'s "
+                        f"{getattr(segs[0], field)!r}; every module must have the same"
+                    )
+        return _arm(segs, "modules[0].follower_force")
+    if "segment" not in data:
+        raise ConfigError("segment: missing required section")
+    seg = _segment(data["segment"], "segment")
+    if "arm" not in data:
+        return seg
+    M = _section(data["arm"], "arm", _SCHEMA["arm"], "arm")["modules"]
+    if M > MAX_MODULES:
+        raise ConfigError(f"arm.modules: at most {MAX_MODULES} modules, got {M}")
+    return seg if M == 1 else _arm([seg] * M, "segment.follower_force")
+
+
+def _arm(segs, where: str):
+    if len(segs) == 1:
+        return segs[0]
+    try:
+        return Arm.from_segments(segs)
+    except ValueError as err:
+        raise ConfigError(one_line(f"{where}: {err}")) from None
 
 
 def load_problem(
@@ -252,6 +317,9 @@ def load_problem(
         return parse_problem(data, require_target=require_target, area=area)
     except ConfigError as err:
         raise ConfigError(f"{shown}: {err}") from None
+
+
+EXAMPLES = ("behind_obstacle", "three_modules")
 
 
 def example_path(name: str = "behind_obstacle") -> Path:

@@ -298,7 +298,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
 
 def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     """One forward statics solve, pure JAX (see the module docstring); returns a dict of arrays."""
-    n, K = body.n_alpha(seg), obstacles.radii.shape[0]
+    K = obstacles.radii.shape[0]
     L = body.lengths(seg, forces)
     empty_s = jnp.zeros((K,))
     if seg.follower_force:
@@ -397,9 +397,18 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0) / _force_unit(seg)
     else:
         active, s0, f0 = empty_s > 0, empty_s, empty_s
-    x0 = jnp.concatenate([alpha1, f0, s0])
+    out = _contact_newton(seg, forces, obstacles, load_sigma, load, alpha1, active, s0, f0)
+    out["stage1_result"], out["rounds"] = sol.result, rounds
+    return out
+
+
+def _contact_newton(seg, forces, obstacles, load_sigma, load, alpha0, active, s0, f0):
+    """Stage 2 and the verdicts: Newton on the contact KKT system for the active set ``active``
+    (per obstacle), from the modes alpha0, contact locations s0 and forces f0 [EI/L0^2]."""
+    n, K = body.n_alpha(seg), obstacles.radii.shape[0]
+    x0 = jnp.concatenate([alpha0, f0, s0])
     lo = jnp.concatenate([jnp.full(n + K, -jnp.inf), jnp.zeros(K)])
-    hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.full(K, span)])
+    hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.full(K, body.span(seg))])
 
     def res(x):
         return _kkt_residual(x, seg, forces, obstacles, load_sigma, load, active, s0)
@@ -407,9 +416,9 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     x = _newton(res, x0, lo, hi)
     out = _finish(
         seg, forces, obstacles, load_sigma, load, x[:n], x[n : n + K] * _force_unit(seg),
-        x[n + K :], active, sol.result,
+        x[n + K :], active, 0,
     )  # fmt: skip
-    out["rounds"] = rounds
+    out["rounds"] = jnp.asarray(0)
     return out
 
 
@@ -743,16 +752,24 @@ def verify(
     """Apply a plan's forces among its obstacles, starting from the planned q, and compare.
 
     The verification holds when the forward statics solves, its equilibrium is stable, and its
-    tip lies within ``tolerances.verify_position`` L0 of the planned tip. ``exact=True`` also
-    applies the forces to the exact elastic rod (:func:`exact_rod_check`); None does so when
-    SciPy is installed. The exact rod reports how far the model is from the real rod; it does
-    not change ``holds``.
+    tip lies within ``tolerances.verify_position`` L0 of the planned tip. The statics runs from
+    the planned shape, first cold (:func:`solve_statics`: its stage 1 finds the contacts
+    itself), then, when that does not hold and the plan has contacts, warm: Newton on the
+    contact KKT system from the plan's own contacts, judged by the same checks (equilibrium,
+    dense non-penetration, repulsion, stability). The warm start matters for arms, whose
+    stage 1 can stall from a pressed contact (issue 12). ``exact=True`` also applies the forces
+    to the exact elastic rod (:func:`exact_rod_check`); None does so when SciPy is installed.
+    The exact rod reports how far the model is from the real rod; it does not change ``holds``.
     """
     problem = plan_result.problem
-    sol = solve_statics(
-        problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q, n_check=n_check
-    )
-    v = _compare(sol, plan_result, tolerances)
+    if problem.segment.follower_force:
+        sol = solve_statics(
+            problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q,
+            n_check=n_check,
+        )  # fmt: skip
+        v = _compare(sol, plan_result, tolerances)
+    else:
+        v = verify_many([plan_result], n_check, tolerances)[0]
     return dataclasses.replace(v, exact_rod=_exact_rod_or_none(plan_result, exact))
 
 
@@ -816,16 +833,20 @@ def _arm_coordinate(lengths, metres: float) -> float:
     return j + (metres - (ends[j] - lengths[j])) / lengths[j]
 
 
-def _statics_many(leaves, treedef, forces, alpha0, n_check):
-    """The statics of many (segment, obstacles) pairs of one static shape, one after another."""
+def _statics_many(leaves, treedef, forces, alpha0, hints, n_check):
+    """The statics of many (segment, obstacles) pairs of one static shape, one after another:
+    cold (:func:`_statics_kernel` from alpha0) and warm (:func:`_contact_newton` from alpha0 and
+    the plan's contacts, ``hints`` = (active, s, f [EI/L0^2]) per obstacle)."""
     segs, obstacles = jax.tree.unflatten(treedef, leaves)
     empty_s, empty_f = jnp.zeros((0,)), jnp.zeros((0, 2))
 
     def one(args):
-        seg, obs, f, a = args
-        return _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
+        seg, obs, f, a, (active, s0, f0) = args
+        cold = _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
+        warm = _contact_newton(seg, f, obs, empty_s, empty_f, a, active, s0, f0)
+        return cold, warm
 
-    return jax.lax.map(one, (segs, obstacles, forces, alpha0))
+    return jax.lax.map(one, (segs, obstacles, forces, alpha0, hints))
 
 
 _statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check"))
@@ -854,6 +875,31 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
             [np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in plan_results]
         )
     )
-    out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, n_check))
-    out["follower"] = False
-    return [_compare(_to_solution(out, i), r, tolerances) for i, r in enumerate(plan_results)]
+    hints = [np.stack(h) for h in zip(*(_contact_hint(r) for r in plan_results), strict=True)]
+    cold, warm = (
+        dict(out, follower=False)
+        for out in _statics_many_jit(leaves, flat[0][1], forces, alpha0, tuple(hints), n_check)
+    )
+    checks = []
+    for i, r in enumerate(plan_results):
+        v = _compare(_to_solution(cold, i), r, tolerances)
+        if not v.holds and r.contacts:
+            w = _compare(_to_solution(warm, i), r, tolerances)
+            v = w if w.holds else v
+        checks.append(v)
+    return checks
+
+
+def _contact_hint(plan_result):
+    """(active, s, f [EI/L0^2]) per obstacle: the plan's contacts, one slot an obstacle."""
+    K = plan_result.problem.obstacles.count
+    active, s, f = (
+        np.zeros(K, bool),
+        np.full(K, 0.5 * body.span(plan_result.problem.segment)),
+        np.zeros(K),
+    )
+    unit = float(_force_unit(plan_result.problem.segment))
+    for k in plan_result.contacts:
+        if not active[k.obstacle]:
+            active[k.obstacle], s[k.obstacle], f[k.obstacle] = True, k.s, k.force / unit
+    return active, s, f

@@ -48,13 +48,48 @@ def _preflight_outputs(args) -> None:
             check_writable(path, f"--{option}")
 
 
-def _calibrated_area(path):
-    """The piston area [m^2] of a calibration file, or None without one."""
-    if path is None:
+def _calibrated_area(paths):
+    """The piston area [m^2] of each calibration file (a list), or None without one. One file
+    stands for every module; several give one module each, base to tip."""
+    if not paths:
         return None
     from .actuators import load_calibration
 
-    return float(load_calibration(path).value("area"))
+    areas = [float(load_calibration(path).value("area")) for path in paths]
+    return areas[0] if len(areas) == 1 else areas
+
+
+def _module_areas(area, n_modules: int) -> list:
+    """One piston area [m^2] per module (UsageError when the files do not match the arm)."""
+    areas = area if isinstance(area, list) else [area]
+    if len(areas) not in (1, n_modules):
+        raise UsageError(
+            f"--calibration: {len(areas)} files for {n_modules} modules; give one file for all "
+            "modules or one per module, base to tip"
+        )
+    return areas * n_modules if len(areas) == 1 else areas
+
+
+def _pressures(forces, area, units: str, n_modules: int):
+    """Lines and JSON of each module's pressures P1, P2 in ``units`` from its forces [N]."""
+    import numpy as np
+
+    from ._config import pressure_to_pa
+
+    areas = _module_areas(area, n_modules)
+    rows = np.asarray(forces, dtype=float).reshape(n_modules, 2)
+    unit = pressure_to_pa(1.0, units)
+    lines, table = [], []
+    for j, (a, (f1, f2)) in enumerate(zip(areas, rows, strict=True)):
+        p1, p2 = f1 / a / unit, f2 / a / unit
+        name = f"module {j + 1} " if n_modules > 1 else ""
+        lines.append(
+            f"{name}pressures: P1 = {p1:.4f} {units}, P2 = {p2:.4f} {units} "
+            f"(piston area {a:.4g} m^2)"
+        )
+        table.append({"P1": p1, "P2": p2, "units": units})
+    data = table[0] if n_modules == 1 else {"modules": table, "units": units}
+    return lines, data
 
 
 def _figure(draw, path, size=(5, 5)) -> None:
@@ -75,9 +110,13 @@ def _write_json(path, data) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from ._config import example_path, load_problem, pressure_to_pa
+    from ._config import EXAMPLES, example_path, load_problem
 
-    path = example_path() if args.example else args.problem
+    if args.example is not None and args.problem is not None:
+        raise UsageError("give a PROBLEM.toml or --example NAME, not both")
+    if args.example is not None and args.example not in EXAMPLES:
+        raise UsageError(f"--example: unknown example {args.example!r} (choose from {EXAMPLES})")
+    path = example_path(args.example) if args.example else args.problem
     if path is None:
         raise UsageError("give a PROBLEM.toml or --example")
     _preflight_outputs(args)
@@ -90,6 +129,7 @@ def _cmd_plan(args) -> int:
 
     import jax
 
+    from ._body import n_modules
     from ._cache import enable_compilation_cache
     from ._planning import plan
 
@@ -103,12 +143,10 @@ def _cmd_plan(args) -> int:
     print(result.summary())
     out = result.to_dict()
     if area is not None:
-        units = settings["units"]
-        p1, p2 = (float(f) / area / pressure_to_pa(1.0, units) for f in result.forces)
-        print(
-            f"pressures: P1 = {p1:.4f} {units}, P2 = {p2:.4f} {units} (piston area {area:.4g} m^2)"
+        lines, out["pressures"] = _pressures(
+            result.forces, area, settings["units"], n_modules(problem.segment)
         )
-        out["pressures"] = {"P1": p1, "P2": p2, "units": units}
+        print("\n".join(lines))
     if args.json:
         _write_json(args.json, out)
     if args.plot:
@@ -136,39 +174,58 @@ def _plan_exit_code(status: str) -> int:
 def _cmd_statics(args) -> int:
     import numpy as np
 
+    from ._body import force_shape, n_modules
     from ._config import load_problem, pressure_to_pa
 
     if (args.forces is None) == (args.pressures is None):
-        raise UsageError("give exactly one of --forces N_A1 N_A2 and --pressures P1 P2")
+        raise UsageError("give exactly one of --forces N_A1 N_A2 ... and --pressures P1 P2 ...")
     _preflight_outputs(args)
     area = _calibrated_area(args.calibration)
-    if args.pressures is not None:
-        if area is None:
-            raise UsageError("--pressures needs --calibration FILE (smoothcurve calibrate)")
-        args.forces = [area * pressure_to_pa(p, args.units) for p in args.pressures]
-        _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
+    if args.pressures is not None and area is None:
+        raise UsageError("--pressures needs --calibration FILE (smoothcurve calibrate)")
     problem, _ = load_problem(args.problem, require_target=False, area=area)
+    seg = problem.segment
+    M = n_modules(seg)
+    given = args.forces if args.forces is not None else args.pressures
+    option = "--forces" if args.forces is not None else "--pressures"
+    if len(given) != 2 * M:
+        raise UsageError(
+            f"{option} takes 2 numbers per module (N_a1 N_a2 of module 1, then module 2, ...): "
+            f"{2 * M} for this arm of {M}, got {len(given)}"
+        )
+    if args.pressures is not None:
+        areas = np.repeat(_module_areas(area, M), 2)
+        args.forces = [a * pressure_to_pa(p, args.units) for a, p in zip(areas, given, strict=True)]
+        _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
 
     from ._cache import enable_compilation_cache
+    from ._output import module_rows
     from ._statics import StaticsStatus, solve_statics
 
     enable_compilation_cache()
-    seg = problem.segment
-    sol = solve_statics(seg, args.forces, problem.obstacles, n_check=max(problem.n_check, 40))
-    f = np.asarray(args.forces, dtype=float)
-    lines = [
-        f"status: {sol.status.name.lower()} ({sol.message})",
-        f"forces: N_a1 = {f[0]:.4f} N, N_a2 = {f[1]:.4f} N",
-        "q: [" + ", ".join(f"{v:.6g}" for v in sol.q) + "]",
+    f = np.asarray(args.forces, dtype=float).reshape(force_shape(seg))
+    sol = solve_statics(seg, f, problem.obstacles, n_check=max(problem.n_check, 40))
+    Q, F, _ = module_rows(seg, sol.q, f)
+    lines = [f"status: {sol.status.name.lower()} ({sol.message})"]
+    for j in range(M):
+        name = f"module {j + 1} " if M > 1 else ""
+        lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
+        lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in Q[j]) + "]")
+    lines += [
         f"tip pose: [{sol.tip_pose[0]:.6f} m, {sol.tip_pose[1]:.6f} m, {sol.tip_pose[2]:.6f} rad]",
         f"stable: {'yes' if sol.stable else 'no'}" + (f" ({sol.reason})" if sol.reason else ""),
         f"equilibrium residual: {sol.residuals['equilibrium']:.3e} N m",
     ]
     for s, fk, k in sol.contacts:
-        lines.append(f"contact: sigma = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
+        where = "s" if M > 1 else "sigma"
+        lines.append(f"contact: {where} = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
+    out = sol.to_dict(seg, f)
+    if area is not None:
+        more, out["pressures"] = _pressures(f, area, args.units, M)
+        lines += more
     print("\n".join(lines))
     if args.json:
-        _write_json(args.json, sol.to_dict(seg, f))
+        _write_json(args.json, out)
     if args.plot:
 
         def draw(plt, size):
@@ -213,23 +270,41 @@ def build_parser() -> argparse.ArgumentParser:
         "130/143 interrupted",
     )
     p.add_argument("problem", nargs="?", help="problem file (TOML)")
-    p.add_argument("--example", action="store_true", help="use the built-in example problem")
+    p.add_argument(
+        "--example",
+        nargs="?",
+        const="behind_obstacle",
+        metavar="NAME",
+        help="use a built-in example: behind_obstacle (the default, one module) or "
+        "three_modules (a three-module arm leaning on an obstacle)",
+    )
     p.add_argument("--starts", type=int, help="number of random starts (default 64)")
     p.add_argument("--seed", type=int, help="PRNG seed of the starts (default 0)")
     p.add_argument("--no-contact", action="store_true", help="fix all contact forces at zero")
     p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     p.add_argument("--plot", metavar="OUT.png", help="draw the plan and the spread of starts")
-    p.add_argument("--calibration", metavar="FILE", help="module calibration (JSON) for pressures")
+    p.add_argument(
+        "--calibration",
+        nargs="+",
+        metavar="FILE",
+        help="module calibration (JSON) for pressures: one file for all modules or one per module",
+    )
     p.set_defaults(func=_cmd_plan)
     s = sub.add_parser("statics", help="equilibrium of given actuator forces among the obstacles")
     s.add_argument("problem", help="problem file (TOML); [target] is optional")
-    s.add_argument("--forces", type=float, nargs=2, metavar=("N_A1", "N_A2"), help="in N")
+    s.add_argument(
+        "--forces",
+        type=float,
+        nargs="+",
+        metavar="N",
+        help="actuator forces in N: N_a1 N_a2 of each module, base to tip (2 per module)",
+    )
     s.add_argument(
         "--pressures",
         type=float,
-        nargs=2,
-        metavar=("P1", "P2"),
-        help="actuator pressures, with --calibration",
+        nargs="+",
+        metavar="P",
+        help="actuator pressures P1 P2 of each module (2 per module), with --calibration",
     )
     s.add_argument(
         "--units",
@@ -237,7 +312,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["psi", "kPa", "Pa"],
         help="units of --pressures (default psi)",
     )
-    s.add_argument("--calibration", metavar="FILE", help="module calibration (JSON)")
+    s.add_argument(
+        "--calibration",
+        nargs="+",
+        metavar="FILE",
+        help="module calibration (JSON): one file for all modules or one per module",
+    )
     s.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="draw the equilibrium")
     s.set_defaults(func=_cmd_statics)

@@ -7,9 +7,34 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ._kinematics import _backbone, _heading, _point
+from . import _body as body
 
-_backbones = jax.jit(jax.vmap(_backbone, in_axes=(None, 0, None)))
+_points = jax.jit(body.points)
+_backbones = jax.jit(jax.vmap(body.points, in_axes=(None, 0, None)))
+_point_heading = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
+_SHADES = ("black", "0.45")  # modules alternate between these, base to tip
+
+
+def _draw_backbone(ax, seg, q, n_points, lw=2.5, label="backbone"):
+    """The backbone, each module in its shade, the couplings marked by short bars."""
+    M = body.n_modules(seg)
+    sig = np.linspace(0.0, 1.0, n_points)
+    s = np.concatenate([j + sig for j in range(M)])
+    pts = np.asarray(_points(seg, q, jnp.asarray(s))).reshape(M, n_points, 2)
+    for j in range(M):
+        ax.plot(
+            pts[j, :, 0],
+            pts[j, :, 1],
+            color=_SHADES[j % 2],
+            lw=lw,
+            label=label if j == 0 else (f"modules (alternate shades, {M})" if j == 1 else None),
+        )
+    for j in range(1, M):  # couplings: a bar across the backbone at each joint
+        p, h = (np.asarray(v) for v in _point_heading(seg, q, float(j)))
+        n = 0.03 * float(body.length_scale(seg)) * np.array([-np.sin(h), np.cos(h)])
+        ax.plot(*np.stack([p - n, p + n]).T, color="tab:orange", lw=2.5)
+    if M > 1:
+        ax.plot([], [], color="tab:orange", lw=2.5, label="couplings")
 
 
 def _setup(ax, title=None):
@@ -40,15 +65,13 @@ def plot_plan(result, ax=None, title=None, n_points=201):
         _, ax = plt.subplots(figsize=(5, 5))
     problem = result.problem
     seg, q = problem.segment, jnp.asarray(result.q)
-    L0 = float(seg.L0)
+    L0 = float(body.length_scale(seg))
     _draw_obstacles(ax, problem.obstacles)
-    pts = np.asarray(_backbone(seg, q, jnp.linspace(0, 1, n_points)))
-    ax.plot(pts[:, 0], pts[:, 1], color="black", lw=2.5, label="backbone")
+    _draw_backbone(ax, seg, q, n_points)
     ax.plot([0], [0], "ks", ms=6)
     fmax = float(problem.contact_force_max)
     for k in result.contacts:
-        p = np.asarray(_point(seg, q, k.sigma))
-        phi = float(_heading(seg, q, k.sigma))
+        p, phi = (np.asarray(v) for v in _point_heading(seg, q, k.s))
         vec = k.force * np.array([np.sin(phi), -np.cos(phi)]) / fmax * 0.3 * L0
         ax.annotate(
             "", xy=p, xytext=p - vec, arrowprops=dict(arrowstyle="->", color="tab:blue", lw=2)
@@ -95,7 +118,8 @@ def plot_starts(result, ax=None, n_points=101):
     seg = problem.segment
     _draw_obstacles(ax, problem.obstacles)
     qs = jnp.asarray(result.starts["q"])
-    pts = np.asarray(_backbones(seg, qs, jnp.linspace(0, 1, n_points)))
+    s = jnp.linspace(0.0, body.span(seg), n_points)
+    pts = np.asarray(_backbones(seg, qs, s))
     solved = result.starts["status"] == 0
     for p, ok in zip(pts, solved, strict=True):
         ax.plot(
@@ -107,7 +131,7 @@ def plot_starts(result, ax=None, n_points=101):
         )
     ax.plot([], [], color="tab:green", label=f"solved ({int(solved.sum())})")
     ax.plot([], [], color="0.6", label=f"not solved ({int((~solved).sum())})")
-    _pose_arrow(ax, problem.target, 0.15 * float(seg.L0), color="tab:red")
+    _pose_arrow(ax, problem.target, 0.15 * float(body.length_scale(seg)), color="tab:red")
     _setup(ax, f"{result.n_starts} starts")
     ax.legend(loc="best", fontsize=8)
     return ax
@@ -118,10 +142,9 @@ def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     q = jnp.asarray(solution.q)
-    pts = np.asarray(_backbone(segment, q, jnp.linspace(0, 1, n_points)))
-    ax.plot(pts[:, 0], pts[:, 1], "-", color="black", lw=2)
+    _draw_backbone(ax, segment, q, n_points, lw=2)
     _draw_obstacles(ax, obstacles)
     for s, _, _ in solution.contacts:
-        ax.plot(*np.asarray(_point(segment, q, s)), "o", color="tab:blue", ms=5)
+        ax.plot(*np.asarray(_point_heading(segment, q, s)[0]), "o", color="tab:blue", ms=5)
     _setup(ax, title or f"statics: {solution.status.name.lower()}")
     return ax
