@@ -885,7 +885,8 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
         v = _compare(_to_solution(cold, i), r, tolerances)
         if not v.holds and r.contacts:
             w = _compare(_to_solution(warm, i), r, tolerances)
-            v = w if w.holds else v
+            reason = f"{v.reason}; from the plan's own contacts: {w.reason}"
+            v = w if w.holds else dataclasses.replace(v, reason=reason)
         checks.append(v)
     return checks
 
