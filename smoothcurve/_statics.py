@@ -753,12 +753,12 @@ def verify(
 
     The verification holds when the forward statics solves, its equilibrium is stable, and its
     tip lies within ``tolerances.verify_position`` L0 of the planned tip. The statics runs from
-    the planned shape, first cold (:func:`solve_statics`: its stage 1 finds the contacts
-    itself), then, when that does not hold and the plan has contacts, warm: Newton on the
-    contact KKT system from the plan's own contacts, judged by the same checks (equilibrium,
-    dense non-penetration, repulsion, stability). The warm start matters for arms, whose
-    stage 1 can stall from a pressed contact (issue 12). ``exact=True`` also applies the forces
-    to the exact elastic rod (:func:`exact_rod_check`); None does so when SciPy is installed.
+    the planned shape, first warm: Newton on the contact KKT system from the plan's own
+    contacts, judged by every check of the statics (equilibrium, dense non-penetration,
+    repulsion, stability); then, when that does not hold, cold (:func:`solve_statics`, whose
+    stage 1 finds the contacts itself). The warm start matters for arms, whose stage 1 can stall
+    from a pressed contact (issue 12). ``exact=True`` also applies the forces to the exact
+    elastic rod (:func:`exact_rod_check`); None does so when SciPy is installed.
     The exact rod reports how far the model is from the real rod; it does not change ``holds``.
     """
     problem = plan_result.problem
@@ -810,7 +810,10 @@ def exact_rod_check(plan_result) -> dict:
         )
     ]
     couples = np.atleast_1d(seg.d) * (F[:, 1] - F[:, 0])
-    rod = exact_rod(list(L), list(np.atleast_1d(seg.EI)), list(couples), circles)
+    EI = np.atleast_1d(seg.EI)
+    rod = exact_rod(
+        list(L), list(EI), list(couples), circles, guess=_plan_guess(plan_result, L, EI)
+    )
     target = np.asarray(problem.target, dtype=float)
     d = rod.tip_pose - target
     return {
@@ -826,6 +829,33 @@ def exact_rod_check(plan_result) -> dict:
     }
 
 
+def _plan_guess(plan_result, L, EI):
+    """The plan as a start for the exact rod: its base moment EI_1 kappa(0) [N m] and its
+    contacts (where, how hard), so that the rod is solved on the plan's side of each obstacle
+    rather than by continuation from the straight rod, which may end on another branch."""
+    from .reference import Contact as RodContact
+    from .reference import RodSolution
+
+    seg, q = plan_result.problem.segment, jnp.asarray(plan_result.q)
+    starts = np.concatenate([[0.0], np.cumsum(L)[:-1]])
+    contacts = []
+    for k in plan_result.contacts:
+        point = np.asarray(body.point(seg, q, k.s))
+        contacts.append(
+            RodContact(
+                starts[k.module] + k.sigma * L[k.module], abs(k.force), k.obstacle, point,
+                float(body.heading(seg, q, k.s)), np.zeros(2), False,
+            )
+        )  # fmt: skip
+    base_moment = float(EI[0] * body.curvature(seg, q, 0.0))
+    none = np.zeros(0)
+    return RodSolution(
+        s=none, points=np.zeros((0, 2)), heading=none, moment=none, tip_pose=np.zeros(3),
+        base_moment=base_moment, contacts=contacts, min_gap=np.nan, residual=np.nan,
+        converged=False, message="the plan, as a start",
+    )  # fmt: skip
+
+
 def _arm_coordinate(lengths, metres: float) -> float:
     """The arm coordinate s (module + sigma) of a point ``metres`` [m] along the modules."""
     ends = np.cumsum(lengths)
@@ -833,27 +863,28 @@ def _arm_coordinate(lengths, metres: float) -> float:
     return j + (metres - (ends[j] - lengths[j])) / lengths[j]
 
 
-def _statics_many(leaves, treedef, forces, alpha0, hints, n_check):
+def _statics_many(leaves, treedef, forces, alpha0, hints, n_check, warm):
     """The statics of many (segment, obstacles) pairs of one static shape, one after another:
-    cold (:func:`_statics_kernel` from alpha0) and warm (:func:`_contact_newton` from alpha0 and
-    the plan's contacts, ``hints`` = (active, s, f [EI/L0^2]) per obstacle)."""
+    warm (:func:`_contact_newton` from alpha0 and the plan's contacts, ``hints`` = (active, s,
+    f [EI/L0^2]) per obstacle) or cold (:func:`_statics_kernel` from alpha0)."""
     segs, obstacles = jax.tree.unflatten(treedef, leaves)
     empty_s, empty_f = jnp.zeros((0,)), jnp.zeros((0, 2))
 
     def one(args):
         seg, obs, f, a, (active, s0, f0) = args
-        cold = _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
-        warm = _contact_newton(seg, f, obs, empty_s, empty_f, a, active, s0, f0)
-        return cold, warm
+        if warm:
+            return _contact_newton(seg, f, obs, empty_s, empty_f, a, active, s0, f0)
+        return _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
 
     return jax.lax.map(one, (segs, obstacles, forces, alpha0, hints))
 
 
-_statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check"))
+_statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check", "warm"))
 
 
 def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -> list:
-    """:func:`verify` for many plans of one static shape in one compiled call (a ``lax.map``).
+    """:func:`verify` for many plans of one static shape in compiled ``lax.map`` calls: the warm
+    statics of every plan in one, then the cold statics of those it does not hold in another.
 
     Plans whose problems differ in their static shape (modes, nodes, follower force, obstacle
     count) are verified one by one.
@@ -867,27 +898,30 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
         return [verify(r, n_check, tolerances) for r in plan_results]
     for r in plan_results:  # the checks of solve_statics, on concrete input
         _check_inputs(r.problem.segment, r.forces, r.problem.obstacles, None, r.q, n_check)
-    flat = [jax.tree.flatten((p.segment, p.obstacles)) for p in problems]
-    leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
-    forces = jnp.asarray(np.stack([r.forces for r in plan_results]))
-    alpha0 = jnp.asarray(
-        np.stack(
-            [np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in plan_results]
+
+    def run(members, warm):
+        flat = [
+            jax.tree.flatten((plan_results[i].problem.segment, problems[i].obstacles))
+            for i in members
+        ]
+        leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
+        rs = [plan_results[i] for i in members]
+        forces = jnp.asarray(np.stack([r.forces for r in rs]))
+        alpha0 = jnp.asarray(
+            np.stack([np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in rs])
         )
-    )
-    hints = [np.stack(h) for h in zip(*(_contact_hint(r) for r in plan_results), strict=True)]
-    cold, warm = (
-        dict(out, follower=False)
-        for out in _statics_many_jit(leaves, flat[0][1], forces, alpha0, tuple(hints), n_check)
-    )
-    checks = []
-    for i, r in enumerate(plan_results):
-        v = _compare(_to_solution(cold, i), r, tolerances)
-        if not v.holds and r.contacts:
-            w = _compare(_to_solution(warm, i), r, tolerances)
-            reason = f"{v.reason}; from the plan's own contacts: {w.reason}"
-            v = w if w.holds else dataclasses.replace(v, reason=reason)
-        checks.append(v)
+        hints = tuple(np.stack(h) for h in zip(*(_contact_hint(r) for r in rs), strict=True))
+        out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, hints, n_check, warm))
+        out["follower"] = False
+        return [_compare(_to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
+
+    checks = run(range(len(plan_results)), warm=True)
+    failed = [i for i, v in enumerate(checks) if not v.holds]
+    if failed:
+        padded = failed + [failed[-1]] * (len(plan_results) - len(failed))  # one compile
+        for i, c in zip(failed, run(padded, warm=False), strict=False):
+            reason = f"from the plan's own contacts: {checks[i].reason}; cold: {c.reason}"
+            checks[i] = c if c.holds else dataclasses.replace(checks[i], reason=reason)
     return checks
 
 

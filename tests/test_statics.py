@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
+from smoothcurve._planning import Contact
 from smoothcurve._scenarios import planted_suite
 from smoothcurve._statics import (
     StaticsStatus,
@@ -163,6 +164,7 @@ def test_verify_a_planted_plan(planted):
         forces = planted.forces
         q = planted.q
         tip_pose = np.asarray(sc.tip_pose(planted.problem.segment, planted.q))
+        contacts = [Contact(planted.contact_sigma, planted.contact_force, 0)]
 
     v = verify(FakePlan())
     assert v.stable and v.reason == ""
