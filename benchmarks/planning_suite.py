@@ -1,9 +1,11 @@
 """The planted-scenario suite of issue 4: success rate and solve time of ``smoothcurve.plan``.
 
-    python benchmarks/planning_suite.py [--scenarios 20] [--starts 64] [--seed 0]
+    python benchmarks/planning_suite.py [--scenarios 20] [--starts 64] [--seed 0] [--modules 1]
 
 Builds (or reloads) the suite from a fixed seed under ``benchmarks/data/``, plans every scenario
-with contact and with contact disabled, and writes ``benchmarks/results/planning_suite.md``.
+with contact and with contact disabled, and writes ``benchmarks/results/planning_suite.md``
+(``planning_suite_arm3.md`` for ``--modules 3``: an arm of three identical modules, each a third
+of the reference segment with three times its k_axial, issue 12).
 """
 
 from __future__ import annotations
@@ -29,9 +31,17 @@ def machine() -> str:
     return f"{cpu_model()}, {os.cpu_count()} cores, {platform.system()}, jax {jax.__version__}"
 
 
-def load_or_build(n: int, seed: int):
-    path = HERE / "data" / f"planted_suite_seed{seed}_n{n}.json"
-    suite = planted_suite(n, seed=seed)
+def arm_of(modules: int):
+    """The reference segment (modules = 1), or an arm of that many thirds-style modules."""
+    if modules == 1:
+        return sc.Segment()
+    return sc.Arm.uniform(sc.Segment(L0=1.0 / modules, k_axial=300.0 * modules), modules)
+
+
+def load_or_build(n: int, seed: int, modules: int = 1):
+    tag = "" if modules == 1 else f"_arm{modules}"
+    path = HERE / "data" / f"planted_suite{tag}_seed{seed}_n{n}.json"
+    suite = planted_suite(n, seed=seed, segment=arm_of(modules))
     rows = [
         {
             "target": np.asarray(s.problem.target).tolist(),
@@ -60,15 +70,17 @@ def main():
     ap.add_argument("--scenarios", type=int, default=20)
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--modules", type=int, default=1, help="modules of the arm (1: a segment)")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    suite, path = load_or_build(args.scenarios, args.seed)
+    suite, path = load_or_build(args.scenarios, args.seed, args.modules)
     print(
         f"suite: {len(suite)} planted scenarios ({path}), built in {time.perf_counter() - t0:.1f} s"
     )
-    rows, compile_s, verdicts, verify_s = [], {}, [], []
+    rows, compile_s, verdicts, verify_s, rod = [], {}, [], [], []
     for i, s in enumerate(suite):
         r = sc.plan(s.problem, jax.random.key(i), args.starts)
+        L0 = float(np.sum(s.problem.segment.L0))
         free = sc.plan(s.problem, jax.random.key(i), args.starts, contact=False)
         verdict = "-"
         if r.verification is not None:
@@ -80,10 +92,12 @@ def main():
                 "confirmed"
                 if v.holds
                 else "unstable"
-                if v.position_difference <= 1e-6 * float(s.problem.segment.L0)
+                if v.position_difference <= 1e-6 * L0
                 else f"moved {v.position_difference:.1e} m"
             )
             verdicts.append(verdict)
+            if r.status.name == "SOLVED" and v.exact_rod and "tip_deviation_m" in v.exact_rod:
+                rod.append(v.exact_rod["tip_deviation_m"] / L0)
         compile_s.setdefault("contact", r.compile_s)
         compile_s.setdefault("free", free.compile_s)
         rows.append(
@@ -110,11 +124,13 @@ def main():
     confirmed = sum(v == "confirmed" for v in verdicts)
     times = np.array([r[3] for r in rows])
     starts_frac = np.mean([r[2] / args.starts for r in rows])
+    what = "" if args.modules == 1 else f", an arm of {args.modules} modules"
     lines = [
-        f"# Planted planning suite ({len(rows)} scenarios, {args.starts} starts, seed {args.seed})",
+        f"# Planted planning suite ({len(rows)} scenarios{what}, {args.starts} starts, seed "
+        f"{args.seed})",
         "",
         f"Machine: {machine()}. Command: `python benchmarks/planning_suite.py --scenarios "
-        f"{args.scenarios} --starts {args.starts} --seed {args.seed}`.",
+        f"{args.scenarios} --starts {args.starts} --seed {args.seed} --modules {args.modules}`.",
         "",
         "| measure | value |",
         "| --- | --- |",
@@ -129,6 +145,8 @@ def main():
         f"{confirmed}/{len(verdicts)} |",
         f"| time per `verify` (forward statics from the plan, after its compile) | "
         f"{np.median(verify_s[1:] or verify_s):.3f} s median |",
+        "| exact elastic rod: tip from the target, solved plans (median, worst) | "
+        + (f"{np.median(rod):.1e} L0, {np.max(rod):.1e} L0 |" if rod else "not run |"),
         f"| compile time (contact on, once) | {compile_s['contact']:.1f} s |",
         f"| compile time (contact off, once) | {compile_s['free']:.1f} s |",
         "",
@@ -141,7 +159,8 @@ def main():
             f"| {i} | {st.lower()} | {ns} | {t:.2f} | {e:.1e} | {verdict} | {fst.lower()} | {fns} "
             f"| {ft:.2f} |"
         )
-    out = HERE / "results" / "planning_suite.md"
+    tag = "" if args.modules == 1 else f"_arm{args.modules}"
+    out = HERE / "results" / f"planning_suite{tag}.md"
     out.parent.mkdir(exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines[:16]))

@@ -23,6 +23,7 @@ BENCHMARKS = {
     "kinematics": ([], ["kinematics.md"]),
     "solver": ([], ["solver.md"]),
     "planning_suite": ([], ["planning_suite.md"]),
+    "planning_suite_arm3": (["--modules", "3"], ["planning_suite_arm3.md"]),
     "plan_options": ([], ["plan_options.md"]),
     "planner_profile": ([], ["planner_profile.md"]),
     "planning": (
@@ -34,6 +35,7 @@ BENCHMARKS = {
     "latency": ([], ["latency.md"]),
     "figures": ([], ["plan_example.png", "plan_contact_vs_free.png"]),
 }
+SCRIPTS = {"planning_suite_arm3": "planning_suite"}  # names that run another name's script
 
 
 def main() -> int:
@@ -47,13 +49,13 @@ def main() -> int:
         ap.error(f"unknown benchmark(s) {unknown}; choose from {', '.join(BENCHMARKS)}")
     if args.list:
         for name, (argv, outputs) in BENCHMARKS.items():
-            cmd = " ".join([f"python benchmarks/{name}.py", *argv])
+            cmd = " ".join([f"python benchmarks/{SCRIPTS.get(name, name)}.py", *argv])
             print(f"{name:15s} {cmd} -> {', '.join(outputs)}")
         return 0
     done = []
     for name in names:
         argv, outputs = BENCHMARKS[name]
-        cmd = [sys.executable, str(HERE / f"{name}.py"), *argv]
+        cmd = [sys.executable, str(HERE / f"{SCRIPTS.get(name, name)}.py"), *argv]
         print(f"=== {name}: {' '.join(cmd[1:])}", flush=True)
         t0 = time.perf_counter()
         rc = subprocess.call(cmd, cwd=ROOT)

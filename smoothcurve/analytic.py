@@ -36,6 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _chain
+from ._arm import Arm
 from ._basis import bending_weights, gauss_legendre01, heading_basis
 from ._energy import _actuation, _check_forces, _equilibrium_residual, _potential_energy
 from ._kinematics import (
@@ -317,7 +319,10 @@ def gradient_check(seg: Segment, q, sigma=0.5, forces=None, step: float = 1e-6):
     """Compare every closed form here with autodiff and with central finite differences.
 
     Args:
-        seg: the segment.
+        seg: the segment, or an :class:`~smoothcurve.Arm` (then q is Q (M, n + 1), sigma is
+            the arm coordinate s in [0, M], forces are (M, 2), and the entries are
+            ``"point_jacobian"``, ``"tip_jacobian"`` and ``"dlagrangian_dq"`` (closed forms
+            by the chain rule of model.md §8) and, with forces, ``"equilibrium"``).
         q: one configuration [alpha_1 .. alpha_n (rad), L (m)].
         sigma: the arc fraction in [0, 1] where the heading and point Jacobians are checked.
         forces: None, or actuator forces (N_a1, N_a2) [N]: then the alpha rows of the
@@ -351,10 +356,12 @@ def gradient_check(seg: Segment, q, sigma=0.5, forces=None, step: float = 1e-6):
         >>> max(d["analytic_vs_autodiff"] for d in report.values()) < 1e-10
         True
     """
-    q = check_q(seg, q)
-    sigma = _scalar_sigma("gradient_check", sigma)
     if not (isinstance(step, (int, float)) and 0.0 < step < 1.0):
         raise ValueError(f"step must be a float in (0, 1), got {step!r}")
+    if isinstance(seg, Arm):
+        return _arm_gradient_check(seg, q, sigma, forces, step)
+    q = check_q(seg, q)
+    sigma = _scalar_sigma("gradient_check", sigma)
     if forces is not None:
         forces = _check_forces(forces)
     scale = jnp.maximum(1.0, jnp.abs(q))
@@ -385,6 +392,10 @@ def gradient_check(seg: Segment, q, sigma=0.5, forces=None, step: float = 1e-6):
             r = r + n_a * (analytic["tip_jacobian"][:2, :-1].T @ tangent)
         analytic["equilibrium"] = r
 
+    return _report(analytic, refs)
+
+
+def _report(analytic: dict, refs: dict) -> dict:
     def gap(a, b):
         return float(jnp.max(jnp.abs(a - b)))
 
@@ -398,3 +409,75 @@ def gradient_check(seg: Segment, q, sigma=0.5, forces=None, step: float = 1e-6):
             "scale": float(jnp.max(jnp.abs(value))),
         }
     return report
+
+
+# --- arms (model.md §8) --------------------------------------------------------------------------
+
+
+def _arm_dlagrangian_dq(arm: Arm, Q):
+    """dLag/dQ (M, n + 1) in closed form, module by module: -EI_j alpha_jk / ((2k - 1) L_j)
+    [N m] and EI_j / (2 L_j^2) sum_k alpha_jk^2 / (2k - 1) - k_axial,j (L_j - L0_j) [N]."""
+    alpha, L = Q[:, :-1], Q[:, -1]
+    w = bending_weights(arm.n_modes)
+    d_alpha = -(arm.EI / L)[:, None] * w * alpha
+    d_L = arm.EI / (2.0 * L**2) * (alpha**2 @ w) - arm.k_axial * (L - arm.L0)
+    return jnp.concatenate([d_alpha, d_L[:, None]], axis=1)
+
+
+@jax.jit
+def _arm_references(arm: Arm, Q, s, forces, h):
+    shape = Q.shape
+    flat = Q.ravel()
+
+    def as_Q(x):
+        return x.reshape(shape)
+
+    def point(x):
+        return _chain._point(arm, as_Q(x), s)
+
+    def tip(x):
+        return _chain._tip_pose(arm, as_Q(x))
+
+    def lag(x):
+        return -_chain._potential_energy(arm, as_Q(x))
+
+    empty = jnp.zeros((0,)), jnp.zeros((0,)), jnp.zeros((0,)), jnp.zeros((0, 2))
+    _, m_a = _chain._actuation(arm, forces)
+    lag_fd = _central_jacobian(lambda x: lag(x)[None], flat, h)[0].reshape(shape)
+    return {
+        "point_jacobian": (jax.jacfwd(point)(flat), _central_jacobian(point, flat, h)),
+        "tip_jacobian": (jax.jacfwd(tip)(flat), _central_jacobian(tip, flat, h)),
+        "dlagrangian_dq": (jax.grad(lag)(flat).reshape(shape), lag_fd),
+        "equilibrium": (
+            _chain._equilibrium_residual(arm, Q, forces, *empty),
+            lag_fd[:, :-1].at[:, 0].add(m_a),
+        ),
+    }
+
+
+def _arm_gradient_check(arm: Arm, Q, s, forces, step):
+    """:func:`gradient_check` for an arm: the chain rule of model.md §8 (point and tip
+    Jacobians, columns ordered as Q.ravel()), the energy gradient and, with forces (M, 2), the
+    bending rows, each against autodiff and central differences. ``s`` is in [0, M]."""
+    Q = _chain.check_Q(arm, Q)
+    s = _chain.check_s(arm, s)
+    if s.ndim != 0:
+        raise ValueError(f"gradient_check takes a scalar s, got shape {s.shape}")
+    F = jnp.zeros((arm.M, 2)) if forces is None else _chain.check_forces(arm, forces)
+    h = step * jnp.maximum(1.0, jnp.abs(Q.ravel()))
+    refs = _arm_references(arm, Q, s, F, h)
+    frames = _chain._frames(arm, Q)
+    tip_rows = _chain._point_jacobian(arm, Q, float(arm.M), frames).reshape(2, -1)
+    turns = jnp.zeros(Q.shape).at[:, 0].set(1.0).ravel()  # the tip heading is sum_j alpha_j1
+    d_lag = _arm_dlagrangian_dq(arm, Q)
+    _, m_a = _chain._actuation(arm, F)
+    analytic = {
+        "point_jacobian": _chain._point_jacobian(arm, Q, s, frames).reshape(2, -1),
+        "tip_jacobian": jnp.concatenate([tip_rows, turns[None]]),
+        "dlagrangian_dq": d_lag,
+    }
+    if forces is None:
+        refs.pop("equilibrium")
+    else:
+        analytic["equilibrium"] = d_lag[:, :-1].at[:, 0].add(m_a)
+    return _report(analytic, refs)

@@ -196,3 +196,14 @@ def test_arm_validation_names_the_module_and_field():
         sc.solve_statics(arm, [1.0, 2.0])
     assert arm.locate(1.25) == (1, 0.25)
     assert arm.locate(2.0) == (1, 1.0)
+
+
+def test_gradient_check_of_an_arm():
+    rng = np.random.default_rng(5)
+    arm = _random_arm(rng, 3)
+    Q = np.column_stack([rng.uniform(-2, 2, (3, 3)), np.asarray(arm.L0) * 1.1])
+    report = sc.analytic.gradient_check(arm, Q, 1.7, forces=rng.uniform(0, 30, (3, 2)))
+    assert set(report) == {"point_jacobian", "tip_jacobian", "dlagrangian_dq", "equilibrium"}
+    for name, d in report.items():
+        assert d["analytic_vs_autodiff"] < 1e-12 * max(1.0, d["scale"]), name
+        assert d["analytic_vs_fd"] < 1e-7 * max(1.0, d["scale"]), name
