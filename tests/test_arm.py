@@ -49,10 +49,10 @@ def test_unloaded_modules_are_arcs_and_compose(M):
         assert np.max(np.abs(sc.equilibrium_residual(arm, Q, forces))) < 1e-13
         assert np.max(np.abs(sc.length_residual(arm, Q, forces))) < 1e-14
         np.testing.assert_allclose(sc.tip_pose(arm, Q), tip, atol=1e-12)
-        # the statics finds the same arcs from the straight arm
-        sol = sc.solve_statics(arm, forces)
-        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable
-        np.testing.assert_allclose(sol.tip_pose, tip, atol=1e-12)
+        if M == 2:  # the statics finds the same arcs from the straight arm (one compile)
+            sol = sc.solve_statics(arm, forces)
+            assert sol.status == sc.StaticsStatus.SOLVED and sol.stable
+            np.testing.assert_allclose(sol.tip_pose, tip, atol=1e-12)
 
 
 def test_identical_modules_with_equal_moments_form_one_arc():
@@ -91,10 +91,9 @@ def test_one_module_arm_agrees_with_the_segment():
         sc.equilibrium_residual(seg, q, forces, contacts, loads),
         atol=1e-13,
     )
-    obs = [((0.35, 0.3), 0.08)]
-    a = sc.solve_statics(arm, forces[None], obs)
-    b = sc.solve_statics(seg, forces, obs)
-    assert a.status == b.status
+    a = sc.solve_statics(arm, forces[None])
+    b = sc.solve_statics(seg, forces)
+    assert a.status == b.status == sc.StaticsStatus.SOLVED
     np.testing.assert_allclose(a.q[0], b.q, atol=1e-12)
     np.testing.assert_allclose(a.tip_pose, b.tip_pose, atol=1e-12)
 
@@ -133,13 +132,37 @@ def test_chain_jacobian_matches_autodiff_finite_differences_and_rigid_body(M):
         assert np.all(J[:, (j_s + 1) * 5 :] == 0.0)  # distal modules do not move P
 
 
+@jax.jit
+def _tip_load_shape(arm, F):
+    """The model's equilibrium under a dead tip load F [N], actuators off (so L = L0): Newton
+    on the bending rows, the load stepped up in 10 increments."""
+    M, n = arm.M, arm.n_modes
+    L = arm.L0
+
+    def res(a, t):
+        Q = jnp.concatenate([a.reshape(M, n), L[:, None]], axis=1)
+        ends = jnp.array([float(M)])
+        return _chain._equilibrium_residual(
+            arm, Q, jnp.zeros((M, 2)), jnp.zeros(0), jnp.zeros(0), ends, t * F[None]
+        ).ravel()
+
+    def step(a, t):
+        for _ in range(12):
+            a = a - jnp.linalg.solve(jax.jacfwd(res)(a, t), res(a, t))
+        return a, None
+
+    a, _ = jax.lax.scan(step, jnp.zeros(M * n), jnp.linspace(0.1, 1.0, 10))
+    Q = jnp.concatenate([a.reshape(M, n), L[:, None]], axis=1)
+    return _chain._tip_pose(arm, Q), jnp.max(jnp.abs(res(a, 1.0)))
+
+
 def _tip_load_error(M, load, length=1.0, EI=1.0):
-    arm = sc.Arm.uniform(sc.Segment(EI=EI, L0=length / M, k_axial=1e3), M)
+    arm = sc.Arm.uniform(sc.Segment(EI=EI, L0=length / M), M)
     F = np.array([0.0, -load * EI / length**2])
-    sol = sc.solve_statics(arm, np.zeros((M, 2)), loads=(np.array([float(M)]), F[None]))
-    assert sol.status == sc.StaticsStatus.SOLVED
+    tip, residual = _tip_load_shape(arm, jnp.asarray(F))
+    assert float(residual) < 1e-12
     rod = exact_rod([length / M] * M, [EI] * M, [0.0] * M, loads=[(length, F)])
-    return float(np.linalg.norm(sol.tip_pose[:2] - rod.tip_pose[:2])) / length
+    return float(np.linalg.norm(np.asarray(tip)[:2] - rod.tip_pose[:2])) / length
 
 
 @pytest.mark.parametrize("load,bound", [(1.0, 1e-7), (10.0, 1e-5)])

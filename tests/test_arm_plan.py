@@ -28,9 +28,8 @@ def test_formulation_of_a_one_module_arm_is_the_segments():
     as_arm = _planning.PlanningProblem(
         sc.Arm.from_segments([problem.segment]), problem.target, problem.obstacles
     )
-    z = _planning._initial_guesses(problem, jax.random.key(1), 4, True)
-    z_arm = _planning._initial_guesses(as_arm, jax.random.key(1), 4, True)
-    np.testing.assert_allclose(z_arm, z, atol=1e-12)
+    z = _planning._random_starts(problem, jax.random.key(1), 4, True)
+    np.testing.assert_array_equal(_planning._random_starts(as_arm, jax.random.key(1), 4, True), z)
     params = {"heuristics": 1.0}
     for fn in (_planning._residual, _planning._equalities, _planning._inequalities):
         a = jax.vmap(lambda zi, fn=fn: fn(zi, (problem, params)))(z)
@@ -125,7 +124,7 @@ def test_statics_of_an_arm_from_the_command_line(tmp_path, capsys):
 def _arm_config(**sections):
     base = {
         "actuators": {"force_max": 60.0},
-        "target": {"pose": [0.5, 0.5, 1.0]},
+        "target": {"pose": [0.3, 0.1, 0.5]},
     }
     base.update(sections)
     return base
@@ -157,7 +156,11 @@ def test_toml_arm_forms_agree_and_mixing_is_refused():
             _arm_config(segment=dict(SEG), arm={"modules": 2}, target={"pose": [3, 0, 0]})
         )
     problem, _ = parse_problem(
-        _arm_config(modules=[dict(SEG)] * 2, actuators={"pressure_max": 10.0}),
+        _arm_config(
+            modules=[dict(SEG)] * 2,
+            actuators={"pressure_max": 10.0},
+            target={"pose": [0.3, 0.2, 0.5]},
+        ),
         area=[1e-4, 2e-4],
     )  # one calibration per module: force_max per module
     np.testing.assert_allclose(problem.force_max, [1e-4 * 68947.57293168, 2e-4 * 68947.57293168])
