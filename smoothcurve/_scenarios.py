@@ -101,26 +101,41 @@ def planted_scenario(
         if not np.isfinite(float(res)) or float(res) > 1e-10 or np.any(np.abs(q[:-1]) > 6.0):
             continue
         p, phi = _point_heading_jit(segment, q, sigma_c)
-        force_dir = np.sign(f) * np.asarray(_normal(phi))
-        center = np.asarray(p) - radius * force_dir
-        obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
-        if float(np.linalg.norm(center)) <= radius * 1.05:
-            continue
-        if float(_min_gap_jit(segment, q, obstacles)) < -1e-12 * float(segment.L0):
-            continue
-        tip = np.asarray(_tip_pose_jit(segment, q))
-        dist = arc_pose_distance(segment, force_max, tip)
-        if dist < arc_margin:
-            continue
-        problem = PlanningProblem(
-            segment=segment,
-            target=jnp.asarray(tip),
-            obstacles=obstacles,
-            force_max=force_max,
-            contact_force_max=contact_force_max,
+        tip = _tip_pose_jit(segment, q)
+        kept = _tangent_circle(
+            segment, q, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max
         )
-        return PlantedScenario(problem, forces, np.asarray(q), sigma_c, f, dist)
+        if kept is not None:
+            problem, dist = kept
+            return PlantedScenario(problem, forces, np.asarray(q), sigma_c, f, dist)
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
+
+
+def _tangent_circle(b, q, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max):
+    """(problem, arc distance) for a circle tangent at the contact point p on the side the force
+    f comes from, or None when the circle holds the base, the backbone crosses it, or a
+    contact-free shape comes within ``arc_margin`` of the tip pose."""
+    center = np.asarray(p) - radius * np.sign(f) * np.asarray(_normal(phi))
+    obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
+    if float(np.linalg.norm(center)) <= radius * 1.05:
+        return None
+    if float(_min_gap_jit(b, q, obstacles)) < -1e-12 * float(np.sum(b.L0)):
+        return None
+    tip = np.asarray(tip)
+    if isinstance(b, Arm):
+        dist = arm_arc_pose_distance(b, force_max, tip)
+    else:
+        dist = arc_pose_distance(b, force_max, tip)
+    if dist < arc_margin:
+        return None
+    problem = PlanningProblem(
+        segment=b,
+        target=jnp.asarray(tip),
+        obstacles=obstacles,
+        force_max=force_max,
+        contact_force_max=contact_force_max,
+    )
+    return problem, dist
 
 
 def planted_suite(n: int, seed: int = 0, segment: Segment | Arm | None = None, **kwargs):
@@ -151,7 +166,6 @@ def _newton_arm(arm, forces, cs, cf, alpha0):
     return body.assemble(arm, alpha, L), jnp.max(jnp.abs(res(alpha)))
 
 
-_arm_min_gap_jit = jax.jit(lambda arm, q, obs: min_gap(arm, q, obs, 2001)[0])
 _arm_geometry_jit = jax.jit(
     lambda arm, q, s: (body.point(arm, q, s), body.heading(arm, q, s), body.tip_pose(arm, q))
 )
@@ -207,22 +221,10 @@ def planted_arm_scenario(
         if not np.isfinite(float(res)) or float(res) > 1e-10 or np.any(np.abs(q[:, :-1]) > 6.0):
             continue
         p, phi, tip = _arm_geometry_jit(arm, q, s_c)
-        center = np.asarray(p) - radius * np.sign(f) * np.asarray(_normal(phi))
-        obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
-        if float(np.linalg.norm(center)) <= radius * 1.05:
-            continue
-        if float(_arm_min_gap_jit(arm, q, obstacles)) < -1e-12 * L0:
-            continue
-        tip = np.asarray(tip)
-        dist = arm_arc_pose_distance(arm, force_max, tip)
-        if dist < arc_margin:
-            continue
-        problem = PlanningProblem(
-            segment=arm,
-            target=jnp.asarray(tip),
-            obstacles=obstacles,
-            force_max=force_max,
-            contact_force_max=contact_force_max,
+        kept = _tangent_circle(
+            arm, q, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max
         )
-        return PlantedScenario(problem, forces, np.asarray(q), float(s_c), f, dist)
+        if kept is not None:
+            problem, dist = kept
+            return PlantedScenario(problem, forces, np.asarray(q), float(s_c), f, dist)
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
