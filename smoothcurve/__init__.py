@@ -24,12 +24,12 @@ from ._chain import tip_jacobian as tip_jacobian  # noqa: E402
 from ._chain import tip_pose as tip_pose  # noqa: E402
 from ._config import load_problem as load_problem  # noqa: E402
 from ._obstacles import Obstacles as Obstacles  # noqa: E402
-from ._planning import PlanningProblem as PlanningProblem  # noqa: E402
-from ._planning import PlanResult as PlanResult  # noqa: E402
-from ._planning import PlanStatus as PlanStatus  # noqa: E402
-from ._planning import Weights as Weights  # noqa: E402
 from ._planning import plan as plan  # noqa: E402
 from ._planning import plan_batch as plan_batch  # noqa: E402
+from ._problem import PlanningProblem as PlanningProblem  # noqa: E402
+from ._problem import PlanStatus as PlanStatus  # noqa: E402
+from ._problem import Weights as Weights  # noqa: E402
+from ._results import PlanResult as PlanResult  # noqa: E402
 from ._segment import Segment as Segment  # noqa: E402
 from ._solver import RESULTS as RESULTS  # noqa: E402
 from ._solver import Multipliers as Multipliers  # noqa: E402
@@ -41,12 +41,12 @@ from ._solver import solve_constrained as solve_constrained  # noqa: E402
 from ._solver import status_message as status_message  # noqa: E402
 from ._statics import StaticsSolution as StaticsSolution  # noqa: E402
 from ._statics import StaticsStatus as StaticsStatus  # noqa: E402
-from ._statics import Verification as Verification  # noqa: E402
 from ._statics import solve_statics as solve_statics  # noqa: E402
 from ._statics import solve_statics_batch as solve_statics_batch  # noqa: E402
-from ._statics import verify as verify  # noqa: E402
-from ._statics import verify_many as verify_many  # noqa: E402
 from ._tolerances import Tolerances as Tolerances  # noqa: E402
+from ._verify import Verification as Verification  # noqa: E402
+from ._verify import verify as verify  # noqa: E402
+from ._verify import verify_many as verify_many  # noqa: E402
 
 __version__ = "0.1.0"
 

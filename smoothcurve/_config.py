@@ -20,7 +20,7 @@ import numpy as np
 from ._arm import Arm
 from ._files import FileError, one_line, read_text, show_path
 from ._obstacles import Obstacles
-from ._planning import PlanningProblem
+from ._problem import PlanningProblem
 from ._segment import Segment
 
 

@@ -31,7 +31,6 @@ Lagrangian (Levenberg–Marquardt inner solves) with different traced weights an
 from __future__ import annotations
 
 import dataclasses
-import enum
 import functools
 import time
 
@@ -42,168 +41,23 @@ import numpy as np
 from . import _body as body
 from ._energy import _normal
 from ._obstacles import (
-    Obstacles,
-    check_base_outside,
-    check_resolvable,
     gaps,
     min_gap,
     nearest,
 )
-from ._output import body_json, locate, module_rows, shape_json
+from ._problem import PlanningProblem, PlanStatus, Weights  # noqa: F401 (re-exported)
+from ._results import (  # noqa: F401 (re-exported)
+    Contact,
+    PlanResult,
+    _solved_by_cost,
+    _summarise,
+    _summarise_as,
+    _verified,
+)
 from ._solver import SolverOptions, solve_constrained
 from ._tolerances import Tolerances
-from ._validate import check_finite, is_concrete
 
 ALPHA_MAX = 2.0 * np.pi  # rad; the quadrature rule of Segment.n_nodes holds up to here
-
-
-@dataclasses.dataclass(frozen=True)
-class Weights:
-    """Cost weights (report eq. 2), applied to the scaled quantities (a pytree).
-
-    cost = R |u|^2 + e^T diag(Q) e + Q_c sum (gap_i / L0)^2 + beta_1 sum y_i^2
-           + beta_2 sum (1 - lambda_i / contact_force_max)^2
-
-    with u = forces / force_max and e = [dx / L0, dy / L0, wrapped dheading]. The report's
-    proximity term |P_o - P_c|^2 is measured here by the gap, whose minimum is at contact rather
-    than at the obstacle's centre, and its linear reward -beta_2 F_c and slack cost beta_1 y are
-    squared so that the subproblem stays a sum of squares. Q_c, beta_1 and beta_2 only act in the
-    first stage: they steer the starts towards contact, and are off when the answer is polished.
-    """
-
-    R: float = 1e-4
-    Q: tuple = (1e2, 1e2, 1e1)
-    Q_c: float = 1e-1
-    beta1: float = 1e2
-    beta2: float = 1e-2
-
-
-jax.tree_util.register_dataclass(
-    Weights, data_fields=["R", "Q", "Q_c", "beta1", "beta2"], meta_fields=[]
-)
-
-
-@dataclasses.dataclass(frozen=True)
-class PlanningProblem:
-    """A shape-planning problem: reach ``target`` with a segment or an arm among obstacles.
-
-    Attributes:
-        segment: the :class:`Segment`, or an :class:`Arm` of M modules.
-        target: desired tip pose [x (m), y (m), heading (rad)].
-        obstacles: :class:`Obstacles` (zero or more circles).
-        force_max: upper bound on each actuator force [N]; 0 <= N_a1, N_a2 <= force_max. For
-            an arm, one value for all modules or one per module (M,).
-        contact_force_max: bound on each contact force magnitude [N].
-        n_contacts: number of contact points (static).
-        n_check: check points along the backbone for non-penetration during the solve (static).
-        weights: :class:`Weights`.
-    """
-
-    segment: object  # Segment | Arm
-    target: jax.Array
-    obstacles: Obstacles
-    force_max: float = 60.0
-    contact_force_max: float = 20.0
-    n_contacts: int = 1
-    n_check: int = 20
-    weights: Weights = Weights()
-
-    def __post_init__(self):
-        if not is_concrete((self.target, self.force_max, self.contact_force_max)):
-            return  # rebuilt inside a trace (pytree unflatten): validated when it was made
-        target = jnp.asarray(self.target, dtype=float)
-        if target.shape != (3,):
-            raise ValueError(f"target must be [x, y, heading], got shape {target.shape}")
-        check_finite("target", target)
-        object.__setattr__(self, "target", target)
-        if not isinstance(self.obstacles, Obstacles):
-            object.__setattr__(self, "obstacles", Obstacles.from_list(self.obstacles))
-        seg = body.check_body(self.segment)
-        fmax = np.asarray(self.force_max, dtype=float)
-        if fmax.shape not in ((), (body.n_modules(seg),)):
-            raise ValueError(
-                f"force_max must be one number or one per module ({body.n_modules(seg)},), got "
-                f"shape {fmax.shape}"
-            )
-        if body.is_arm(seg):
-            object.__setattr__(self, "force_max", jnp.broadcast_to(fmax, (seg.M,)))
-        for name in ("force_max", "contact_force_max"):
-            v = np.asarray(getattr(self, name), dtype=float)
-            if not np.all(np.isfinite(v)) or np.any(v <= 0):
-                raise ValueError(f"{name} must be finite and > 0 N, got {v!r}")
-        for name in ("n_contacts", "n_check"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        L0 = float(body.length_scale(seg))
-        check_base_outside(self.obstacles)
-        check_resolvable(self.obstacles, L0)
-        if self.obstacles.count:
-            inside = np.asarray(gaps(self.obstacles, target[:2]))
-            for i, g in enumerate(inside):
-                if g < -Tolerances().penetration * L0:  # on the surface is fine
-                    raise ValueError(
-                        f"the target tip position ({float(target[0]):.4g}, {float(target[1]):.4g})"
-                        f" m lies inside obstacle {i} ({-g:.3g} m deep): no arm can reach it"
-                    )
-        # the tip can be no farther than the longest length the actuators allow
-        L_max = float(jnp.sum(seg.L0 + 2.0 * self.force_max / seg.k_axial))
-        reach = float(jnp.linalg.norm(target[:2]))
-        if reach > L_max:
-            raise ValueError(
-                f"target is {reach:.4g} m from the base, farther than the longest length the "
-                f"arm can have ({L_max:.4g} m = L0 + 2 force_max / k_axial): unreachable"
-            )
-
-    @property
-    def key(self) -> tuple:
-        """The static shape of the problem: problems with equal keys share one compile."""
-        seg = self.segment
-        return (
-            body.n_modules(seg),
-            seg.n_modes,
-            seg.n_nodes,
-            seg.follower_force,
-            self.n_contacts,
-            self.n_check,
-            self.obstacles.count,
-        )
-
-
-jax.tree_util.register_dataclass(
-    PlanningProblem,
-    data_fields=["segment", "target", "obstacles", "force_max", "contact_force_max", "weights"],
-    meta_fields=["n_contacts", "n_check"],
-)
-
-
-class PlanStatus(enum.IntEnum):
-    """Status of one start (and of a plan)."""
-
-    SOLVED = 0
-    NOT_REACHED = 1
-    PENETRATION = 2
-    NOT_IN_EQUILIBRIUM = 3
-    CONTACT_INVALID = 4
-    NONFINITE = 5
-    VERIFICATION_FAILED = 6
-
-    @property
-    def message(self) -> str:
-        return _PLAN_MESSAGES[self]
-
-
-_PLAN_MESSAGES = {
-    PlanStatus.SOLVED: "solved: target reached by a feasible equilibrium",
-    PlanStatus.NOT_REACHED: "feasible equilibrium, but the tip misses the target beyond tolerance",
-    PlanStatus.PENETRATION: "the backbone penetrates an obstacle on the dense check",
-    PlanStatus.NOT_IN_EQUILIBRIUM: "equilibrium residual above tolerance",
-    PlanStatus.CONTACT_INVALID: "a contact force does not sit on its obstacle, pulls, or acts "
-    "off the obstacle's normal (it must touch, be tangent and push along the outward normal)",
-    PlanStatus.NONFINITE: "the solve produced NaN or infinity",
-    PlanStatus.VERIFICATION_FAILED: "the model's plan reaches the target, but its forces, applied "
-    "alone in the forward statics, do not hold that shape (see the verification's reason)",
-}
 
 
 # --- the formulation, for one start -------------------------------------------------------------
@@ -714,148 +568,6 @@ _plan_many_jit = jax.jit(_plan_many, static_argnames=("treedef", *_STATIC))
 _compiled: dict = {}
 
 
-# --- results -----------------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class Contact:
-    """A contact of a plan: arc fraction sigma of module ``module`` (0-based), signed normal
-    force [N] along [sin phi, -cos phi], obstacle index. ``s = module + sigma`` is its arm
-    coordinate (for a segment, s = sigma)."""
-
-    sigma: float
-    force: float
-    obstacle: int
-    module: int = 0
-
-    @property
-    def s(self) -> float:
-        return self.module + self.sigma
-
-
-@dataclasses.dataclass(frozen=True)
-class PlanResult:
-    """The outcome of :func:`plan`.
-
-    ``status`` is the plan's. SOLVED when a start is solved and, when verification ran (the
-    default), the forward statics holds it: ``best`` is then the cheapest solved start whose
-    verification holds. VERIFICATION_FAILED when starts are solved in the model but none of the
-    cheapest ones checked holds (``best`` is the cheapest, with its failed ``verification``).
-    Otherwise NOT_REACHED with ``best`` the closest feasible start when one exists, else the
-    status of the start with the smallest error. ``starts`` holds every start's arrays (status,
-    cost, errors, forces, q, ...), one row a start. ``verification`` is None when it did not
-    run (``verify=False``, or no start solved); ``verify_s`` is its time [s], compile included.
-    """
-
-    problem: PlanningProblem
-    status: PlanStatus
-    best: int
-    forces: np.ndarray
-    q: np.ndarray
-    contacts: list
-    tip_pose: np.ndarray
-    position_error: float
-    heading_error: float
-    n_starts: int
-    n_solved: int
-    starts: dict
-    compile_s: float
-    solve_s: float
-    contact_enabled: bool
-    verification: object = None
-    verify_s: float = 0.0
-
-    @property
-    def message(self) -> str:
-        return self.status.message
-
-    def summary(self) -> str:
-        seg = self.problem.segment
-        Q, F, _ = module_rows(seg, self.q, self.forces)
-        lines = [
-            f"status: {self.status.name.lower()} ({self.message})",
-            f"starts: {self.n_solved} of {self.n_starts} solved"
-            + ("" if self.contact_enabled else " (contact disabled)"),
-        ]
-        for j in range(Q.shape[0]):
-            name = f"module {j + 1} " if body.is_arm(seg) else ""
-            lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
-            lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in Q[j]) + "]")
-        lines += [
-            f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
-            f"{self.tip_pose[2]:.6f} rad]",
-            f"tip error: position {self.position_error:.3e} m, "
-            f"heading {self.heading_error:.3e} rad",
-        ]
-        for k in self.contacts:
-            where = f"module {k.module + 1}, " if body.is_arm(seg) else ""
-            lines.append(
-                f"contact: {where}sigma = {k.sigma:.4f}, force = {k.force:.4f} N, "
-                f"obstacle {k.obstacle}"
-            )
-        v = self.verification
-        if v is not None:
-            lines.append(
-                f"verified by forward statics: {'holds' if v.holds else 'does not hold'} "
-                f"(tip difference {v.position_difference:.1e} m"
-                + (", stable)" if v.holds else f"): {v.reason}")
-            )
-            rod = v.exact_rod
-            if rod is not None and "error" in rod:
-                lines.append(f"exact elastic rod: not solved ({rod['error']})")
-            elif rod is not None:
-                L0 = float(body.length_scale(seg))
-                lines.append(
-                    f"on an exact elastic rod the tip lands {1e3 * rod['tip_deviation_m']:.2f} mm "
-                    f"from the target ({rod['tip_deviation_m'] / L0:.1e} L0), "
-                    f"{rod['heading_deviation_rad']:.1e} rad off"
-                    + ("" if rod["converged"] else " (the exact rod did not converge)")
-                )
-        else:
-            lines.append(f"verification: {self.verification_note}")
-        lines.append(
-            f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s, "
-            f"verify {self.verify_s:.2f} s"
-        )
-        return "\n".join(lines)
-
-    @property
-    def verification_note(self) -> str:
-        """Why there is no verification ("" when there is one)."""
-        if self.verification is not None:
-            return ""
-        if self.n_solved == 0:
-            return "not run: no start is solved"
-        return "not run (verify=False): the plan holds in the model, untested by the statics"
-
-    def to_dict(self) -> dict:
-        seg = self.problem.segment
-        contacts = [(k.s, k.force, k.obstacle) for k in self.contacts]
-        return {
-            "status": self.status.name.lower(),
-            "message": self.message,
-            **body_json(seg),
-            **shape_json(seg, self.q, self.forces, contacts),
-            "tip_pose": [float(v) for v in self.tip_pose],
-            "target": [float(v) for v in self.problem.target],
-            "tip_error": {"position": self.position_error, "heading": self.heading_error},
-            "starts": {
-                "total": self.n_starts,
-                "solved": self.n_solved,
-                "status": [PlanStatus(int(s)).name.lower() for s in self.starts["status"]],
-            },
-            "timing": {
-                "compile_s": self.compile_s,
-                "solve_s": self.solve_s,
-                "verify_s": self.verify_s,
-            },
-            "contact_enabled": self.contact_enabled,
-            "verification": {"holds": None, "reason": self.verification_note}
-            if self.verification is None
-            else self.verification.to_dict(),
-        }
-
-
 def plan(
     problem: PlanningProblem,
     key,
@@ -889,7 +601,7 @@ def plan(
         chunk: starts solved at once; more run one chunk after another, so that peak memory
             is bounded whatever ``n_starts`` (the result is the same, up to rounding).
         exact: with ``verify``, also apply the plan's forces to the exact elastic rod
-            (``verification.exact_rod``, :func:`smoothcurve._statics.exact_rod_check`); None
+            (``verification.exact_rod``, :func:`smoothcurve._verify.exact_rod_check`); None
             (default) does so when SciPy is installed. It measures the model's error on the
             real rod and does not change the status.
     """
@@ -909,7 +621,7 @@ def plan(
     result = _verified([result], tolerances)[0]
     if result.verification is None:
         return result
-    from ._statics import _exact_rod_or_none
+    from ._verify import _exact_rod_or_none
 
     t0 = time.perf_counter()
     rod = _exact_rod_or_none(result, exact)
@@ -1021,104 +733,3 @@ def _run(fn, cache_key, args, static):
     out = jax.block_until_ready(compiled(*args))
     solve_s = time.perf_counter() - t0
     return {k: np.asarray(v) for k, v in out.items()}, compile_s, solve_s
-
-
-VERIFY_TRIES = 4  # solved starts checked per problem, cheapest first
-
-
-def _verified(results: list, tol: Tolerances, tries: int = VERIFY_TRIES) -> list:
-    """Best plan = the cheapest solved start whose forces, applied alone, hold a stable shape.
-
-    Checks up to ``tries`` solved starts of each problem, cheapest first, with the forward
-    statics: round r checks the r-th candidate of every problem that has none holding yet, all
-    in one compiled call (padded to one size, so that the rounds share a compile). A problem
-    whose candidates all fail becomes VERIFICATION_FAILED, with its cheapest start and that
-    start's verification, so the user sees why.
-    """
-    from ._statics import verify_many
-
-    t0 = time.perf_counter()
-    out = list(results)
-    order = [_solved_by_cost(r.starts)[:tries] for r in results]
-    pending = [i for i, r in enumerate(results) if r.status == PlanStatus.SOLVED]
-    size, first = len(pending), {}
-    for k in range(tries):
-        todo = [i for i in pending if k < len(order[i])]
-        if not todo:
-            break
-        cands = [_summarise_as(results[i], int(order[i][k])) for i in todo]
-        checks = verify_many(cands + [cands[-1]] * (size - len(cands)), tolerances=tol)
-        for i, cand, v in zip(todo, cands, checks, strict=False):
-            cand = dataclasses.replace(cand, verification=v)
-            first.setdefault(i, cand)
-            if v.holds:
-                out[i] = cand
-                pending.remove(i)
-    for i in pending:
-        out[i] = dataclasses.replace(first[i], status=PlanStatus.VERIFICATION_FAILED)
-    seconds = time.perf_counter() - t0
-    return [dataclasses.replace(r, verify_s=seconds) for r in out]
-
-
-def _summarise_as(result: PlanResult, best: int) -> PlanResult:
-    """The same plan, with start ``best`` as its answer."""
-    return _summarise(
-        result.problem,
-        result.starts,
-        result.compile_s,
-        result.solve_s,
-        result.contact_enabled,
-        result.n_starts,
-        best=best,
-    )
-
-
-def _solved_by_cost(starts) -> np.ndarray:
-    solved = np.flatnonzero(starts["status"] == PlanStatus.SOLVED)
-    return solved[np.argsort(starts["cost"][solved], kind="stable")]
-
-
-def _summarise(problem, starts, compile_s, solve_s, contact, n_starts, best=None) -> PlanResult:
-    status = starts["status"]
-    solved = _solved_by_cost(starts)
-    if solved.size:
-        best = int(solved[0]) if best is None else best
-        plan_status = PlanStatus.SOLVED
-    else:
-        feasible = np.flatnonzero(status == PlanStatus.NOT_REACHED)
-        pool = feasible if feasible.size else np.arange(n_starts)
-        err = (
-            starts["position_error"][pool] / float(body.length_scale(problem.segment))
-            + starts["heading_error"][pool]
-        )
-        err = np.where(np.isfinite(err), err, np.inf)
-        best = int(pool[np.argmin(err)])
-        plan_status = PlanStatus(int(status[best]))
-    contacts = [
-        Contact(locate(problem.segment, s)[1], float(f), int(o), locate(problem.segment, s)[0])
-        for s, f, o, a in zip(
-            starts["contact_sigma"][best],
-            starts["contact_force"][best],
-            starts["contact_obstacle"][best],
-            starts["contact_active"][best],
-            strict=True,
-        )
-        if a  # an inactive contact's force is below Tolerances.contact_force: reported as 0
-    ]
-    return PlanResult(
-        problem=problem,
-        status=plan_status,
-        best=best,
-        forces=starts["forces"][best],
-        q=starts["q"][best],
-        contacts=contacts,
-        tip_pose=starts["tip"][best],
-        position_error=float(starts["position_error"][best]),
-        heading_error=float(starts["heading_error"][best]),
-        n_starts=n_starts,
-        n_solved=int(solved.size),
-        starts=starts,
-        compile_s=compile_s,
-        solve_s=solve_s,
-        contact_enabled=contact,
-    )

@@ -21,7 +21,7 @@ from ._arm import Arm
 from ._energy import _normal, _static_residual
 from ._kinematics import _heading, _point, _tip_pose
 from ._obstacles import Obstacles, min_gap
-from ._planning import PlanningProblem
+from ._problem import PlanningProblem
 from ._segment import Segment
 
 

@@ -10,12 +10,8 @@ import pytest
 import smoothcurve as sc
 from smoothcurve._planning import Contact
 from smoothcurve._scenarios import planted_suite
-from smoothcurve._statics import (
-    StaticsStatus,
-    solve_statics,
-    solve_statics_batch,
-    verify,
-)
+from smoothcurve._statics import StaticsStatus, solve_statics, solve_statics_batch
+from smoothcurve._verify import verify
 
 sys.path.insert(0, str(Path(__file__).parent))
 from smoothcurve.reference import elastica_tip  # noqa: E402

@@ -1,0 +1,289 @@
+"""Verification of a plan (issue 20): do its forces, applied alone, hold its shape?
+
+The forward statics (:mod:`smoothcurve._statics`) runs from the planned shape, warm from the
+plan's own contacts first, cold when that does not hold; optionally the exact elastic rod
+(:mod:`smoothcurve.reference`) reports how far the model is from the real rod.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _body as body
+from ._files import one_line
+from ._output import contact_json, module_rows
+from ._statics import (
+    TOL,
+    StaticsSolution,
+    StaticsStatus,
+    _check_inputs,
+    _contact_newton,
+    _force_unit,
+    _statics_kernel,
+    _to_solution,
+    solve_statics,
+)
+from ._tolerances import Tolerances
+
+
+@dataclasses.dataclass(frozen=True)
+class Verification:
+    """What :func:`verify` found for a plan: do its forces, applied alone, hold its shape?
+
+    Attributes:
+        statics: the :class:`StaticsSolution` of the plan's forces and obstacles, started from
+            the planned shape.
+        position_difference: |tip position (statics) - tip position (plan)| [m].
+        heading_difference: |wrapped tip heading difference| [rad].
+        q_difference: max |q (statics) - q (plan)|.
+        stable: whether the solved equilibrium is stable.
+        holds: the statics solved, is stable, and its tip is within
+            ``Tolerances.verify_position`` L0 of the planned tip.
+        reason: why it does not hold ("" when it holds).
+        exact_rod: the plan's forces on the exact elastic rod (:func:`exact_rod_check`), or
+            None when it was not run (``exact=False``, no SciPy, or the follower model).
+    """
+
+    statics: StaticsSolution
+    position_difference: float
+    heading_difference: float
+    q_difference: float
+    stable: bool
+    holds: bool
+    reason: str
+    exact_rod: dict | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "holds": bool(self.holds),
+            "reason": self.reason,
+            "statics_status": self.statics.status.name.lower(),
+            "tip_difference": self.position_difference,
+            "heading_difference": self.heading_difference,
+            "stable": bool(self.stable),
+            "exact_rod": self.exact_rod,
+        }
+
+
+def _compare(sol: StaticsSolution, plan_result, tol: Tolerances) -> Verification:
+    L0 = float(body.length_scale(plan_result.problem.segment))
+    d = sol.tip_pose - np.asarray(plan_result.tip_pose)
+    distance = float(np.linalg.norm(d[:2]))
+    if sol.status != StaticsStatus.SOLVED:
+        reason = f"the forward statics did not solve: {sol.reason}"
+    elif distance > tol.verify_position * L0:
+        reason = (
+            f"the forward statics of the planned forces settles {distance:.3g} m "
+            f"({distance / L0:.3g} L0) from the planned tip, beyond {tol.verify_position:g} L0"
+        )
+    elif not sol.stable:
+        reason = f"the planned shape is not a stable equilibrium: {sol.reason}"
+    else:
+        reason = ""
+    return Verification(
+        statics=sol,
+        position_difference=distance,
+        heading_difference=float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
+        q_difference=float(np.max(np.abs(sol.q - np.asarray(plan_result.q)))),
+        stable=sol.stable,
+        holds=reason == "",
+        reason=reason,
+    )
+
+
+def verify(
+    plan_result, n_check: int = 40, tolerances: Tolerances = TOL, exact: bool | None = False
+) -> Verification:
+    """Apply a plan's forces among its obstacles, starting from the planned q, and compare.
+
+    The verification holds when the forward statics solves, its equilibrium is stable, and its
+    tip lies within ``tolerances.verify_position`` L0 of the planned tip. The statics runs from
+    the planned shape, first warm: Newton on the contact KKT system from the plan's own
+    contacts, judged by every check of the statics (equilibrium, dense non-penetration,
+    repulsion, stability); then, when that does not hold, cold (:func:`solve_statics`, whose
+    stage 1 finds the contacts itself). The warm start matters for arms, whose stage 1 can stall
+    from a pressed contact (issue 12). ``exact=True`` also applies the forces to the exact
+    elastic rod (:func:`exact_rod_check`); None does so when SciPy is installed.
+    The exact rod reports how far the model is from the real rod; it does not change ``holds``.
+    """
+    problem = plan_result.problem
+    if problem.segment.follower_force:
+        sol = solve_statics(
+            problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q,
+            n_check=n_check,
+        )  # fmt: skip
+        v = _compare(sol, plan_result, tolerances)
+    else:
+        v = verify_many([plan_result], n_check, tolerances)[0]
+    return dataclasses.replace(v, exact_rod=_exact_rod_or_none(plan_result, exact))
+
+
+def _exact_rod_or_none(plan_result, exact):
+    if exact is False or plan_result.problem.segment.follower_force:
+        return None
+    try:
+        return exact_rod_check(plan_result)
+    except ImportError:
+        if exact:
+            raise
+        return None
+    except (ValueError, ArithmeticError, RuntimeError) as err:  # the reference failed: say so
+        if exact:
+            raise
+        return {"converged": False, "error": one_line(err)}
+
+
+def exact_rod_check(plan_result) -> dict:
+    """A plan's actuator forces on the exact elastic rod (:func:`smoothcurve.reference.exact_rod`).
+
+    The rod has the planned length L, the segment's EI, the couple M_a = d (N_a2 - N_a1) and the
+    plan's obstacles, and finds its own contacts (model.md §11). Needs SciPy. Returns a dict:
+    ``tip_deviation_m`` (|rod tip - target| [m]), ``heading_deviation_rad`` (wrapped),
+    ``plan_difference_m`` (|rod tip - planned tip| [m]), ``contacts`` (``sigma``, ``force``
+    [N] along the outward normal, ``obstacle``), ``converged``.
+    """
+    from .reference import exact_rod
+
+    problem = plan_result.problem
+    seg = problem.segment
+    Q, F, _ = module_rows(seg, plan_result.q, plan_result.forces)
+    L = Q[:, -1]
+    circles = [
+        (np.asarray(c), float(r))
+        for c, r in zip(
+            np.asarray(problem.obstacles.centers), np.asarray(problem.obstacles.radii), strict=True
+        )
+    ]
+    couples = np.atleast_1d(seg.d) * (F[:, 1] - F[:, 0])
+    EI = np.atleast_1d(seg.EI)
+    rod = exact_rod(
+        list(L), list(EI), list(couples), circles, guess=_plan_guess(plan_result, L, EI)
+    )
+    target = np.asarray(problem.target, dtype=float)
+    d = rod.tip_pose - target
+    return {
+        "tip_deviation_m": float(np.hypot(d[0], d[1])),
+        "heading_deviation_rad": float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
+        "plan_difference_m": float(
+            np.linalg.norm(rod.tip_pose[:2] - np.asarray(plan_result.tip_pose)[:2])
+        ),
+        "contacts": [
+            contact_json(seg, _arm_coordinate(L, k.s), k.force, k.obstacle) for k in rod.contacts
+        ],
+        "converged": bool(rod.converged),
+    }
+
+
+def _plan_guess(plan_result, L, EI):
+    """The plan as a start for the exact rod: its base moment EI_1 kappa(0) [N m] and its
+    contacts (where, how hard), so that the rod is solved on the plan's side of each obstacle
+    rather than by continuation from the straight rod, which may end on another branch."""
+    from .reference import Contact as RodContact
+    from .reference import RodSolution
+
+    seg, q = plan_result.problem.segment, jnp.asarray(plan_result.q)
+    starts = np.concatenate([[0.0], np.cumsum(L)[:-1]])
+    contacts = []
+    for k in plan_result.contacts:
+        point = np.asarray(body.point(seg, q, k.s))
+        contacts.append(
+            RodContact(
+                starts[k.module] + k.sigma * L[k.module], abs(k.force), k.obstacle, point,
+                float(body.heading(seg, q, k.s)), np.zeros(2), False,
+            )
+        )  # fmt: skip
+    base_moment = float(EI[0] * body.curvature(seg, q, 0.0))
+    none = np.zeros(0)
+    return RodSolution(
+        s=none, points=np.zeros((0, 2)), heading=none, moment=none, tip_pose=np.zeros(3),
+        base_moment=base_moment, contacts=contacts, min_gap=np.nan, residual=np.nan,
+        converged=False, message="the plan, as a start",
+    )  # fmt: skip
+
+
+def _arm_coordinate(lengths, metres: float) -> float:
+    """The arm coordinate s (module + sigma) of a point ``metres`` [m] along the modules."""
+    ends = np.cumsum(lengths)
+    j = min(int(np.searchsorted(ends, metres, side="right")), len(lengths) - 1)
+    return j + (metres - (ends[j] - lengths[j])) / lengths[j]
+
+
+def _statics_many(leaves, treedef, forces, alpha0, hints, n_check, warm):
+    """The statics of many (segment, obstacles) pairs of one static shape, one after another:
+    warm (:func:`_contact_newton` from alpha0 and the plan's contacts, ``hints`` = (active, s,
+    f [EI/L0^2]) per obstacle) or cold (:func:`_statics_kernel` from alpha0)."""
+    segs, obstacles = jax.tree.unflatten(treedef, leaves)
+    empty_s, empty_f = jnp.zeros((0,)), jnp.zeros((0, 2))
+
+    def one(args):
+        seg, obs, f, a, (active, s0, f0) = args
+        if warm:
+            return _contact_newton(seg, f, obs, empty_s, empty_f, a, active, s0, f0)
+        return _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
+
+    return jax.lax.map(one, (segs, obstacles, forces, alpha0, hints))
+
+
+_statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check", "warm"))
+
+
+def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -> list:
+    """:func:`verify` for many plans of one static shape in compiled ``lax.map`` calls: the warm
+    statics of every plan in one, then the cold statics of those it does not hold in another.
+
+    Plans whose problems differ in their static shape (modes, nodes, follower force, obstacle
+    count) are verified one by one.
+    """
+    plan_results = list(plan_results)
+    if not plan_results:
+        return []
+    problems = [r.problem for r in plan_results]
+    keys = {(p.key[:3], p.obstacles.count) for p in problems}
+    if len(keys) > 1 or problems[0].segment.follower_force:
+        return [verify(r, n_check, tolerances) for r in plan_results]
+    for r in plan_results:  # the checks of solve_statics, on concrete input
+        _check_inputs(r.problem.segment, r.forces, r.problem.obstacles, None, r.q, n_check)
+
+    def run(members, warm):
+        flat = [
+            jax.tree.flatten((plan_results[i].problem.segment, problems[i].obstacles))
+            for i in members
+        ]
+        leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
+        rs = [plan_results[i] for i in members]
+        forces = jnp.asarray(np.stack([r.forces for r in rs]))
+        alpha0 = jnp.asarray(
+            np.stack([np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in rs])
+        )
+        hints = tuple(np.stack(h) for h in zip(*(_contact_hint(r) for r in rs), strict=True))
+        out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, hints, n_check, warm))
+        out["follower"] = False
+        return [_compare(_to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
+
+    checks = run(range(len(plan_results)), warm=True)
+    failed = [i for i, v in enumerate(checks) if not v.holds]
+    if failed:
+        padded = failed + [failed[-1]] * (len(plan_results) - len(failed))  # one compile
+        for i, c in zip(failed, run(padded, warm=False), strict=False):
+            reason = f"from the plan's own contacts: {checks[i].reason}; cold: {c.reason}"
+            checks[i] = c if c.holds else dataclasses.replace(checks[i], reason=reason)
+    return checks
+
+
+def _contact_hint(plan_result):
+    """(active, s, f [EI/L0^2]) per obstacle: the plan's contacts, one slot an obstacle."""
+    K = plan_result.problem.obstacles.count
+    active, s, f = (
+        np.zeros(K, bool),
+        np.full(K, 0.5 * body.span(plan_result.problem.segment)),
+        np.zeros(K),
+    )
+    unit = float(_force_unit(plan_result.problem.segment))
+    for k in plan_result.contacts:
+        if not active[k.obstacle]:
+            active[k.obstacle], s[k.obstacle], f[k.obstacle] = True, k.s, k.force / unit
+    return active, s, f
