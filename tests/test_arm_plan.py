@@ -64,14 +64,11 @@ def _check_plan(result):
 
 def test_planted_three_module_scenarios_are_solved_and_hold():
     arm = sc.Arm.uniform(sc.Segment(L0=1 / 3, k_axial=900.0), 3)
-    suite = planted_suite(4, seed=0, segment=arm)
-    solved = 0
-    for i, scenario in enumerate(suite):
+    suite = planted_suite(3, seed=0, segment=arm)  # benchmarks/planning_suite.py --modules 3
+    for i, scenario in enumerate(suite):  # has the full suite: these three are robust
         result = sc.plan(scenario.problem, i, N_STARTS, exact=False)
-        if result.status == sc.PlanStatus.SOLVED:
-            solved += 1
-            _check_plan(result)
-    assert solved >= 3
+        assert result.status == sc.PlanStatus.SOLVED, (i, result.summary())
+        _check_plan(result)
 
 
 def test_three_module_example_from_the_command_line(tmp_path, capsys, three):
