@@ -16,6 +16,7 @@ from . import _chain as chain
 from . import _energy as seg_energy
 from . import _kinematics as seg_kin
 from ._arm import Arm
+from ._basis import bending_weights
 from ._segment import Segment
 
 
@@ -154,11 +155,5 @@ def alpha_jacobian(body, q, s):
 
 
 def weights(body):
-    """EI_j / L_j's companion: 1/(2k - 1) per flat mode, and the module of each flat mode."""
-    from ._basis import bending_weights
-
+    """1/(2k - 1) per flat mode: V_b = sum EI_j / (2 L_j) weights * alpha^2."""
     return np.tile(bending_weights(body.n_modes), n_modules(body))
-
-
-def module_of_mode(body):
-    return np.repeat(np.arange(n_modules(body)), body.n_modes)
