@@ -2,11 +2,13 @@
 
 The decision vector of one start, scaled so that every entry is O(1):
 
-    z = [u (2), f (m), c (m), y (m), alpha (n)]
+    z = [u (2 M), f (m), c (m), y (m), alpha (M n)]
 
-with u = (N_a1, N_a2) / force_max, f the signed normal contact forces / contact force_max, c the
-contact arc fractions, y the complementarity slacks and alpha the curvature modes. The length is
-eliminated through the length condition L = L0 + N_a / k_axial.
+with u = (N_a1, N_a2) / force_max of each of the M modules (M = 1 for a segment), f the signed
+normal contact forces / contact force_max, c the contacts' arm coordinates s (the arc fraction
+for a segment, s in [0, M] for an arm), y the complementarity slacks and alpha the curvature
+modes, module by module. Every length is eliminated through its module's length condition
+L = L0 + N_a / k_axial. The body (segment or arm) is reached through :mod:`smoothcurve._body`.
 
 Constraints (all scaled by L0, EI/L0 or the force bounds):
 - equilibrium (n rows of report eq. 1) = 0;
@@ -56,6 +58,7 @@ from ._results import (  # noqa: F401 (re-exported)
 )
 from ._solver import SolverOptions, solve_constrained
 from ._tolerances import Tolerances
+from ._verify import _exact_rod_or_none
 
 ALPHA_MAX = 2.0 * np.pi  # rad; the quadrature rule of Segment.n_nodes holds up to here
 
@@ -621,8 +624,6 @@ def plan(
     result = _verified([result], tolerances)[0]
     if result.verification is None:
         return result
-    from ._verify import _exact_rod_or_none
-
     t0 = time.perf_counter()
     rod = _exact_rod_or_none(result, exact)
     return dataclasses.replace(

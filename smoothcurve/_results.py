@@ -12,6 +12,7 @@ from . import _body as body
 from ._output import body_json, locate, module_rows, shape_json
 from ._problem import PlanningProblem, PlanStatus
 from ._tolerances import Tolerances
+from ._verify import verify_many
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,8 +166,6 @@ def _verified(results: list, tol: Tolerances, tries: int = VERIFY_TRIES) -> list
     whose candidates all fail becomes VERIFICATION_FAILED, with its cheapest start and that
     start's verification, so the user sees why.
     """
-    from ._verify import verify_many
-
     t0 = time.perf_counter()
     out = list(results)
     order = [_solved_by_cost(r.starts)[:tries] for r in results]
