@@ -154,7 +154,7 @@ class PlanResult:
         }
 
 
-VERIFY_TRIES = 4  # solved starts checked per problem, cheapest first
+VERIFY_TRIES = 16  # solved starts checked per problem, cheapest first (a warm check: 0.01 s)
 
 
 def _verified(results: list, tol: Tolerances, tries: int = VERIFY_TRIES) -> list:

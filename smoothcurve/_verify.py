@@ -265,13 +265,30 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
         return [_compare(_to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
 
     checks = run(range(len(plan_results)), warm=True)
-    failed = [i for i, v in enumerate(checks) if not v.holds]
+    # the cold statics runs where the warm one failed or moved; a plan the warm Newton found in
+    # place but unstable is a saddle of these forces, which no start can hold
+    failed = [
+        i
+        for i, v in enumerate(checks)
+        if not v.holds and not _unstable_in_place(v, plan_results[i], tolerances)
+    ]
     if failed:
         padded = failed + [failed[-1]] * (len(plan_results) - len(failed))  # one compile
         for i, c in zip(failed, run(padded, warm=False), strict=False):
             reason = f"from the plan's own contacts: {checks[i].reason}; cold: {c.reason}"
             checks[i] = c if c.holds else dataclasses.replace(checks[i], reason=reason)
     return checks
+
+
+def _unstable_in_place(v: Verification, plan_result, tol: Tolerances) -> bool:
+    """The statics solved at the planned shape itself (within tol.verify_position L0) and
+    found it unstable."""
+    L0 = float(body.length_scale(plan_result.problem.segment))
+    return (
+        v.statics.status == StaticsStatus.SOLVED
+        and not v.stable
+        and v.position_difference <= tol.verify_position * L0
+    )
 
 
 def _contact_hint(plan_result):
