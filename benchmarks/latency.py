@@ -16,11 +16,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-from planning_suite import machine
+from _machine import machine, write_result
 
-HERE = Path(__file__).parent
 CLI = [sys.executable, "-m", "smoothcurve.cli"]
 
 
@@ -57,10 +55,7 @@ def main():
         "| --- | --- | --- | --- |",
     ]
     lines += [f"| {label} | {wall:.1f} | {code} | {timing} |" for label, wall, code, timing in rows]
-    out = HERE / "results" / "latency.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"wrote {out}")
+    write_result("latency.md", lines)
 
 
 if __name__ == "__main__":

@@ -13,11 +13,9 @@ import argparse
 import json
 import subprocess
 import sys
-from pathlib import Path
 
-from planning_suite import machine
+from _machine import machine, write_result
 
-HERE = Path(__file__).parent
 CHILD = """
 import json, resource, sys, time
 import jax
@@ -73,10 +71,7 @@ def main():
             f"| {n} | {label} | {r['peak_mb']:.0f} | {r['solve_s']:.2f} | "
             f"{1e3 * r['solve_s'] / n:.2f} | {r['compile_s']:.1f} | {r['solved']} |"
         )
-    out = HERE / "results" / "memory.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"wrote {out}")
+    write_result("memory.md", lines)
 
 
 if __name__ == "__main__":

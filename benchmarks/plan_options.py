@@ -17,7 +17,8 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from planning_suite import load_or_build, machine
+from _machine import machine, write_result
+from planning_suite import load_or_build
 
 import smoothcurve as sc
 from smoothcurve._planning import PLAN_OPTIONS
@@ -77,9 +78,7 @@ def main():
             )
             print(row, f"({time.perf_counter() - t0:.0f} s)", flush=True)
             lines.append(row)
-    out = HERE / "results" / "plan_options.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("wrote", out)
+    write_result("plan_options.md", lines, echo=False)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from planning_suite import load_or_build, machine
+from _machine import machine, write_result
+from planning_suite import load_or_build
 
 import smoothcurve as sc
 from smoothcurve._planning import (
@@ -114,10 +115,7 @@ def main():
         f"| values | {values_ms:.3f} |",
         f"| forward-mode Jacobian | {jacobian_ms:.3f} |",
     ]
-    out = HERE / "results" / "planner_profile.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print("wrote", out)
+    write_result("planner_profile.md", lines)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ import casadi as ca
 import jax
 import jax.numpy as jnp
 import numpy as np
-from planning_suite import machine
+from _machine import machine
 from scipy.optimize import Bounds, minimize
 
 import smoothcurve as sc

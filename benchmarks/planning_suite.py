@@ -12,23 +12,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
 import jax
 import numpy as np
-from _machine import cpu_model
+from _machine import machine, write_result
 
 import smoothcurve as sc
 from smoothcurve._scenarios import planted_suite
 
 HERE = Path(__file__).parent
-
-
-def machine() -> str:
-    return f"{cpu_model()}, {os.cpu_count()} cores, {platform.system()}, jax {jax.__version__}"
 
 
 def arm_of(modules: int):
@@ -160,11 +154,8 @@ def main():
             f"| {ft:.2f} |"
         )
     tag = "" if args.modules == 1 else f"_arm{args.modules}"
-    out = HERE / "results" / f"planning_suite{tag}.md"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines[:16]))
-    print(f"wrote {out}")
+    print("\n".join(lines[:17]))
+    write_result(f"planning_suite{tag}.md", lines, echo=False)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from planning_suite import load_or_build, machine
+from _machine import machine, write_result
+from planning_suite import load_or_build
 
 import smoothcurve as sc
 from smoothcurve._config import example_path, load_problem
@@ -117,10 +118,7 @@ def main():
         "| --- | --- | --- | --- |",
     ]
     lines += [f"| {i} | {k} | {h} | {reason} |" for i, k, h, reason in failed]
-    out = HERE / "results" / "verdicts.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"wrote {out}")
+    write_result("verdicts.md", lines)
 
 
 if __name__ == "__main__":
