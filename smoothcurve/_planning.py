@@ -236,11 +236,13 @@ def _reaching_start(problem: PlanningProblem, z):
     L0 = jnp.atleast_1d(seg.L0)
     L0_total = jnp.sum(L0)
     L_max = L0 + 2.0 * jnp.atleast_1d(problem.force_max) / seg.k_axial
-    share = L0 / L0_total
+
+    def module_lengths(v):  # the total length v[1] shared in proportion to L0
+        return L0 + (v[1] - L0_total) * (L0 / L0_total)
 
     def shape(v):  # v = (a, L): alpha_2 of every module and the total length
         modes = A.at[:, 1].set(v[0])
-        L = L0 + (v[1] - L0_total) * share
+        L = module_lengths(v)
         return body.assemble(seg, modes.ravel(), L if body.is_arm(seg) else L[0])
 
     def tip_error(v):
@@ -253,7 +255,7 @@ def _reaching_start(problem: PlanningProblem, z):
     v0 = jnp.stack([A[0, 1], 0.5 * (L0_total + jnp.sum(L_max))])
     v = jax.lax.fori_loop(0, 12, newton, v0)
     q = shape(v)
-    L = L0 + (v[1] - L0_total) * share
+    L = module_lengths(v)
     ok = jnp.linalg.norm(tip_error(v)) <= 1e-6 * L0_total
     ok = ok & jnp.all(L >= L0) & jnp.all(L <= L_max) & (jnp.abs(v[0]) <= ALPHA_MAX)
     # contacts at the lowest local minima of the gap (interior grid points)
