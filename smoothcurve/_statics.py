@@ -548,7 +548,7 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
         ls, lf = as_loads(loads)
     many = forces.reshape((-1,) + shape)
     if q0 is None:
-        alpha0 = np.stack([np.asarray(_arc_modes(segment, jnp.asarray(f))) for f in many])
+        alpha0 = np.asarray(_arc_modes_many(segment, jnp.asarray(many)))
         alpha0 = alpha0 if batched else alpha0[0]
     else:
         q0 = np.asarray(q0, dtype=float)
@@ -566,6 +566,9 @@ def _arc_modes(seg, forces):
     """The contact-free equilibrium: each module an arc of angle M_a,j L_j / EI_j (flat modes)."""
     turns = body.actuator_moments(seg, forces) * body.lengths(seg, forces) / seg.EI
     return jnp.zeros(body.n_alpha(seg)).at[body.turn_index(seg)].set(jnp.ravel(turns))
+
+
+_arc_modes_many = jax.jit(jax.vmap(_arc_modes, in_axes=(None, 0)))  # one call for a batch
 
 
 def _reason(out, i=None) -> tuple[StaticsStatus, bool, str]:
