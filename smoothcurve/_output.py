@@ -40,8 +40,8 @@ def locate(b, s: float) -> tuple[int, float]:
     """(module, sigma) of an arm coordinate s (a segment's s is its sigma)."""
     if not body.is_arm(b):
         return 0, float(s)
-    j = min(int(np.floor(s)), b.M - 1)
-    return j, float(s - j)
+    j, sigma = b.locate(float(s))
+    return int(j), float(sigma)
 
 
 def contact_json(b, s: float, force: float, obstacle: int) -> dict:
