@@ -1,8 +1,9 @@
-"""Issue 6: smoothcurve's batched planner against SciPy SLSQP and IPOPT (CasADi) on one suite.
+"""Issues 6 and 12: smoothcurve's batched planner against SciPy SLSQP and IPOPT (CasADi) on one
+suite, for one segment or an arm of M modules.
 
     python benchmarks/planning.py [--scenarios 20] [--starts 16,64,256] [--seed 0]
         [--methods smoothcurve,slsqp,slsqp-fd,ipopt] [--fd-starts 16,64,256]
-        [--max-seconds-per-scenario 120]
+        [--max-seconds-per-scenario 120] [--modules 1]
 
 Every method solves the same formulation of ``smoothcurve._planning`` (least-squares objective
 |r(z)|^2 from ``_residual``, ``_equalities`` = 0, ``_inequalities`` <= 0, ``_bounds``), from the
@@ -21,13 +22,14 @@ equilibrium, contact validity, tip error). A scenario is solved by a method if a
 
 Sequential methods run every start (the wall time is that of all starts; the time to the first
 solved start is reported too) unless the per-scenario cap is hit, which marks the row capped.
-Writes ``benchmarks/results/planning.md`` and ``benchmarks/results/planning_success_vs_time.png``.
+The suite is ``benchmarks/planning_suite.py``'s (``--modules M``: its arm of M modules).
+Writes ``benchmarks/results/planning.md`` and ``benchmarks/results/planning_success_vs_time.png``
+(``planning_arm3.md`` and ``planning_arm3_success_vs_time.png`` for ``--modules 3``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections import namedtuple
@@ -38,9 +40,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from _machine import machine
+from planning_suite import load_or_build
 from scipy.optimize import Bounds, minimize
 
 import smoothcurve as sc
+from smoothcurve import _body as body
 from smoothcurve._basis import bending_weights, gauss_legendre01, heading_basis
 from smoothcurve._planning import (
     _STAGES,
@@ -53,7 +57,6 @@ from smoothcurve._planning import (
     _initial_guesses,
     _residual,
 )
-from smoothcurve._scenarios import planted_suite
 
 HERE = Path(__file__).parent
 METHODS = ("smoothcurve", "slsqp", "slsqp-fd", "ipopt")
@@ -168,60 +171,107 @@ def _horner(coef, s):
 
 
 class CasadiModel:
-    """The planning formulation in CasADi SX, one obstacle; p = [h, target (3), centre (2),
-    radius, force_max, contact_force_max]. Segment, weights, n_contacts and n_check are fixed."""
+    """The planning formulation in CasADi SX for a segment or an arm of M modules, one obstacle;
+    p = [h, target (3), centre (2), radius, force_max (M), contact_force_max]. The body,
+    weights, n_contacts and n_check are fixed.
+
+    An arm is the chain of model.md §8, written out: module j's local point
+    L_j sigma int_0^1 (cos, sin) phi_j(sigma t) dt is turned by the sum of the earlier modules'
+    alpha_1 and moved to the earlier modules' composed tip. A contact's arm coordinate c picks
+    its module with floor (the JAX ``Arm.locate``) through ``if_else``."""
 
     def __init__(self, problem):
         seg, w = problem.segment, problem.weights
         if problem.obstacles.count != 1:
             raise ValueError("the CasADi model handles exactly one obstacle")
         m, n, self.n_check = problem.n_contacts, seg.n_modes, problem.n_check
-        self.m, self.n = m, n
-        self.key = (problem.key, seg.EI, seg.k_axial, seg.L0, seg.d, w)
-        EI, k_ax, L0, d = (float(v) for v in (seg.EI, seg.k_axial, seg.L0, seg.d))
+        M = body.n_modules(seg)
+        self.m, self.n, self.M = m, n, M
+        EI, k_ax, L0s, d = (
+            np.atleast_1d(np.asarray(getattr(seg, f), dtype=float))
+            for f in ("EI", "k_axial", "L0", "d")
+        )
+        L0 = float(L0s.sum())  # the length scale of the formulation (body.length_scale)
+        moment_scale = float(EI.max()) / L0  # body.moment_scale
         coefs = heading_basis_coefficients(n)
         t, wq = gauss_legendre01(seg.n_nodes)
-        nz = 2 + 3 * m + n
+        a = 2 * M
+        nz = a + 3 * m + M * n
         z = ca.SX.sym("z", nz)
-        p = ca.SX.sym("p", 9)
-        h, target, centre, radius, fmax, cfmax = p[0], p[1:4], p[4:6], p[6], p[7], p[8]
-        u, f, c = z[0:2], z[2 : 2 + m], z[2 + m : 2 + 2 * m]
-        y, alpha = z[2 + 2 * m : 2 + 3 * m], z[2 + 3 * m : 2 + 3 * m + n]
-        forces = u * fmax
-        L = L0 + (forces[0] + forces[1]) / k_ax
+        p = ca.SX.sym("p", 8 + M)
+        h, target, centre, radius = p[0], p[1:4], p[4:6], p[6]
+        fmax, cfmax = p[7 : 7 + M], p[7 + M]
+        u, f, c = z[0:a], z[a : a + m], z[a + m : a + 2 * m]
+        y = z[a + 2 * m : a + 3 * m]
+        alpha_cols = list(range(a + 3 * m, nz))
+        alpha = [[z[a + 3 * m + j * n + k] for k in range(n)] for j in range(M)]
+        forces = [(u[2 * j] * fmax[j], u[2 * j + 1] * fmax[j]) for j in range(M)]
+        L = [L0s[j] + (forces[j][0] + forces[j][1]) / k_ax[j] for j in range(M)]
 
-        def phi(s):
-            return sum(alpha[k] * _horner(coefs[k], s) for k in range(n))
+        def rot(theta, v):
+            return ca.vertcat(
+                ca.cos(theta) * v[0] - ca.sin(theta) * v[1],
+                ca.sin(theta) * v[0] + ca.cos(theta) * v[1],
+            )
 
-        def point(s):
-            px = sum(float(wj) * ca.cos(phi(s * float(tj))) for tj, wj in zip(t, wq, strict=True))
-            py = sum(float(wj) * ca.sin(phi(s * float(tj))) for tj, wj in zip(t, wq, strict=True))
-            return L * s * ca.vertcat(px, py)
+        def phi(j, s):
+            return sum(alpha[j][k] * _horner(coefs[k], s) for k in range(n))
 
-        tip = point(1.0)
-        dh = alpha[0] - target[2]
+        def local_point(j, s):
+            px = sum(
+                float(wi) * ca.cos(phi(j, s * float(ti))) for ti, wi in zip(t, wq, strict=True)
+            )
+            py = sum(
+                float(wi) * ca.sin(phi(j, s * float(ti))) for ti, wi in zip(t, wq, strict=True)
+            )
+            return L[j] * s * ca.vertcat(px, py)
+
+        theta_base, p_base = [ca.SX(0.0)], [ca.SX.zeros(2)]
+        for j in range(M - 1):
+            p_base.append(p_base[j] + rot(theta_base[j], local_point(j, 1.0)))
+            theta_base.append(theta_base[j] + alpha[j][0])
+
+        def on_module(j, s):  # point [m], heading [rad] at fraction s of module j
+            return p_base[j] + rot(theta_base[j], local_point(j, s)), theta_base[j] + phi(j, s)
+
+        def at(s):  # point, heading and module length at arm coordinate s
+            jc = ca.fmin(ca.fmax(ca.floor(s), 0), M - 1)
+            pt, ph, Lc = ca.SX.zeros(2), ca.SX(0.0), ca.SX(0.0)
+            for j in range(M):
+                pj, hj = on_module(j, s - j)
+                pt = ca.if_else(jc == j, pj, pt)
+                ph = ca.if_else(jc == j, hj, ph)
+                Lc = ca.if_else(jc == j, L[j], Lc)
+            return pt, ph, Lc
+
+        tip, tip_heading = on_module(M - 1, 1.0)
+        dh = tip_heading - target[2]
         e = ca.vertcat(
             (tip[0] - target[0]) / L0, (tip[1] - target[1]) / L0, ca.atan2(ca.sin(dh), ca.cos(dh))
         )
-        alpha_cols = list(range(2 + 3 * m, 2 + 3 * m + n))
-        r_eq = -EI / L * ca.DM(bending_weights(n)) * alpha
-        r_eq[0] += d * (forces[1] - forces[0])
+        W = ca.DM(bending_weights(n))
+        r_eq = []
+        for j in range(M):
+            rj = -EI[j] / L[j] * W * ca.vertcat(*alpha[j])
+            rj[0] += d[j] * (forces[j][1] - forces[j][0])
+            r_eq.append(rj)
+        r_eq = ca.vertcat(*r_eq)
         gs, lams, dgs = [], [], []
         for i in range(m):
-            pc, ph = point(c[i]), phi(c[i])
+            pc, ph, Lc = at(c[i])
             diff = pc - centre
             dist = ca.sqrt(ca.dot(diff, diff))
             n_out = diff / dist
             normal = ca.vertcat(ca.sin(ph), -ca.cos(ph))
             gs.append(dist - radius)
             lams.append(f[i] * ca.dot(normal, n_out))
-            dgs.append(L * ca.dot(n_out, ca.vertcat(ca.cos(ph), ca.sin(ph))))
+            dgs.append(Lc * ca.dot(n_out, ca.vertcat(ca.cos(ph), ca.sin(ph))))
             J = ca.jacobian(pc, z)[:, alpha_cols]
             r_eq += J.T @ (f[i] * cfmax * normal)
-        if seg.follower_force:
+        if seg.follower_force:  # one module only (an Arm refuses follower_force)
             J1 = ca.jacobian(tip, z)[:, alpha_cols]
-            r_eq += (forces[0] + forces[1]) * (
-                J1.T @ ca.vertcat(ca.cos(alpha[0]), ca.sin(alpha[0]))
+            r_eq += (forces[0][0] + forces[0][1]) * (
+                J1.T @ ca.vertcat(ca.cos(alpha[0][0]), ca.sin(alpha[0][0]))
             )
         g, lam, dg = ca.vertcat(*gs), ca.vertcat(*lams), ca.vertcat(*dgs)
         residual = ca.vertcat(
@@ -231,11 +281,12 @@ class CasadiModel:
             h * float(np.sqrt(w.beta2)) * (1.0 - lam),
             float(np.sqrt(w.beta1)) * y,
         )
-        eqs = ca.vertcat(r_eq * (L0 / EI), f * dg / L0)
+        eqs = ca.vertcat(r_eq / moment_scale, f * dg / L0)
         checks = []
-        for j in range(1, self.n_check + 1):
-            diff = point(j / self.n_check) - centre
-            checks.append(ca.sqrt(ca.dot(diff, diff)) - radius)
+        for j in range(M):
+            for k in range(1, self.n_check + 1):
+                diff = on_module(j, k / self.n_check)[0] - centre
+                checks.append(ca.sqrt(ca.dot(diff, diff)) - radius)
         comp = g / L0 * f
         ineqs = ca.vertcat(-ca.vertcat(*checks) / L0, -g / L0, -lam, comp - y, -comp - y)
         self.n_eq, self.n_ineq = eqs.shape[0], ineqs.shape[0]
@@ -259,13 +310,15 @@ class CasadiModel:
 
     @staticmethod
     def parameters(problem, h):
-        o = problem.obstacles
+        o, M = problem.obstacles, body.n_modules(problem.segment)
         return np.concatenate(
             [
                 [h],
                 np.asarray(problem.target),
                 np.asarray(o.centers[0]),
-                [float(o.radii[0]), float(problem.force_max), float(problem.contact_force_max)],
+                [float(o.radii[0])],
+                np.broadcast_to(np.asarray(problem.force_max, dtype=float), (M,)),
+                [float(problem.contact_force_max)],
             ]
         )
 
@@ -291,7 +344,8 @@ def check_casadi(model: CasadiModel, problem, rng) -> float:
     z0s = np.asarray(_initial_guesses(problem, jax.random.key(123), 5, True))
     for z in z0s:
         z = z.copy()
-        z[2 + 2 * model.m : 2 + 3 * model.m] = rng.uniform(0, 1, model.m)  # nonzero slack
+        a = 2 * model.M
+        z[a + 2 * model.m : a + 3 * model.m] = rng.uniform(0, 1, model.m)  # nonzero slack
         for h in (1.0, 0.0):
             r, e, g = (
                 np.asarray(v).ravel() for v in model.functions(z, model.parameters(problem, h))
@@ -388,6 +442,7 @@ def main():
     )
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--max-seconds-per-scenario", type=float, default=120.0)
+    ap.add_argument("--modules", type=int, default=1, help="modules of the arm (1: a segment)")
     args = ap.parse_args()
     starts = ints(args.starts)
     fd_starts = ints(args.fd_starts) if args.fd_starts else starts
@@ -398,15 +453,11 @@ def main():
     cap = args.max_seconds_per_scenario
     command = "python " + " ".join(["benchmarks/planning.py"] + sys.argv[1:])
 
-    suite = planted_suite(args.scenarios, seed=args.seed)  # = planning_suite.py's suite
-    saved = HERE / "data" / f"planted_suite_seed{args.seed}_n20.json"
-    if saved.exists():  # the first n of the saved 20 (numpy's generator draws them in order)
-        rows = json.loads(saved.read_text())[: len(suite)]
-        targets = [np.asarray(s.problem.target) for s in suite][: len(rows)]
-        if not np.allclose([r["target"] for r in rows], targets, atol=1e-12):
-            raise SystemExit(f"the suite differs from {saved}")
+    # = planning_suite.py's suite (checked against its saved targets)
+    suite = load_or_build(max(args.scenarios, 20), args.seed, args.modules)[0][: args.scenarios]
     problems = [s.problem for s in suite]
-    print(f"suite: {len(suite)} planted scenarios (seed {args.seed})", flush=True)
+    what = "" if args.modules == 1 else f", an arm of {args.modules} modules"
+    print(f"suite: {len(suite)} planted scenarios (seed {args.seed}{what})", flush=True)
     setup = {}
     if any(m in methods for m in ("slsqp", "slsqp-fd", "ipopt")):
         setup["jax"] = warm_up(problems[0])
@@ -474,7 +525,8 @@ def main():
         return "-" if not np.isfinite(v) else f"{v:.2f}"
 
     lines = [
-        f"# Planner comparison (issue 6): {len(problems)} planted scenarios, seed {args.seed}",
+        f"# Planner comparison (issues 6, 12): {len(problems)} planted scenarios{what}, seed "
+        f"{args.seed}",
         "",
         f"Machine: {machine()}. Command: `{command}`.",
         "",
@@ -522,10 +574,11 @@ def main():
             f"CasADi formulation vs JAX at random points (residual, equalities, inequalities, "
             f"both stages, every scenario): max |difference| = {setup['casadi_check']:.1e}."
         )
-    out = HERE / "results" / "planning.md"
+    tag = "" if args.modules == 1 else f"_arm{args.modules}"
+    out = HERE / "results" / f"planning{tag}.md"
     out.parent.mkdir(exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
-    png = HERE / "results" / "planning_success_vs_time.png"
+    png = HERE / "results" / f"planning{tag}_success_vs_time.png"
     plot(summary, png)
     print("\n".join(lines))
     print(f"wrote {out} and {png}")

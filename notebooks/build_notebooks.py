@@ -114,6 +114,52 @@ plt.show()"""),
 ]
 
 tour += [
+("md", """## An arm of three modules (report Figs. 2 and 7)
+`sc.Arm.uniform(module, M)` stacks M modules base to tip through rigid couplings (model.md §8).
+Its configuration Q has one row [α_j1 … α_jn, L_j] per module, each in its own frame; the arc
+coordinate s runs over [0, M], module j covering [j, j + 1]. Every model function, the statics
+and the planner take an `Arm` where they take a `Segment`; forces are one (N_a1, N_a2) row per
+module. Without an external load each module is an exact arc of angle t_j = d (N_a2 − N_a1)
+L_j / EI_j, turned by the modules before it, so the tip pose is the composition of the arcs
+(chords of length 2 L_j sin(t_j/2)/t_j). Under a dead tip load the arm is compared with the
+exact Kirchhoff rod of the same lengths and couples (`smoothcurve.reference.exact_rod`)."""),
+("code", """from smoothcurve.plotting import plot_statics
+from smoothcurve.reference import exact_rod
+
+module = sc.Segment(EI=1.0, k_axial=900.0, L0=1.0 / 3.0, d=0.05)
+arm = sc.Arm.uniform(module, 3)
+forces = np.array([[0.0, 20.0], [30.0, 5.0], [0.0, 40.0]])   # (N_a1, N_a2) per module [N]
+free = sc.solve_statics(arm, forces)
+L = 1.0 / 3.0 + forces.sum(axis=1) / 900.0                     # length condition [m]
+t = 0.05 * (forces[:, 1] - forces[:, 0]) * L / 1.0             # each module's turn [rad]
+chords = L * np.sinc(t / (2 * np.pi)) * np.exp(1j * (np.cumsum(t) - t / 2))
+closed = np.array([chords.sum().real, chords.sum().imag, t.sum()])
+print("Q (one row per module):\n", np.round(free.q, 6))
+print(f"no load: tip {np.round(free.tip_pose, 6)}, composition of arcs {np.round(closed, 6)}, "
+      f"difference {np.max(np.abs(free.tip_pose - closed)):.1e}")
+assert np.max(np.abs(free.tip_pose - closed)) < 1e-10, "unloaded modules are exact arcs"
+
+load = [0.0, -2.0]                                            # dead tip load [N]
+loaded = sc.solve_statics(arm, forces, loads=([3.0], [load]))
+rod = exact_rod(list(loaded.q[:, -1]), [1.0] * 3, list(0.05 * (forces[:, 1] - forces[:, 0])),
+                loads=[(float(loaded.q[:, -1].sum()), load)])
+miss = float(np.linalg.norm(loaded.tip_pose[:2] - rod.tip_pose[:2]))
+print(f"dead tip load {load} N: model tip {np.round(loaded.tip_pose[:2], 5)} m, exact rod "
+      f"{np.round(rod.tip_pose[:2], 5)} m, {miss:.1e} m apart ({miss / L.sum():.1e} of the length)")
+assert loaded.status == sc.StaticsStatus.SOLVED and rod.converged and miss < 1e-4 * L.sum()
+
+fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+plot_statics(arm, free, sc.Obstacles.from_list([]), ax=axes[0], title="three modules, no load")
+plot_statics(arm, loaded, sc.Obstacles.from_list([]), ax=axes[1], title=f"dead tip load {load} N")
+axes[1].plot(rod.points[:, 0], rod.points[:, 1], "--", color="tab:red", lw=1.5, label="exact rod")
+for ax in axes:
+    ax.legend(fontsize=7)
+plt.tight_layout()
+plt.show()"""),
+("md", """Each module keeps the turn its own actuators give it, and the composition of those arcs is the
+tip pose to rounding. Under the load the modules are no longer arcs; the three n = 3 modules
+still sit on the exact rod to the distance printed. `smoothcurve plan --example three_modules`
+plans such an arm behind an obstacle (issue 12)."""),
 ("md", """## Pressures: a calibrated bending module (report Fig. 6)
 `smoothcurve.actuators` fits a module to bench data (here the synthetic example CSVs shipped in
 `smoothcurve/examples/calibration`). With no load, the report measured the tip angle and the

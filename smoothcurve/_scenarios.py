@@ -2,9 +2,11 @@
 
 1. Random actuator forces and a contact force at a random sigma; Newton solves the equilibrium.
 2. A circle is placed tangent to the backbone at the contact, on the side the force comes from.
-3. The scenario is kept only if the whole backbone clears the circle and no contact-free arc
-   (contact-free equilibria are arcs in the default model) comes within ``arc_margin`` of its
-   tip pose.
+3. The scenario is kept only if the whole backbone clears the circle, the planted equilibrium is
+   stable on the circle (the reduced Hessian of the statics, smallest eigenvalue above
+   ``STABILITY_MARGIN`` EI/L: no arm holds a saddle, so a target only a saddle reaches is no
+   fair test), and no contact-free arc (contact-free equilibria are arcs in the default model)
+   comes within ``arc_margin`` of its tip pose.
 4. The planted tip pose is the target.
 """
 
@@ -23,6 +25,9 @@ from ._kinematics import _heading, _point, _tip_pose
 from ._obstacles import Obstacles, min_gap
 from ._problem import PlanningProblem
 from ._segment import Segment
+from ._statics import _stability
+
+STABILITY_MARGIN = 1e-2  # smallest reduced-Hessian eigenvalue kept, in EI / L (dimensionless)
 
 
 @jax.jit
@@ -103,23 +108,40 @@ def planted_scenario(
         p, phi = _point_heading_jit(segment, q, sigma_c)
         tip = _tip_pose_jit(segment, q)
         kept = _tangent_circle(
-            segment, q, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max
-        )
+            segment, forces, q, sigma_c, p, phi, tip, f, radius, arc_margin, force_max,
+            contact_force_max,
+        )  # fmt: skip
         if kept is not None:
             problem, dist = kept
             return PlantedScenario(problem, forces, np.asarray(q), sigma_c, f, dist)
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
 
 
-def _tangent_circle(b, q, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max):
-    """(problem, arc distance) for a circle tangent at the contact point p on the side the force
-    f comes from, or None when the circle holds the base, the backbone crosses it, or a
-    contact-free shape comes within ``arc_margin`` of the tip pose."""
+@jax.jit
+def _stability_jit(b, forces, obstacles, q, s, f):
+    """Smallest reduced-Hessian eigenvalue [N m] of the equilibrium q pressed on obstacle 0 at
+    s with force f [N] (the statics' own second-order test), and whether s is a gap minimum."""
+    empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
+    alpha = body.alpha_of(b, q)
+    return _stability(b, forces, obstacles, *empty, alpha, f[None], s[None], jnp.array([True]))
+
+
+def _tangent_circle(
+    b, forces, q, s, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max
+):
+    """(problem, arc distance) for a circle tangent at the contact point p (arc coordinate s) on
+    the side the force f comes from, or None when the circle holds the base, the backbone
+    crosses it, the equilibrium is not stable on it, or a contact-free shape comes within
+    ``arc_margin`` of the tip pose."""
     center = np.asarray(p) - radius * np.sign(f) * np.asarray(_normal(phi))
     obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
     if float(np.linalg.norm(center)) <= radius * 1.05:
         return None
     if float(_min_gap_jit(b, q, obstacles)) < -1e-12 * float(np.sum(b.L0)):
+        return None
+    F = jnp.asarray(forces)
+    min_eig, minimum = _stability_jit(b, F, obstacles, jnp.asarray(q), jnp.asarray(s), f)
+    if not (bool(minimum) and float(min_eig) > STABILITY_MARGIN * float(body.moment_scale(b))):
         return None
     tip = np.asarray(tip)
     if isinstance(b, Arm):
@@ -222,7 +244,7 @@ def planted_arm_scenario(
             continue
         p, phi, tip = _arm_geometry_jit(arm, q, s_c)
         kept = _tangent_circle(
-            arm, q, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max
+            arm, forces, q, s_c, p, phi, tip, f, radius, arc_margin, force_max, contact_force_max
         )
         if kept is not None:
             problem, dist = kept

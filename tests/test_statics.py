@@ -103,6 +103,20 @@ def test_planted_contact_is_recovered(planted):
         _contact_checks(problem.segment, sol.q, problem.obstacles, sol.contacts)
 
 
+def test_planted_scenarios_are_held_stably():
+    """The planted suite keeps only stable planted equilibria: the forward statics, started on
+    the planted shape with the planted forces, holds it with a positive reduced-Hessian margin
+    (without the filter, scenario 4 of seed 0 was a saddle, eigenvalue -0.038 N m)."""
+    for s in planted_suite(6, seed=0):
+        problem = s.problem
+        sol = solve_statics(problem.segment, s.forces, problem.obstacles, q0=s.q)
+        assert sol.status == StaticsStatus.SOLVED and sol.stable, sol.reason
+        np.testing.assert_allclose(sol.q, s.q, atol=1e-9)
+        seg = problem.segment
+        assert sol.min_eigenvalue > 1e-2 * seg.EI / seg.L0
+        np.testing.assert_allclose(sol.tip_pose, problem.target, atol=1e-9)
+
+
 def test_pressing_harder_raises_the_contact_force(press):
     seg, obs, sols = press
     forces = []
