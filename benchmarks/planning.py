@@ -56,6 +56,7 @@ from smoothcurve._planning import (
     _inequalities,
     _initial_guesses,
     _residual,
+    check_panels,
 )
 
 HERE = Path(__file__).parent
@@ -282,10 +283,10 @@ class CasadiModel:
             float(np.sqrt(w.beta1)) * y,
         )
         eqs = ca.vertcat(r_eq / moment_scale, f * dg / L0)
-        checks = []
+        checks, panels = [], check_panels(problem)
         for j in range(M):
-            for k in range(1, self.n_check + 1):
-                diff = on_module(j, k / self.n_check)[0] - centre
+            for k in range(1, panels + 1):
+                diff = on_module(j, k / panels)[0] - centre
                 checks.append(ca.sqrt(ca.dot(diff, diff)) - radius)
         comp = g / L0 * f
         ineqs = ca.vertcat(-ca.vertcat(*checks) / L0, -g / L0, -lam, comp - y, -comp - y)

@@ -86,6 +86,16 @@ def _force_max(problem: PlanningProblem):
     return fmax[:, None] if body.is_arm(problem.segment) else fmax
 
 
+def check_panels(problem: PlanningProblem) -> int:
+    """Non-penetration check points per module during the solve: ``n_check`` spread over the
+    whole backbone, ceil(n_check / M) on each of the M modules (at the ends of equal panels).
+
+    On the planted three-module suite (20 scenarios, 64 starts, 8 x 8) 20 per module solved
+    20/20 at 2.76 s median, 7 per module 20/20 at 1.76 s: the check rows' Jacobian is most of a
+    step, and the dense exact check after the solve catches what falls between the points."""
+    return -(-problem.n_check // body.n_modules(problem.segment))
+
+
 def _physical(problem: PlanningProblem, z):
     """(forces [N], q, contact sigma, contact force [N]) from the scaled decision vector."""
     seg = problem.segment
@@ -161,7 +171,7 @@ def _inequalities(z, params):
     seg = problem.segment
     _, f, c, y, _ = _unpack(problem, z)
     _, q, _, _ = _physical(problem, z)
-    pts = body.grid_points(seg, q, problem.n_check)[1:]  # s = 1/n_check .. span
+    pts = body.grid_points(seg, q, check_panels(problem))[1:]  # every module's panel ends
     check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts).ravel()
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
     L0 = body.length_scale(seg)
@@ -321,9 +331,10 @@ PLAN_OPTIONS = SolverOptions(
 # starts, so that its plan is an equilibrium (at 6 x 10 the example's was not, to 1.4e-8 N m).
 FREE_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=15)
 # An arm has M times the unknowns and its contacts may sit on any module: on the planted
-# three-module suite (benchmarks/planning_suite.py, 10 scenarios, 64 starts, before verification)
-# 6 x 5 solved 7/10 at 0.65 s, 8 x 6 9/10 at 1.0 s, 10 x 5 8/10 at 1.05 s, 8 x 8 10/10 at 1.2 s
-ARM_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=8)
+# three-module suite (benchmarks/planning_suite.py, 20 scenarios, 64 starts, before
+# verification, 2-core AMD EPYC) with 7 check points per module 8 x 8 solved 20/20 at 1.76 s,
+# 8 x 6 20/20 at 1.39 s; with 20 per module 8 x 5 19/20 at 1.72 s, 6 x 5 17/20 at 1.45 s
+ARM_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=6)
 # (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity
 _STAGES = ((1.0, 1.0), (0.0, 0.0))
 

@@ -54,7 +54,8 @@ class PlanningProblem:
             an arm, one value for all modules or one per module (M,).
         contact_force_max: bound on each contact force magnitude [N].
         n_contacts: number of contact points (static).
-        n_check: check points along the backbone for non-penetration during the solve (static).
+        n_check: check points along the backbone for non-penetration during the solve (static);
+            an arm of M modules gets ceil(n_check / M) on each module.
         weights: :class:`Weights`.
     """
 
