@@ -1,53 +1,76 @@
 """smoothcurve: the contact-implicit Smooth Curvature Model for soft continuum robots, in JAX.
 
 Importing smoothcurve switches JAX to float64 (``jax_enable_x64``): the physics and its
-tolerances assume it.
+tolerances assume it. The public names are imported on first use, so that ``import smoothcurve``
+(and the command line's ``--help`` and its refusals of bad arguments) do not wait for JAX.
 """
 
-import jax as _jax
+import importlib as _importlib
+import os as _os
+import sys as _sys
 
-_jax.config.update("jax_enable_x64", True)
-
-from . import actuators as actuators  # noqa: E402
-from . import analytic as analytic  # noqa: E402
-from ._arm import Arm as Arm  # noqa: E402
-from ._cache import enable_compilation_cache as enable_compilation_cache  # noqa: E402
-from ._chain import backbone as backbone  # noqa: E402
-from ._chain import curvature as curvature  # noqa: E402
-from ._chain import equilibrium_residual as equilibrium_residual  # noqa: E402
-from ._chain import heading as heading  # noqa: E402
-from ._chain import length_residual as length_residual  # noqa: E402
-from ._chain import point as point  # noqa: E402
-from ._chain import point_jacobian as point_jacobian  # noqa: E402
-from ._chain import potential_energy as potential_energy  # noqa: E402
-from ._chain import tip_jacobian as tip_jacobian  # noqa: E402
-from ._chain import tip_pose as tip_pose  # noqa: E402
-from ._config import load_problem as load_problem  # noqa: E402
-from ._obstacles import Obstacles as Obstacles  # noqa: E402
-from ._planning import plan as plan  # noqa: E402
-from ._planning import plan_batch as plan_batch  # noqa: E402
-from ._problem import PlanningProblem as PlanningProblem  # noqa: E402
-from ._problem import PlanStatus as PlanStatus  # noqa: E402
-from ._problem import Weights as Weights  # noqa: E402
-from ._results import PlanResult as PlanResult  # noqa: E402
-from ._segment import Segment as Segment  # noqa: E402
-from ._solver import RESULTS as RESULTS  # noqa: E402
-from ._solver import Multipliers as Multipliers  # noqa: E402
-from ._solver import Solution as Solution  # noqa: E402
-from ._solver import SolverOptions as SolverOptions  # noqa: E402
-from ._solver import SolveStatus as SolveStatus  # noqa: E402
-from ._solver import Stats as Stats  # noqa: E402
-from ._solver import solve_constrained as solve_constrained  # noqa: E402
-from ._solver import status_message as status_message  # noqa: E402
-from ._statics import StaticsSolution as StaticsSolution  # noqa: E402
-from ._statics import StaticsStatus as StaticsStatus  # noqa: E402
-from ._statics import solve_statics as solve_statics  # noqa: E402
-from ._statics import solve_statics_batch as solve_statics_batch  # noqa: E402
-from ._tolerances import Tolerances as Tolerances  # noqa: E402
-from ._verify import Verification as Verification  # noqa: E402
-from ._verify import verify as verify  # noqa: E402
-from ._verify import verify_many as verify_many  # noqa: E402
+if "jax" in _sys.modules:
+    _sys.modules["jax"].config.update("jax_enable_x64", True)
+else:  # read by JAX when it is first imported
+    _os.environ["JAX_ENABLE_X64"] = "1"
 
 __version__ = "0.1.0"
 
-__all__ = sorted(name for name in dir() if not name.startswith("_"))
+# public name -> (module, attribute); a module of its own when the attribute is None
+_EXPORTS = {
+    "actuators": ("actuators", None),
+    "analytic": ("analytic", None),
+    "Arm": ("_arm", "Arm"),
+    "enable_compilation_cache": ("_cache", "enable_compilation_cache"),
+    "backbone": ("_chain", "backbone"),
+    "curvature": ("_chain", "curvature"),
+    "equilibrium_residual": ("_chain", "equilibrium_residual"),
+    "heading": ("_chain", "heading"),
+    "length_residual": ("_chain", "length_residual"),
+    "point": ("_chain", "point"),
+    "point_jacobian": ("_chain", "point_jacobian"),
+    "potential_energy": ("_chain", "potential_energy"),
+    "tip_jacobian": ("_chain", "tip_jacobian"),
+    "tip_pose": ("_chain", "tip_pose"),
+    "load_problem": ("_config", "load_problem"),
+    "Obstacles": ("_obstacles", "Obstacles"),
+    "plan": ("_planning", "plan"),
+    "plan_batch": ("_planning", "plan_batch"),
+    "PlanningProblem": ("_problem", "PlanningProblem"),
+    "PlanStatus": ("_problem", "PlanStatus"),
+    "Weights": ("_problem", "Weights"),
+    "PlanResult": ("_results", "PlanResult"),
+    "Segment": ("_segment", "Segment"),
+    "RESULTS": ("_solver", "RESULTS"),
+    "Multipliers": ("_solver", "Multipliers"),
+    "Solution": ("_solver", "Solution"),
+    "SolverOptions": ("_solver", "SolverOptions"),
+    "SolveStatus": ("_solver", "SolveStatus"),
+    "Stats": ("_solver", "Stats"),
+    "solve_constrained": ("_solver", "solve_constrained"),
+    "status_message": ("_solver", "status_message"),
+    "StaticsSolution": ("_statics", "StaticsSolution"),
+    "StaticsStatus": ("_statics", "StaticsStatus"),
+    "solve_statics": ("_statics", "solve_statics"),
+    "solve_statics_batch": ("_statics", "solve_statics_batch"),
+    "Tolerances": ("_tolerances", "Tolerances"),
+    "Verification": ("_verify", "Verification"),
+    "verify": ("_verify", "verify"),
+    "verify_many": ("_verify", "verify_many"),
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'smoothcurve' has no attribute {name!r}")
+    module, attribute = _EXPORTS[name]
+    value = _importlib.import_module(f".{module}", __name__)
+    if attribute is not None:
+        value = getattr(value, attribute)
+    globals()[name] = value  # the next lookup is a plain attribute
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ._arm import Arm
-from ._files import FileError, one_line, read_text, show_path
+from ._files import EXAMPLES, FileError, example_path, one_line, read_text, show_path  # noqa: F401
 from ._obstacles import Obstacles
 from ._problem import PlanningProblem
 from ._segment import Segment
@@ -317,11 +317,3 @@ def load_problem(
         return parse_problem(data, require_target=require_target, area=area)
     except ConfigError as err:
         raise ConfigError(f"{shown}: {err}") from None
-
-
-EXAMPLES = ("behind_obstacle", "three_modules")
-
-
-def example_path(name: str = "behind_obstacle") -> Path:
-    """Path of a problem file shipped with the package."""
-    return Path(__file__).parent / "examples" / f"{name}.toml"

@@ -108,3 +108,11 @@ def save_figure(fig, path, **kwargs) -> None:
     """``fig.savefig`` to ``path`` atomically."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, **kwargs)
+
+
+EXAMPLES = ("behind_obstacle", "three_modules")  # problem files shipped in examples/
+
+
+def example_path(name: str = "behind_obstacle") -> Path:
+    """Path of a problem file shipped with the package."""
+    return Path(__file__).parent / "examples" / f"{name}.toml"

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
+from . import _cache
 from ._energy import _normal
 from ._obstacles import (
     gaps,
@@ -581,7 +582,6 @@ def _plan_many(leaves, z0s, treedef, contact, tol, options, chunk=START_CHUNK):
 
 
 _plan_many_jit = jax.jit(_plan_many, static_argnames=("treedef", *_STATIC))
-_compiled: dict = {}
 
 
 def plan(
@@ -702,13 +702,17 @@ def plan_batch(
 
 
 def _timed_starts(problems, keys, n_starts, contact):
-    """Every problem's starts, and the seconds spent (compile: the first call of a shape)."""
-    size = _initial_guesses._cache_size()
+    """Every problem's starts, and the seconds spent compiling (or loading) and making them."""
     t0 = time.perf_counter()
-    z0s = [_initial_guesses(p, k, n_starts, contact) for p, k in zip(problems, keys, strict=True)]
-    seconds = time.perf_counter() - t0
-    compiled = _initial_guesses._cache_size() > size
-    return z0s, (seconds if compiled else 0.0), (0.0 if compiled else seconds)
+    static = dict(n_starts=n_starts, contact=contact)
+    args = (problems[0], keys[0])
+    program = _cache.compiled(
+        _initial_guesses, "_initial_guesses", (problems[0].key, n_starts, contact), args, static
+    )
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    z0s = [jax.block_until_ready(program(p, k)) for p, k in zip(problems, keys, strict=True)]
+    return z0s, compile_s, time.perf_counter() - t0
 
 
 def _default_options(options, contact, problem=None):
@@ -733,17 +737,15 @@ def _check_chunk(chunk):
 
 
 def _run(fn, cache_key, args, static):
-    """Compile the jitted ``fn`` for these shapes once (kept in ``_compiled``), run it on args.
+    """Compile the jitted ``fn`` for these shapes once (kept in memory and, with the cache
+    enabled, on disk: :func:`smoothcurve._cache.compiled`), run it on args.
 
     Returns (the per-start arrays as numpy, compile seconds, run seconds).
     """
     t0 = time.perf_counter()
-    compiled = _compiled.get(cache_key)
-    if compiled is None:
-        compiled = fn.lower(*args, **static)
-        compiled = _compiled[cache_key] = compiled.compile()
+    program = _cache.compiled(fn, fn.__name__, cache_key, args, static)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(*args))
+    out = jax.block_until_ready(program(*args))
     solve_s = time.perf_counter() - t0
     return {k: np.asarray(v) for k, v in out.items()}, compile_s, solve_s

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
+from . import _cache
 from ._files import one_line
 from ._output import contact_json, module_rows
 from ._statics import (
@@ -212,7 +213,7 @@ def _arm_coordinate(lengths, metres: float) -> float:
     return j + (metres - (ends[j] - lengths[j])) / lengths[j]
 
 
-def _statics_many(leaves, treedef, forces, alpha0, hints, n_check, warm):
+def _statics_many(leaves, forces, alpha0, hints, treedef, n_check, warm):
     """The statics of many (segment, obstacles) pairs of one static shape, one after another:
     warm (:func:`_contact_newton` from alpha0 and the plan's contacts, ``hints`` = (active, s,
     f [EI/L0^2]) per obstacle) or cold (:func:`_statics_kernel` from alpha0)."""
@@ -260,7 +261,12 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
             np.stack([np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in rs])
         )
         hints = tuple(np.stack(h) for h in zip(*(_contact_hint(r) for r in rs), strict=True))
-        out = dict(_statics_many_jit(leaves, flat[0][1], forces, alpha0, hints, n_check, warm))
+        args = (leaves, forces, alpha0, hints)
+        static = dict(treedef=flat[0][1], n_check=n_check, warm=warm)
+        program = _cache.compiled(
+            _statics_many_jit, "_statics_many", (flat[0][1], n_check, warm), args, static
+        )
+        out = dict(program(*args))
         out["follower"] = False
         return [_compare(_to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
 

@@ -110,7 +110,7 @@ def _write_json(path, data) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from ._config import EXAMPLES, example_path, load_problem
+    from ._files import EXAMPLES, example_path
 
     if args.example is not None and args.problem is not None:
         raise UsageError("give a PROBLEM.toml or --example NAME, not both")
@@ -120,6 +120,8 @@ def _cmd_plan(args) -> int:
     if path is None:
         raise UsageError("give a PROBLEM.toml or --example")
     _preflight_outputs(args)
+    from ._config import load_problem  # JAX from here on
+
     area = _calibrated_area(args.calibration)
     problem, settings = load_problem(path, area=area)
     starts = args.starts if args.starts is not None else settings["starts"]

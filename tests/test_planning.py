@@ -10,7 +10,8 @@ from helpers import contact_is_real
 
 import smoothcurve as sc
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._planning import _compiled, _summarise_as
+from smoothcurve._cache import _memory as _compiled
+from smoothcurve._planning import _summarise_as
 from smoothcurve._scenarios import arc_pose_distance, planted_suite
 
 N_STARTS = 16  # every test here shares one compile per contact mode (notebook 03 too)
