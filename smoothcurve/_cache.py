@@ -1,34 +1,34 @@
 """Compiled programs kept across processes, so that a repeat run (CLI, notebook, script) neither
-traces, lowers nor compiles the planner and the statics again.
+traces nor lowers the planner and the statics again.
 
 Two layers share one folder (:func:`enable_compilation_cache`):
 
 - JAX's persistent compilation cache (XLA executables keyed by their HLO), for every jitted call;
-- ``executables/``: the package's own cache of whole compiled programs
-  (``jax.experimental.serialize_executable``), for the calls that go through :func:`compiled`
-  (the planner, its starts and the verification statics). A hit skips tracing and lowering too,
-  which the XLA cache cannot (issue 15: 10 s of a 16 s repeat run). Each file is named by a hash
-  of everything that shapes the program (the package, JAX and jaxlib versions, the backend and
-  device, x64, the function, its static arguments and the shapes and dtypes of its inputs), so
-  a stale file is never looked up; a file whose checksum or unpickling fails is rebuilt.
+- ``programs/``: the package's own cache of the lowered programs of the calls that go through
+  :func:`compiled` (the planner, its starts and the verification statics), serialized with
+  ``jax.export``. A hit skips tracing and lowering, which the XLA cache cannot (issue 15: 10 s
+  of a 16 s repeat run), and XLA's cache then supplies the executable. Each file is named by a
+  hash of everything that shapes the program (the package's version and source, the JAX and
+  jaxlib versions, the backend and device, x64, the function, its static arguments and the
+  shapes and dtypes of its inputs), so a stale file is never looked up; a file whose checksum
+  or deserialization fails is rebuilt.
 
-Only load a cache folder you wrote yourself: its files are pickles.
+(``jax.experimental.serialize_executable`` would skip XLA's cache too, but an executable that
+XLA loaded from its own cache serializes without its kernels, so it is not used.)
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import pickle
 import tempfile
 from pathlib import Path
 
 import jax
 import jaxlib
-import numpy as np
 
-_MAGIC = b"smoothcurve-executable-1\n"
-_memory: dict = {}  # key -> compiled program, for this process
+_MAGIC = b"smoothcurve-program-1\n"
+_memory: dict = {}  # program key -> compiled program, for this process
 stats = {"traced": 0, "loaded": 0, "rebuilt": 0}  # counts, for tests and the CLI's timing line
 
 
@@ -51,56 +51,71 @@ def enable_compilation_cache(path=None) -> Path:
 
 
 def _folder() -> Path | None:
-    """``executables/`` of the enabled cache, or None when no cache is enabled."""
+    """``programs/`` of the enabled cache, or None when no cache is enabled."""
     root = jax.config.jax_compilation_cache_dir
-    return Path(root) / "executables" if root else None
+    return Path(root) / "programs" if root else None
 
 
-def _avals(args) -> tuple:
-    """The tree structure and every leaf's shape and dtype: what a program is compiled for."""
+_source_digest = None
+
+
+def _source() -> str:
+    """A hash of the package's own source files: an edited checkout never loads old programs."""
+    global _source_digest
+    if _source_digest is None:
+        h = hashlib.sha256()
+        for path in sorted(Path(__file__).parent.rglob("*.py")):
+            h.update(path.read_bytes())
+        _source_digest = h.hexdigest()
+    return _source_digest
+
+
+def _is_key(leaf) -> bool:
+    return jax.dtypes.issubdtype(getattr(leaf, "dtype", None), jax.dtypes.prng_key)
+
+
+def _flat_inputs(args):
+    """(leaves as arrays, treedef, key impls): typed PRNG keys travel as their raw data, which
+    ``jax.export`` serializes, and are wrapped again inside the program."""
     leaves, treedef = jax.tree_util.tree_flatten(args)
-    shapes = tuple((np.shape(x), str(getattr(x, "dtype", type(x).__name__))) for x in leaves)
-    return treedef, shapes
+    impls = [jax.random.key_impl(x) if _is_key(x) else None for x in leaves]
+    flat = [
+        jax.random.key_data(x) if impl is not None else jax.numpy.asarray(x)
+        for x, impl in zip(leaves, impls, strict=True)
+    ]
+    return flat, treedef, impls
 
 
 def _signature(program_key) -> str:
     from . import __version__
 
     device = jax.devices()[0]
-    name, key, treedef, shapes = program_key
     parts = (
         __version__,
+        _source(),
         jax.__version__,
         jaxlib.__version__,
         device.platform,
         getattr(device, "device_kind", ""),
         jax.config.jax_enable_x64,
-        name,
-        repr(key),
-        str(treedef),
-        shapes,
+        repr(program_key),
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()
 
 
 def _load(path: Path):
-    from jax.experimental.serialize_executable import deserialize_and_load
-
     blob = path.read_bytes()
     head = len(_MAGIC) + 64
     if not blob.startswith(_MAGIC) or len(blob) <= head:
-        raise ValueError("not a smoothcurve executable")
+        raise ValueError("not a smoothcurve program")
     digest, body = blob[len(_MAGIC) : head].decode(), blob[head:]
     if hashlib.sha256(body).hexdigest() != digest:
         raise ValueError("checksum mismatch")
-    payload, in_tree, out_tree = pickle.loads(body)
-    return deserialize_and_load(payload, in_tree, out_tree)
+    return jax.export.deserialize(bytearray(body))
 
 
-def _store(path: Path, program) -> None:
-    from jax.experimental.serialize_executable import serialize
-
-    body = pickle.dumps(serialize(program))
+def _store(path: Path, exported) -> None:
+    body = bytes(exported.serialize())
     blob = _MAGIC + hashlib.sha256(body).hexdigest().encode() + body
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
@@ -109,30 +124,63 @@ def _store(path: Path, program) -> None:
     os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the whole new one
 
 
+def _rewrap(leaves, impls):
+    return [
+        jax.random.wrap_key_data(x, impl=impl) if impl is not None else x
+        for x, impl in zip(leaves, impls, strict=True)
+    ]
+
+
+def _flat_program(fn, static, treedef, impls):
+    """``fn(*args, **static)`` as a jitted function of the flat leaves."""
+
+    def program(*leaves):
+        return fn(*jax.tree_util.tree_unflatten(treedef, _rewrap(leaves, impls)), **static)
+
+    return jax.jit(program)
+
+
 def compiled(fn, name: str, key, args, static: dict):
-    """``fn.lower(*args, **static).compile()``, kept in memory and, when the cache is enabled, on
-    disk (see the module docstring). ``key`` must hold the static arguments and every static
-    field of the inputs; the shapes and dtypes of ``args`` are added to it here."""
-    program_key = (name, key, *_avals(args))
+    """A compiled ``fn(*args, **static)`` for the shapes of ``args``, kept in memory and, when
+    the cache is enabled, on disk (see the module docstring). Returns a callable of ``args``.
+
+    ``key`` must hold the static arguments and every static field of the inputs; the tree
+    structure, shapes and dtypes of ``args`` are added to it here.
+    """
+    flat, treedef, impls = _flat_inputs(args)
+    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in flat)
+    program_key = (name, key, str(treedef), shapes, tuple(map(str, impls)))
     program = _memory.get(program_key)
-    if program is not None:
-        return program
+    if program is None:
+        program = _memory[program_key] = _build(fn, static, treedef, impls, flat, program_key)
+
+    def call(*call_args):
+        return program(*_flat_inputs(call_args)[0])
+
+    return call
+
+
+def _build(fn, static, treedef, impls, flat, program_key):
+    program = _flat_program(fn, static, treedef, impls)
     folder = _folder()
-    path = folder / f"{_signature(program_key)}.bin" if folder is not None else None
-    if path is not None and path.exists():
+    if folder is None:  # no cache: the plain trace, lower and compile
+        stats["traced"] += 1
+        return program.lower(*flat).compile()
+    path = folder / f"{_signature(program_key)}.bin"
+    exported = None
+    if path.exists():
         try:
-            program = _load(path)
+            exported = _load(path)
             stats["loaded"] += 1
         except Exception:  # corrupt, truncated or from an incompatible build: rebuild it
             stats["rebuilt"] += 1
-            program = None
-    if program is None:
-        program = fn.lower(*args, **static).compile()
+    if exported is None:
+        exported = jax.export.export(program)(
+            *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
+        )
         stats["traced"] += 1
-        if path is not None:
-            try:
-                _store(path, program)
-            except Exception:  # a read-only or full disk only costs the next run a compile
-                pass
-    _memory[program_key] = program
-    return program
+        try:
+            _store(path, exported)
+        except OSError:  # a read-only or full disk only costs the next run a trace
+            pass
+    return jax.jit(exported.call).lower(*flat).compile()

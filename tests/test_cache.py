@@ -15,7 +15,8 @@ from smoothcurve import _cache
 from smoothcurve._config import example_path
 from smoothcurve._planning import _timed_starts
 
-sc.enable_compilation_cache(sys.argv[1])
+if sys.argv[1] != "none":  # "none": no cache, the plain trace, lower and compile
+    sc.enable_compilation_cache(sys.argv[1])
 problem, _ = sc.load_problem(example_path())
 (z,), _, _ = _timed_starts([problem], [jax.random.key(3)], 8, True)
 print(json.dumps({"stats": _cache.stats, "z": np.asarray(z).tolist()}))
@@ -34,9 +35,12 @@ def _run(cache_dir):
 
 
 def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
+    plain, z_plain = _run("none")
+    assert plain == {"traced": 1, "loaded": 0, "rebuilt": 0}
     first, z_traced = _run(tmp_path)
+    np.testing.assert_array_equal(z_traced, z_plain)  # the exported program = the traced one
     assert first == {"traced": 1, "loaded": 0, "rebuilt": 0}
-    files = list((tmp_path / "executables").glob("*.bin"))
+    files = list((tmp_path / "programs").glob("*.bin"))
     assert len(files) == 1
 
     second, z_loaded = _run(tmp_path)
