@@ -30,12 +30,17 @@ BENCHMARKS = {
         ["--starts", "16,32,64,256", "--fd-starts", "16,64", "--max-seconds-per-scenario", "120"],
         ["planning.md", "planning_success_vs_time.png"],
     ),
+    "planning_arm3": (
+        "--modules 3 --scenarios 10 --starts 64 --methods smoothcurve,slsqp,ipopt".split(),
+        ["planning_arm3.md", "planning_arm3_success_vs_time.png"],
+    ),
     "memory": ([], ["memory.md"]),
     "verdicts": ([], ["verdicts.md"]),
     "latency": ([], ["latency.md"]),
     "figures": ([], ["plan_example.png", "plan_contact_vs_free.png"]),
 }
-SCRIPTS = {"planning_suite_arm3": "planning_suite"}  # names that run another name's script
+# names that run another name's script
+SCRIPTS = {"planning_suite_arm3": "planning_suite", "planning_arm3": "planning"}
 
 
 def main() -> int:

@@ -99,12 +99,14 @@ def _figure(draw, path, size=(5, 5)) -> None:
     import matplotlib.pyplot as plt
 
     fig = draw(plt, size)
+    _checkpoint()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
     _progress(f"wrote {path}")
 
 
 def _write_json(path, data) -> None:
+    _checkpoint()
     write_text(path, json.dumps(data, indent=2))
     _progress(f"wrote {path}")
 
@@ -142,6 +144,7 @@ def _cmd_plan(args) -> int:
         f"{'on' if contact else 'off'} (first run compiles; cache in {cache})"
     )
     result = plan(problem, jax.random.key(seed), starts, contact=contact)
+    _checkpoint()
     print(result.summary())
     out = result.to_dict()
     if area is not None:
@@ -207,6 +210,7 @@ def _cmd_statics(args) -> int:
     enable_compilation_cache()
     f = np.asarray(args.forces, dtype=float).reshape(force_shape(seg))
     sol = solve_statics(seg, f, problem.obstacles, n_check=max(problem.n_check, 40))
+    _checkpoint()
     Q, F, _ = module_rows(seg, sol.q, f)
     lines = [f"status: {sol.status.name.lower()} ({sol.message})"]
     for j in range(M):
@@ -331,17 +335,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# The signal that interrupted the run, kept as well as raised: JAX's tracing has bare
+# ``except:`` clauses (e.g. its cached broadcast-shape helper), and an interrupt that lands in
+# one is swallowed there. _checkpoint() raises it again before any output is written.
+_pending: list = []
+
+
 def _on_sigterm(signum, frame):
+    _pending.append(_Terminated)
     raise _Terminated
+
+
+def _on_sigint(signum, frame):
+    _pending.append(KeyboardInterrupt)
+    raise KeyboardInterrupt
+
+
+def _checkpoint() -> None:
+    """Raise an interrupt that arrived and was swallowed on the way (see ``_pending``)."""
+    if _pending:
+        raise _pending[0]
 
 
 def main(argv=None) -> int:
     """Run one command; returns its exit code (see the module docstring and ``--help``)."""
     args = build_parser().parse_args(argv)
     in_main = threading.current_thread() is threading.main_thread()  # signals: main only
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    previous = (
+        (signal.signal(signal.SIGTERM, _on_sigterm), signal.signal(signal.SIGINT, _on_sigint))
+        if in_main
+        else None
+    )
+    _pending.clear()
     try:
-        return args.func(args)
+        code = args.func(args)
+        _checkpoint()
+        return code
     except (UsageError, FileError, ValueError, NotImplementedError) as err:
         # ConfigError is a ValueError: every validation in the package raises one
         _progress(f"error: {_one_line(err)}")
@@ -362,7 +391,8 @@ def main(argv=None) -> int:
         return EXIT_NOT_SOLVED
     finally:
         if in_main:
-            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGTERM, previous[0])
+            signal.signal(signal.SIGINT, previous[1])
 
 
 def entry() -> None:

@@ -165,3 +165,23 @@ def test_help_answers(capsys):
         main(["plan", "--help"])
     assert caught.value.code == 0
     assert "exit codes" in capsys.readouterr().out
+
+
+def test_an_interrupt_swallowed_on_the_way_still_stops_the_run(monkeypatch, tmp_path):
+    """JAX's tracing has bare ``except:`` clauses; a Ctrl-C that lands in one must still stop the
+    run before it writes anything (the CLI keeps the signal and raises it again)."""
+    from smoothcurve import cli
+
+    def swallowing(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        except BaseException:  # what a bare except: does
+            pass
+        cli._write_json(args.json, {"q": [0.0]})
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_plan", swallowing)
+    out = tmp_path / "plan.json"
+    assert cli.main(["plan", "--example", "--json", str(out)]) == cli.EXIT_INTERRUPTED
+    assert not out.exists()

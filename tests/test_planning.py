@@ -9,8 +9,8 @@ import pytest
 from helpers import contact_is_real
 
 import smoothcurve as sc
-from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
 from smoothcurve._cache import _memory as _compiled
+from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
 from smoothcurve._planning import _summarise_as
 from smoothcurve._scenarios import arc_pose_distance, planted_suite
 
