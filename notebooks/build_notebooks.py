@@ -134,7 +134,7 @@ L = 1.0 / 3.0 + forces.sum(axis=1) / 900.0                     # length conditio
 t = 0.05 * (forces[:, 1] - forces[:, 0]) * L / 1.0             # each module's turn [rad]
 chords = L * np.sinc(t / (2 * np.pi)) * np.exp(1j * (np.cumsum(t) - t / 2))
 closed = np.array([chords.sum().real, chords.sum().imag, t.sum()])
-print("Q (one row per module):\n", np.round(free.q, 6))
+print("Q (one row per module):\\n", np.round(free.q, 6))
 print(f"no load: tip {np.round(free.tip_pose, 6)}, composition of arcs {np.round(closed, 6)}, "
       f"difference {np.max(np.abs(free.tip_pose - closed)):.1e}")
 assert np.max(np.abs(free.tip_pose - closed)) < 1e-10, "unloaded modules are exact arcs"
