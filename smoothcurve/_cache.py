@@ -29,7 +29,7 @@ import jaxlib
 
 _MAGIC = b"smoothcurve-program-1\n"
 _memory: dict = {}  # program key -> compiled program, for this process
-stats = {"traced": 0, "loaded": 0, "rebuilt": 0}  # counts, for tests and the CLI's timing line
+stats = {"traced": 0, "loaded": 0, "rebuilt": 0}  # counts, for tests and the CLI
 
 
 def enable_compilation_cache(path=None) -> Path:
@@ -39,7 +39,7 @@ def enable_compilation_cache(path=None) -> Path:
     The folder is ``path``, else ``$SMOOTHCURVE_CACHE_DIR``, else ``~/.cache/smoothcurve/jax``.
     XLA programs that took at least 0.5 s to compile are stored; a later process with the same
     JAX version, flags and shapes loads them. The planner's and the verification's whole
-    programs are stored under ``executables/``. Call it before the first plan of a session.
+    programs are stored under ``programs/``. Call it before the first plan of a session.
     """
     default = Path.home() / ".cache" / "smoothcurve" / "jax"
     cache = Path(path if path is not None else os.environ.get("SMOOTHCURVE_CACHE_DIR", default))
@@ -119,9 +119,13 @@ def _store(path: Path, exported) -> None:
     blob = _MAGIC + hashlib.sha256(body).hexdigest().encode() + body
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(blob)
-    os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the whole new one
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the new one
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def _rewrap(leaves, impls):
@@ -175,12 +179,14 @@ def _build(fn, static, treedef, impls, flat, program_key):
         except Exception:  # corrupt, truncated or from an incompatible build: rebuild it
             stats["rebuilt"] += 1
     if exported is None:
-        exported = jax.export.export(program)(
-            *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
-        )
         stats["traced"] += 1
         try:
+            exported = jax.export.export(program)(
+                *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
+            )
             _store(path, exported)
-        except OSError:  # a read-only or full disk only costs the next run a trace
-            pass
+        except Exception:  # a program jax.export cannot write, or a read-only or full disk:
+            # only the next run pays for it, with a trace
+            if exported is None:
+                return program.lower(*flat).compile()
     return jax.jit(exported.call).lower(*flat).compile()

@@ -333,9 +333,10 @@ PLAN_OPTIONS = SolverOptions(
 FREE_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=15)
 # An arm has M times the unknowns and its contacts may sit on any module: on the planted
 # three-module suite (benchmarks/planning_suite.py, 20 scenarios, 64 starts, before
-# verification, 2-core AMD EPYC) with 7 check points per module 8 x 8 solved 20/20 at 1.76 s,
-# 8 x 6 20/20 at 1.39 s; with 20 per module 8 x 5 19/20 at 1.72 s, 6 x 5 17/20 at 1.45 s
-ARM_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=6)
+# verification, 2-core AMD EPYC), 7 check points per module: 8 x 8 solved 20/20 at 1.76 s,
+# 8 x 6 20/20 at 1.39 s, 6 x 6 20/20 at 1.09 s, 7 x 5 18/20 at 1.08 s, 6 x 5 18/20 at 0.94 s;
+# 20 per module: 8 x 8 20/20 at 2.76 s, 8 x 5 19/20 at 1.72 s
+ARM_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=6, max_inner_steps=6)
 # (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity
 _STAGES = ((1.0, 1.0), (0.0, 0.0))
 

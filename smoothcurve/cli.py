@@ -133,11 +133,11 @@ def _cmd_plan(args) -> int:
 
     import jax
 
+    from . import _cache
     from ._body import n_modules
-    from ._cache import enable_compilation_cache
     from ._planning import plan
 
-    cache = enable_compilation_cache()
+    cache = _cache.enable_compilation_cache()
     contact = not args.no_contact
     _progress(
         f"planning {path}: {starts} starts, seed {seed}, contact "
@@ -145,6 +145,10 @@ def _cmd_plan(args) -> int:
     )
     result = plan(problem, jax.random.key(seed), starts, contact=contact)
     _checkpoint()
+    _progress(
+        f"programs: {_cache.stats['loaded']} loaded from the cache, {_cache.stats['traced']} "
+        "traced and compiled"
+    )
     print(result.summary())
     out = result.to_dict()
     if area is not None:
