@@ -27,7 +27,7 @@ BENCHMARKS = {
     "plan_options": ([], ["plan_options.md"]),
     "planner_profile": ([], ["planner_profile.md"]),
     "planning": (
-        ["--starts", "16,32,64,256", "--fd-starts", "16,64", "--max-seconds-per-scenario", "120"],
+        ["--starts", "16,64", "--fd-starts", "16", "--max-seconds-per-scenario", "120"],
         ["planning.md", "planning_success_vs_time.png"],
     ),
     "planning_arm3": (
