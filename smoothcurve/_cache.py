@@ -144,16 +144,17 @@ def _flat_program(fn, static, treedef, impls):
     return jax.jit(program)
 
 
-def compiled(fn, name: str, key, args, static: dict):
+def compiled(fn, args, static: dict):
     """A compiled ``fn(*args, **static)`` for the shapes of ``args``, kept in memory and, when
     the cache is enabled, on disk (see the module docstring). Returns a callable of ``args``.
 
-    ``key`` must hold the static arguments and every static field of the inputs; the tree
-    structure, shapes and dtypes of ``args`` are added to it here.
+    The program is named by ``fn``'s name, the static arguments and the inputs' tree structure
+    (static pytree fields included), shapes and dtypes.
     """
     flat, treedef, impls = _flat_inputs(args)
     shapes = tuple((tuple(x.shape), str(x.dtype)) for x in flat)
-    program_key = (name, key, str(treedef), shapes, tuple(map(str, impls)))
+    program_key = (fn.__name__, repr(sorted(static.items())), str(treedef), shapes)
+    program_key += (tuple(map(str, impls)),)
     program = _memory.get(program_key)
     if program is None:
         program = _memory[program_key] = _build(fn, static, treedef, impls, flat, program_key)

@@ -628,9 +628,8 @@ def plan(
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     options = _default_options(options, contact, problem)
-    cache_key = (problem.key, n_starts, contact, tolerances, options, chunk)
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
-    starts, compile_s, solve_s = _run(_plan_batch_jit, cache_key, (problem, z0s), static)
+    starts, compile_s, solve_s = _run(_plan_batch_jit, (problem, z0s), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
     if not verify:
@@ -691,9 +690,8 @@ def plan_batch(
     keys = [jax.random.fold_in(key, i) for i in range(len(problems))]
     z0s, seed_compile_s, seed_s = _timed_starts(problems, keys, n_starts, contact)
     options = _default_options(options, contact, problems[0])
-    cache_key = ("batch", len(problems), treedef, n_starts, contact, tolerances, options, chunk)
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
-    out, compile_s, solve_s = _run(_plan_many_jit, cache_key, (leaves, jnp.stack(z0s)), static)
+    out, compile_s, solve_s = _run(_plan_many_jit, (leaves, jnp.stack(z0s)), static)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     results = [
         _summarise(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts)
@@ -707,9 +705,7 @@ def _timed_starts(problems, keys, n_starts, contact):
     t0 = time.perf_counter()
     static = dict(n_starts=n_starts, contact=contact)
     args = (problems[0], keys[0])
-    program = _cache.compiled(
-        _initial_guesses, "_initial_guesses", (problems[0].key, n_starts, contact), args, static
-    )
+    program = _cache.compiled(_initial_guesses, args, static)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     z0s = [jax.block_until_ready(program(p, k)) for p, k in zip(problems, keys, strict=True)]
@@ -737,14 +733,14 @@ def _check_chunk(chunk):
         raise ValueError(f"chunk must be an integer >= 1 (starts solved at once), got {chunk!r}")
 
 
-def _run(fn, cache_key, args, static):
+def _run(fn, args, static):
     """Compile the jitted ``fn`` for these shapes once (kept in memory and, with the cache
     enabled, on disk: :func:`smoothcurve._cache.compiled`), run it on args.
 
     Returns (the per-start arrays as numpy, compile seconds, run seconds).
     """
     t0 = time.perf_counter()
-    program = _cache.compiled(fn, fn.__name__, cache_key, args, static)
+    program = _cache.compiled(fn, args, static)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     out = jax.block_until_ready(program(*args))

@@ -263,9 +263,7 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
         hints = tuple(np.stack(h) for h in zip(*(_contact_hint(r) for r in rs), strict=True))
         args = (leaves, forces, alpha0, hints)
         static = dict(treedef=flat[0][1], n_check=n_check, warm=warm)
-        program = _cache.compiled(
-            _statics_many_jit, "_statics_many", (flat[0][1], n_check, warm), args, static
-        )
+        program = _cache.compiled(_statics_many_jit, args, static)
         out = dict(program(*args))
         out["follower"] = False
         return [_compare(_to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
