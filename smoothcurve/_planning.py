@@ -57,6 +57,7 @@ from ._results import (  # noqa: F401 (re-exported)
     _summarise_as,
     _verified,
 )
+from ._sharding import resolve_devices, run_sharded
 from ._solver import SolverOptions, solve_constrained
 from ._tolerances import Tolerances
 from ._verify import _exact_rod_or_none
@@ -568,21 +569,23 @@ _STATIC = ("contact", "tol", "options", "chunk")
 _plan_batch_jit = jax.jit(_plan_batch, static_argnames=_STATIC)
 
 
-def _plan_many(leaves, z0s, treedef, contact, tol, options, chunk=START_CHUNK):
-    # the problems travel as stacked leaves: a PlanningProblem of batched arrays is only valid
-    # inside the trace (its fields are validated as scalars when concrete). Problems x starts
-    # run in chunks of about ``chunk`` starts: whole problems at a time, or one problem's
-    # starts in chunks when it has more than ``chunk``.
-    problems = jax.tree.unflatten(treedef, leaves)
-    n_starts = z0s.shape[1]
+def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
+    """Plan rows of (problem, start): ``rows = (leaves, z0s)``, every leaf of a problem
+    stacked along the rows (one row per problem x start), at most ``chunk`` rows at a time.
 
-    def one(pz):
-        return _plan_batch(pz[0], pz[1], contact, tol, options, chunk)
+    The problems travel as stacked leaves: a PlanningProblem of batched arrays is only valid
+    inside the trace (its fields are validated as scalars when concrete).
+    """
+    leaves, z0s = rows
 
-    return _chunked_vmap(one, (problems, z0s), max(1, chunk // n_starts))
+    def one(row):
+        problem = jax.tree.unflatten(treedef, row[0])
+        return _assess(problem, _solve_one(problem, row[1], contact, options), tol)
+
+    return _chunked_vmap(one, (leaves, z0s), chunk)
 
 
-_plan_many_jit = jax.jit(_plan_many, static_argnames=("treedef", *_STATIC))
+_plan_rows_jit = jax.jit(_plan_rows, static_argnames=("treedef", *_STATIC))
 
 
 def plan(
@@ -596,6 +599,7 @@ def plan(
     verify: bool = True,
     chunk: int = START_CHUNK,
     exact: bool | None = None,
+    devices=None,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
@@ -621,7 +625,11 @@ def plan(
             (``verification.exact_rod``, :func:`smoothcurve._verify.exact_rod_check`); None
             (default) does so when SciPy is installed. It measures the model's error on the
             real rod and does not change the status.
+        devices: the local devices the starts are spread over (``shard_map``): None (default)
+            uses all of them, an int the first that many, or give a sequence of devices. With
+            one device the compiled program is also kept on disk (:mod:`smoothcurve._cache`).
     """
+    devices = resolve_devices(devices)
     _check_n_starts(n_starts)
     _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
@@ -629,7 +637,10 @@ def plan(
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     options = _default_options(options, contact, problem)
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
-    starts, compile_s, solve_s = _run(_plan_batch_jit, (problem, z0s), static)
+    if len(devices) == 1:
+        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem, z0s), static)
+    else:
+        starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
     if not verify:
@@ -656,13 +667,20 @@ def plan_batch(
     options: SolverOptions | None = None,
     verify: bool = True,
     chunk: int = START_CHUNK,
+    devices=None,
 ) -> list[PlanResult]:
     """Plan many problems at once: one compiled call over problems x starts (a nested ``vmap``).
 
     The problems must share :attr:`PlanningProblem.key` (modes, contacts, check points and the
     number of obstacles); their targets, obstacles, bounds, weights and segment values may differ.
     Problem ``i`` gets the starts of ``plan(problems[i], jax.random.fold_in(key, i), n_starts)``
-    and the same result, up to floating-point reassociation in the batch.
+    and the same result, up to floating-point reassociation in the batch. ``key`` may also be a
+    sequence of keys (or int seeds), one per problem: then problem ``i`` gets the starts of
+    ``plan(problems[i], key[i], n_starts)``, whatever else is in the batch.
+
+    The problems x starts rows are spread over ``devices`` (see :func:`plan`; by default every
+    local device), padded to a multiple of the device count; the statuses and shapes are those
+    of the one-device call.
 
     Returns one :class:`PlanResult` a problem; their ``compile_s`` and ``solve_s`` are those of
     the whole batch [s] (the starts included). ``verify=True`` (the default) checks every solved
@@ -682,22 +700,42 @@ def plan_batch(
         )
     _check_n_starts(n_starts)
     _check_chunk(chunk)
-    key = jax.random.key(key) if isinstance(key, int) else key
+    devices = resolve_devices(devices)
+    keys = _problem_keys(key, len(problems))
     contact = contact and problems[0].obstacles.count > 0
     flat = [jax.tree.flatten(p) for p in problems]
     treedef = flat[0][1]
-    leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
-    keys = [jax.random.fold_in(key, i) for i in range(len(problems))]
+    # one row per problem x start: every problem leaf repeated over that problem's starts
+    leaves = [
+        jnp.repeat(jnp.stack(column), n_starts, axis=0)
+        for column in zip(*(f[0] for f in flat), strict=True)
+    ]
     z0s, seed_compile_s, seed_s = _timed_starts(problems, keys, n_starts, contact)
+    z0s = jnp.concatenate(z0s)
     options = _default_options(options, contact, problems[0])
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
-    out, compile_s, solve_s = _run(_plan_many_jit, (leaves, jnp.stack(z0s)), static)
+    if len(devices) == 1:
+        out, compile_s, solve_s = _run(_plan_rows_jit, ((leaves, z0s),), static)
+    else:
+        out, compile_s, solve_s = run_sharded(_plan_rows, (), (leaves, z0s), static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
+    out = {k: v.reshape(len(problems), n_starts, *v.shape[1:]) for k, v in out.items()}
     results = [
         _summarise(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts)
         for i, p in enumerate(problems)
     ]
     return _verified(results, tolerances) if verify else results
+
+
+def _problem_keys(key, n_problems: int) -> list:
+    """One PRNG key per problem: ``fold_in(key, i)`` from one key or int seed, or the given
+    sequence of keys or int seeds (one per problem)."""
+    if isinstance(key, (list, tuple)):
+        if len(key) != n_problems:
+            raise ValueError(f"key: {len(key)} keys for {n_problems} problems (one per problem)")
+        return [jax.random.key(k) if isinstance(k, int) else k for k in key]
+    key = jax.random.key(key) if isinstance(key, int) else key
+    return [jax.random.fold_in(key, i) for i in range(n_problems)]
 
 
 def _timed_starts(problems, keys, n_starts, contact):

@@ -1,4 +1,4 @@
-"""The command line: ``smoothcurve plan``, ``smoothcurve statics`` and ``smoothcurve calibrate``.
+"""The command line: ``smoothcurve plan``, ``statics``, ``calibrate``, ``batch`` and ``merge``.
 
 Every command checks its inputs (files readable and decodable, the problem itself) and its
 outputs (writable paths in existing folders) before it compiles anything; a failure exits with
@@ -249,6 +249,61 @@ def _cmd_statics(args) -> int:
     return EXIT_SOLVED if sol.status == StaticsStatus.SOLVED else EXIT_NOT_SOLVED
 
 
+def _cmd_batch(args) -> int:
+    from ._files import read_text
+    from .distributed import part_path
+
+    for option in ("starts", "chunk"):
+        if getattr(args, option) < 1:
+            raise UsageError(f"--{option} must be >= 1, got {getattr(args, option)}")
+    if args.distributed and args.hosts is not None:
+        raise UsageError("give --distributed or --hosts N --host I, not both")
+    if (args.hosts is None) != (args.host is None):
+        raise UsageError("give --hosts N and --host I together")
+    if args.hosts is not None and not 0 <= args.host < args.hosts:
+        raise UsageError(f"--host must be in 0 .. {args.hosts - 1}, got {args.host}")
+    read_text(args.problems, "problems file (JSON lines)")  # readable, before JAX loads
+    share = (args.host, args.hosts) if args.hosts is not None else (0, 1)
+    if args.distributed:
+        from .distributed import initialize
+
+        share = initialize()
+    out = part_path(args.out, *share)
+    check_writable(out, "--out")
+    if args.devices is not None and args.devices < 1:
+        raise UsageError(f"--devices must be >= 1, got {args.devices}")
+
+    from . import _cache
+    from ._batch import run_batch
+
+    cache = _cache.enable_compilation_cache()
+    _progress(
+        f"batch {args.problems} -> {out}: {args.starts} starts a problem, {args.chunk} problems "
+        f"a call, seed {args.seed}, share {share[0]} of {share[1]} (cache in {cache})"
+    )
+    summary = run_batch(
+        args.problems,
+        out,
+        n_starts=args.starts,
+        chunk=args.chunk,
+        seed=args.seed,
+        share=share,
+        devices=args.devices,
+    )
+    _checkpoint()
+    print(summary.line())
+    return EXIT_SOLVED
+
+
+def _cmd_merge(args) -> int:
+    from .distributed import merge
+
+    check_writable(args.out, "--out")
+    n = merge(args.parts, args.out)
+    _progress(f"wrote {args.out}: {n} lines from {len(args.parts)} parts")
+    return EXIT_SOLVED
+
+
 def _cmd_calibrate(args) -> int:
     from .actuators import calibrate, plot_calibration, save_calibration
 
@@ -336,6 +391,37 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", metavar="OUT.json", help="write the calibration as JSON")
     c.add_argument("--plot", metavar="OUT.png", help="draw data against the fits")
     c.set_defaults(func=_cmd_calibrate)
+    b = sub.add_parser(
+        "batch",
+        help="plan every problem of a JSON-lines file into a JSON-lines file (resumable)",
+        description="Plan one problem a line: a JSON object with an 'id' and the sections of a "
+        "problem file. Writes one line a problem to --out ({'id': ..., 'line': ...} and the "
+        "plan's JSON; 'status': 'invalid' and a message for a bad line). A rerun skips what "
+        "--out already holds; a stop loses at most the call in flight.",
+        epilog="exit codes: 0 the batch ran (each line has its own status), 2 bad input, "
+        "130/143 interrupted (rerun to resume)",
+    )
+    b.add_argument("problems", metavar="PROBLEMS.jsonl", help="problems, one JSON object a line")
+    b.add_argument("--out", required=True, metavar="RESULTS.jsonl", help="results (appended)")
+    b.add_argument("--starts", type=int, default=64, help="random starts a problem (default 64)")
+    b.add_argument("--chunk", type=int, default=256, help="problems a compiled call (default 256)")
+    b.add_argument("--seed", type=int, default=0, help="PRNG seed, with each id (default 0)")
+    b.add_argument(
+        "--devices", type=int, help="local devices to spread each call over (default all)"
+    )
+    b.add_argument("--hosts", type=int, help="number of shares (hosts) of the file")
+    b.add_argument("--host", type=int, help="this host's share, 0 .. hosts-1")
+    b.add_argument(
+        "--distributed",
+        action="store_true",
+        help="join the cluster (jax.distributed) and take the share from it; see "
+        "smoothcurve.distributed",
+    )
+    b.set_defaults(func=_cmd_batch)
+    m = sub.add_parser("merge", help="join the part files of a distributed batch")
+    m.add_argument("parts", nargs="+", metavar="PART.jsonl", help="the hosts' results files")
+    m.add_argument("--out", required=True, metavar="RESULTS.jsonl", help="merged results")
+    m.set_defaults(func=_cmd_merge)
     return parser
 
 

@@ -1,0 +1,96 @@
+"""Batches spread over the devices of this host: a one-axis ``Mesh`` and ``shard_map``.
+
+A batch (the starts of one problem, or the problems x starts rows of many) is split along its
+leading axis into one equal block per device. A row count that does not divide the device
+count is padded with copies of the first row, and the padding is dropped from the output.
+Every device runs the same per-row program as the one-device path on its block: rows do not
+talk to each other (each start's solver loop ends on its own), so the results are those of
+the unsharded call, up to the floating-point grouping of a different batch size.
+
+Only the devices of this process are used (``jax.local_devices()``): across hosts each
+process plans its own share of a batch file (:mod:`smoothcurve.distributed`), so no
+collective is ever needed.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+AXIS = "batch"
+_programs: dict = {}  # (fn, static, devices, shapes) -> compiled program, for this process
+
+
+def resolve_devices(devices) -> list:
+    """The devices a batch runs on: ``devices`` (a sequence of JAX devices, or an int: the
+    first that many local devices), or every local device when None."""
+    local = jax.local_devices()
+    if devices is None:
+        return local
+    if isinstance(devices, int) and not isinstance(devices, bool):
+        if not 1 <= devices <= len(local):
+            raise ValueError(f"devices={devices}: this process has {len(local)} local devices")
+        return local[:devices]
+    devices = list(devices)
+    if not devices or not all(isinstance(d, jax.Device) for d in devices):
+        raise ValueError("devices must be None, an int or a non-empty sequence of jax devices")
+    if len(set(devices)) != len(devices):
+        raise ValueError("devices must not repeat a device")
+    missing = [d for d in devices if d not in local]
+    if missing:
+        raise ValueError(f"devices {missing} are not local to this process")
+    return devices
+
+
+def pad_rows(tree, multiple: int):
+    """Pad every leaf's leading axis (n rows) to a multiple of ``multiple`` with copies of row
+    0; returns (padded tree, n)."""
+    n = jax.tree.leaves(tree)[0].shape[0]
+    extra = -n % multiple
+    if extra == 0:
+        return tree, n
+
+    def pad(a):
+        a = jnp.asarray(a)
+        return jnp.concatenate([a, jnp.broadcast_to(a[:1], (extra, *a.shape[1:]))])
+
+    return jax.tree.map(pad, tree), n
+
+
+def run_sharded(fn, replicated, rows, static: dict, devices):
+    """``fn(*replicated, rows, **static)`` with ``rows`` (a pytree of arrays, leading axis the
+    batch) split over ``devices`` and ``replicated`` (a tuple of pytrees) copied to each.
+
+    ``fn`` must map its rows independently (a ``vmap``): its outputs have the same leading axis.
+    Returns (outputs as numpy, compile seconds, run seconds).
+    """
+    import time
+
+    padded, n = pad_rows(rows, len(devices))
+    mesh = Mesh(np.asarray(devices), (AXIS,))
+    row_spec, rep_spec = PartitionSpec(AXIS), PartitionSpec()
+
+    def local(rep, block):
+        return fn(*rep, block, **static)
+
+    mapped = jax.shard_map(
+        local,
+        mesh=mesh,
+        in_specs=(jax.tree.map(lambda _: rep_spec, replicated), row_spec),
+        out_specs=row_spec,
+        check_vma=False,
+    )
+    shapes = tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves((replicated, padded)))
+    key = (fn.__name__, repr(sorted(static.items())), tuple(map(str, devices)), shapes)
+    key += (str(jax.tree.structure((replicated, padded))),)
+    t0 = time.perf_counter()
+    program = _programs.get(key)
+    if program is None:
+        program = _programs[key] = jax.jit(mapped).lower(replicated, padded).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(program(replicated, padded))
+    run_s = time.perf_counter() - t0
+    return jax.tree.map(lambda a: np.asarray(a)[:n], out), compile_s, run_s
