@@ -256,9 +256,14 @@ def run_batch(
         writer.close()
 
 
-def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, progress):
+def _plan_call(problems, keys, n_starts, devices):
+    """One compiled call of the batch (verified plans)."""
     from ._planning import plan_batch
 
+    return plan_batch(problems, keys, n_starts, devices=devices)
+
+
+def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, progress):
     index, count = share
     seen, skipped, invalid, todo = set(), 0, 0, []
     for i, text in enumerate(texts):
@@ -290,12 +295,8 @@ def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, prog
         for start in range(0, len(lines), size):
             part = lines[start : start + size]
             padded = part + [part[0]] * (size - len(part))  # one program a shape
-            results = plan_batch(
-                [line.problem for line in padded],
-                [_key_of(seed, line.id) for line in padded],
-                n_starts,
-                devices=devices,
-            )
+            keys = [_key_of(seed, line.id) for line in padded]
+            results = _plan_call([line.problem for line in padded], keys, n_starts, devices)
             compile_s += results[0].compile_s
             for line, result in zip(part, results, strict=False):
                 writer.write({"id": line.id, "line": line.number, **result.to_dict()})

@@ -70,27 +70,31 @@ def run_sharded(fn, replicated, rows, static: dict, devices):
 
     padded, n = pad_rows(rows, len(devices))
     mesh = Mesh(np.asarray(devices), (AXIS,))
-    row_spec, rep_spec = PartitionSpec(AXIS), PartitionSpec()
+    # shard_map sees flat leaves: specs built as a tree would run the dataclasses' checks
+    rep_leaves, rep_tree = jax.tree.flatten(replicated)
+    row_leaves, row_tree = jax.tree.flatten(padded)
 
     def local(rep, block):
+        rep, block = jax.tree.unflatten(rep_tree, rep), jax.tree.unflatten(row_tree, block)
         return fn(*rep, block, **static)
 
     mapped = jax.shard_map(
         local,
         mesh=mesh,
-        in_specs=(jax.tree.map(lambda _: rep_spec, replicated), row_spec),
-        out_specs=row_spec,
+        in_specs=([PartitionSpec()] * len(rep_leaves), [PartitionSpec(AXIS)] * len(row_leaves)),
+        out_specs=PartitionSpec(AXIS),
         check_vma=False,
     )
-    shapes = tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves((replicated, padded)))
+    shapes = tuple((np.shape(x), str(jnp.asarray(x).dtype)) for x in rep_leaves + row_leaves)
     key = (fn.__name__, repr(sorted(static.items())), tuple(map(str, devices)), shapes)
-    key += (str(jax.tree.structure((replicated, padded))),)
+    key += (str(rep_tree), str(row_tree))
+    args = ([jnp.asarray(x) for x in rep_leaves], row_leaves)
     t0 = time.perf_counter()
     program = _programs.get(key)
     if program is None:
-        program = _programs[key] = jax.jit(mapped).lower(replicated, padded).compile()
+        program = _programs[key] = jax.jit(mapped).lower(*args).compile()
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = jax.block_until_ready(program(replicated, padded))
+    out = jax.block_until_ready(program(*args))
     run_s = time.perf_counter() - t0
     return jax.tree.map(lambda a: np.asarray(a)[:n], out), compile_s, run_s
