@@ -50,6 +50,7 @@ _EXPORTS = {
     "solve_constrained": ("_solver", "solve_constrained"),
     "status_message": ("_solver", "status_message"),
     "StaticsSolution": ("_statics", "StaticsSolution"),
+    "compliance": ("_statics", "compliance"),
     "StaticsStatus": ("_statics", "StaticsStatus"),
     "solve_statics": ("_statics", "solve_statics"),
     "solve_statics_batch": ("_statics", "solve_statics_batch"),

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -58,7 +59,7 @@ from ._output import body_json, shape_json
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained, status_message
 from ._tolerances import Tolerances
-from ._validate import check_q
+from ._validate import check_q, is_concrete
 
 TOL = Tolerances()  # the verdicts' tolerances, shared with the planner (in the problem's units)
 NEWTON_ITERS = 40
@@ -68,6 +69,8 @@ TRUST_BOX = 0.05  # rad: stage-1 box around the iterate, so the search cannot tu
 MAX_ROUNDS = 150
 MAX_STEP = 0.5  # largest Newton step entry (scaled unknowns)
 STATICS_OPTIONS = SolverOptions(max_steps=30, max_inner_steps=200)
+ACTIVE_SET_MARGIN = 1e-6  # L0 (a gap) and EI/L0^2 (a force): closer than this to a change of
+# the active set, a solution is flagged near_active_set_change
 
 
 class StaticsStatus(enum.IntEnum):
@@ -98,32 +101,83 @@ _MESSAGES = {
 
 @dataclasses.dataclass(frozen=True)
 class StaticsSolution:
-    """An equilibrium found by :func:`solve_statics`.
+    """An equilibrium found by :func:`solve_statics` (a pytree: it can leave ``jit`` and
+    ``vmap``, and its arrays carry derivatives, see :func:`solve_statics`).
 
     Attributes:
         q: [alpha_1 .. alpha_n, L], or an arm's Q (M, n + 1).
-        contacts: list of (s, f [N], obstacle index); the contact force is
-            f [sin phi, -cos phi] at s (the arc fraction sigma of a segment, the arm coordinate
-            s in [0, M] of an arm).
         tip_pose: [x (m), y (m), heading (rad)].
-        residuals: {"equilibrium": max |r| [N m], "length": |L - L0 - N_a/k_axial| [m]}.
-        status: a :class:`StaticsStatus`.
-        stable: True when the equilibrium is a strict local minimum (see the module docstring).
-        reason: why it is not stable, or why the status is not SOLVED ("" otherwise).
+        contact_sigma: (K,) contact location per obstacle: arc fraction sigma of a segment,
+            arm coordinate s in [0, M] of an arm (meaningful where ``contact_active``).
+        contact_force: (K,) signed normal force [N] per obstacle, f [sin phi, -cos phi] at
+            ``contact_sigma``; 0 where the obstacle is not touched.
+        contact_active: (K,) whether each obstacle is touched.
+        status_code: the :class:`StaticsStatus` as an integer (``status`` gives the enum).
         min_gap: smallest dense gap [m] (+inf without obstacles).
         min_eigenvalue: smallest eigenvalue of the reduced Hessian [N m] (real part of
             -dr/dalpha for the follower model).
+        equilibrium_residual: max |r| [N m]; length_residual: |L - L0 - N_a/k_axial| [m].
+        contacts_are_minima: every active contact is a strict minimum of its gap.
+        near_active_set_change: an active contact carries almost no force, or an obstacle
+            not touched is almost touched (``ACTIVE_SET_MARGIN``): the derivatives hold for
+            this active set only, and jump where it changes.
+        stage1_code: the first stage's solver result code (0 when it succeeded).
+        follower: the follower-force model (static).
     """
 
-    q: np.ndarray
-    contacts: list
-    tip_pose: np.ndarray
-    residuals: dict
-    status: StaticsStatus
-    stable: bool
-    reason: str
-    min_gap: float
-    min_eigenvalue: float
+    q: jax.Array
+    tip_pose: jax.Array
+    contact_sigma: jax.Array
+    contact_force: jax.Array
+    contact_active: jax.Array
+    status_code: jax.Array
+    min_gap: jax.Array
+    min_eigenvalue: jax.Array
+    equilibrium_residual: jax.Array
+    length_residual: jax.Array
+    contacts_are_minima: jax.Array
+    near_active_set_change: jax.Array
+    stage1_code: jax.Array
+    follower: bool = False
+
+    def _concrete(self, what: str):
+        if not is_concrete((self.status_code, self.contact_active)):
+            raise TypeError(
+                f"StaticsSolution.{what} needs concrete values; inside jit, vmap or grad use "
+                "the array fields (status_code, contact_active, contact_sigma, contact_force)"
+            )
+
+    @property
+    def status(self):
+        """The :class:`StaticsStatus` (the integer array ``status_code`` when traced)."""
+        if not is_concrete(self.status_code):
+            return self.status_code
+        return StaticsStatus(int(self.status_code))
+
+    @property
+    def stable(self):
+        """Solved, a strict local minimum, every contact a strict gap minimum."""
+        ok = (self.status_code == 0) & (self.min_eigenvalue > 0) & self.contacts_are_minima
+        return bool(ok) if is_concrete(ok) else ok
+
+    @property
+    def reason(self) -> str:
+        """Why the equilibrium is not stable, or why the status is not SOLVED ("" otherwise)."""
+        self._concrete("reason")
+        return _reason(self)
+
+    @property
+    def contacts(self) -> list:
+        """The active contacts as (s, f [N], obstacle index)."""
+        self._concrete("contacts")
+        s, f = np.asarray(self.contact_sigma), np.asarray(self.contact_force)
+        active = np.asarray(self.contact_active)
+        return [(float(s[k]), float(f[k]), k) for k in range(active.shape[0]) if active[k]]
+
+    @property
+    def residuals(self) -> dict:
+        """{"equilibrium": max |r| [N m], "length": |L - L0 - N_a/k_axial| [m]}."""
+        return {"equilibrium": self.equilibrium_residual, "length": self.length_residual}
 
     @property
     def message(self) -> str:
@@ -139,7 +193,15 @@ class StaticsSolution:
             "stable": bool(self.stable),
             "reason": self.reason,
             "residuals": {k: float(v) for k, v in self.residuals.items()},
+            "near_active_set_change": bool(self.near_active_set_change),
         }
+
+
+jax.tree_util.register_dataclass(
+    StaticsSolution,
+    data_fields=[f.name for f in dataclasses.fields(StaticsSolution) if f.name != "follower"],
+    meta_fields=["follower"],
+)
 
 
 # --- the kernel (pure JAX) ------------------------------------------------------------------
@@ -252,6 +314,12 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     eq_tol = TOL.equilibrium * body.moment_scale(seg)
     if K:
         gap_min = min_gap(seg, q, obs, TOL.dense_points)[0]
+        g_dense = jax.vmap(lambda pt: gaps(obs, pt))(body.grid_points(seg, q, 200))  # (m, K)
+        near_touch = ~active & (
+            jnp.min(g_dense, axis=0) < ACTIVE_SET_MARGIN * body.length_scale(seg)
+        )
+        near_release = active & (jnp.abs(fe) < ACTIVE_SET_MARGIN * _force_unit(seg))
+        near = jnp.any(near_touch | near_release)
         lam = jax.vmap(lambda k, sk, fk: _repulsion(seg, q, obs, k, sk, fk))(jnp.arange(K), s, fe)
         repulsion_ok = jnp.all(lam >= -TOL.contact_force * _force_unit(seg))
         contact_gap = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(jnp.arange(K), s)
@@ -260,6 +328,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
         gap_min = jnp.asarray(jnp.inf)
         repulsion_ok = jnp.asarray(True)
         comp = jnp.asarray(0.0)
+        near = jnp.asarray(False)
     if seg.follower_force:
 
         def res_a(a):
@@ -291,6 +360,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
         complementarity=comp,
         min_eigenvalue=min_eig,
         contacts_are_minima=minima,
+        near_active_set_change=near,
         stage1_result=stage1_result,
     )
 
@@ -507,6 +577,103 @@ def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_
     return out
 
 
+# --- derivatives: implicit, through the equilibrium with its active contact set ---------------
+
+
+DIFFERENTIABLE = ("q", "tip", "contact_force", "contact_sigma")  # outputs with derivatives
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def _solve(treedef, n_check, leaves):
+    """The kernel's output with implicit derivatives (see :func:`solve_statics`); ``leaves``
+    are those of (segment, forces, obstacles, load_sigma, load, alpha0) (flat, so that no
+    tangent is ever built as a Segment, whose checks would refuse a zero tangent).
+
+    The derivative rule calls the compiled kernel on the primal values, and differentiates
+    only the KKT system at its answer (:func:`_implicit_tangents`), so that ``jacfwd``,
+    ``jacrev`` and ``grad`` called outside ``jit`` reuse the kernel's compiled program.
+    """
+    return dict(_statics_jit(*jax.tree.unflatten(treedef, leaves), n_check))
+
+
+@_solve.defjvp
+def _solve_jvp(treedef, n_check, primals, tangents):
+    (leaves,), (d_leaves,) = primals, tangents
+    out = _solve(treedef, n_check, leaves)
+    d_diff = _implicit_tangents_jit(out, leaves, d_leaves, treedef)
+    d_out = {}
+    for k, v in out.items():
+        if k in DIFFERENTIABLE:
+            d_out[k] = d_diff[k]
+        elif jnp.issubdtype(v.dtype, jnp.inexact):
+            d_out[k] = jnp.zeros_like(v)
+        else:
+            d_out[k] = np.zeros(v.shape, dtype=jax.dtypes.float0)
+    return out, d_out
+
+
+def _implicit_tangents(out, leaves, d_leaves, treedef):
+    """Tangents of q, the tip pose and the contacts: the implicit function theorem on the
+    KKT system ``_kkt_residual(x, *theta, active, sigma) = 0`` of the answer's active set,
+    x = [alpha, f / (EI/L0^2), sigma]: dx = -(dR/dx)^-1 (dR/dtheta) dtheta."""
+    theta = jax.tree.unflatten(treedef, leaves)[:5]  # (the start alpha0 has no influence)
+    dtheta = jax.tree.unflatten(treedef, d_leaves)[:5]
+    seg = theta[0]
+    n, K = body.n_alpha(seg), theta[2].radii.shape[0]
+    active, s_star = out["active"], out["contact_sigma"]
+    x = jnp.concatenate(
+        [body.alpha_of(seg, out["q"]), out["contact_force"] / _force_unit(seg), s_star]
+    )
+
+    def res(x_, th):
+        return _kkt_residual(x_, *th, active, s_star)
+
+    _, r_dot = jax.jvp(lambda th: res(x, th), (theta,), (dtheta,))
+    dx = -jnp.linalg.solve(jax.jacfwd(res)(x, theta), r_dot)
+
+    def outputs(x_, th):
+        seg_, forces = th[0], th[1]
+        q = _q_of(seg_, forces, x_[:n])
+        return {
+            "q": q,
+            "tip": body.tip_pose(seg_, q),
+            "contact_force": jnp.where(active, x_[n : n + K] * _force_unit(seg_), 0.0),
+            "contact_sigma": jnp.where(active, x_[n + K :], s_star),
+        }
+
+    return jax.jvp(outputs, (x, theta), (dx, dtheta))[1]
+
+
+_implicit_tangents_jit = jax.jit(_implicit_tangents, static_argnums=3)
+
+
+def _traced_inputs(segment, forces, obstacles, loads, q0):
+    """:func:`_check_inputs` for traced input: shapes only (values are not known)."""
+    segment = body.check_body(segment)
+    shape = body.force_shape(segment)
+    forces = jnp.asarray(forces, dtype=float)
+    if body.is_arm(segment) and forces.shape == (2 * segment.M,):
+        forces = forces.reshape(shape)
+    if forces.shape != shape:
+        raise ValueError(f"forces must be (N_a1, N_a2) in N per module, shape {shape}, got "
+                         f"{forces.shape}")  # fmt: skip
+    if not isinstance(obstacles, Obstacles):
+        if is_concrete(obstacles):
+            obstacles = Obstacles.from_list(obstacles)
+        else:
+            raise TypeError("traced obstacles must be given as an Obstacles pytree")
+    if body.is_arm(segment):
+        ls, lf = chain._as_points(segment, loads, "loads", 2)
+    else:
+        ls, lf = as_loads(loads)
+    if q0 is None:
+        alpha0 = _arc_modes(segment, forces)
+    else:
+        alpha0 = body.alpha_of(segment, jnp.asarray(q0, dtype=float).reshape(
+            (segment.M, -1) if body.is_arm(segment) else (-1,)))  # fmt: skip
+    return forces, obstacles, ls, lf, alpha0
+
+
 # --- public API ---------------------------------------------------------------------------------
 
 
@@ -571,23 +738,19 @@ def _arc_modes(seg, forces):
 _arc_modes_many = jax.jit(jax.vmap(_arc_modes, in_axes=(None, 0)))  # one call for a batch
 
 
-def _reason(out, i=None) -> tuple[StaticsStatus, bool, str]:
-    follower = bool(out.get("follower", False))
-    pick = (lambda a: np.asarray(a)) if i is None else (lambda a: np.asarray(a)[i])
-    status = StaticsStatus(int(pick(out["status"])))
-    min_eig = float(pick(out["min_eigenvalue"]))
-    minima = bool(pick(out["contacts_are_minima"]))
-    stable = status == StaticsStatus.SOLVED and bool(min_eig > 0) and minima
+def _reason(sol: StaticsSolution) -> str:
+    status = sol.status
+    min_eig = float(sol.min_eigenvalue)
     if status != StaticsStatus.SOLVED:
         reason = status.message
-        code = int(pick(out["stage1_result"]))
+        code = int(sol.stage1_code)
         if code:
             reason += f" (stage 1: {status_message(code)})"
     elif np.isnan(min_eig):
         reason = "stability of a follower-force equilibrium in contact is not assessed"
-    elif not minima:
+    elif not bool(sol.contacts_are_minima):
         reason = "a contact point is not a strict minimum of its gap along the backbone"
-    elif min_eig <= 0 and follower:
+    elif min_eig <= 0 and sol.follower:
         reason = (
             f"-dr/dalpha has an eigenvalue with real part {min_eig:.3g} N m <= 0: divergence "
             "instability under the follower force"
@@ -599,30 +762,36 @@ def _reason(out, i=None) -> tuple[StaticsStatus, bool, str]:
         )
     else:
         reason = ""
-    return status, stable, reason
+    return reason
+
+
+def _solution(out, follower: bool) -> StaticsSolution:
+    """The :class:`StaticsSolution` of a kernel's output dict (arrays as they are)."""
+    near = out.get("near_active_set_change", np.zeros(np.shape(out["status"]), bool))
+    return StaticsSolution(
+        q=out["q"],
+        tip_pose=out["tip"],
+        contact_sigma=out["contact_sigma"],
+        contact_force=out["contact_force"],
+        contact_active=out["active"],
+        status_code=out["status"],
+        min_gap=out["min_gap"],
+        min_eigenvalue=out["min_eigenvalue"],
+        equilibrium_residual=out["equilibrium_residual"],
+        length_residual=out["length_residual"],
+        contacts_are_minima=out["contacts_are_minima"],
+        near_active_set_change=near,
+        stage1_code=out["stage1_result"],
+        follower=follower,
+    )
 
 
 def _to_solution(out, i=None) -> StaticsSolution:
-    out = dict(out)
+    """The concrete :class:`StaticsSolution` of a kernel's output (member ``i`` of a batch)."""
+    follower = bool(out.get("follower", False))
     pick = (lambda a: np.asarray(a)) if i is None else (lambda a: np.asarray(a)[i])
-    status, stable, reason = _reason(out, i)
-    active = pick(out["active"])
-    s, f = pick(out["contact_sigma"]), pick(out["contact_force"])
-    contacts = [(float(s[k]), float(f[k]), k) for k in range(active.shape[0]) if active[k]]
-    return StaticsSolution(
-        q=pick(out["q"]),
-        contacts=contacts,
-        tip_pose=pick(out["tip"]),
-        residuals={
-            "equilibrium": float(pick(out["equilibrium_residual"])),
-            "length": float(pick(out["length_residual"])),
-        },
-        status=status,
-        stable=stable,
-        reason=reason,
-        min_gap=float(pick(out["min_gap"])),
-        min_eigenvalue=float(pick(out["min_eigenvalue"])),
-    )
+    arrays = {k: pick(v) for k, v in out.items() if k != "follower"}
+    return _solution(arrays, follower)
 
 
 def solve_statics(
@@ -643,14 +812,112 @@ def solve_statics(
 
     Returns:
         A :class:`StaticsSolution`. At most one contact per obstacle is located.
+
+    Derivatives: the solution works under ``jit``, ``vmap``, ``grad``, ``jacfwd`` and
+    ``jacrev`` with respect to the forces, the loads, the obstacles (an :class:`Obstacles`:
+    centres and radii) and the module parameters (EI, k_axial, L0, d). They are implicit: the
+    implicit function theorem on the equilibrium and contact conditions (``_kkt_residual``:
+    equilibrium, gap = 0 and tangency at each active contact) at the solution, with its active
+    contact set held; the solver's iterations are never differentiated. They are exact for
+    that active set, and jump where a contact starts or releases: ``near_active_set_change``
+    flags a solution within ``ACTIVE_SET_MARGIN`` of such a change. Input values are checked
+    only when concrete, so a traced call is never refused for its values; the answer's
+    ``status_code`` then says whether it solved. The follower model among obstacles is not
+    traceable.
     """
-    forces, obs, ls, lf, alpha0 = _check_inputs(segment, forces, obstacles, loads, q0, n_check)
-    if segment.follower_force and obs.count:
-        out = _follower_contact(segment, forces, obs, ls, lf, alpha0, n_check)
+    traced = not is_concrete((segment, forces, loads, q0)) or (
+        isinstance(obstacles, Obstacles) and not is_concrete(obstacles)
+    )
+    if traced:
+        if not isinstance(n_check, int) or isinstance(n_check, bool) or n_check < 2:
+            raise ValueError(f"n_check must be an integer >= 2, got {n_check!r}")
+        forces, obs, ls, lf, alpha0 = _traced_inputs(segment, forces, obstacles, loads, q0)
     else:
+        forces, obs, ls, lf, alpha0 = _check_inputs(segment, forces, obstacles, loads, q0, n_check)
+    if segment.follower_force and obs.count:
+        if traced:
+            raise NotImplementedError(
+                "follower_force=True with obstacles is solved by a Python active-set loop and "
+                "cannot be traced (jit, vmap, grad); use follower_force=False"
+            )
+        out = _follower_contact(segment, forces, obs, ls, lf, alpha0, n_check)
+        out["follower"] = True
+        return _to_solution(out)
+    # float64 arrays (not weak Python floats) throughout: a concrete call, a traced one and a
+    # derivative rule's primal call then share one compiled kernel
+    segment, obs, ls, lf, alpha0 = jax.tree.map(
+        lambda v: jnp.asarray(v, dtype=float), (segment, obs, ls, lf, alpha0)
+    )
+    if not traced:
         out = dict(_statics_jit(segment, forces, obs, ls, lf, alpha0, n_check))
-    out["follower"] = segment.follower_force
-    return _to_solution(out)
+        out["follower"] = segment.follower_force
+        return _to_solution(out)
+    leaves, treedef = jax.tree.flatten((segment, forces, obs, ls, lf, alpha0))
+    out = _solve(treedef, n_check, leaves)
+    return _solution(out, segment.follower_force)
+
+
+def _compliance(seg, forces, obs, ls, lf, out):
+    n = body.n_alpha(seg)
+    active, s_star = out["active"], out["contact_sigma"]
+    x = jnp.concatenate(
+        [body.alpha_of(seg, out["q"]), out["contact_force"] / _force_unit(seg), s_star]
+    )
+
+    def tip(a):
+        return body.tip_pose(seg, _q_of(seg, forces, a))
+
+    def res(x_, w):  # w = [Fx, Fy, Mz]: a dead force and a couple at the tip
+        ls_w = jnp.concatenate([ls, jnp.full((1,), float(body.span(seg)))])
+        lf_w = jnp.concatenate([lf, w[None, :2]])
+        r = _kkt_residual(x_, seg, forces, obs, ls_w, lf_w, active, s_star)
+        turn = jax.grad(lambda a: tip(a)[2])(x_[:n])  # d(tip heading)/d alpha
+        return r.at[:n].add(w[2] * turn / body.moment_scale(seg))
+
+    w0 = jnp.zeros(3)
+    dx = -jnp.linalg.solve(jax.jacfwd(res)(x, w0), jax.jacfwd(res, argnums=1)(x, w0))
+    return jax.jacfwd(tip)(x[:n]) @ dx[:n]
+
+
+_compliance_jit = jax.jit(_compliance)
+EQUILIBRIUM_MATCH = 1e-6  # L0 (lengths) and rad: how close Q must be to the statics from it
+
+
+def compliance(segment, Q, forces, obstacles=(), loads=None, n_check: int = 40) -> np.ndarray:
+    """The tip compliance d(tip pose)/d(tip wrench) at the equilibrium Q, its contacts held.
+
+    The wrench is a dead force (Fx, Fy) [N] and a couple Mz [N m] at the tip; the pose is
+    (x [m], y [m], heading [rad]). Row i, column j is d pose_i / d wrench_j: m/N and m/(N m)
+    in the position rows, rad/N and rad/(N m) in the heading row. The contacts of Q stay
+    active and slide along their obstacles (the contact force adjusts; the active set is
+    held, see :func:`solve_statics`). For conservative loads the matrix is symmetric, and its
+    inverse is the tip stiffness.
+
+    Args:
+        segment: a :class:`Segment` or :class:`Arm`.
+        Q: an equilibrium of ``forces`` (say ``solve_statics(...).q``); it is solved again
+            from Q, and refused when the statics does not stay there.
+        forces, obstacles, loads, n_check: as in :func:`solve_statics`.
+    """
+    sol = solve_statics(segment, forces, obstacles, loads=loads, q0=Q, n_check=n_check)
+    Q = np.asarray(Q, dtype=float)
+    moved = float(np.max(np.abs(np.asarray(sol.q) - Q.reshape(np.shape(sol.q)))))
+    scale = float(body.length_scale(segment))
+    if sol.status != StaticsStatus.SOLVED:
+        raise ValueError(f"Q is not an equilibrium of the forces: the statics fails, {sol.reason}")
+    if moved > EQUILIBRIUM_MATCH * max(scale, 1.0):
+        raise ValueError(
+            f"Q is not an equilibrium of these forces: the statics from Q moves by {moved:.3g} "
+            "(give Q = solve_statics(...).q)"
+        )
+    forces, obs, ls, lf, _ = _check_inputs(segment, forces, obstacles, loads, Q, n_check)
+    out = {
+        "q": jnp.asarray(sol.q),
+        "active": jnp.asarray(sol.contact_active),
+        "contact_sigma": jnp.asarray(sol.contact_sigma),
+        "contact_force": jnp.asarray(sol.contact_force),
+    }
+    return np.asarray(_compliance_jit(segment, forces, obs, ls, lf, out))
 
 
 def solve_statics_batch(
