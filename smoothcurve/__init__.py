@@ -40,6 +40,7 @@ _EXPORTS = {
     "PlanStatus": ("_problem", "PlanStatus"),
     "Weights": ("_problem", "Weights"),
     "PlanResult": ("_results", "PlanResult"),
+    "plan_jacobian": ("_sensitivity", "plan_jacobian"),
     "Segment": ("_segment", "Segment"),
     "RESULTS": ("_solver", "RESULTS"),
     "Multipliers": ("_solver", "Multipliers"),

@@ -1,0 +1,89 @@
+"""The cost of a statics derivative against the statics solve itself (issue 17).
+
+    python benchmarks/gradients.py [--repeats 20]
+
+For the built-in example's forces (leaning on its obstacle) and for a free arc: the solve
+(`solve_statics`), a forward-mode Jacobian of the tip pose with respect to the two forces
+(`jacfwd`), a reverse-mode one (`jacrev`), the gradient of the tip x with respect to the
+module parameters (`grad`, EI, k_axial, L0, d) and the 3 x 3 tip compliance. Each is called
+once to compile, then timed as the median of ``--repeats`` calls. The derivatives are implicit
+(the KKT system at the solution), so each costs the solve plus a few small linear solves.
+Writes ``benchmarks/results/gradients.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+from _machine import machine, write_result
+
+import smoothcurve as sc
+
+SEG = sc.Segment()
+LEANING = (jnp.array([0.164, 51.444]), sc.Obstacles.from_list([((0.223671, 0.223591), 0.179477)]))
+FREE = (jnp.array([2.0, 30.0]), sc.Obstacles.from_list([((2.0, -2.0), 0.3)]))
+
+
+def timed(fn, repeats):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        runs.append(time.perf_counter() - t0)
+    return first, statistics.median(runs)
+
+
+def cases(forces, obstacles):
+    q0 = sc.solve_statics(SEG, forces, obstacles).q
+
+    def tip(F):
+        return sc.solve_statics(SEG, F, obstacles, q0=q0).tip_pose
+
+    def tip_x(v):
+        seg = sc.Segment(EI=v[0], k_axial=v[1], L0=v[2], d=v[3])
+        return sc.solve_statics(seg, forces, obstacles, q0=q0).tip_pose[0]
+
+    v0 = jnp.array([SEG.EI, SEG.k_axial, SEG.L0, SEG.d])
+    return {
+        "solve": lambda: sc.solve_statics(SEG, forces, obstacles, q0=q0).tip_pose,
+        "jacfwd (tip wrt forces, 3 x 2)": lambda: jax.jacfwd(tip)(forces),
+        "jacrev (tip wrt forces, 3 x 2)": lambda: jax.jacrev(tip)(forces),
+        "grad (tip x wrt EI, k_axial, L0, d)": lambda: jax.grad(tip_x)(v0),
+        "compliance (3 x 3)": lambda: sc.compliance(SEG, q0, forces, obstacles),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeats", type=int, default=20)
+    args = ap.parse_args()
+    lines = [
+        "# Statics derivatives against the statics solve",
+        "",
+        f"Machine: {machine()}, float64. Command: `python benchmarks/gradients.py --repeats "
+        f"{args.repeats}`. Median of {args.repeats} calls after a first (compiling) call; "
+        "'x solve' is the median against the same scene's solve. Called eagerly (outside "
+        "`jit`), as a user would.",
+        "",
+        "| scene | call | first call [s] | median [ms] | x solve |",
+        "|---|---|---|---|---|",
+    ]
+    for scene, (forces, obstacles) in (("leaning on the obstacle", LEANING), ("free arc", FREE)):
+        base = None
+        for name, fn in cases(forces, obstacles).items():
+            first, med = timed(fn, args.repeats)
+            base = med if base is None else base
+            lines.append(f"| {scene} | {name} | {first:.2f} | {med * 1e3:.2f} | {med / base:.2f} |")
+            print(lines[-1], flush=True)
+    write_result("gradients.md", lines)
+
+
+if __name__ == "__main__":
+    main()

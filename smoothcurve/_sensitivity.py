@@ -1,0 +1,222 @@
+"""Derivatives of a solved plan with respect to its target, its obstacles or its modules.
+
+A solved plan minimises the planner's polishing cost (the last stage: the pose error and the
+force effort, ``Weights.Q`` and ``Weights.R``)
+
+    C(v, theta) = 1/2 sum_i Q_i e_i^2 + 1/2 R |u|^2,    u = forces / force_max,
+
+over v = (u, alpha, f, sigma) on the equilibrium with its active contacts held,
+
+    h(v, theta) = [equilibrium; gap = 0 and tangency at each active contact] = 0
+
+(the statics' KKT system, ``_statics._kkt_residual``), with the actuators at a bound held there.
+Its stationarity, grad C + dh^T lambda = 0 with h = 0, is a square system in (v, lambda); the
+implicit function theorem on it gives dv/dtheta. The multipliers lambda are those of the plan:
+the least-squares solution of the stationarity at v. The derivatives hold for this active set
+(contacts and bounds), and jump where it changes.
+
+A single module has two actuators, so the tip poses its equilibria reach with a contact held
+form a surface, not a volume: a target moved off that surface is met in the least-squares
+sense of C, and the predicted tip moves by the projection of the target's step onto the
+surface. An arm of several modules reaches a neighbourhood of the target in every direction.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _body as body
+from ._obstacles import Obstacles
+from ._problem import PlanStatus
+from ._statics import _force_unit, _kkt_residual
+
+WRT = ("target", "obstacles", "segment")
+BOUND_MARGIN = 1e-9  # of force_max: an actuator this close to 0 or force_max is held at it
+POLISH_STEPS = 12  # Newton steps on the stationarity conditions before differentiating
+STATIONARY = 1e-6  # the polish may move the plan by this much (L0, rad, force_max) at most
+
+
+def _theta(problem):
+    """Every parameter as one flat vector (the target, then x, y, r of each obstacle, then EI,
+    k_axial, L0, d of each module), and how to put it back: one compiled program serves every
+    ``wrt``. Returns (theta, put, the slice of each ``wrt``)."""
+    seg, obs = problem.segment, problem.obstacles
+    names = ("EI", "k_axial", "L0", "d")  # of each module, base to tip, for an arm
+    values = jnp.stack([jnp.ravel(jnp.asarray(getattr(seg, k), dtype=float)) for k in names], 1)
+    K = obs.radii.shape[0]
+    theta = jnp.concatenate(
+        [
+            jnp.asarray(problem.target, dtype=float),
+            jnp.concatenate([obs.centers, obs.radii[:, None]], axis=1).ravel(),
+            values.ravel(),
+        ]
+    )
+    cut = (3, 3 + 3 * K)
+
+    def put(t):
+        o = t[cut[0] : cut[1]].reshape(K, 3)
+        v = t[cut[1] :].reshape(values.shape)
+        if body.is_arm(seg):
+            new = seg.replace(**{k: v[:, i] for i, k in enumerate(names)})
+        else:
+            new = seg.replace(**{k: v[0, i] for i, k in enumerate(names)})
+        return new, t[:3], Obstacles(o[:, :2], o[:, 2])
+
+    parts = {"target": slice(0, 3), "obstacles": slice(*cut), "segment": slice(cut[1], None)}
+    return theta, put, parts
+
+
+def plan_jacobian(result, wrt: str) -> dict:
+    """Derivatives of a solved plan's variables with respect to ``wrt``, its active set held.
+
+    Args:
+        result: a :class:`PlanResult` whose status is SOLVED (or VERIFICATION_FAILED: solved in
+            the model).
+        wrt: ``"target"`` (k = 3: x [m], y [m], heading [rad]), ``"obstacles"`` (k = 3 per
+            obstacle, in order: centre x, centre y [m], radius [m]) or ``"segment"`` (k = 4
+            per module, base to tip: EI [N m^2], k_axial [N/m], L0 [m], d [m]).
+
+    Returns:
+        A dict of arrays whose last axis runs over the k parameters: ``"forces"`` (M, 2, k)
+        for an arm, (2, k) for one module [N per unit]; ``"q"`` (M, n + 1, k) or (n + 1, k);
+        ``"contact_sigma"`` and ``"contact_force"`` (m, k), for the plan's m contacts
+        (``result.contacts``: arm coordinate s, and N); ``"tip_pose"`` (3, k). An actuator at
+        a bound (0 or force_max) stays there: its rows are zero. See the module docstring.
+    """
+    if wrt not in WRT:
+        raise ValueError(f"wrt must be one of {WRT}, got {wrt!r}")
+    if result.status not in (PlanStatus.SOLVED, PlanStatus.VERIFICATION_FAILED):
+        raise ValueError(
+            f"plan_jacobian needs a solved plan, got status {result.status.name.lower()}"
+        )
+    problem = result.problem
+    seg = problem.segment
+    if problem.segment.follower_force:
+        raise NotImplementedError("plan_jacobian is built for the main-text model only")
+    K = problem.obstacles.count
+    slots = [c.obstacle for c in result.contacts]
+    if len(set(slots)) != len(slots):
+        raise NotImplementedError("plan_jacobian holds one contact an obstacle")
+    active = np.zeros(K, bool)
+    s0, f0 = np.zeros(K), np.zeros(K)
+    for c in result.contacts:
+        active[c.obstacle], s0[c.obstacle], f0[c.obstacle] = True, c.s, c.force
+    shape = np.shape(result.forces)  # (2,) or (M, 2)
+    fmax = np.asarray(problem.force_max, float)
+    fmax = np.broadcast_to(fmax[:, None] if fmax.ndim else fmax, shape).reshape(-1)
+    u0 = np.asarray(result.forces, float).reshape(-1) / fmax
+    free = (u0 > BOUND_MARGIN) & (u0 < 1.0 - BOUND_MARGIN)
+    alpha0 = np.asarray(body.alpha_of(seg, jnp.asarray(result.q)))
+    x0 = np.concatenate([alpha0, f0 / float(_force_unit(seg)), s0])
+    out = _jacobian_jit(
+        problem,
+        jnp.asarray(u0),
+        jnp.asarray(x0),
+        jnp.asarray(active),
+        jnp.asarray(s0),
+        jnp.asarray(free),
+        jnp.asarray(fmax),
+    )
+    jac, at, residual = (jax.tree.map(np.asarray, v) for v in out)
+    _check_stationary(result, at, float(residual), fmax)
+    cols = _theta(problem)[2][wrt]
+    out = {k: v[..., cols] for k, v in jac.items()}
+    rows = [c.obstacle for c in result.contacts]
+    out["contact_sigma"] = out["contact_sigma"][rows]
+    out["contact_force"] = out["contact_force"][rows]
+    return out
+
+
+def _check_stationary(result, at, residual, fmax):
+    """Refuse a plan that is not a stationary point of the polishing cost (the derivatives of
+    the nearby stationary plan would be returned for it)."""
+    L0 = float(body.length_scale(result.problem.segment))
+    moved = max(
+        float(np.max(np.abs(at["q"] - np.asarray(result.q)))) / max(L0, 1.0),
+        float(np.max(np.abs(at["forces"].reshape(-1) - np.asarray(result.forces).reshape(-1))
+                     / fmax)),
+    )  # fmt: skip
+    if not np.isfinite(residual) or residual > 1e-8 or moved > STATIONARY:
+        raise ValueError(
+            "the plan is not a stationary point of the planner's cost with its contacts held "
+            f"(the stationary plan nearby differs by {moved:.3g}; KKT residual {residual:.3g}); "
+            "plan_jacobian needs a plan the planner solved"
+        )
+
+
+def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
+    theta0, put, _ = _theta(problem)
+    n_u = u0.shape[0]
+    seg0 = problem.segment
+    w = problem.weights
+
+    def physical(v, theta):
+        seg, target, obs = put(theta)
+        u = jnp.where(free, v[:n_u], u0)
+        forces = (u * fmax).reshape(body.force_shape(seg0))
+        return seg, target, obs, u, forces, v[n_u:]
+
+    def cost(v, theta):
+        seg, target, _, u, forces, x = physical(v, theta)
+        q = body.assemble(seg, x[: body.n_alpha(seg)], body.lengths(seg, forces))
+        d = body.tip_pose(seg, q) - target
+        e = jnp.stack([d[0], d[1], jnp.arctan2(jnp.sin(d[2]), jnp.cos(d[2]))])
+        e = e.at[:2].divide(body.length_scale(seg))
+        return 0.5 * jnp.sum(jnp.asarray(w.Q) * e**2) + 0.5 * w.R * jnp.sum(u**2)
+
+    def h(v, theta):
+        seg, _, obs, _, forces, x = physical(v, theta)
+        empty = jnp.zeros((0,))
+        return _kkt_residual(x, seg, forces, obs, empty, jnp.zeros((0, 2)), active, s_pin)
+
+    v0 = jnp.concatenate([u0, x0])
+    g = jax.grad(cost)(v0, theta0)
+    A = jax.jacfwd(h)(v0, theta0)
+    held = jnp.concatenate([~free, jnp.zeros(x0.shape, bool)])  # bound actuators: v_i fixed
+    g = jnp.where(held, 0.0, g)
+    A = jnp.where(held[None, :], 0.0, A)
+    lam = -jnp.linalg.lstsq(A.T, g)[0]  # the plan's multipliers
+
+    def kkt(v, lam_, theta):
+        grad_l = jax.grad(lambda v_: cost(v_, theta) + jnp.dot(lam_, h(v_, theta)))(v)
+        grad_l = jnp.where(held, v - v0, grad_l)
+        return jnp.concatenate([grad_l, h(v, theta)])
+
+    z_n = v0.shape[0]
+
+    def F(z):
+        return kkt(z[:z_n], z[z_n:], theta0)
+
+    z = jnp.concatenate([v0, lam])
+    Kz = jax.jacfwd(F)(z)  # one Jacobian, for the polish and the derivatives (the polish moves
+    # the plan by the planner's tolerance, so Kz changes by as little)
+
+    def chord(_, z):  # polish to the stationary point: the planner stops at its tolerances
+        return z - jnp.linalg.solve(Kz, F(z))
+
+    z = jax.lax.fori_loop(0, POLISH_STEPS, chord, z)
+    v0, lam = z[:z_n], z[z_n:]
+    Kt = jax.jacfwd(lambda t: kkt(v0, lam, t))(theta0)
+    dv = -jnp.linalg.solve(Kz, Kt)[:z_n]
+
+    def outputs(v, theta):
+        seg, _, _, _, forces, x = physical(v, theta)
+        n, K = body.n_alpha(seg), active.shape[0]
+        q = body.assemble(seg, x[:n], body.lengths(seg, forces))
+        return {
+            "forces": forces,
+            "q": q,
+            "tip_pose": body.tip_pose(seg, q),
+            "contact_force": jnp.where(active, x[n : n + K] * _force_unit(seg), 0.0),
+            "contact_sigma": jnp.where(active, x[n + K :], 0.0),
+        }
+
+    d_v = jax.jacfwd(outputs, argnums=0)(v0, theta0)
+    d_t = jax.jacfwd(outputs, argnums=1)(v0, theta0)
+    jac = jax.tree.map(lambda a, b: jnp.tensordot(a, dv, axes=1) + b, d_v, d_t)
+    return jac, outputs(v0, theta0), jnp.max(jnp.abs(F(z)))
+
+
+_jacobian_jit = jax.jit(_jacobian)
