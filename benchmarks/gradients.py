@@ -51,12 +51,17 @@ def cases(forces, obstacles):
         return sc.solve_statics(seg, forces, obstacles, q0=q0).tip_pose[0]
 
     v0 = jnp.array([SEG.EI, SEG.k_axial, SEG.L0, SEG.d])
+    jit_rev, jit_grad = jax.jit(jax.jacrev(tip)), jax.jit(jax.grad(tip_x))
+    jit_solve = jax.jit(tip)
     return {
         "solve": lambda: sc.solve_statics(SEG, forces, obstacles, q0=q0).tip_pose,
         "jacfwd (tip wrt forces, 3 x 2)": lambda: jax.jacfwd(tip)(forces),
         "jacrev (tip wrt forces, 3 x 2)": lambda: jax.jacrev(tip)(forces),
         "grad (tip x wrt EI, k_axial, L0, d)": lambda: jax.grad(tip_x)(v0),
         "compliance (3 x 3)": lambda: sc.compliance(SEG, q0, forces, obstacles),
+        "jit(solve)": lambda: jit_solve(forces),
+        "jit(jacrev) (tip wrt forces)": lambda: jit_rev(forces),
+        "jit(grad) (tip x wrt module parameters)": lambda: jit_grad(v0),
     }
 
 
@@ -69,8 +74,11 @@ def main():
         "",
         f"Machine: {machine()}, float64. Command: `python benchmarks/gradients.py --repeats "
         f"{args.repeats}`. Median of {args.repeats} calls after a first (compiling) call; "
-        "'x solve' is the median against the same scene's solve. Called eagerly (outside "
-        "`jit`), as a user would.",
+        "'x solve' is the median against the same scene's eager solve. The first rows are "
+        "called eagerly (outside `jit`), as a user would; the solve's program is compiled "
+        "before the table (by the warm start's solve), so its first call is already fast. "
+        "Eager reverse mode (`jacrev`, `grad`) pays a fixed ~50 ms of JAX tracing and "
+        "transposition on each call; the `jit(...)` rows compile the whole derivative once.",
         "",
         "| scene | call | first call [s] | median [ms] | x solve |",
         "|---|---|---|---|---|",

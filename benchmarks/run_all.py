@@ -37,6 +37,8 @@ BENCHMARKS = {
     "memory": ([], ["memory.md"]),
     "verdicts": ([], ["verdicts.md"]),
     "latency": ([], ["latency.md"]),
+    "scale": ([], ["scale.md"]),
+    "gradients": ([], ["gradients.md"]),
     "figures": ([], ["plan_example.png", "plan_contact_vs_free.png"]),
 }
 # names that run another name's script

@@ -679,11 +679,178 @@ above); the cell below sums it up."""),
           f"with the compile {(r.compile_s + r.solve_s) / len(rs):.2f} s a problem")"""),
 ]
 
+diff = [
+("md", """# 06 · Differentiable statics: gradients through equilibria
+
+`sc.solve_statics` is differentiable with respect to the forces, the loads, the obstacles and
+the module parameters (EI, k_axial, L0, d), under `jax.grad`, `jacfwd`, `jacrev`, `vmap` and
+`jit`. The derivatives are implicit: the implicit function theorem on the equilibrium and
+contact conditions at the solution, with its contacts held; the solver's iterations are never
+differentiated. This notebook fits a module's stiffness and moment arm to noisy marker
+positions with optax, and compares the tip compliance of a free arc with that of the same
+forces leaning on a peg. Lengths in m, forces in N."""),
+("code", """import time
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+import optax
+import smoothcurve as sc
+
+sc.enable_compilation_cache()
+seg = sc.Segment()  # EI = 1 N m^2, k_axial = 300 N/m, L0 = 1 m, d = 0.05 m
+forces = jnp.array([0.164, 51.444])  # N: the built-in example's plan, leaning on its peg
+peg = sc.Obstacles.from_list([((0.223671, 0.223591), 0.179477)])
+leaning = sc.solve_statics(seg, forces, peg)
+print(leaning.status.name, "- contact at sigma = %.4f with %.3f N" % leaning.contacts[0][:2])
+
+def tip_x(F):
+    return sc.solve_statics(seg, F, peg, q0=leaning.q).tip_pose[0]
+
+print("d tip_x / d forces =", np.asarray(jax.grad(tip_x)(forces)), "m/N")"""),
+("md", """## 1 · System identification: EI and d from marker positions
+
+Ten markers along the backbone are observed with 0.5 mm noise, in two experiments: the
+forces above, leaning on the peg, and the same with a known 1 N weight hung from the tip.
+The weight matters: under actuation and contact alone the shape depends on d/EI only
+(doubling both doubles the actuator couple and the contact force, and leaves the shape), so
+only a known load separates the two."""),
+("code", """true = {"EI": 1.0, "d": 0.05}
+markers = jnp.linspace(0.1, 1.0, 10)  # arc fractions of the markers
+experiments = [None, (jnp.array([1.0]), jnp.array([[0.0, -1.0]]))]  # no load; 1 N at the tip
+noise = 5e-4  # m
+
+def observe(EI, d, q0s):
+    seg_ = sc.Segment(EI=EI, d=d)
+    pts, qs = [], []
+    for loads, q0 in zip(experiments, q0s):
+        sol = sc.solve_statics(seg_, forces, peg, loads=loads, q0=q0)
+        pts.append(jax.vmap(lambda s: sc.point(seg_, sol.q, s))(markers))
+        qs.append(sol.q)
+    return jnp.concatenate(pts), qs
+
+clean, _ = observe(true["EI"], true["d"], (leaning.q, leaning.q))
+observed = np.asarray(clean) + noise * np.random.default_rng(0).standard_normal(clean.shape)
+print(observed.shape[0], "observed marker positions")"""),
+("md", """**Gradient descent with optax.** Adam on log EI and log d (positive by construction), from
+a start 60 % too stiff and 30 % short of the moment arm. Each step re-solves both equilibria
+(warm, from the last step's shapes) and differentiates them implicitly."""),
+("code", """def loss(p, q0s):
+    pts, qs = observe(jnp.exp(p[0]), jnp.exp(p[1]), q0s)
+    return jnp.mean(jnp.sum((pts - observed) ** 2, axis=1)), qs
+
+start = jnp.log(jnp.array([1.6, 0.035]))
+p, q0s = start, [leaning.q, leaning.q]
+opt = optax.adam(0.03)
+state = opt.init(p)
+value_and_grad = jax.value_and_grad(loss, has_aux=True)
+history = []
+t0 = time.perf_counter()
+for step in range(240):
+    (value, q0s), g = value_and_grad(p, q0s)
+    updates, state = opt.update(g, state)
+    p = optax.apply_updates(p, updates)
+    history.append((float(value), *np.exp(np.asarray(p))))
+adam_s = time.perf_counter() - t0
+EI_adam, d_adam = np.exp(np.asarray(p))
+print(f"optax adam: EI = {EI_adam:.4f} N m^2, d = {d_adam:.5f} m (true 1 and 0.05), d/EI = "
+      f"{d_adam / EI_adam:.5f} m/(N m^2); rms misfit {np.sqrt(history[-1][0]) * 1e3:.3f} mm; "
+      f"{adam_s:.1f} s for {len(history)} steps")"""),
+("md", """Adam finds the ratio d/EI within a few dozen steps, then crawls along the narrow valley in
+which the two move together: the tip weight fixes their scale only weakly. The exact
+Jacobian of the marker residuals (`jax.jacfwd` through both solves) gives a Gauss–Newton
+method instead; with Levenberg–Marquardt damping it converges in a handful of iterations."""),
+("code", """def residuals_and_shapes(p, q0s):
+    pts, qs = observe(jnp.exp(p[0]), jnp.exp(p[1]), q0s)
+    return (pts - observed).ravel(), qs
+
+t0 = time.perf_counter()
+p, q0s = start, [leaning.q, leaning.q]
+r, q0s = residuals_and_shapes(p, q0s)
+cost, damping, iterations = float(r @ r), 1e-3, 0
+while iterations < 30:
+    iterations += 1
+    J = jax.jacfwd(lambda p_: residuals_and_shapes(p_, q0s)[0])(p)  # (40, 2), exact
+    A, b = J.T @ J, J.T @ r
+    step = -jnp.linalg.solve(A + damping * jnp.diag(jnp.diag(A)), b)
+    r_new, q_new = residuals_and_shapes(p + step, q0s)
+    if float(r_new @ r_new) < cost:
+        p, r, q0s, cost, damping = p + step, r_new, q_new, float(r_new @ r_new), damping / 3
+    else:
+        damping *= 4
+    if float(jnp.max(jnp.abs(step))) < 1e-8:
+        break
+lm_s = time.perf_counter() - t0
+EI_lm, d_lm = np.exp(np.asarray(p))
+print(f"Levenberg-Marquardt, exact Jacobian: EI = {EI_lm:.4f} N m^2, d = {d_lm:.5f} m; rms misfit "
+      f"{np.sqrt(cost / len(markers) / 2) * 1e3:.3f} mm; {iterations} iterations, {lm_s:.1f} s "
+      "(its first Jacobian compiles)")"""),
+("md", """The same fit with SciPy's `least_squares` on the marker residuals, its Jacobian by finite
+differences of re-solved statics (what one does without derivatives)."""),
+("code", """from scipy.optimize import least_squares
+
+def residuals(lp):
+    pts, _ = observe(np.exp(lp[0]), np.exp(lp[1]), (leaning.q, leaning.q))
+    return (np.asarray(pts) - observed).ravel()
+
+t0 = time.perf_counter()
+fit = least_squares(residuals, np.asarray(start), diff_step=1e-6)
+scipy_s = time.perf_counter() - t0
+EI_ls, d_ls = np.exp(fit.x)
+rms = np.sqrt(np.mean(np.sum(fit.fun.reshape(-1, 2) ** 2, axis=1)))
+print(f"scipy least_squares: EI = {EI_ls:.4f} N m^2, d = {d_ls:.5f} m; rms misfit {rms * 1e3:.3f} mm; "
+      f"{fit.nfev} residual and {fit.njev} Jacobian evaluations, {scipy_s:.1f} s")
+
+h = np.asarray(history)
+fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+axes[0].semilogy(np.sqrt(h[:, 0]) * 1e3, label="Adam")
+axes[0].axhline(np.sqrt(cost / len(markers) / 2) * 1e3, color="k", ls=":", label="least-squares optimum")
+axes[0].set_xlabel("Adam step"); axes[0].set_ylabel("rms misfit [mm]"); axes[0].legend()
+axes[1].plot(h[:, 1], h[:, 2], ".-", ms=3, label="Adam path")
+axes[1].plot([true["EI"]], [true["d"]], "k*", ms=12, label="true")
+axes[1].plot([EI_lm], [d_lm], "g^", mfc="none", ms=10, label="Levenberg-Marquardt (exact J)")
+axes[1].plot([EI_ls], [d_ls], "rs", mfc="none", label="SciPy least squares (FD J)")
+axes[1].set_xlabel("EI [N m²]"); axes[1].set_ylabel("d [m]"); axes[1].legend(fontsize=8)
+fig.tight_layout()
+plt.show()"""),
+("md", """Levenberg–Marquardt with the exact Jacobian and SciPy with finite differences land on the
+same least-squares optimum, within the noise of the truth; Adam gets the ratio but not yet the
+scale. Derivatives through the equilibrium make the second-order method cheap: each
+iteration is two solves and one forward-mode Jacobian, with no step size to tune."""),
+("md", """## 2 · Compliance: a free arc against the same forces leaning on a peg
+
+`sc.compliance` is d(tip pose)/d(tip wrench) at an equilibrium with its contacts held, for a
+dead tip force (Fx, Fy) and a tip couple Mz. Leaning on the peg, the backbone is held at the
+contact: the tip is stiffer, most of all across the arm."""),
+("code", """free = sc.solve_statics(seg, forces)  # the same forces, the peg taken away
+C_free = sc.compliance(seg, free.q, forces)
+C_lean = sc.compliance(seg, leaning.q, forces, peg)
+np.set_printoptions(precision=4, suppress=True)
+print("compliance [m/N, m/(N m); rad/N, rad/(N m)], free arc:\\n", C_free)
+print("leaning on the peg:\\n", C_lean)
+fig, ax = plt.subplots(figsize=(6, 6))
+t = np.linspace(0, 2 * np.pi, 100)
+for name, sol, C, color in (("free", free, C_free, "C0"), ("leaning", leaning, C_lean, "C1")):
+    pts = np.asarray(sc.backbone(seg, sol.q, 201))
+    ax.plot(pts[:, 0], pts[:, 1], color=color, label=f"{name}: principal compliances "
+            f"{', '.join(f'{v:.3f}' for v in np.linalg.eigvalsh(C[:2, :2]))} m/N")
+    w, V = np.linalg.eigh(C[:2, :2])
+    ellipse = (V @ np.diag(np.sqrt(w)) @ np.stack([np.cos(t), np.sin(t)])).T * 0.3
+    tip = np.asarray(sol.tip_pose[:2])
+    ax.plot(tip[0] + ellipse[:, 0], tip[1] + ellipse[:, 1], color=color, ls="--")
+c = np.asarray(peg.centers[0]); r = float(peg.radii[0])
+ax.add_patch(plt.Circle(c, r, color="gray", alpha=0.4))
+ax.set_aspect("equal"); ax.grid(alpha=0.3); ax.legend(fontsize=8, loc="lower right")
+ax.set_title("tip compliance ellipses (sqrt of the principal compliances, scaled)")
+plt.show()"""),
+]
+
 NOTEBOOKS = {
     "01_model_tour": tour,
     "02_gradient_checks": grad,
     "03_planning_behind_an_obstacle": planning,
     "04_batch_and_sweep": batch,
+    "06_differentiable_statics": diff,
 }
 which = sys.argv[1:] or list(NOTEBOOKS)
 unknown = sorted(set(which) - set(NOTEBOOKS))

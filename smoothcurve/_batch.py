@@ -97,6 +97,8 @@ def parse_line(number: int, text: str) -> Line:
         problem, _ = parse_problem(data)
     except (ValueError, TypeError) as err:  # ConfigError is a ValueError
         return Line(number, pid, error=one_line(err))
+    except Exception as err:  # noqa: BLE001 (one odd line must not stop the batch)
+        return Line(number, pid, error=f"unexpected {type(err).__name__}: {one_line(err)}")
     return Line(number, pid, problem=problem)
 
 

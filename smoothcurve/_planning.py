@@ -669,7 +669,7 @@ def plan_batch(
     chunk: int = START_CHUNK,
     devices=None,
 ) -> list[PlanResult]:
-    """Plan many problems at once: one compiled call over problems x starts (a nested ``vmap``).
+    """Plan many problems at once: one compiled call over problems x starts (a ``vmap`` of rows).
 
     The problems must share :attr:`PlanningProblem.key` (modes, contacts, check points and the
     number of obstacles); their targets, obstacles, bounds, weights and segment values may differ.
