@@ -11,9 +11,13 @@ over v = (u, alpha, f, sigma) on the equilibrium with its active contacts held,
 
 (the statics' KKT system, ``_statics._kkt_residual``), with the actuators at a bound held there.
 Its stationarity, grad C + dh^T lambda = 0 with h = 0, is a square system in (v, lambda); the
-implicit function theorem on it gives dv/dtheta. The multipliers lambda are those of the plan:
-the least-squares solution of the stationarity at v. The derivatives hold for this active set
-(contacts and bounds), and jump where it changes.
+implicit function theorem on it, linearised at the plan, gives dv/dtheta. The multipliers
+lambda are the least-squares solution of the stationarity at the plan. A plan is accepted as
+it is: an arm's plan reaches its target with forces that are only roughly the cheapest (the
+effort weight R is small, so the cost is flat along the arm's redundant directions), and the
+derivative then follows the linearised constraints exactly (equilibrium, contacts, and the tip
+through the pose-error weight) and the cost's preference among the redundant directions.
+The derivatives hold for this active set (contacts and bounds), and jump where it changes.
 
 A single module has two actuators, so the tip poses its equilibria reach with a contact held
 form a surface, not a volume: a target moved off that surface is met in the least-squares
@@ -34,8 +38,7 @@ from ._statics import _force_unit, _kkt_residual
 
 WRT = ("target", "obstacles", "segment")
 BOUND_MARGIN = 1e-9  # of force_max: an actuator this close to 0 or force_max is held at it
-POLISH_STEPS = 12  # Newton steps on the stationarity conditions before differentiating
-STATIONARY = 1e-6  # the polish may move the plan by this much (L0, rad, force_max) at most
+EQUILIBRIUM = 1e-6  # largest scaled equilibrium and contact residual of a plan it accepts
 
 
 def _theta(problem):
@@ -119,31 +122,18 @@ def plan_jacobian(result, wrt: str) -> dict:
         jnp.asarray(free),
         jnp.asarray(fmax),
     )
-    jac, at, residual = (jax.tree.map(np.asarray, v) for v in out)
-    _check_stationary(result, at, float(residual), fmax)
+    jac, residual = (jax.tree.map(np.asarray, v) for v in out)
+    if not np.isfinite(residual) or residual > EQUILIBRIUM:
+        raise ValueError(
+            "the plan is not an equilibrium with its contacts (scaled residual "
+            f"{float(residual):.3g}); plan_jacobian needs a plan the planner solved"
+        )
     cols = _theta(problem)[2][wrt]
     out = {k: v[..., cols] for k, v in jac.items()}
     rows = [c.obstacle for c in result.contacts]
     out["contact_sigma"] = out["contact_sigma"][rows]
     out["contact_force"] = out["contact_force"][rows]
     return out
-
-
-def _check_stationary(result, at, residual, fmax):
-    """Refuse a plan that is not a stationary point of the polishing cost (the derivatives of
-    the nearby stationary plan would be returned for it)."""
-    L0 = float(body.length_scale(result.problem.segment))
-    moved = max(
-        float(np.max(np.abs(at["q"] - np.asarray(result.q)))) / max(L0, 1.0),
-        float(np.max(np.abs(at["forces"].reshape(-1) - np.asarray(result.forces).reshape(-1))
-                     / fmax)),
-    )  # fmt: skip
-    if not np.isfinite(residual) or residual > 1e-8 or moved > STATIONARY:
-        raise ValueError(
-            "the plan is not a stationary point of the planner's cost with its contacts held "
-            f"(the stationary plan nearby differs by {moved:.3g}; KKT residual {residual:.3g}); "
-            "plan_jacobian needs a plan the planner solved"
-        )
 
 
 def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
@@ -190,14 +180,7 @@ def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
         return kkt(z[:z_n], z[z_n:], theta0)
 
     z = jnp.concatenate([v0, lam])
-    Kz = jax.jacfwd(F)(z)  # one Jacobian, for the polish and the derivatives (the polish moves
-    # the plan by the planner's tolerance, so Kz changes by as little)
-
-    def chord(_, z):  # polish to the stationary point: the planner stops at its tolerances
-        return z - jnp.linalg.solve(Kz, F(z))
-
-    z = jax.lax.fori_loop(0, POLISH_STEPS, chord, z)
-    v0, lam = z[:z_n], z[z_n:]
+    Kz = jax.jacfwd(F)(z)
     Kt = jax.jacfwd(lambda t: kkt(v0, lam, t))(theta0)
     dv = -jnp.linalg.solve(Kz, Kt)[:z_n]
 
@@ -216,7 +199,7 @@ def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
     d_v = jax.jacfwd(outputs, argnums=0)(v0, theta0)
     d_t = jax.jacfwd(outputs, argnums=1)(v0, theta0)
     jac = jax.tree.map(lambda a, b: jnp.tensordot(a, dv, axes=1) + b, d_v, d_t)
-    return jac, outputs(v0, theta0), jnp.max(jnp.abs(F(z)))
+    return jac, jnp.max(jnp.abs(h(v0, theta0)))
 
 
 _jacobian_jit = jax.jit(_jacobian)

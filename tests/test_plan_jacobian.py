@@ -114,8 +114,34 @@ def test_bad_requests_are_refused(solved):
     import dataclasses
 
     bent = dataclasses.replace(solved, forces=np.asarray(solved.forces) * 1.01)
-    with pytest.raises(ValueError, match="not a stationary point"):
+    with pytest.raises(ValueError, match="not an equilibrium"):
         sc.plan_jacobian(bent, "target")
     unsolved = dataclasses.replace(solved, status=sc.PlanStatus.NOT_REACHED)
     with pytest.raises(ValueError, match="needs a solved plan"):
         sc.plan_jacobian(unsolved, "target")
+
+
+def test_an_arm_follows_a_moved_target_in_every_direction_to_second_order():
+    """Three modules (six actuators) reach a neighbourhood of the target: the tip follows any
+    small step of the target, and the predicted plan stays an equilibrium on its contact."""
+    problem, _ = load_problem(example_path("three_modules"))
+    result = sc.plan(problem, jax.random.key(0), 16, verify=False)
+    assert result.status == sc.PlanStatus.SOLVED and len(result.contacts) == 1
+    jac = sc.plan_jacobian(result, "target")
+    assert jac["forces"].shape == (3, 2, 3) and jac["q"].shape == (3, 4, 3)
+    np.testing.assert_allclose(jac["tip_pose"], np.eye(3), atol=1e-3)
+    arm = problem.segment
+    step = np.array([0.6, -0.5, 0.3]) / np.linalg.norm([0.6, -0.5, 0.3])
+    out = []
+    for h in (2e-3, 1e-3):
+        delta = h * step
+        forces = np.asarray(result.forces) + jac["forces"] @ delta
+        Q = np.asarray(result.q) + jac["q"] @ delta
+        s = np.array([c.s for c in result.contacts]) + jac["contact_sigma"] @ delta
+        f = np.array([c.force for c in result.contacts]) + jac["contact_force"] @ delta
+        r = np.asarray(sc.equilibrium_residual(arm, Q, forces, contacts=(s, f)))
+        tip = np.asarray(sc.tip_pose(arm, Q))
+        out.append((np.max(np.abs(r)), np.linalg.norm(tip - np.asarray(result.tip_pose) - delta)))
+    (r1, t1), (r2, t2) = out
+    assert r2 < 1e-4 and t2 < 1e-5
+    assert r1 / r2 > 3.0 and t1 / t2 > 3.0
