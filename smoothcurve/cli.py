@@ -441,6 +441,15 @@ def _on_sigint(signum, frame):
     raise KeyboardInterrupt
 
 
+def _unraisable(hook_args) -> None:
+    """An interrupt raised where Python cannot propagate it (a garbage-collection callback, such
+    as JAX's ``_xla_gc_callback``, or a finalizer) is kept in ``_pending`` and raised again by
+    _checkpoint(): it is not printed as an "Exception ignored" traceback."""
+    if isinstance(hook_args.exc_value, (KeyboardInterrupt, _Terminated)):
+        return
+    sys.__unraisablehook__(hook_args)
+
+
 def _checkpoint() -> None:
     """Raise an interrupt that arrived and was swallowed on the way (see ``_pending``)."""
     if _pending:
@@ -456,6 +465,7 @@ def main(argv=None) -> int:
         if in_main
         else None
     )
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _unraisable
     _pending.clear()
     try:
         code = args.func(args)
@@ -480,6 +490,7 @@ def main(argv=None) -> int:
         )
         return EXIT_NOT_SOLVED
     finally:
+        sys.unraisablehook = previous_hook
         if in_main:
             signal.signal(signal.SIGTERM, previous[0])
             signal.signal(signal.SIGINT, previous[1])

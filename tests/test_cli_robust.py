@@ -185,3 +185,33 @@ def test_an_interrupt_swallowed_on_the_way_still_stops_the_run(monkeypatch, tmp_
     out = tmp_path / "plan.json"
     assert cli.main(["plan", "--example", "--json", str(out)]) == cli.EXIT_INTERRUPTED
     assert not out.exists()
+
+
+def test_an_interrupt_inside_a_gc_callback_stops_the_run_without_a_traceback(
+    monkeypatch, tmp_path, capsys
+):
+    """A signal that lands in a garbage-collection callback (JAX registers one) or a finalizer
+    cannot propagate: Python would print "Exception ignored ... Traceback". The CLI keeps the
+    interrupt, prints nothing of the kind, and stops before writing anything."""
+    import gc
+
+    from smoothcurve import cli
+
+    class Finalized:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler raises inside __del__
+            time.sleep(0.5)
+
+    def interrupted_in_a_finalizer(args):
+        Finalized()
+        gc.collect()
+        cli._write_json(args.json, {"q": [0.0]})
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_plan", interrupted_in_a_finalizer)
+    out = tmp_path / "plan.json"
+    assert cli.main(["plan", "--example", "--json", str(out)]) == cli.EXIT_TERMINATED
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "Exception ignored" not in err
+    assert err.strip().splitlines() == ["terminated (SIGTERM): stopped, no partial output left"]
