@@ -57,7 +57,7 @@ from ._results import (  # noqa: F401 (re-exported)
     _summarise_as,
     _verified,
 )
-from ._sharding import resolve_devices, run_sharded
+from ._sharding import pad_rows, resolve_devices, run_sharded
 from ._solver import SolverOptions, solve_constrained
 from ._tolerances import Tolerances
 from ._verify import _exact_rod_or_none
@@ -542,12 +542,9 @@ def _chunked_vmap(fn, xs, chunk: int):
     if n <= chunk:
         return jax.vmap(fn)(xs)
     k = -(-n // chunk)
-
-    def split(a):
-        pad = jnp.broadcast_to(a[:1], (k * chunk - n, *a.shape[1:]))
-        return jnp.concatenate([a, pad]).reshape(k, chunk, *a.shape[1:])
-
-    out = jax.lax.map(jax.vmap(fn), jax.tree.map(split, xs))
+    padded, _ = pad_rows(xs, chunk)
+    split = jax.tree.map(lambda a: a.reshape(k, chunk, *a.shape[1:]), padded)
+    out = jax.lax.map(jax.vmap(fn), split)
     return jax.tree.map(lambda a: a.reshape(k * chunk, *a.shape[2:])[:n], out)
 
 

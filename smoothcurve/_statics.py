@@ -612,6 +612,12 @@ def _solve_jvp(treedef, n_check, primals, tangents):
     return out, d_out
 
 
+def _kkt_unknowns(seg, out):
+    """The unknowns x = [alpha, f / (EI/L0^2), sigma] of ``_kkt_residual`` at a solution."""
+    f = out["contact_force"] / _force_unit(seg)
+    return jnp.concatenate([body.alpha_of(seg, out["q"]), f, out["contact_sigma"]])
+
+
 def _implicit_tangents(out, leaves, d_leaves, treedef):
     """Tangents of q, the tip pose and the contacts: the implicit function theorem on the
     KKT system ``_kkt_residual(x, *theta, active, sigma) = 0`` of the answer's active set,
@@ -621,9 +627,7 @@ def _implicit_tangents(out, leaves, d_leaves, treedef):
     seg = theta[0]
     n, K = body.n_alpha(seg), theta[2].radii.shape[0]
     active, s_star = out["active"], out["contact_sigma"]
-    x = jnp.concatenate(
-        [body.alpha_of(seg, out["q"]), out["contact_force"] / _force_unit(seg), s_star]
-    )
+    x = _kkt_unknowns(seg, out)
 
     def res(x_, th):
         return _kkt_residual(x_, *th, active, s_star)
@@ -860,9 +864,7 @@ def solve_statics(
 def _compliance(seg, forces, obs, ls, lf, out):
     n = body.n_alpha(seg)
     active, s_star = out["active"], out["contact_sigma"]
-    x = jnp.concatenate(
-        [body.alpha_of(seg, out["q"]), out["contact_force"] / _force_unit(seg), s_star]
-    )
+    x = _kkt_unknowns(seg, out)
 
     def tip(a):
         return body.tip_pose(seg, _q_of(seg, forces, a))
