@@ -687,7 +687,8 @@ the module parameters (EI, k_axial, L0, d), under `jax.grad`, `jacfwd`, `jacrev`
 `jit`. The derivatives are implicit: the implicit function theorem on the equilibrium and
 contact conditions at the solution, with its contacts held; the solver's iterations are never
 differentiated. This notebook fits a module's stiffness and moment arm to noisy marker
-positions with optax, and compares the tip compliance of a free arc with that of the same
+positions with optax, places a peg so that a plan needs the least actuator effort (descending
+through `sc.plan_jacobian`), and compares the tip compliance of a free arc with that of the same
 forces leaning on a peg. Lengths in m, forces in N."""),
 ("code", """import time
 import jax
@@ -817,7 +818,91 @@ plt.show()"""),
 same least-squares optimum, within the noise of the truth; Adam gets the ratio but not yet the
 scale. Derivatives through the equilibrium make the second-order method cheap: each
 iteration is two solves and one forward-mode Jacobian, with no step size to tune."""),
-("md", """## 2 · Compliance: a free arc against the same forces leaning on a peg
+("md", """## 2 · Design: where to put a peg so that the arm needs the least effort
+
+A target at (0.611, 0.770) m, position only (the heading has no weight), can be reached by a
+free arc with N = (3.57, 35.43) N, an effort |N|² of 1268 N². A peg of radius 0.15 m that the
+arm leans on can lower that a great deal. The peg is mounted on a plate, so its centre must stay
+in the box [0.55, 0.75] × [0.35, 0.55] m. For a peg in contact the plan is isolated, so the
+effort is a function of the peg's centre c, and `sc.plan_jacobian(result, "obstacles")` gives
+its gradient, d|N|²/dc = 2 Nᵀ dN/dc. Projected Adam descends on c. Each step re-plans from
+scratch (32 starts, one compiled program), so a change of the active set (the contact released,
+or another branch) is found by the planner, not assumed by the linearisation; the step before
+also predicts the new forces to first order, which checks the derivative as the descent goes."""),
+("code", """target = jnp.array([0.6113599, 0.7704102, 0.0])
+position_only = sc.Weights(Q=(1e2, 1e2, 0.0))
+any_heading = sc.Tolerances(heading=4.0)  # rad: no heading requirement
+lower, upper = jnp.array([0.55, 0.35]), jnp.array([0.75, 0.55])
+
+def peg_problem(c):
+    return sc.PlanningProblem(seg, target, sc.Obstacles.from_list([(tuple(map(float, c)), 0.15)]),
+                              weights=position_only)
+
+free_plan = sc.plan(peg_problem((5.0, 5.0)), 0, 32, contact=False, tolerances=any_heading, exact=False)
+free_effort = float(np.sum(free_plan.forces ** 2))
+print("free arc:", free_plan.status.name, "N =", free_plan.forces.round(3), f"effort {free_effort:.0f} N^2")
+
+c = jnp.array([0.70, 0.40])
+opt = optax.adam(1e-2, b1=0.5)
+state = opt.init(c)
+path, prediction_errors, previous = [], [], None
+t0 = time.perf_counter()
+for step in range(60):
+    r = sc.plan(peg_problem(c), 0, 32, tolerances=any_heading, exact=False)
+    if r.status != sc.PlanStatus.SOLVED:
+        print(f"step {step}: {r.status.name} at c = {np.asarray(c)}; keeping the last design")
+        break
+    held = [(k.obstacle, k.module) for k in r.contacts]
+    if previous is not None and held != previous["held"]:
+        print(f"step {step}: the active set changed from {previous['held']} to {held}")
+    J = sc.plan_jacobian(r, "obstacles")["forces"][:, :2]  # dN/dc (2, 2)
+    if previous is not None and held == previous["held"]:
+        predicted = previous["N"] + previous["J"] @ (np.asarray(c) - previous["c"])
+        prediction_errors.append(float(np.max(np.abs(predicted - r.forces))))
+    effort = float(np.sum(r.forces ** 2))
+    path.append((*np.asarray(c), effort, r))
+    previous = {"N": r.forces, "J": J, "c": np.asarray(c), "held": held}
+    grad = jnp.asarray(2.0 * r.forces @ J)
+    updates, state = opt.update(grad, state)
+    c_new = optax.projections.projection_box(optax.apply_updates(c, updates), lower, upper)
+    if float(jnp.max(jnp.abs(c_new - c))) < 1e-5:
+        break
+    c = c_new
+design_s = time.perf_counter() - t0
+x_best, y_best, effort_best, best_plan = min(path, key=lambda p: p[2])
+print(f"{len(path)} plans in {design_s:.1f} s (the first compiles the planner and plan_jacobian)")
+print(f"start c = (0.700, 0.400) m: effort {path[0][2]:.1f} N^2; best c = ({x_best:.4f}, {y_best:.4f}) m: "
+      f"effort {effort_best:.1f} N^2, N = {best_plan.forces.round(3)} N, contact {best_plan.contacts[0].force:.3f} N "
+      f"at sigma = {best_plan.contacts[0].sigma:.3f}")
+print(f"first-order prediction of the re-planned forces, worst error over the descent: "
+      f"{max(prediction_errors):.2e} N")"""),
+("code", """fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+ax = axes[0]
+for (x, y, e, r), color, name in ((path[0], "C0", "start"), (min(path, key=lambda p: p[2]), "C3", "best")):
+    pts = np.asarray(sc.backbone(seg, r.q, 201))
+    ax.plot(pts[:, 0], pts[:, 1], color=color, label=f"{name}: |N|² = {e:.0f} N²")
+    ax.add_patch(plt.Circle((x, y), 0.15, color=color, alpha=0.25))
+free_pts = np.asarray(sc.backbone(seg, free_plan.q, 201))
+ax.plot(free_pts[:, 0], free_pts[:, 1], "k:", label=f"free arc: {free_effort:.0f} N²")
+ax.add_patch(plt.Rectangle(lower, *(upper - lower), fill=False, ls="--", color="gray", label="mounting box"))
+xy = np.array([(p[0], p[1]) for p in path])
+ax.plot(xy[:, 0], xy[:, 1], ".-", color="gray", ms=3, label="peg centre path")
+ax.plot(*np.asarray(target[:2]), "k*", ms=12)
+ax.set_aspect("equal"); ax.grid(alpha=0.3); ax.legend(fontsize=8, loc="lower left")
+ax.set_title("the arm leaning on its peg")
+axes[1].semilogy([p[2] for p in path], ".-")
+axes[1].axhline(free_effort, color="k", ls=":", label="free arc")
+axes[1].set_xlabel("descent step"); axes[1].set_ylabel("actuator effort |N|² [N²]"); axes[1].legend()
+fig.tight_layout()
+plt.show()"""),
+("md", """Leaning on a well-placed peg, the contact force does much of the bending that the
+actuators would otherwise do, so the effort falls far below the free arc's. The descent moves
+the peg down and towards the base along a valley in which the contact force grows; it has not
+settled after 60 steps, and with more it would run into the mounting box, which then decides
+the design. The first-order predictions of each re-planned force agree to a fraction of a
+newton at steps of up to a centimetre (the error is second order in the step); they would not
+across a change of active set, which is why each step re-plans."""),
+("md", """## 3 · Compliance: a free arc against the same forces leaning on a peg
 
 `sc.compliance` is d(tip pose)/d(tip wrench) at an equilibrium with its contacts held, for a
 dead tip force (Fx, Fy) and a tip couple Mz. Leaning on the peg, the backbone is held at the
