@@ -29,7 +29,7 @@ class ConfigError(ValueError):
 
 
 # section -> {key: (required, kind)}; kind is "pos" (finite > 0), "int+" (integer >= 1),
-# "float", "bool", "vec2", "vec3"
+# "nonneg" (finite >= 0), "float", "bool", "vec2", "vec3", "points" (>= 3 vec2)
 _SCHEMA = {
     "segment": {
         "EI": (True, "pos"),
@@ -51,7 +51,18 @@ _SCHEMA = {
     "arm": {"modules": (True, "int+")},
 }
 MAX_MODULES = 64  # an arm of more modules is refused (its programs grow with M)
-_OBSTACLE = {"center": (True, "vec2"), "radius": (True, "pos")}
+_OBSTACLES = {  # [[obstacles]] type -> its keys (model.md §9)
+    "circle": {"center": (True, "vec2"), "radius": (True, "pos")},
+    "halfplane": {"point": (True, "vec2"), "normal": (True, "vec2")},
+    "box": {
+        "center": (True, "vec2"),
+        "size": (True, "vec2"),
+        "angle": (False, "float"),
+        "rounding": (False, "nonneg"),
+    },
+    "polygon": {"vertices": (True, "points"), "rounding": (False, "nonneg")},
+    "capsule": {"a": (True, "vec2"), "b": (True, "vec2"), "radius": (True, "pos")},
+}
 _PRESSURE_UNITS = {"psi": 6894.757293168, "kPa": 1e3, "Pa": 1.0}  # Pa per unit
 DEFAULTS = {
     "force_max": 60.0,
@@ -118,6 +129,10 @@ def _value(where: str, value, kind: str):
         if not _INT_MIN <= value <= _INT_MAX:
             bad(f"must fit in a 64-bit integer ({_INT_MIN} .. {_INT_MAX})")
         return value
+    if kind == "points":
+        if not isinstance(value, list) or len(value) < 3:
+            bad("must be a list of at least 3 [x, y] points")
+        return [_value(f"{where}[{i}]", v, "vec2") for i, v in enumerate(value)]
     if kind in ("vec2", "vec3"):
         n = int(kind[-1])
         if not isinstance(value, list) or len(value) != n:
@@ -129,6 +144,8 @@ def _value(where: str, value, kind: str):
         bad("must be finite")
     if kind == "pos" and value <= 0:
         bad("must be > 0")
+    if kind == "nonneg" and value < 0:
+        bad("must be >= 0")
     if abs(value) > MAX_MAGNITUDE:  # exact for any int, so no OverflowError below
         bad(f"must be at most {MAX_MAGNITUDE:g} in magnitude")
     return float(value)
@@ -147,6 +164,28 @@ def _section(data: dict, name: str, schema: dict, where: str) -> dict:
         elif required:
             raise ConfigError(f"{where}.{key}: missing required key")
     return out
+
+
+def _obstacle(data, where: str) -> dict:
+    """One [[obstacles]] table: its ``type`` (default "circle") and that type's keys."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: must be a table, got {_show(data)}")
+    data = dict(data)
+    kind = data.pop("type", "circle")
+    if kind not in _OBSTACLES:
+        raise ConfigError(
+            f"{where}.type: must be one of {', '.join(_OBSTACLES)}, got {_show(kind)}"
+        )
+    return {"type": kind, **_section(data, "obstacles", _OBSTACLES[kind], where)}
+
+
+def _obstacles(shapes: list) -> Obstacles:
+    """The obstacles of the file; a shape's own check (a clockwise polygon, a zero normal, ...)
+    names the obstacle and the key."""
+    try:
+        return Obstacles.from_list(shapes)
+    except ValueError as err:
+        raise ConfigError(f"obstacles: {one_line(err)}") from None
 
 
 def pressure_to_pa(value, units: str):
@@ -220,14 +259,12 @@ def parse_problem(
         raise ConfigError(
             f"obstacles: must be an array of tables ([[obstacles]]), got {_show(obstacles_raw)}"
         )
-    circles = [
-        _section(o, "obstacles", _OBSTACLE, f"obstacles[{i}]") for i, o in enumerate(obstacles_raw)
-    ]
+    shapes = [_obstacle(o, f"obstacles[{i}]") for i, o in enumerate(obstacles_raw)]
     try:
         problem = PlanningProblem(
             segment=segment,
             target=target,
-            obstacles=Obstacles.from_list(circles),
+            obstacles=_obstacles(shapes),
             force_max=act.get("force_max", DEFAULTS["force_max"]),
             contact_force_max=con.get("force_max", DEFAULTS["contact_force_max"]),
             n_contacts=con.get("points", DEFAULTS["points"]),

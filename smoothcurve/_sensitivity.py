@@ -27,12 +27,13 @@ surface. An arm of several modules reaches a neighbourhood of the target in ever
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._obstacles import Obstacles
 from ._problem import PlanStatus
 from ._statics import _force_unit, _kkt_residual
 
@@ -65,7 +66,7 @@ def _theta(problem):
             new = seg.replace(**{k: v[:, i] for i, k in enumerate(names)})
         else:
             new = seg.replace(**{k: v[0, i] for i, k in enumerate(names)})
-        return new, t[:3], Obstacles(o[:, :2], o[:, 2])
+        return new, t[:3], dataclasses.replace(obs, centers=o[:, :2], radii=o[:, 2])
 
     parts = {"target": slice(0, 3), "obstacles": slice(*cut), "segment": slice(cut[1], None)}
     return theta, put, parts
@@ -78,7 +79,9 @@ def plan_jacobian(result, wrt: str) -> dict:
         result: a :class:`PlanResult` whose status is SOLVED (or VERIFICATION_FAILED: solved in
             the model).
         wrt: ``"target"`` (k = 3: x [m], y [m], heading [rad]), ``"obstacles"`` (k = 3 per
-            obstacle, in order: centre x, centre y [m], radius [m]) or ``"segment"`` (k = 4
+            obstacle, in order: centre x, centre y [m], radius [m]; for a shape other than a
+            circle, its reference point (``Obstacles.centers``: a translation of the whole
+            shape) and its rounding ``Obstacles.radii``) or ``"segment"`` (k = 4
             per module, base to tip: EI [N m^2], k_axial [N/m], L0 [m], d [m]).
 
     Returns:

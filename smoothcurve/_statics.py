@@ -54,7 +54,15 @@ import numpy as np
 from . import _body as body
 from . import _chain as chain
 from ._energy import _normal, as_loads
-from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps, min_gap
+from ._obstacles import (
+    Obstacles,
+    check_base_outside,
+    check_resolvable,
+    gap_of,
+    gaps,
+    min_gap,
+    normal_of,
+)
 from ._output import body_json, shape_json
 from ._segment import Segment
 from ._solver import SolverOptions, solve_constrained, status_message
@@ -229,13 +237,12 @@ def _neg_check_gaps(alpha, p):
 
 
 def _gap_at(seg, q, obs, k, s):
-    return jnp.linalg.norm(body.point(seg, q, s) - obs.centers[k]) - obs.radii[k]
+    return gap_of(obs, k, body.point(seg, q, s))
 
 
 def _repulsion(seg, q, obs, k, s, f):
     """lambda = F . n_out [N]: the contact force at s along obstacle k's outward normal."""
-    p = body.point(seg, q, s)
-    n_out = (p - obs.centers[k]) / jnp.linalg.norm(p - obs.centers[k])
+    n_out = normal_of(obs, k, body.point(seg, q, s))
     return f * jnp.dot(_normal(body.heading(seg, q, s)), n_out)
 
 
@@ -457,8 +464,7 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         # N per check point: the objective is Pi/(EI/L0) * OBJ_SCALE, the gaps g/L0
         mu = sol.multipliers.ineq.reshape(sig.shape[0] + K, K) * _force_unit(seg) / OBJ_SCALE
         pts = body.points(seg, q1, sig_all)
-        diff = pts[:, None, :] - obstacles.centers[None, :, :]
-        n_out = diff / jnp.linalg.norm(diff, axis=-1, keepdims=True)
+        n_out = jax.vmap(lambda pt: jax.vmap(lambda k: normal_of(obstacles, k, pt))(ks))(pts)
         f_vec = jnp.sum(mu[:, :, None] * n_out, axis=0)  # (K, 2) total force per obstacle
         active = jnp.sum(mu, axis=0) > 1e-8 * _force_unit(seg)
         s0 = jnp.where(active, w, 0.5 * span)

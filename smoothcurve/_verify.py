@@ -126,6 +126,14 @@ def verify(
 def _exact_rod_or_none(plan_result, exact):
     if exact is False or plan_result.problem.segment.follower_force:
         return None
+    obstacles = plan_result.problem.obstacles
+    if any(obstacles.kind(k) != "circle" for k in range(obstacles.count)):
+        if exact:
+            raise NotImplementedError(
+                "the exact-rod reference (smoothcurve.reference.exact_rod) handles circular "
+                "obstacles only; call verify with exact=False for other shapes"
+            )
+        return None  # not available for these shapes: the check is not run
     try:
         return exact_rod_check(plan_result)
     except ImportError:

@@ -6,12 +6,15 @@ import jax
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Polygon as MplPolygon
 
 from . import _body as body
+from ._obstacles import _size, gaps
 
 _points = jax.jit(body.points)
 _backbones = jax.jit(jax.vmap(body.points, in_axes=(None, 0, None)))
 _point_heading = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
+_gaps_at = jax.jit(jax.vmap(gaps, in_axes=(None, 0)))
 _SHADES = ("black", "0.45")  # modules alternate between these, base to tip
 
 
@@ -46,10 +49,32 @@ def _setup(ax, title=None):
         ax.set_title(title, fontsize=10)
 
 
+def _outline(obstacles, k, n=240):
+    """Boundary points (n, 2) [m] of bounded obstacle k: along rays from its centre (inside a
+    convex shape), where the signed distance crosses 0 (bisection)."""
+    c = np.asarray(obstacles.centers[k])
+    u = np.linspace(0.0, 2.0 * np.pi, n)
+    rays = np.stack([np.cos(u), np.sin(u)], axis=1)
+    lo, hi = np.zeros(n), np.full(n, float(_size(obstacles)[k]) * 1.01 + 1e-12)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        out = np.asarray(_gaps_at(obstacles, jnp.asarray(c + mid[:, None] * rays)))[:, k] > 0.0
+        lo, hi = np.where(out, lo, mid), np.where(out, mid, hi)
+    return c + hi[:, None] * rays
+
+
 def _draw_obstacles(ax, obstacles):
-    for c, r in zip(np.asarray(obstacles.centers), np.asarray(obstacles.radii), strict=True):
-        ax.add_patch(plt.Circle(c, r, color="tab:red", alpha=0.35, lw=0))
-        ax.add_patch(plt.Circle(c, r, fill=False, color="tab:red", lw=1))
+    for k in range(obstacles.count):
+        if obstacles.kind(k) == "halfplane":  # drawn without moving the view: add_artist
+            p0, n = np.asarray(obstacles.centers[k]), np.asarray(obstacles.normals[k])
+            t, big = np.array([-n[1], n[0]]), 1e3
+            quad = [p0 - big * t, p0 + big * t, p0 + big * t - big * n, p0 - big * t - big * n]
+            ax.add_artist(MplPolygon(quad, color="tab:red", alpha=0.35, lw=0))
+            ax.axline(p0, p0 + t, color="tab:red", lw=1)
+            continue
+        pts = _outline(obstacles, k)
+        ax.add_patch(MplPolygon(pts, color="tab:red", alpha=0.35, lw=0))
+        ax.add_patch(MplPolygon(pts, fill=False, color="tab:red", lw=1))
 
 
 def _pose_arrow(ax, pose, length, **kw):
