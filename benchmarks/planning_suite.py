@@ -1,11 +1,14 @@
 """The planted-scenario suite of issue 4: success rate and solve time of ``smoothcurve.plan``.
 
     python benchmarks/planning_suite.py [--scenarios 20] [--starts 64] [--seed 0] [--modules 1]
+        [--obstacles wall | box | circle,circle | wall,circle | ...]
 
 Builds (or reloads) the suite from a fixed seed under ``benchmarks/data/``, plans every scenario
 with contact and with contact disabled, and writes ``benchmarks/results/planning_suite.md``
 (``planning_suite_arm3.md`` for ``--modules 3``: an arm of three identical modules, each a third
-of the reference segment with three times its k_axial, issue 12).
+of the reference segment with three times its k_axial, issue 12). ``--obstacles`` plants one
+contact per listed kind (issue 13: "circle", "wall" a half-plane, "box"), base to tip, with
+``n_contacts`` set to their number, and writes ``planning_suite_<kinds>.md``.
 """
 
 from __future__ import annotations
@@ -32,23 +35,30 @@ def arm_of(modules: int):
     return sc.Arm.uniform(sc.Segment(L0=1.0 / modules, k_axial=300.0 * modules), modules)
 
 
-def load_or_build(n: int, seed: int, modules: int = 1):
+def _tag(modules: int, kinds) -> str:
     tag = "" if modules == 1 else f"_arm{modules}"
-    path = HERE / "data" / f"planted_suite{tag}_seed{seed}_n{n}.json"
-    suite = planted_suite(n, seed=seed, segment=arm_of(modules))
-    rows = [
-        {
-            "target": np.asarray(s.problem.target).tolist(),
-            "center": np.asarray(s.problem.obstacles.centers[0]).tolist(),
-            "radius": float(s.problem.obstacles.radii[0]),
-            "forces": s.forces.tolist(),
-            "q": s.q.tolist(),
-            "contact_sigma": s.contact_sigma,
-            "contact_force": s.contact_force,
-            "arc_distance": s.arc_distance,
-        }
-        for s in suite
-    ]
+    return tag + ("" if kinds is None else "_" + "-".join(kinds))
+
+
+def load_or_build(n: int, seed: int, modules: int = 1, kinds=None):
+    path = HERE / "data" / f"planted_suite{_tag(modules, kinds)}_seed{seed}_n{n}.json"
+    suite = planted_suite(n, seed=seed, segment=arm_of(modules), kinds=kinds)
+    rows = []
+    for s in suite:
+        row = {"target": np.asarray(s.problem.target).tolist()}
+        if kinds is None:
+            row["center"] = np.asarray(s.problem.obstacles.centers[0]).tolist()
+            row["radius"] = float(s.problem.obstacles.radii[0])
+        else:
+            row["obstacles"] = s.problem.obstacles.to_json()
+        row.update(
+            forces=s.forces.tolist(),
+            q=s.q.tolist(),
+            contact_sigma=np.asarray(s.contact_sigma).tolist(),
+            contact_force=np.asarray(s.contact_force).tolist(),
+            arc_distance=s.arc_distance,
+        )
+        rows.append(row)
     path.parent.mkdir(exist_ok=True)
     if path.exists():
         saved = json.loads(path.read_text())
@@ -65,9 +75,15 @@ def main():
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--modules", type=int, default=1, help="modules of the arm (1: a segment)")
+    ap.add_argument(
+        "--obstacles",
+        default=None,
+        help="comma-separated kinds, one contact each (circle, wall, box)",
+    )
     args = ap.parse_args()
+    kinds = None if args.obstacles is None else tuple(args.obstacles.split(","))
     t0 = time.perf_counter()
-    suite, path = load_or_build(args.scenarios, args.seed, args.modules)
+    suite, path = load_or_build(args.scenarios, args.seed, args.modules, kinds)
     print(
         f"suite: {len(suite)} planted scenarios ({path}), built in {time.perf_counter() - t0:.1f} s"
     )
@@ -119,18 +135,24 @@ def main():
     times = np.array([r[3] for r in rows])
     starts_frac = np.mean([r[2] / args.starts for r in rows])
     what = "" if args.modules == 1 else f", an arm of {args.modules} modules"
+    if kinds is not None:
+        what += f", obstacles {' + '.join(kinds)} ({len(kinds)} contacts)"
+    free_penetration = sum(r[6] == "PENETRATION" for r in rows)
     lines = [
         f"# Planted planning suite ({len(rows)} scenarios{what}, {args.starts} starts, seed "
         f"{args.seed})",
         "",
         f"Machine: {machine()}. Command: `python benchmarks/planning_suite.py --scenarios "
-        f"{args.scenarios} --starts {args.starts} --seed {args.seed} --modules {args.modules}`.",
+        f"{args.scenarios} --starts {args.starts} --seed {args.seed} --modules {args.modules}"
+        + ("" if kinds is None else f" --obstacles {args.obstacles}")
+        + "`.",
         "",
         "| measure | value |",
         "| --- | --- |",
         f"| scenarios solved (contact on) | {solved}/{len(rows)} "
         f"({100 * solved / len(rows):.0f}%) |",
         f"| scenarios solved (contact off) | {free_solved}/{len(rows)} |",
+        f"| contact off: plans reported as penetration | {free_penetration}/{len(rows)} |",
         f"| mean fraction of starts solved | {100 * starts_frac:.0f}% |",
         f"| median solve time per scenario (after compile) | {np.median(times):.2f} s |",
         f"| worst solve time per scenario | {times.max():.2f} s |",
@@ -153,9 +175,8 @@ def main():
             f"| {i} | {st.lower()} | {ns} | {t:.2f} | {e:.1e} | {verdict} | {fst.lower()} | {fns} "
             f"| {ft:.2f} |"
         )
-    tag = "" if args.modules == 1 else f"_arm{args.modules}"
-    print("\n".join(lines[:17]))
-    write_result(f"planning_suite{tag}.md", lines, echo=False)
+    print("\n".join(lines[:18]))
+    write_result(f"planning_suite{_tag(args.modules, kinds)}.md", lines, echo=False)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,11 @@ _SCHEMA = {
         "pressure_max": (False, "pos"),
         "units": (False, "units"),
     },
-    "contact": {"force_max": (False, "pos"), "points": (False, "int+")},
+    "contact": {
+        "force_max": (False, "pos"),
+        "points": (False, "int+"),
+        "n_contacts": (False, "int+"),  # another name for points
+    },
     "target": {"pose": (True, "vec3")},
     "solver": {"starts": (False, "int+"), "seed": (False, "int"), "n_check": (False, "int+")},
     "arm": {"modules": (True, "int+")},
@@ -166,6 +170,16 @@ def _section(data: dict, name: str, schema: dict, where: str) -> dict:
     return out
 
 
+def _n_contacts(con: dict) -> int:
+    """[contact] points, or its other name n_contacts (both: they must agree)."""
+    if "points" in con and "n_contacts" in con and con["points"] != con["n_contacts"]:
+        raise ConfigError(
+            f"contact: points = {con['points']} and n_contacts = {con['n_contacts']} name the "
+            "same number; give one"
+        )
+    return con.get("points", con.get("n_contacts", DEFAULTS["points"]))
+
+
 def _obstacle(data, where: str) -> dict:
     """One [[obstacles]] table: its ``type`` (default "circle") and that type's keys."""
     if not isinstance(data, dict):
@@ -267,7 +281,7 @@ def parse_problem(
             obstacles=_obstacles(shapes),
             force_max=act.get("force_max", DEFAULTS["force_max"]),
             contact_force_max=con.get("force_max", DEFAULTS["contact_force_max"]),
-            n_contacts=con.get("points", DEFAULTS["points"]),
+            n_contacts=_n_contacts(con),
             n_check=sol.get("n_check", DEFAULTS["n_check"]),
         )
     except ValueError as err:  # the obstacles and the target, checked against the arm

@@ -110,7 +110,11 @@ def save_figure(fig, path, **kwargs) -> None:
         fig.savefig(tmp, **kwargs)
 
 
-EXAMPLES = ("behind_obstacle", "three_modules")  # problem files shipped in examples/
+EXAMPLES = (
+    "behind_obstacle",
+    "three_modules",
+    "wall_and_post",
+)  # problem files shipped in examples/
 
 
 def example_path(name: str = "behind_obstacle") -> Path:

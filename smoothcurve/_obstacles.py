@@ -333,8 +333,10 @@ def _signed_distance(center, radius, vertices, normal, kind, p):
     j = jnp.argmin(d2)
     on_edge = real[j] & (t[j] > 0.0) & (t[j] < 1.0)
     edge = jnp.where(area > 0.0, line[j], jnp.abs(line[j]))  # a capsule's core has no side
-    outside = jnp.where(on_edge, edge, _safe_sqrt(d2[j]))
-    poly = jnp.where(inside, jnp.max(line), outside) - radius
+    # nearest to an edge's interior: that edge line's signed distance, on both sides of the
+    # boundary (no switch of formula at g = 0); else a vertex outside, or deep inside
+    corner = jnp.where(inside, jnp.max(line), _safe_sqrt(d2[j]))
+    poly = jnp.where(on_edge, edge, corner) - radius
     return jnp.where(kind == _HALFPLANE, half, poly)
 
 

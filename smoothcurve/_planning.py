@@ -14,7 +14,10 @@ Constraints (all scaled by L0, EI/L0 or the force bounds):
 - equilibrium (n rows of report eq. 1) = 0;
 - tangency at each contact: f_i * dg/ds(c_i) = 0, so a loaded contact sits at a local
   minimum of the gap and the backbone cannot dip into the obstacle beside it;
-- non-penetration gap >= 0 at N_check check points (every obstacle) and at each c_i;
+- non-penetration gap >= 0 at N_check check points (every obstacle) and at each c_i; with
+  contact off also at each obstacle's gap minimum along the backbone (a witness point, found
+  afresh at every evaluation and held fixed in the derivatives: :func:`_free_inequalities`),
+  so that the best arc cannot graze an obstacle between the check points;
 - repulsion lambda_i = F_i . n_out >= 0, n_out the outward normal of the nearest obstacle;
 - relaxed complementarity |gap_i * f_i| <= y_i, with the slack bound driven to zero.
 
@@ -59,6 +62,7 @@ from ._results import (  # noqa: F401 (re-exported)
 )
 from ._sharding import pad_rows, resolve_devices, run_sharded
 from ._solver import SolverOptions, solve_constrained
+from ._statics import _arc_modes
 from ._tolerances import Tolerances
 from ._verify import _exact_rod_or_none
 
@@ -179,6 +183,85 @@ def _inequalities(z, params):
     L0 = body.length_scale(seg)
     comp = g / L0 * f
     return jnp.concatenate([-check / L0, -g / L0, -lam, comp - y, -comp - y])
+
+
+WITNESS_BISECTIONS = 8  # halvings of each witness's bracket before its final secant step
+
+
+def _witnesses(problem: PlanningProblem, q):
+    """Arm coordinate s of each obstacle's gap minimum along the backbone, shape (k,).
+
+    The lowest check point (the grid of :func:`check_panels`, base included: the same points
+    as the check rows, so the program computes them once), refined within its neighbouring
+    check points by bisection on the sign of d gap / ds = grad g(P) . L t, then one secant
+    step on d gap / ds (its error in s is of the order of the bracket squared, so the gap is
+    exact to far below the dense check's tolerance). The gaps come from :func:`gaps` and their
+    gradient in P from autodiff, so any obstacle shape serves. Not differentiated: the caller
+    holds s fixed.
+    """
+    seg = problem.segment
+    q = jax.lax.stop_gradient(q)
+    n = check_panels(problem)
+    grid = jnp.linspace(0.0, body.span(seg), body.span(seg) * n + 1)
+    g = jax.vmap(lambda p: gaps(problem.obstacles, p))(body.grid_points(seg, q, n))  # (n, k)
+    i = jnp.argmin(g, axis=0)
+    fr = body.frames(seg, q)
+    ks = jnp.arange(problem.obstacles.count)
+
+    def slope(s):  # d gap_k / ds of every obstacle k at its own s[k]
+        def one(s_k, k):
+            p = body.point(seg, q, s_k, fr)
+            grad = jax.grad(lambda x: gaps(problem.obstacles, x)[k])(p)
+            phi = body.heading(seg, q, s_k, fr)
+            length = body.module_length(seg, q, s_k)
+            return length * (grad[0] * jnp.cos(phi) + grad[1] * jnp.sin(phi))
+
+        return jax.vmap(one)(s, ks)
+
+    def bisect(_, bracket):
+        a, b, ga, gb = bracket
+        t = 0.5 * (a + b)
+        gt = slope(t)
+        down = gt < 0
+        return (
+            jnp.where(down, t, a),
+            jnp.where(down, b, t),
+            jnp.where(down, gt, ga),
+            jnp.where(down, gb, gt),
+        )
+
+    lo = grid[jnp.maximum(i - 1, 0)]
+    hi = grid[jnp.minimum(i + 1, grid.shape[0] - 1)]
+    a, b, ga, gb = jax.lax.fori_loop(0, WITNESS_BISECTIONS, bisect, (lo, hi, slope(lo), slope(hi)))
+    # the slope rises through zero in [a, b]; at the base or the tip it may not change sign
+    secant = a - ga * (b - a) / jnp.where(gb > ga, gb - ga, 1.0)
+    return jnp.where(ga >= 0, a, jnp.where(gb <= 0, b, jnp.clip(secant, a, b)))
+
+
+def _witness_gaps(problem: PlanningProblem, q):
+    """Gap [m] of each obstacle at its gap minimum along the backbone (:func:`_witnesses`),
+    differentiable through the backbone point at fixed s: shape (k,).
+
+    At a minimum d gap / ds = 0, so holding s fixed loses nothing to first order.
+    """
+    seg = problem.segment
+    s = _witnesses(problem, q)
+    fr = body.frames(seg, q)
+
+    def one(s_k, k):
+        return gaps(problem.obstacles, body.point(seg, q, s_k, fr))[k]
+
+    return jax.vmap(one)(s, jnp.arange(problem.obstacles.count))
+
+
+def _free_inequalities(z, params):
+    """The inequalities with contact off: those of :func:`_inequalities`, and each obstacle's
+    gap at its gap minimum along the backbone (a witness point, :func:`_witness_gaps`) >= 0, so
+    that the best arc cannot graze an obstacle between the check points."""
+    problem, _ = params
+    _, q, _, _ = _physical(problem, z)
+    witness = _witness_gaps(problem, q) / body.length_scale(problem.segment)
+    return jnp.concatenate([_inequalities(z, params), -witness])
 
 
 def _bounds(problem: PlanningProblem, contact, y_max):
@@ -355,6 +438,8 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     def masked(fn):
         return fn if contact else (lambda z, p: fn(z * keep, p))
 
+    ineq = _inequalities if contact or problem.obstacles.count == 0 else _free_inequalities
+
     def stage(z, s):
         lower, upper = _bounds(problem, contact, s[1])
         sol = solve_constrained(
@@ -362,7 +447,7 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
             jnp.clip(z, lower, upper),
             (problem, {"heuristics": s[0]}),
             eq=masked(_equalities),
-            ineq=masked(_inequalities),
+            ineq=masked(ineq),
             lower=lower,
             upper=upper,
             options=options,
@@ -548,6 +633,32 @@ def _chunked_vmap(fn, xs, chunk: int):
     return jax.tree.map(lambda a: a.reshape(k * chunk, *a.shape[2:])[:n], out)
 
 
+def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, options):
+    """One start solved and assessed (:func:`_assess`).
+
+    With contact off, the equilibrium of any forces is known exactly: each module an arc
+    (main-text model). A start whose solve ends off an equilibrium, or penetrating, is replaced
+    by the arcs of its own forces when they clear every obstacle on the dense check, so that
+    its answer is a true contact-free equilibrium: SOLVED or NOT_REACHED.
+    """
+    sol = _solve_one(problem, z0, contact, options)
+    out = _assess(problem, sol, tol)
+    if contact or problem.obstacles.count == 0 or problem.segment.follower_force:
+        return out
+    u, _, _, _, _ = _unpack(problem, sol.x)
+    forces = u.reshape(body.force_shape(problem.segment)) * _force_max(problem)
+    start = _n_forces(problem) + 3 * problem.n_contacts  # where alpha begins in z
+    arc_modes = _arc_modes(problem.segment, forces)
+    z_arc = sol.x.at[start : start + arc_modes.shape[0]].set(arc_modes)
+    arc = _assess(problem, dataclasses.replace(sol, x=z_arc), tol)
+
+    def free(status):
+        return (status == PlanStatus.SOLVED) | (status == PlanStatus.NOT_REACHED)
+
+    use = free(arc["status"]) & ~free(out["status"])
+    return jax.tree.map(lambda a, b: jnp.where(use, b, a), out, arc)
+
+
 def _plan_batch(
     problem: PlanningProblem,
     z0s,
@@ -557,7 +668,7 @@ def _plan_batch(
     chunk: int = START_CHUNK,
 ):
     def one(z0):
-        return _assess(problem, _solve_one(problem, z0, contact, options), tol)
+        return _answer(problem, z0, contact, tol, options)
 
     return _chunked_vmap(one, z0s, chunk)
 
@@ -577,7 +688,7 @@ def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
 
     def one(row):
         problem = jax.tree.unflatten(treedef, row[0])
-        return _assess(problem, _solve_one(problem, row[1], contact, options), tol)
+        return _answer(problem, row[1], contact, tol, options)
 
     return _chunked_vmap(one, (leaves, z0s), chunk)
 

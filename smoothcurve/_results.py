@@ -40,8 +40,12 @@ class PlanResult:
     verification holds. VERIFICATION_FAILED when starts are solved in the model but none of the
     cheapest ones checked holds (``best`` is the cheapest, with its failed ``verification``).
     Otherwise NOT_REACHED with ``best`` the closest feasible start when one exists, else the
-    status of the start with the smallest error. ``starts`` holds every start's arrays (status,
-    cost, errors, forces, q, ...), one row a start. ``verification`` is None when it did not
+    status of the start with the smallest error. With contact off every start that converges
+    clears the obstacles (a witness constraint at each obstacle's gap minimum), and one that
+    does not is replaced by the arcs of its forces when they clear (:func:`_planning._answer`),
+    so PENETRATION is left only when no start's shape clears. ``starts`` holds every start's
+    arrays (status, cost, errors, forces, q, ...), one row a start. ``verification`` is None
+    when it did not
     run (``verify=False``, or no start solved); ``verify_s`` is its time [s], compile included.
     """
 
@@ -136,6 +140,7 @@ class PlanResult:
             **shape_json(seg, self.q, self.forces, contacts),
             "tip_pose": [float(v) for v in self.tip_pose],
             "target": [float(v) for v in self.problem.target],
+            "obstacles": self.problem.obstacles.to_json(),
             "tip_error": {"position": self.position_error, "heading": self.heading_error},
             "starts": {
                 "total": self.n_starts,

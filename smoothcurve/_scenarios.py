@@ -22,7 +22,7 @@ from . import _body as body
 from ._arm import Arm
 from ._energy import _normal, _static_residual
 from ._kinematics import _heading, _point, _tip_pose
-from ._obstacles import Obstacles, min_gap
+from ._obstacles import Box, Circle, HalfPlane, Obstacles, min_gap
 from ._problem import PlanningProblem
 from ._segment import Segment
 from ._statics import _stability
@@ -160,13 +160,138 @@ def _tangent_circle(
     return problem, dist
 
 
-def planted_suite(n: int, seed: int = 0, segment: Segment | Arm | None = None, **kwargs):
+def planted_suite(
+    n: int, seed: int = 0, segment: Segment | Arm | None = None, kinds=None, **kwargs
+):
     """``n`` planted scenarios from a fixed seed (the reference segment by default; an
-    :class:`Arm` gives the arm's suite, :func:`planted_arm_scenario`)."""
+    :class:`Arm` gives the arm's suite, :func:`planted_arm_scenario`). ``kinds``, a tuple of
+    obstacle kinds ("circle", "wall", "box"), one per contact, gives
+    :func:`planted_contact_scenario`'s suites instead (circles alone: the original suite)."""
     segment = Segment() if segment is None else segment
     rng = np.random.default_rng(seed)
+    if kinds is not None:
+        return [planted_contact_scenario(rng, segment, tuple(kinds), **kwargs) for _ in range(n)]
     draw = planted_arm_scenario if isinstance(segment, Arm) else planted_scenario
     return [draw(rng, segment, **kwargs) for _ in range(n)]
+
+
+# --- walls, boxes and several contacts (issue 13) --------------------------------------------
+
+PLANTED_KINDS = ("circle", "wall", "box")
+
+
+@jax.jit
+def _stability_many_jit(b, forces, obstacles, q, s, f):
+    """:func:`_stability_jit` with every obstacle k pressed at s[k] with force f[k] [N]."""
+    empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
+    active = jnp.ones(s.shape, bool)
+    return _stability(b, forces, obstacles, *empty, body.alpha_of(b, q), f, s, active)
+
+
+def _equilibrium_with_contacts(b, forces, s, f, steps=6):
+    """The equilibrium [q] of forces with contact forces f [N] normal to the backbone at arm
+    coordinates s, the contact forces stepped up from the free shape; and its residual."""
+    F = jnp.asarray(forces)
+    turns = body.actuator_moments(b, F) * body.lengths(b, F) / b.EI
+    alpha = jnp.zeros(body.n_alpha(b)).at[body.turn_index(b)].set(jnp.ravel(turns))
+    q, res = None, jnp.inf
+    for k in range(1, steps + 1):
+        cs, cf = jnp.asarray(s), jnp.asarray(f) * k / steps
+        if isinstance(b, Arm):
+            q, res = _newton_arm(b, F, cs, cf, alpha)
+        else:
+            q, res = _newton_static(b, F, cs, cf, body.assemble(b, alpha, body.lengths(b, F)))
+        alpha = body.alpha_of(b, q)
+    return q, res
+
+
+def _tangent_shape(kind: str, rng, p, n_out, phi, scale: float):
+    """An obstacle of ``kind`` touching the backbone at p [m] from the side n_out (the
+    obstacle's outward normal there, towards the backbone): a circle of radius
+    0.05..0.2 scale, a half-plane through p, or a box with a face along the tangent (heading
+    phi) and the contact anywhere on its middle 60 %."""
+    if kind == "circle":
+        radius = rng.uniform(0.05, 0.2) * scale
+        return Circle(p - radius * n_out, radius)
+    if kind == "wall":
+        return HalfPlane(p, n_out)
+    if kind == "box":
+        w, h = rng.uniform(0.15, 0.5) * scale, rng.uniform(0.1, 0.4) * scale
+        tangent = np.array([np.cos(phi), np.sin(phi)])
+        angle = phi if float(np.dot(n_out, [-tangent[1], tangent[0]])) > 0 else phi + np.pi
+        along = rng.uniform(-0.3, 0.3) * w
+        return Box(p - 0.5 * h * n_out + along * tangent, (w, h), angle=float(angle))
+    raise ValueError(f"planted kinds are {PLANTED_KINDS}, got {kind!r}")
+
+
+def planted_contact_scenario(
+    rng: np.random.Generator,
+    segment: Segment | Arm,
+    kinds: tuple,
+    force_max=60.0,
+    contact_force_max=20.0,
+    arc_margin=0.05,
+    max_tries=400,
+) -> PlantedScenario:
+    """A planted scenario with one contact per entry of ``kinds`` ("circle", "wall", "box"),
+    base to tip: random actuator forces, contact forces at random arcs at least 0.25 of a
+    module apart, and each obstacle placed tangent at its contact on the side its force comes
+    from (:func:`_tangent_shape`). Kept when every obstacle clears the base and the target, the
+    whole backbone clears them all, the equilibrium is stable on them all, and no contact-free
+    shape comes within ``arc_margin`` of the tip pose. ``contact_sigma`` and
+    ``contact_force`` are arrays, one entry per contact."""
+    m = len(kinds)
+    span = body.span(segment)
+    scale = float(np.sum(segment.L0))
+    for _ in range(max_tries):
+        forces = rng.uniform(0.0, force_max, body.force_shape(segment))
+        s = np.sort(rng.uniform(0.2, span - 0.1, m))
+        if m > 1 and np.min(np.diff(s)) < 0.25:
+            continue
+        f = rng.choice([-1.0, 1.0], m) * rng.uniform(0.2, 1.0, m) * contact_force_max
+        q, res = _equilibrium_with_contacts(segment, forces, s, f)
+        if not np.isfinite(float(res)) or float(res) > 1e-10:
+            continue
+        if np.any(np.abs(np.asarray(body.alpha_of(segment, q))) > 6.0):
+            continue
+        shapes = []
+        for kind, s_k, f_k in zip(kinds, s, f, strict=True):
+            p, phi = (np.asarray(v) for v in _point_heading_any(segment, q, s_k))
+            n_out = np.sign(f_k) * np.asarray(_normal(phi))
+            shapes.append(_tangent_shape(kind, rng, p, n_out, float(phi), scale))
+        tip = np.asarray(body.tip_pose(segment, q))
+        try:
+            problem = PlanningProblem(
+                segment=segment,
+                target=jnp.asarray(tip),
+                obstacles=shapes,
+                force_max=force_max,
+                contact_force_max=contact_force_max,
+                n_contacts=m,
+            )
+        except ValueError:  # an obstacle holds the base, or the target
+            continue
+        obstacles = problem.obstacles
+        if float(_min_gap_jit(segment, q, obstacles)) < -1e-12 * scale:
+            continue
+        min_eig, minima = _stability_many_jit(
+            segment, jnp.asarray(forces), obstacles, q, jnp.asarray(s), jnp.asarray(f)
+        )
+        if not (
+            bool(minima) and float(min_eig) > STABILITY_MARGIN * float(body.moment_scale(segment))
+        ):
+            continue
+        if isinstance(segment, Arm):
+            dist = arm_arc_pose_distance(segment, force_max, tip)
+        else:
+            dist = arc_pose_distance(segment, force_max, tip)
+        if dist < arc_margin:
+            continue
+        return PlantedScenario(problem, forces, np.asarray(q), s, f, dist)
+    raise RuntimeError(f"no planted {kinds} scenario kept in {max_tries} tries")
+
+
+_point_heading_any = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
 
 
 # --- arms ---------------------------------------------------------------------------------------

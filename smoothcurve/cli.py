@@ -230,6 +230,7 @@ def _cmd_statics(args) -> int:
         where = "s" if M > 1 else "sigma"
         lines.append(f"contact: {where} = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
     out = sol.to_dict(seg, f)
+    out["obstacles"] = problem.obstacles.to_json()
     if area is not None:
         more, out["pressures"] = _pressures(f, area, args.units, M)
         lines += more

@@ -1,0 +1,61 @@
+"""Contact off: the plan is SOLVED or NOT_REACHED with a backbone that clears every obstacle on
+the dense check, never PENETRATION from an arc that grazes an obstacle between check points."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import smoothcurve as sc
+from smoothcurve import _body as body
+from smoothcurve._obstacles import gaps, min_gap
+from smoothcurve._planning import check_panels
+
+N_STARTS = 8
+FREE = (sc.PlanStatus.SOLVED, sc.PlanStatus.NOT_REACHED)
+
+
+def _segment_case():
+    """The contact-free arc to the target passes through a small circle that sits between two
+    of the 4 check points (before the witnesses: PENETRATION, 0.03 L0 deep, at every start)."""
+    forces = np.array([10.0, 35.0])
+    L = 1.0 + forces.sum() / 300.0
+    t = 0.05 * (forces[1] - forces[0]) * L
+
+    def arc(s):
+        return [L * np.sin(t * s) / t, 2 * L * np.sin(t * s / 2) ** 2 / t]
+
+    target = [*arc(1.0), t]
+    problem = sc.PlanningProblem(sc.Segment(), target, [(arc(0.375), 0.03)], n_check=4)
+    q_target = jnp.array([t, 0.0, 0.0, L])
+    return problem, q_target
+
+
+def _check_points_miss(problem, q):
+    """Every check point of the solve clears the obstacles at q, while the dense check does not."""
+    seg = problem.segment
+    pts = body.grid_points(seg, q, check_panels(problem))
+    check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts)
+    dense = min_gap(seg, q, problem.obstacles, 1001)[0]
+    return float(jnp.min(check)) > 0.0 and float(dense) < -0.01 * float(body.length_scale(seg))
+
+
+def test_contact_free_plan_clears_the_obstacles():
+    problem, q_target = _segment_case()
+    seg = problem.segment
+    L0 = float(body.length_scale(seg))
+    # the case can fail: the shape that reaches the target is invisible to the check points
+    tip = np.asarray(body.tip_pose(seg, q_target))
+    np.testing.assert_allclose(tip, np.asarray(problem.target), atol=1e-12)
+    assert _check_points_miss(problem, q_target)
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False)
+    assert res.status in FREE, res.status
+    assert res.contacts == [] and not res.contact_enabled
+    gap = float(min_gap(seg, jnp.asarray(res.q), problem.obstacles, 1001)[0])
+    assert gap >= -1e-9 * L0
+    # no start penetrates either: each converged start is held off by the witness rows
+    assert np.all(res.starts["status"] != sc.PlanStatus.PENETRATION)
+    # the target needs the circle's room: not reached, and the tip stays clearly off it
+    assert res.status == sc.PlanStatus.NOT_REACHED and res.position_error > 0.05 * L0
+    # a contact-free plan is an equilibrium of its forces alone
+    r = sc.equilibrium_residual(seg, jnp.asarray(res.q), jnp.asarray(res.forces))
+    assert np.max(np.abs(np.asarray(r))) <= 1e-8 * float(body.moment_scale(seg))
