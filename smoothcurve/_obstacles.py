@@ -318,6 +318,9 @@ def _signed_distance(center, radius, vertices, normal, kind, p):
     nearest feature is unique (on an edge it is the edge line's distance, with no square root
     at g = 0)."""
     half = jnp.dot(normal, p - center) - radius
+    if vertices.shape[0] == 1:  # static: every bounded shape of the list is a circle
+        d = p - center - vertices[0]
+        return jnp.where(kind == _HALFPLANE, half, _safe_sqrt(jnp.dot(d, d)) - radius)
     a = center + vertices  # (V, 2)
     e = jnp.roll(a, -1, axis=0) - a
     w = p - a
