@@ -407,8 +407,9 @@ def check_resolvable(obstacles: Obstacles, L0: float) -> None:
     smallest = MIN_RADIUS_FRACTION * float(L0)
     for i, r in enumerate(_size(obstacles)):
         if r < smallest:
+            what = "radius" if obstacles.kind(i) == "circle" else "its size"
             raise ValueError(
-                f"obstacle {i}: its size {r:.3g} m is below L0/500 = {smallest:.3g} m, the "
+                f"obstacle {i}: {what} {r:.3g} m is below L0/500 = {smallest:.3g} m, the "
                 "smallest obstacle the model and its non-penetration check resolve"
             )
 
