@@ -47,9 +47,11 @@ from . import _body as body
 from . import _cache
 from ._energy import _normal
 from ._obstacles import (
+    gap_of,
     gaps,
     min_gap,
     nearest,
+    normal_of,
 )
 from ._problem import PlanningProblem, PlanStatus, Weights  # noqa: F401 (re-exported)
 from ._results import (  # noqa: F401 (re-exported)
@@ -211,7 +213,7 @@ def _witnesses(problem: PlanningProblem, q):
     def slope(s):  # d gap_k / ds of every obstacle k at its own s[k]
         def one(s_k, k):
             p = body.point(seg, q, s_k, fr)
-            grad = jax.grad(lambda x: gaps(problem.obstacles, x)[k])(p)
+            grad = normal_of(problem.obstacles, k, p)
             phi = body.heading(seg, q, s_k, fr)
             length = body.module_length(seg, q, s_k)
             return length * (grad[0] * jnp.cos(phi) + grad[1] * jnp.sin(phi))
@@ -249,7 +251,7 @@ def _witness_gaps(problem: PlanningProblem, q):
     fr = body.frames(seg, q)
 
     def one(s_k, k):
-        return gaps(problem.obstacles, body.point(seg, q, s_k, fr))[k]
+        return gap_of(problem.obstacles, k, body.point(seg, q, s_k, fr))
 
     return jax.vmap(one)(s, jnp.arange(problem.obstacles.count))
 

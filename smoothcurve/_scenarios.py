@@ -25,7 +25,7 @@ from ._kinematics import _heading, _point, _tip_pose
 from ._obstacles import Box, Circle, HalfPlane, Obstacles, min_gap
 from ._problem import PlanningProblem
 from ._segment import Segment
-from ._statics import _stability
+from ._statics import _arc_modes, _stability
 
 STABILITY_MARGIN = 1e-2  # smallest reduced-Hessian eigenvalue kept, in EI / L (dimensionless)
 
@@ -117,13 +117,24 @@ def planted_scenario(
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
 
 
-@jax.jit
 def _stability_jit(b, forces, obstacles, q, s, f):
     """Smallest reduced-Hessian eigenvalue [N m] of the equilibrium q pressed on obstacle 0 at
     s with force f [N] (the statics' own second-order test), and whether s is a gap minimum."""
-    empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
-    alpha = body.alpha_of(b, q)
-    return _stability(b, forces, obstacles, *empty, alpha, f[None], s[None], jnp.array([True]))
+    return _stability_many_jit(b, forces, obstacles, q, jnp.atleast_1d(s), jnp.atleast_1d(f))
+
+
+def _stable(b, forces, obstacles, q, s, f) -> bool:
+    """Whether q, pressed on obstacle k at s[k] with force f[k] [N], is stable with the margin
+    ``STABILITY_MARGIN`` EI/L and every contact a gap minimum."""
+    min_eig, minima = _stability_jit(b, jnp.asarray(forces), obstacles, jnp.asarray(q), s, f)
+    return bool(minima) and float(min_eig) > STABILITY_MARGIN * float(body.moment_scale(b))
+
+
+def _arc_distance(b, force_max, tip) -> float:
+    """Distance of the tip pose from the contact-free shapes of a segment or an arm."""
+    if isinstance(b, Arm):
+        return arm_arc_pose_distance(b, force_max, tip)
+    return arc_pose_distance(b, force_max, tip)
 
 
 def _tangent_circle(
@@ -139,15 +150,10 @@ def _tangent_circle(
         return None
     if float(_min_gap_jit(b, q, obstacles)) < -1e-12 * float(np.sum(b.L0)):
         return None
-    F = jnp.asarray(forces)
-    min_eig, minimum = _stability_jit(b, F, obstacles, jnp.asarray(q), jnp.asarray(s), f)
-    if not (bool(minimum) and float(min_eig) > STABILITY_MARGIN * float(body.moment_scale(b))):
+    if not _stable(b, forces, obstacles, q, s, f):
         return None
     tip = np.asarray(tip)
-    if isinstance(b, Arm):
-        dist = arm_arc_pose_distance(b, force_max, tip)
-    else:
-        dist = arc_pose_distance(b, force_max, tip)
+    dist = _arc_distance(b, force_max, tip)
     if dist < arc_margin:
         return None
     problem = PlanningProblem(
@@ -192,8 +198,7 @@ def _equilibrium_with_contacts(b, forces, s, f, steps=6):
     """The equilibrium [q] of forces with contact forces f [N] normal to the backbone at arm
     coordinates s, the contact forces stepped up from the free shape; and its residual."""
     F = jnp.asarray(forces)
-    turns = body.actuator_moments(b, F) * body.lengths(b, F) / b.EI
-    alpha = jnp.zeros(body.n_alpha(b)).at[body.turn_index(b)].set(jnp.ravel(turns))
+    alpha = _arc_modes(b, F)
     q, res = None, jnp.inf
     for k in range(1, steps + 1):
         cs, cf = jnp.asarray(s), jnp.asarray(f) * k / steps
@@ -256,7 +261,7 @@ def planted_contact_scenario(
             continue
         shapes = []
         for kind, s_k, f_k in zip(kinds, s, f, strict=True):
-            p, phi = (np.asarray(v) for v in _point_heading_any(segment, q, s_k))
+            p, phi, _ = (np.asarray(v) for v in _arm_geometry_jit(segment, q, s_k))
             n_out = np.sign(f_k) * np.asarray(_normal(phi))
             shapes.append(_tangent_shape(kind, rng, p, n_out, float(phi), scale))
         tip = np.asarray(body.tip_pose(segment, q))
@@ -274,24 +279,13 @@ def planted_contact_scenario(
         obstacles = problem.obstacles
         if float(_min_gap_jit(segment, q, obstacles)) < -1e-12 * scale:
             continue
-        min_eig, minima = _stability_many_jit(
-            segment, jnp.asarray(forces), obstacles, q, jnp.asarray(s), jnp.asarray(f)
-        )
-        if not (
-            bool(minima) and float(min_eig) > STABILITY_MARGIN * float(body.moment_scale(segment))
-        ):
+        if not _stable(segment, forces, obstacles, q, s, f):
             continue
-        if isinstance(segment, Arm):
-            dist = arm_arc_pose_distance(segment, force_max, tip)
-        else:
-            dist = arc_pose_distance(segment, force_max, tip)
+        dist = _arc_distance(segment, force_max, tip)
         if dist < arc_margin:
             continue
         return PlantedScenario(problem, forces, np.asarray(q), s, f, dist)
     raise RuntimeError(f"no planted {kinds} scenario kept in {max_tries} tries")
-
-
-_point_heading_any = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
 
 
 # --- arms ---------------------------------------------------------------------------------------
@@ -359,8 +353,7 @@ def planted_arm_scenario(
         f = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0) * contact_force_max
         radius = rng.uniform(0.05, 0.2) * L0
         F = jnp.asarray(forces)
-        turns = body.actuator_moments(arm, F) * body.lengths(arm, F) / arm.EI
-        alpha0 = jnp.zeros(body.n_alpha(arm)).at[body.turn_index(arm)].set(turns)
+        alpha0 = _arc_modes(arm, F)
         q = None
         for k in range(1, 7):  # step the contact force up from the free shape
             q, res = _newton_arm(arm, F, jnp.array([s_c]), jnp.array([f * k / 6]), alpha0)
