@@ -619,12 +619,21 @@ START_CHUNK = 256  # starts solved at once; more run one chunk after another (bo
 
 
 def _chunked_vmap(fn, xs, chunk: int):
-    """``vmap(fn)`` over the leading axis of the pytree ``xs``, at most ``chunk`` rows at a time.
+    """``fn`` over the leading axis of the pytree ``xs``: one start after another on the CPU,
+    else a ``vmap``, at most ``chunk`` rows at a time.
 
-    Up to ``chunk`` rows this is a plain ``vmap``. Beyond, the rows are padded (with copies of
-    the first) to whole chunks and run by a ``lax.map`` over the chunks, so that peak memory
-    stays that of one chunk and the compiled body is the same for every chunk.
+    On the CPU the starts run in sequence (``lax.map``): under ``vmap`` every while loop runs
+    as long as its slowest member, and batching the nested solver loops is most of the trace.
+    On the built-in example (64 starts, 2-core AMD EPYC) sequence against ``vmap``: trace 4.3
+    s against 9.5 s, XLA 12.3 s against 14.3 s, run 0.19 s against 0.17 s.
+
+    Elsewhere (an accelerator), up to ``chunk`` rows this is a plain ``vmap``. Beyond, the
+    rows are padded (with copies of the first) to whole chunks and run by a ``lax.map`` over
+    the chunks, so that peak memory stays that of one chunk and the compiled body is the same
+    for every chunk.
     """
+    if jax.default_backend() == "cpu":
+        return jax.lax.map(fn, xs)
     n = jax.tree.leaves(xs)[0].shape[0]
     if n <= chunk:
         return jax.vmap(fn)(xs)

@@ -383,7 +383,7 @@ def _rms(r):
 
 def _lm(residual, x0, maxiter=200):
     """Levenberg–Marquardt in parameters scaled by |x0| (so all unknowns are O(1))."""
-    from ._solver._adapter import minimize_least_squares
+    from ._solver._lm import minimize_least_squares
 
     x0 = np.asarray(x0, float)
     scale = jnp.asarray(np.where(x0 != 0, np.abs(x0), 1.0))
@@ -391,7 +391,7 @@ def _lm(residual, x0, maxiter=200):
     def scaled(u):
         return residual(u * scale)
 
-    u, _ = minimize_least_squares(
+    u, _, _, _ = minimize_least_squares(
         lambda u: scaled(u), jnp.asarray(x0) / scale, (), maxiter=maxiter, tol=1e-12, active=True
     )
     return np.asarray(u * scale)

@@ -51,7 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validate import is_concrete
-from . import _adapter
+from . import _adapter, _lm
 from ._kkt import Problem, kkt_tangent
 from ._options import SolverOptions
 from ._solution import Multipliers, Solution, SolveStatus, Stats, status_message
@@ -99,23 +99,53 @@ def _bound_multipliers(x, grad_l, theta):
     return pg, pg - grad_l
 
 
-def _evaluate(problem: Problem, project: bool, x, lam_old, mu_old, rho, theta):
-    """Values at x, updated multipliers, the KKT measures and the violation V."""
+def _lm_residual(problem: Problem, theta, x, lam, mu, rho):
+    """The least-squares form of L_rho (module docstring): r, then the equality and the PHR
+    inequality blocks."""
+    s = jnp.sqrt(rho)
+    return jnp.concatenate(
+        [
+            problem.residual(x, theta[0]),
+            s * (problem.h(x, theta[0]) + lam / rho),
+            s * jnp.maximum(0.0, problem.g_all(x, theta) + mu / rho),
+        ]
+    )
+
+
+def _evaluate(problem: Problem, project: bool, x, lam_old, mu_old, rho, theta, lm=None):
+    """Values at x, updated multipliers, the KKT measures and the violation V.
+
+    ``lm = (r, J)``: the least-squares form's residual and Jacobian at x (:func:`_lm_residual`
+    with the old multipliers), from the inner solve. Its gradient ``J^T r`` is then exactly
+    grad f + Jh^T lam + Jg^T mu with the updated multipliers (lam + rho h = sqrt(rho) r_h, and
+    max(0, mu + rho g) = sqrt(rho) r_g), and grad f is the top block's, so no derivative is
+    taken again here. Otherwise the gradients come from one reverse pass.
+    """
     params = theta[0]
+    if lm is None:
 
-    def pieces(x_):
-        return (
-            problem.objective(x_, params),
-            problem.h(x_, params),
-            _penalised(problem, project, x_, theta),
-        )
+        def pieces(x_):
+            return (
+                problem.objective(x_, params),
+                problem.h(x_, params),
+                _penalised(problem, project, x_, theta),
+            )
 
-    (f, h, g), vjp = jax.vjp(pieces, x)
-    lam = lam_old + rho * h
-    mu = jnp.maximum(0.0, mu_old + rho * g)
-    one = jnp.ones_like(f)
-    (grad_f,) = vjp((one, jnp.zeros_like(h), jnp.zeros_like(g)))
-    (grad_l,) = vjp((one, lam, mu))
+        (f, h, g), vjp = jax.vjp(pieces, x)
+        lam = lam_old + rho * h
+        mu = jnp.maximum(0.0, mu_old + rho * g)
+        one = jnp.ones_like(f)
+        (grad_f,) = vjp((one, jnp.zeros_like(h), jnp.zeros_like(g)))
+        (grad_l,) = vjp((one, lam, mu))
+    else:
+        r_lm, J_lm = lm
+        h, g = problem.h(x, params), problem.g_all(x, theta)
+        n_r = r_lm.shape[0] - h.shape[0] - g.shape[0]
+        r, J_r = r_lm[:n_r], J_lm[:n_r]
+        f = 0.5 * jnp.sum(r * r)
+        lam = lam_old + rho * h
+        mu = jnp.maximum(0.0, mu_old + rho * g)
+        grad_f, grad_l = J_r.T @ r, J_lm.T @ r_lm
     scale = jnp.maximum(1.0, _inf_norm(grad_f))
     violation = jnp.maximum(_inf_norm(h), jnp.max(g, initial=0.0))
     complementarity = _inf_norm(mu * g)
@@ -145,23 +175,19 @@ def _evaluate(problem: Problem, project: bool, x, lam_old, mu_old, rho, theta):
 
 
 def _inner(problem: Problem, options: SolverOptions, project, x, lam, mu, rho, theta, tol, active):
-    """Approximately minimise L_rho(., lam, mu) from x; returns (x, iterations)."""
+    """Approximately minimise L_rho(., lam, mu) from x; returns (x, iterations, lm), with
+    ``lm = (r, J)`` of the least-squares form at x from Levenberg-Marquardt, else None."""
     params = theta[0]
     if options.resolved_inner_solver == "lm":
-
-        def residual(x_, lam_, mu_, rho_):
-            s = jnp.sqrt(rho_)
-            return jnp.concatenate(
-                [
-                    problem.residual(x_, params),
-                    s * (problem.h(x_, params) + lam_ / rho_),
-                    s * jnp.maximum(0.0, problem.g_all(x_, theta) + mu_ / rho_),
-                ]
-            )
-
-        return _adapter.minimize_least_squares(
-            residual, x, (lam, mu, rho), maxiter=options.max_inner_steps, tol=tol, active=active
+        x, k, r, J = _lm.minimize_least_squares(
+            lambda x_, lam_, mu_, rho_: _lm_residual(problem, theta, x_, lam_, mu_, rho_),
+            x,
+            (lam, mu, rho),
+            maxiter=options.max_inner_steps,
+            tol=tol,
+            active=active,
         )
+        return x, k, (r, J)
 
     def value(x_, lam_, mu_, rho_):
         h = problem.h(x_, params)
@@ -173,7 +199,7 @@ def _inner(problem: Problem, options: SolverOptions, project, x, lam, mu, rho, t
             + jnp.sum(jnp.maximum(0.0, mu_ + rho_ * g) ** 2 - mu_**2) / (2.0 * rho_)
         )
 
-    return _adapter.minimize_scalar(
+    x, k = _adapter.minimize_scalar(
         value,
         x,
         (lam, mu, rho),
@@ -184,6 +210,7 @@ def _inner(problem: Problem, options: SolverOptions, project, x, lam, mu, rho, t
         active=active,
         bounds=_box(theta, x) if project else None,
     )
+    return x, k, None
 
 
 def _run(problem: Problem, options: SolverOptions, project: bool, x0, theta):
@@ -200,7 +227,12 @@ def _run(problem: Problem, options: SolverOptions, project: bool, x0, theta):
     rho0 = jnp.asarray(options.rho_init, dtype)
     rho_max = jnp.asarray(tols["rho_max"], dtype)
 
-    _, _, scale0, _, finite0, m0 = _evaluate(problem, project, x0, lam0, mu0, rho0, theta)
+    lm0 = None
+    if options.resolved_inner_solver == "lm":
+        lm0 = _lm.value_and_jacobian(
+            lambda x_: _lm_residual(problem, theta, x_, lam0, mu0, rho0), x0
+        )
+    _, _, scale0, _, finite0, m0 = _evaluate(problem, project, x0, lam0, mu0, rho0, theta, lm0)
     int0 = jnp.asarray(0, jnp.int32)
     state = _State(
         x=x0,
@@ -225,8 +257,8 @@ def _run(problem: Problem, options: SolverOptions, project: bool, x0, theta):
     def body(s: _State) -> _State:
         schedule = options.inner_tol_init * options.inner_tol_decay ** s.step.astype(dtype)
         tol = s.scale * jnp.maximum(target, schedule)
-        x, it = _inner(problem, options, project, s.x, s.lam, s.mu, s.rho, theta, tol, ~s.done)
-        lam, mu, scale, v, finite, m = _evaluate(problem, project, x, s.lam, s.mu, s.rho, theta)
+        x, it, lm = _inner(problem, options, project, s.x, s.lam, s.mu, s.rho, theta, tol, ~s.done)
+        lam, mu, scale, v, finite, m = _evaluate(problem, project, x, s.lam, s.mu, s.rho, theta, lm)
         converged = (
             (m["violation"] <= tols["feasibility"])
             & (m["stationarity"] <= tols["stationarity"])
