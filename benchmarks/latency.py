@@ -1,10 +1,15 @@
-"""Wall time of one-off CLI runs: ``smoothcurve plan --example``, first (empty compilation cache)
-and repeat (warm cache), plus a refused bad input.
+"""Wall time of one-off CLI runs (issue 15): ``smoothcurve plan`` on the built-in examples, first
+(empty compilation cache) and repeat (warm cache), beside IPOPT's one-off run of the same problem.
 
-    python benchmarks/latency.py [--starts 64]
+    python benchmarks/latency.py [--starts 64] [--cases n3,n6,n12,arm3] [--no-ipopt]
 
-Each run is a fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` (a new temporary folder, so
-the first run compiles everything). Writes ``benchmarks/results/latency.md``.
+Cases: the built-in example ``behind_obstacle`` at n_modes 3 (as shipped), 6 and 12 (the same
+file with ``n_modes`` changed), and the three-module example ``three_modules``. Each run is a
+fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder, so the
+first run compiles everything); the split comes from the CLI's own "where the time went" line.
+IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and runs IPOPT
+(``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them one after another, as
+a user without smoothcurve's planner would. Writes ``benchmarks/results/latency.md``.
 """
 
 from __future__ import annotations
@@ -16,45 +21,129 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from _machine import machine, write_result
 
+ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "smoothcurve.cli"]
+EXAMPLES = ROOT / "smoothcurve" / "examples"
+IPOPT_STARTS = 16
 
 
-def run(argv, env) -> tuple[float, int, str]:
+def run(cmd, env) -> tuple[float, int, str]:
     t0 = time.perf_counter()
-    out = subprocess.run(CLI + argv, capture_output=True, text=True, env=env)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     return time.perf_counter() - t0, out.returncode, out.stdout + out.stderr
 
 
+def problem_file(case: str, folder: Path) -> Path:
+    """The TOML of a case: a shipped example, or the one-module example with n_modes changed."""
+    if case == "arm3":
+        return EXAMPLES / "three_modules.toml"
+    n = int(case[1:])
+    text = (EXAMPLES / "behind_obstacle.toml").read_text()
+    text, count = re.subn(r"(?m)^n_modes = \d+", f"n_modes = {n}", text)
+    assert count == 1, "the example sets n_modes once"
+    path = folder / f"behind_obstacle_n{n}.toml"
+    path.write_text(text)
+    return path
+
+
+IPOPT_SCRIPT = """
+import sys, time
+t0 = time.perf_counter()
+sys.path.insert(0, "benchmarks")
+import jax
+jax.config.update("jax_enable_x64", True)
+import smoothcurve as sc
+from planning import CasadiModel, judge
+from smoothcurve._planning import _initial_guesses
+from smoothcurve._planning import PlanStatus
+problem, _ = sc.load_problem(sys.argv[1])
+z0s = _initial_guesses(problem, jax.random.key(0), int(sys.argv[2]), True)
+model = CasadiModel(problem)
+t1 = time.perf_counter()
+solved = 0
+for z0 in z0s:
+    z, p, result, steps = model.start(problem, z0)
+    solved += judge(problem, z, p, result, steps) == PlanStatus.SOLVED
+t2 = time.perf_counter()
+print(f"IPOPT: {solved} of {len(z0s)} starts solved; setup {t1 - t0:.2f} s, solves {t2 - t1:.2f} s")
+"""
+
+
 def main():
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--starts", type=int, default=64)
+    ap.add_argument("--cases", default="n3,n6,n12,arm3")
+    ap.add_argument("--no-ipopt", action="store_true")
     args = ap.parse_args()
     rows = []
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=cache)
-        plan = ["plan", "--example", "--starts", str(args.starts)]
-        for label in ("first run (empty cache)", "repeat run (warm cache)"):
-            wall, code, text = run(plan, env)
-            timing = re.search(r"timing: (.*)", text)
-            rows.append((label, wall, code, timing.group(1) if timing else ""))
-            print(rows[-1], flush=True)
-        wall, code, _ = run(["plan", "--example", "--json", "/nonexistent/x.json"], env)
-        rows.append(("bad output path (refused)", wall, code, ""))
-        wall, code, _ = run(["--help"], env)
-        rows.append(("--help", wall, code, ""))
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for case in args.cases.split(","):
+            path = problem_file(case, tmp)
+            cache = tmp / f"cache-{case}"
+            env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(cache))
+            for label in ("first", "repeat"):
+                wall, code, text = run(CLI + ["plan", str(path), "--starts", str(args.starts)], env)
+                split = re.search(r"where the time went: (.*)", text)
+                status = re.search(r"^status: (\S+)", text, re.M)
+                rows.append(
+                    (
+                        case,
+                        label,
+                        wall,
+                        code,
+                        status.group(1) if status else "?",
+                        split.group(1) if split else text.strip().splitlines()[-1],
+                    )
+                )
+                print(rows[-1], flush=True)
+            if not args.no_ipopt and case != "arm3":
+                wall, code, text = run(
+                    [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ
+                )
+                line = re.search(r"IPOPT: .*", text)
+                rows.append(
+                    (
+                        case,
+                        f"IPOPT, {IPOPT_STARTS} starts",
+                        wall,
+                        code,
+                        "",
+                        line.group(0) if line else text.strip().splitlines()[-1],
+                    )
+                )
+                print(rows[-1], flush=True)
+        env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp / "cache-n3"))
+        wall, code, _ = run(CLI + ["plan", "--example", "--json", "/nonexistent/x.json"], env)
+        rows.append(("", "bad output path (refused)", wall, code, "", ""))
+        wall, code, _ = run(CLI + ["--help"], env)
+        rows.append(("", "--help", wall, code, "", ""))
+        wall, code, _ = run([sys.executable, "-c", "import smoothcurve, jax"], env)
+        rows.append(("", "import smoothcurve and jax", wall, code, "", ""))
+    names = {
+        "n3": "example, n_modes 3",
+        "n6": "example, n_modes 6",
+        "n12": "example, n_modes 12",
+        "arm3": "three_modules",
+    }
     lines = [
-        f"# One-off CLI runs: `smoothcurve plan --example --starts {args.starts}`",
+        f"# One-off CLI runs: `smoothcurve plan PROBLEM --starts {args.starts}`",
         "",
         f"Machine: {machine()}. Command: `python benchmarks/latency.py --starts {args.starts}`. "
-        "Wall time of a fresh process each, imports included.",
+        "Wall time of a fresh process each, imports included; first = empty cache folder, "
+        "repeat = the same folder again.",
         "",
-        "| run | wall [s] | exit code | the run's own timing line |",
-        "| --- | --- | --- | --- |",
+        "| problem | run | wall [s] | exit code | status | where the time went (the CLI's line) |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
-    lines += [f"| {label} | {wall:.1f} | {code} | {timing} |" for label, wall, code, timing in rows]
+    lines += [
+        f"| {names.get(case, case)} | {label} | {wall:.1f} | {code} | {status} | {split} |"
+        for case, label, wall, code, status, split in rows
+    ]
     write_result("latency.md", lines)
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import jax
@@ -30,6 +31,10 @@ import jaxlib
 _MAGIC = b"smoothcurve-program-1\n"
 _memory: dict = {}  # program key -> compiled program, for this process
 stats = {"traced": 0, "loaded": 0, "rebuilt": 0}  # counts, for tests and the CLI
+# seconds spent building programs in this process, for the CLI's account of a run: "trace" is
+# tracing and lowering (or loading a stored program instead), "xla" the XLA compile (or
+# loading the executable from XLA's cache)
+seconds = {"trace": 0.0, "xla": 0.0}
 
 
 def enable_compilation_cache(path=None) -> Path:
@@ -166,28 +171,34 @@ def compiled(fn, args, static: dict):
 
 
 def _build(fn, static, treedef, impls, flat, program_key):
+    t0 = time.perf_counter()
     program = _flat_program(fn, static, treedef, impls)
     folder = _folder()
+    exported = None
     if folder is None:  # no cache: the plain trace, lower and compile
         stats["traced"] += 1
-        return program.lower(*flat).compile()
-    path = folder / f"{_signature(program_key)}.bin"
-    exported = None
-    if path.exists():
-        try:
-            exported = _load(path)
-            stats["loaded"] += 1
-        except Exception:  # corrupt, truncated or from an incompatible build: rebuild it
-            stats["rebuilt"] += 1
-    if exported is None:
-        stats["traced"] += 1
-        try:
-            exported = jax.export.export(program)(
-                *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
-            )
-            _store(path, exported)
-        except Exception:  # a program jax.export cannot write, or a read-only or full disk:
-            # only the next run pays for it, with a trace
-            if exported is None:
-                return program.lower(*flat).compile()
-    return jax.jit(exported.call).lower(*flat).compile()
+        lowered = program.lower(*flat)
+    else:
+        path = folder / f"{_signature(program_key)}.bin"
+        if path.exists():
+            try:
+                exported = _load(path)
+                stats["loaded"] += 1
+            except Exception:  # corrupt, truncated or from an incompatible build: rebuild it
+                stats["rebuilt"] += 1
+        if exported is None:
+            stats["traced"] += 1
+            try:
+                exported = jax.export.export(program)(
+                    *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
+                )
+                _store(path, exported)
+            except Exception:  # a program jax.export cannot write, or a read-only or full
+                # disk: only the next run pays for it, with a trace
+                pass
+        lowered = (program if exported is None else jax.jit(exported.call)).lower(*flat)
+    t1 = time.perf_counter()
+    executable = lowered.compile()
+    seconds["trace"] += t1 - t0
+    seconds["xla"] += time.perf_counter() - t1
+    return executable

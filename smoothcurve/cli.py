@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 from ._files import FileError, check_writable, one_line, save_figure, write_text
 
@@ -122,10 +123,12 @@ def _cmd_plan(args) -> int:
     if path is None:
         raise UsageError("give a PROBLEM.toml or --example")
     _preflight_outputs(args)
+    t0 = time.perf_counter()
     from ._config import load_problem  # JAX from here on
 
     area = _calibrated_area(args.calibration)
     problem, settings = load_problem(path, area=area)
+    setup_s = time.perf_counter() - t0
     starts = args.starts if args.starts is not None else settings["starts"]
     seed = args.seed if args.seed is not None else settings["seed"]
     if starts < 1:
@@ -150,6 +153,12 @@ def _cmd_plan(args) -> int:
         "traced and compiled"
     )
     print(result.summary())
+    print(
+        f"where the time went: JAX import and problem {setup_s:.2f} s; programs (planner, "
+        f"starts, statics): trace and lower {_cache.seconds['trace']:.2f} s, XLA "
+        f"{_cache.seconds['xla']:.2f} s (within compile and verify); solve "
+        f"{result.solve_s:.2f} s; verify {result.verify_s:.2f} s"
+    )
     out = result.to_dict()
     if area is not None:
         lines, out["pressures"] = _pressures(

@@ -139,13 +139,15 @@ def _evaluate(problem: Problem, project: bool, x, lam_old, mu_old, rho, theta, l
         (grad_l,) = vjp((one, lam, mu))
     else:
         r_lm, J_lm = lm
-        h, g = problem.h(x, params), problem.g_all(x, theta)
-        n_r = r_lm.shape[0] - h.shape[0] - g.shape[0]
-        r, J_r = r_lm[:n_r], J_lm[:n_r]
+        n_r = r_lm.shape[0] - lam_old.shape[0] - mu_old.shape[0]
+        r, r_h, r_g = jnp.split(r_lm, [n_r, n_r + lam_old.shape[0]])
+        s = jnp.sqrt(rho)
+        # h and g from the blocks; an inactive g (r_g = 0, so g <= -mu/rho) reads as -mu/rho,
+        # which gives every measure below its exact value
+        h, g = r_h / s - lam_old / rho, r_g / s - mu_old / rho
         f = 0.5 * jnp.sum(r * r)
-        lam = lam_old + rho * h
-        mu = jnp.maximum(0.0, mu_old + rho * g)
-        grad_f, grad_l = J_r.T @ r, J_lm.T @ r_lm
+        lam, mu = s * r_h, s * r_g
+        grad_f, grad_l = J_lm[:n_r].T @ r, J_lm.T @ r_lm
     scale = jnp.maximum(1.0, _inf_norm(grad_f))
     violation = jnp.maximum(_inf_norm(h), jnp.max(g, initial=0.0))
     complementarity = _inf_norm(mu * g)
@@ -227,12 +229,18 @@ def _run(problem: Problem, options: SolverOptions, project: bool, x0, theta):
     rho0 = jnp.asarray(options.rho_init, dtype)
     rho_max = jnp.asarray(tols["rho_max"], dtype)
 
-    lm0 = None
     if options.resolved_inner_solver == "lm":
-        lm0 = _lm.value_and_jacobian(
-            lambda x_: _lm_residual(problem, theta, x_, lam0, mu0, rho0), x0
-        )
-    _, _, scale0, _, finite0, m0 = _evaluate(problem, project, x0, lam0, mu0, rho0, theta, lm0)
+        # only the scale |grad f| and finiteness matter at the start (every measure is
+        # recomputed after the first inner solve): the objective block's Jacobian suffices
+        r0, J0 = _lm.value_and_jacobian(problem.residual, x0, params)
+        grad_f0 = J0.T @ r0
+        scale0 = jnp.maximum(1.0, _inf_norm(grad_f0))
+        finite0 = jnp.all(jnp.isfinite(grad_f0)) & jnp.all(jnp.isfinite(r0))
+        finite0 = finite0 & jnp.all(jnp.isfinite(x0))
+        inf = jnp.asarray(jnp.inf, dtype)
+        m0 = dict(violation=inf, stationarity=inf, complementarity=inf, objective=0.5 * r0 @ r0)
+    else:
+        _, _, scale0, _, finite0, m0 = _evaluate(problem, project, x0, lam0, mu0, rho0, theta)
     int0 = jnp.asarray(0, jnp.int32)
     state = _State(
         x=x0,
