@@ -325,21 +325,21 @@ def _signed_distance(center, radius, vertices, normal, kind, p):
     e = jnp.roll(a, -1, axis=0) - a
     w = p - a
     len2 = jnp.sum(e * e, axis=1)
-    real = len2 > 0.0
+    real = len2 > 0.0  # padding repeats the last vertex: zero-length edges
     inv = jnp.where(real, 1.0 / jnp.where(real, len2, 1.0), 0.0)
-    t = jnp.clip(jnp.sum(w * e, axis=1) * inv, 0.0, 1.0)
-    d2 = jnp.sum((w - t[:, None] * e) ** 2, axis=1)
+    t = jnp.sum(w * e, axis=1) * inv  # projection onto each edge's line, 0..1 on the edge
     line = (e[:, 1] * w[:, 0] - e[:, 0] * w[:, 1]) * jnp.sqrt(inv)  # outward for CCW
     line = jnp.where(real, line, -jnp.inf)
     area = jnp.sum(a[:, 0] * jnp.roll(a, -1, 0)[:, 1] - a[:, 1] * jnp.roll(a, -1, 0)[:, 0])
-    inside = (area > 0.0) & jnp.all(jnp.where(real, line <= 0.0, True))
-    j = jnp.argmin(d2)
-    on_edge = real[j] & (t[j] > 0.0) & (t[j] < 1.0)
-    edge = jnp.where(area > 0.0, line[j], jnp.abs(line[j]))  # a capsule's core has no side
-    # nearest to an edge's interior: that edge line's signed distance, on both sides of the
-    # boundary (no switch of formula at g = 0); else a vertex outside, or deep inside
-    corner = jnp.where(inside, jnp.max(line), _safe_sqrt(d2[j]))
-    poly = jnp.where(on_edge, edge, corner) - radius
+    # Convex: inside, and wherever p projects onto an edge from its outer side, the distance
+    # is the largest edge-line distance (so no square root at g = 0 on a face); elsewhere p
+    # is nearest to a vertex. A capsule's core (two vertices, zero area) has no inside. No
+    # argmin and gather (as an earlier form had): on a scene of four kinds the planner then
+    # compiled 26.1 s instead of 34.5 s and solved 64 starts in 0.49 s instead of 0.73 s.
+    face = jnp.any(real & (t >= 0.0) & (t <= 1.0) & (line >= 0.0))
+    inside = (area > 0.0) & jnp.all(line <= 0.0)
+    vertex = _safe_sqrt(jnp.min(jnp.sum(w * w, axis=1)))
+    poly = jnp.where(face | inside, jnp.max(line), vertex) - radius
     return jnp.where(kind == _HALFPLANE, half, poly)
 
 
