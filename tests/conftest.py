@@ -13,3 +13,9 @@ os.environ.setdefault("SMOOTHCURVE_CACHE_DIR", tempfile.mkdtemp(prefix="smoothcu
 import smoothcurve  # noqa: E402
 
 smoothcurve.enable_compilation_cache()
+
+
+def pytest_collection_modifyitems(items):
+    """Run the notebooks first: they are one file (one xdist worker under ``--dist loadfile``)
+    and the longest, so starting them first keeps them off the end of the run."""
+    items.sort(key=lambda item: "test_notebooks.py" not in item.nodeid)
