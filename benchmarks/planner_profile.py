@@ -4,7 +4,7 @@
 
 On the saved planted suite (``benchmarks/planning_suite.py``), with the default options:
 1. the statuses of every start, from plain random starts (``_random_starts``) and from the
-   target-reaching starts the planner uses (``_initial_guesses``), in the same compiled batch;
+   target-reaching starts the planner makes of them inside its program (``_reached``);
 2. what the starts cost to make (after their compile) at 16, 64 and 256 starts;
 3. one Levenberg-Marquardt Jacobian of the full least-squares residual (objective, equalities,
    inequalities and bounds) for a batch of ``--starts``, the step that dominates a solve.
@@ -64,11 +64,11 @@ def main():
     scenarios = {"random": 0, "reaching": 0}
     for i, s in enumerate(suite):
         key = jax.random.key(i)
-        for kind, z0s in (
-            ("random", _random_starts(s.problem, key, n, True)),
-            ("reaching", _initial_guesses(s.problem, key, n, True)),
-        ):
-            out = _plan_batch_jit(s.problem, z0s, contact=True, tol=tol, options=PLAN_OPTIONS)
+        z0s = _random_starts(s.problem, key, n, True)
+        for kind, reach in (("random", False), ("reaching", True)):
+            out = _plan_batch_jit(
+                s.problem, z0s, contact=True, tol=tol, options=PLAN_OPTIONS, reach=reach
+            )
             status = np.asarray(out["status"])
             counts[kind] += np.bincount(status, minlength=len(names))
             scenarios[kind] += bool(np.any(status == sc.PlanStatus.SOLVED))

@@ -391,9 +391,17 @@ def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
     random (about a quarter of them).
     """
     z = _random_starts(problem, key, n_starts, contact)
+    return jax.vmap(lambda zi: _reached(problem, zi, contact))(z)
+
+
+def _reached(problem: PlanningProblem, z, contact: bool):
+    """One random start moved onto a reaching contact shape (:func:`_reaching_start`) when
+    contact is on and there are modes to move; the planner does this inside its own program,
+    so that the program that draws the starts is tiny and every start count shares the
+    planner's (see :func:`_run`)."""
     if not contact or problem.segment.n_modes < 2:
         return z
-    return jax.vmap(lambda zi: _reaching_start(problem, zi)[0])(z)
+    return _reaching_start(problem, z)[0]
 
 
 # The budget, from benchmarks/plan_options.py (20 planted scenarios, 64 reaching starts, 2
@@ -644,14 +652,16 @@ def _chunked_vmap(fn, xs, chunk: int):
     return jax.tree.map(lambda a: a.reshape(k * chunk, *a.shape[2:])[:n], out)
 
 
-def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, options):
-    """One start solved and assessed (:func:`_assess`).
+def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, options, reach=True):
+    """One random start ``z0`` moved onto a reaching shape (:func:`_reached`; not with
+    ``reach=False``, for benchmarks), solved and assessed (:func:`_assess`).
 
     With contact off, the equilibrium of any forces is known exactly: each module an arc
     (main-text model). A start whose solve ends off an equilibrium, or penetrating, is replaced
     by the arcs of its own forces when they clear every obstacle on the dense check, so that
     its answer is a true contact-free equilibrium: SOLVED or NOT_REACHED.
     """
+    z0 = _reached(problem, z0, contact) if reach else z0
     sol = _solve_one(problem, z0, contact, options)
     out = _assess(problem, sol, tol)
     if contact or problem.obstacles.count == 0 or problem.segment.follower_force:
@@ -677,15 +687,16 @@ def _plan_batch(
     tol: Tolerances,
     options: SolverOptions,
     chunk: int = START_CHUNK,
+    reach: bool = True,
 ):
     def one(z0):
-        return _answer(problem, z0, contact, tol, options)
+        return _answer(problem, z0, contact, tol, options, reach)
 
     return _chunked_vmap(one, z0s, chunk)
 
 
 _STATIC = ("contact", "tol", "options", "chunk")
-_plan_batch_jit = jax.jit(_plan_batch, static_argnames=_STATIC)
+_plan_batch_jit = jax.jit(_plan_batch, static_argnames=(*_STATIC, "reach"))
 
 
 def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
@@ -757,7 +768,7 @@ def plan(
     options = _default_options(options, contact, problem)
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
     if len(devices) == 1:
-        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem, z0s), static)
+        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static)
     else:
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -834,7 +845,7 @@ def plan_batch(
     options = _default_options(options, contact, problems[0])
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
     if len(devices) == 1:
-        out, compile_s, solve_s = _run(_plan_rows_jit, ((leaves, z0s),), static)
+        out, compile_s, solve_s = _run(_plan_rows_jit, (), (leaves, z0s), static)
     else:
         out, compile_s, solve_s = run_sharded(_plan_rows, (), (leaves, z0s), static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -862,7 +873,7 @@ def _timed_starts(problems, keys, n_starts, contact):
     t0 = time.perf_counter()
     static = dict(n_starts=n_starts, contact=contact)
     args = (problems[0], keys[0])
-    program = _cache.compiled(_initial_guesses, args, static)
+    program = _cache.compiled(_random_starts, args, static)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     z0s = [jax.block_until_ready(program(p, k)) for p, k in zip(problems, keys, strict=True)]
@@ -890,16 +901,41 @@ def _check_chunk(chunk):
         raise ValueError(f"chunk must be an integer >= 1 (starts solved at once), got {chunk!r}")
 
 
-def _run(fn, args, static):
-    """Compile the jitted ``fn`` for these shapes once (kept in memory and, with the cache
-    enabled, on disk: :func:`smoothcurve._cache.compiled`), run it on args.
+START_BLOCK = 16  # starts a compiled program takes at once on the CPU (see _run)
 
-    Returns (the per-start arrays as numpy, compile seconds, run seconds).
+
+def _run(fn, fixed, rows, static):
+    """Compile the jitted ``fn(*fixed, rows, **static)`` once (kept in memory and, with the
+    cache enabled, on disk: :func:`smoothcurve._cache.compiled`) and run it over ``rows`` (a
+    pytree whose leaves share a leading axis: the starts).
+
+    On the CPU the program takes ``START_BLOCK`` rows and is called block after block (the
+    last block padded with copies of the first row), so every start count, and every
+    ``chunk``, shares one compiled program: 16 and 64 starts no longer compile twice. The
+    starts run one after another anyway there (:func:`_chunked_vmap`), so the blocks cost
+    nothing but the padding. Elsewhere all rows go in one call.
+
+    Returns (the per-row arrays as numpy, compile seconds, run seconds).
     """
+    n = jax.tree.leaves(rows)[0].shape[0]
+    blocks = [rows]
+    if jax.default_backend() == "cpu":
+        static = dict(static, chunk=START_CHUNK)  # no effect on the CPU program: share it
+        padded, _ = pad_rows(rows, START_BLOCK)
+        k = jax.tree.leaves(padded)[0].shape[0] // START_BLOCK
+        blocks = [
+            jax.tree.map(lambda a, i=i: a[i * START_BLOCK : (i + 1) * START_BLOCK], padded)
+            for i in range(k)
+        ]
     t0 = time.perf_counter()
-    program = _cache.compiled(fn, args, static)
+    program = _cache.compiled(fn, (*fixed, blocks[0]), static)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = jax.block_until_ready(program(*args))
+    outs = [jax.block_until_ready(program(*fixed, b)) for b in blocks]
     solve_s = time.perf_counter() - t0
-    return {k: np.asarray(v) for k, v in out.items()}, compile_s, solve_s
+    keys = outs[0].keys()
+    return (
+        {k: np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in keys},
+        compile_s,
+        solve_s,
+    )
