@@ -61,17 +61,20 @@ def _folder() -> Path | None:
     return Path(root) / "programs" if root else None
 
 
-_source_digest = None
+def _digest_source() -> str:
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+# Read when the package is imported, with the code this process runs: a file edited while the
+# process runs must not give that process's programs the edited code's name.
+_source_digest = _digest_source()
 
 
 def _source() -> str:
     """A hash of the package's own source files: an edited checkout never loads old programs."""
-    global _source_digest
-    if _source_digest is None:
-        h = hashlib.sha256()
-        for path in sorted(Path(__file__).parent.rglob("*.py")):
-            h.update(path.read_bytes())
-        _source_digest = h.hexdigest()
     return _source_digest
 
 

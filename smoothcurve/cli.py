@@ -122,6 +122,8 @@ def _cmd_plan(args) -> int:
     path = example_path(args.example) if args.example else args.problem
     if path is None:
         raise UsageError("give a PROBLEM.toml or --example")
+    if args.starts is not None and args.starts < 1:  # before JAX is imported
+        raise UsageError(f"--starts must be >= 1, got {args.starts}")
     _preflight_outputs(args)
     t0 = time.perf_counter()
     from ._config import load_problem  # JAX from here on
