@@ -2,6 +2,7 @@
 (empty compilation cache) and repeat (warm cache), beside IPOPT's one-off run of the same problem.
 
     python benchmarks/latency.py [--starts 64] [--cases n3,n6,n12,arm3] [--no-ipopt]
+        [--against REV]
 
 Cases: the built-in example ``behind_obstacle`` at n_modes 3 (as shipped), 6 and 12 (the same
 file with ``n_modes`` changed), and the three-module example ``three_modules``. Each run is a
@@ -9,7 +10,10 @@ fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary f
 first run compiles everything); the split comes from the CLI's own "where the time went" line.
 IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and runs IPOPT
 (``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them one after another, as
-a user without smoothcurve's planner would. Writes ``benchmarks/results/latency.md``.
+a user without smoothcurve's planner would. ``--against REV`` also runs the same first and
+repeat runs of the one-module example with the package of git revision REV (a temporary
+worktree), in the same session, for a before/after on the same machine state. Writes
+``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``).
 """
 
 from __future__ import annotations
@@ -31,10 +35,34 @@ EXAMPLES = ROOT / "smoothcurve" / "examples"
 IPOPT_STARTS = 16
 
 
-def run(cmd, env) -> tuple[float, int, str]:
+def run(cmd, env, cwd=None) -> tuple[float, int, str]:
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd or ROOT)
     return time.perf_counter() - t0, out.returncode, out.stdout + out.stderr
+
+
+def first_and_repeat(path, starts, cache, source=None):
+    """Rows (run, wall, exit code, status, split) of a first and a repeat CLI run of ``path``
+    with the cache folder ``cache``; ``source``: a checkout whose package is run instead."""
+    env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(cache))
+    if source is not None:
+        env["PYTHONPATH"] = str(source)
+    rows = []
+    for label in ("first", "repeat"):
+        wall, code, text = run(CLI + ["plan", str(path), "--starts", str(starts)], env, source)
+        split = re.search(r"where the time went: (.*)", text) or re.search(r"timing: (.*)", text)
+        status = re.search(r"^status: (\S+)", text, re.M)
+        rows.append(
+            (
+                label,
+                wall,
+                code,
+                status.group(1) if status else "?",
+                split.group(1) if split else text.strip().splitlines()[-1],
+            )
+        )
+        print(rows[-1], flush=True)
+    return rows
 
 
 def problem_file(case: str, folder: Path) -> Path:
@@ -78,29 +106,15 @@ def main():
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--cases", default="n3,n6,n12,arm3")
     ap.add_argument("--no-ipopt", action="store_true")
+    ap.add_argument("--against", metavar="REV", help="also time the example with revision REV")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for case in args.cases.split(","):
             path = problem_file(case, tmp)
-            cache = tmp / f"cache-{case}"
-            env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(cache))
-            for label in ("first", "repeat"):
-                wall, code, text = run(CLI + ["plan", str(path), "--starts", str(args.starts)], env)
-                split = re.search(r"where the time went: (.*)", text)
-                status = re.search(r"^status: (\S+)", text, re.M)
-                rows.append(
-                    (
-                        case,
-                        label,
-                        wall,
-                        code,
-                        status.group(1) if status else "?",
-                        split.group(1) if split else text.strip().splitlines()[-1],
-                    )
-                )
-                print(rows[-1], flush=True)
+            for row in first_and_repeat(path, args.starts, tmp / f"cache-{case}"):
+                rows.append((case, *row))
             if not args.no_ipopt and case != "arm3":
                 wall, code, text = run(
                     [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ
@@ -117,6 +131,19 @@ def main():
                     )
                 )
                 print(rows[-1], flush=True)
+        if args.against:
+            tree = tmp / "against"
+            subprocess.run(
+                ["git", "worktree", "add", "-f", "-q", str(tree), args.against],
+                cwd=ROOT,
+                check=True,
+            )
+            try:
+                example = tree / "smoothcurve" / "examples" / "behind_obstacle.toml"
+                for row in first_and_repeat(example, args.starts, tmp / "cache-against", tree):
+                    rows.append((f"against {args.against}", *row))
+            finally:
+                subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
         env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp / "cache-n3"))
         wall, code, _ = run(CLI + ["plan", "--example", "--json", "/nonexistent/x.json"], env)
         rows.append(("", "bad output path (refused)", wall, code, "", ""))
@@ -130,10 +157,11 @@ def main():
         "n12": "example, n_modes 12",
         "arm3": "three_modules",
     }
+    command = " ".join(["python benchmarks/latency.py", *sys.argv[1:]])
     lines = [
         f"# One-off CLI runs: `smoothcurve plan PROBLEM --starts {args.starts}`",
         "",
-        f"Machine: {machine()}. Command: `python benchmarks/latency.py --starts {args.starts}`. "
+        f"Machine: {machine()}. Command: `{command}`. "
         "Wall time of a fresh process each, imports included; first = empty cache folder, "
         "repeat = the same folder again.",
         "",
@@ -144,7 +172,7 @@ def main():
         f"| {names.get(case, case)} | {label} | {wall:.1f} | {code} | {status} | {split} |"
         for case, label, wall, code, status, split in rows
     ]
-    write_result("latency.md", lines)
+    write_result("latency_against.md" if args.against else "latency.md", lines)
 
 
 if __name__ == "__main__":
