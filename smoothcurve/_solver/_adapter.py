@@ -1,10 +1,11 @@
 """The one place that uses jaxopt: inner unconstrained minimisation for the augmented Lagrangian.
 
-jaxopt is archived upstream, so everything it does for the package goes through the two
-functions below; replacing it means rewriting this file only. Solver objects are built inside
-the traced function on every call: they hash by identity, so storing one would pin a compile.
+jaxopt is archived upstream, so everything it does for the package goes through the function
+below (the scalar form's BFGS, LBFGS and LBFGSB; Levenberg-Marquardt is the package's own,
+``_lm.py``); replacing it means rewriting this file only. Solver objects are built inside the
+traced function on every call: they hash by identity, so storing one would pin a compile.
 
-Each function drives jaxopt's ``init_state``/``update`` from its own ``lax.while_loop`` rather
+It drives jaxopt's ``init_state``/``update`` from its own ``lax.while_loop`` rather
 than calling ``run``: the loop also stops when ``active`` is false (a converged member of a
 ``vmap`` batch then costs no inner iterations), when the iterate stops being finite, or when a
 line search fails.
