@@ -632,8 +632,9 @@ def _chunked_vmap(fn, xs, chunk: int):
 
     On the CPU the starts run in sequence (``lax.map``): under ``vmap`` every while loop runs
     as long as its slowest member, and batching the nested solver loops is most of the trace.
-    On the built-in example (64 starts, 2-core AMD EPYC) sequence against ``vmap``: trace 4.3
-    s against 9.5 s, XLA 12.3 s against 14.3 s, run 0.19 s against 0.17 s.
+    On the built-in example (64 starts, 2-core AMD EPYC, ``benchmarks/planner_program.py``)
+    sequence against ``vmap``: trace 5.1 s against 9.3 s, XLA 14.5 s against 14.0 s, run 0.21
+    s against 0.18 s, 14.0k against 15.2k lines of StableHLO.
 
     Elsewhere (an accelerator), up to ``chunk`` rows this is a plain ``vmap``. Beyond, the
     rows are padded (with copies of the first) to whole chunks and run by a ``lax.map`` over

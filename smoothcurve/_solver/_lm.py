@@ -7,8 +7,9 @@ here so that the residual and its Jacobian are evaluated once per iteration, at 
 point, together (a forward-mode Jacobian whose primal is the residual). jaxopt's ``update``
 evaluates the residual twice and the Jacobian once at every trial, and ``init_state`` both
 again; each evaluation is a whole pass through the model in the compiled program. On the
-built-in example's planner (64 starts, 2-core AMD EPYC) that made tracing 21.7 s and XLA 31.4
-s; see ``benchmarks/results/latency.md`` for the figures after the change.
+built-in example's planner (64 starts, 2-core AMD EPYC) that made 37.7k lines of StableHLO,
+tracing 21.7 s and XLA 31.4 s (an ad-hoc profile); ``benchmarks/planner_program.py`` gives
+the figures since (14.0k lines, 5.1 s, 14.5 s).
 
 The first pass of the loop evaluates the start itself (a zero step that is always accepted),
 so that the compiled loop holds the only evaluation. The loop stops when the inf-norm of the
