@@ -313,6 +313,11 @@ def _safe_sqrt(x):
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
 
 
+def _pick(x, i):
+    """x[i] for an index i of x (1-D), as a masked sum: no gather, and one term's derivative."""
+    return jnp.sum(jnp.where(jnp.arange(x.shape[0]) == i, x, 0.0))
+
+
 def _signed_distance(center, radius, vertices, normal, kind, p):
     """g(p) [m] of one obstacle row (see the module doc): exact, and smooth wherever the
     nearest feature is unique (on an edge it is the edge line's distance, with no square root
@@ -338,8 +343,13 @@ def _signed_distance(center, radius, vertices, normal, kind, p):
     # compiled 26.1 s instead of 34.5 s and solved 64 starts in 0.49 s instead of 0.73 s.
     face = jnp.any(real & (t >= 0.0) & (t <= 1.0) & (line >= 0.0))
     inside = (area > 0.0) & jnp.all(line <= 0.0)
-    vertex = _safe_sqrt(jnp.min(jnp.sum(w * w, axis=1)))
-    poly = jnp.where(face | inside, jnp.max(line), vertex) - radius
+    # The largest and smallest entries by index, not jnp.max / jnp.min: their derivative rule
+    # divides by the count of entries equal to the result, and XLA may compute the entries and
+    # the result with different rounding in different fusions, so that the count is 0 and the
+    # derivative NaN (seen in reverse mode through the statics, at a box's face).
+    w2 = jnp.sum(w * w, axis=1)
+    vertex = _safe_sqrt(_pick(w2, jnp.argmin(w2)))
+    poly = jnp.where(face | inside, _pick(line, jnp.argmax(line)), vertex) - radius
     return jnp.where(kind == _HALFPLANE, half, poly)
 
 

@@ -3,6 +3,8 @@ finite differences of re-solved statics, check_grads, vmap, and the tip complian
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -77,6 +79,24 @@ def test_obstacle_jacobians_match_finite_differences(leaning):
     fd = _central(lambda p: out(jnp.asarray(p)), p0, 1e-6)
     _close(np.asarray(jax.jacfwd(out)(p0)), fd)
     _close(np.asarray(jax.jacrev(out)(p0)), fd)
+
+
+def test_jacobians_for_a_box_match_finite_differences_in_both_modes():
+    """The polygon kernel (a box's face) in forward and reverse mode: its largest edge-line
+    distance is picked by index, since jnp.max's derivative rule gave NaN in reverse mode."""
+    box = sc.Obstacles.from_list([sc.Box((0.45, 0.3), (0.2, 0.3), angle=0.2, rounding=0.01)])
+    sol = sc.solve_statics(SEG, FORCES, box)
+    assert sol.status == sc.StaticsStatus.SOLVED and len(sol.contacts) == 1
+
+    def out(p):  # p = [cx, cy, rounding]
+        obs = dataclasses.replace(box, centers=p[None, :2], radii=p[2:])
+        return _outputs(_resolve(obstacles=obs, q0=sol.q))
+
+    p0 = jnp.array([0.45, 0.3, 0.01])
+    fd = _central(lambda p: out(jnp.asarray(p)), p0, 1e-6)
+    _close(np.asarray(jax.jacfwd(out)(p0)), fd)
+    _close(np.asarray(jax.jacrev(out)(p0)), fd)
+    assert np.max(np.abs(fd)) > 1e-2  # the box moves the shape
 
 
 @pytest.mark.parametrize("contact", [True, False])
