@@ -14,7 +14,7 @@ Constraints (all scaled by L0, EI/L0 or the force bounds):
 - equilibrium (n rows of report eq. 1) = 0;
 - tangency at each contact: f_i * dg/ds(c_i) = 0, so a loaded contact sits at a local
   minimum of the gap and the backbone cannot dip into the obstacle beside it;
-- non-penetration gap >= 0 at N_check check points (every obstacle) and at each c_i; with
+- non-penetration gap >= 0 at N_check check points (the nearest obstacle) and at each c_i; with
   contact off also at each obstacle's gap minimum along the backbone (a witness point, found
   afresh at every evaluation and held fixed in the derivatives: :func:`_free_inequalities`),
   so that the best arc cannot graze an obstacle between the check points;
@@ -180,11 +180,25 @@ def _inequalities(z, params):
     _, f, c, y, _ = _unpack(problem, z)
     _, q, _, _ = _physical(problem, z)
     pts = body.grid_points(seg, q, check_panels(problem))[1:]  # every module's panel ends
-    check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts).ravel()
+    check = jax.vmap(lambda p: _check_gap(problem.obstacles, p))(pts).ravel()
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
     L0 = body.length_scale(seg)
     comp = g / L0 * f
     return jnp.concatenate([-check / L0, -g / L0, -lam, comp - y, -comp - y])
+
+
+def _check_gap(obstacles, p):
+    """The gap [m] of a check point p: every obstacle's (k,) for k <= 1; else the nearest
+    obstacle's alone (1,), chosen on the values and differentiated through that one obstacle.
+
+    Non-penetration of every obstacle at p is non-penetration of the nearest, and one row per
+    check point instead of k keeps the least-squares system and its forward-mode Jacobian the
+    size of one obstacle's. The choice switches only where two obstacles are equally near.
+    """
+    if obstacles.count <= 1:
+        return gaps(obstacles, p)
+    j = jnp.argmin(jax.lax.stop_gradient(gaps(obstacles, p)))
+    return gap_of(obstacles, j, p)[None]
 
 
 WITNESS_BISECTIONS = 8  # halvings of each witness's bracket before its final secant step
