@@ -673,26 +673,68 @@ def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, option
 
     With contact off, the equilibrium of any forces is known exactly: each module an arc
     (main-text model). A start whose solve ends off an equilibrium, or penetrating, is replaced
-    by the arcs of its own forces when they clear every obstacle on the dense check, so that
-    its answer is a true contact-free equilibrium: SOLVED or NOT_REACHED.
+    by the arcs of its own forces when they clear every obstacle on the dense check, else by
+    those of the largest share of its forces that clears (:func:`_shrunk_arcs`), so that its
+    answer is a true contact-free equilibrium: SOLVED or NOT_REACHED (unless even the
+    unpressurised rest shape penetrates).
     """
     z0 = _reached(problem, z0, contact) if reach else z0
     sol = _solve_one(problem, z0, contact, options)
     out = _assess(problem, sol, tol)
     if contact or problem.obstacles.count == 0 or problem.segment.follower_force:
         return out
-    u, _, _, _, _ = _unpack(problem, sol.x)
-    forces = u.reshape(body.force_shape(problem.segment)) * _force_max(problem)
-    start = _n_forces(problem) + 3 * problem.n_contacts  # where alpha begins in z
-    arc_modes = _arc_modes(problem.segment, forces)
-    z_arc = sol.x.at[start : start + arc_modes.shape[0]].set(arc_modes)
-    arc = _assess(problem, dataclasses.replace(sol, x=z_arc), tol)
+    forces, _, _, _ = _physical(problem, sol.x)
+    forces = jnp.clip(forces, 0.0, _force_max(problem))  # as _assess reads them
+    arc = _assess(problem, dataclasses.replace(sol, x=_arcs_z(problem, sol.x, forces)), tol)
 
     def free(status):
         return (status == PlanStatus.SOLVED) | (status == PlanStatus.NOT_REACHED)
 
     use = free(arc["status"]) & ~free(out["status"])
-    return jax.tree.map(lambda a, b: jnp.where(use, b, a), out, arc)
+    out = jax.tree.map(lambda a, b: jnp.where(use, b, a), out, arc)
+    # When the arcs of its forces penetrate too, the start falls back on the arcs of t times
+    # its forces, t the largest that clears (bisection, t = 0 the rest shape): NOT_REACHED with
+    # a clear backbone. A lax.cond, so that on the CPU a start that needs none pays nothing.
+    return jax.lax.cond(
+        free(out["status"]),
+        lambda: out,
+        lambda: _shrunk_arcs(problem, sol, forces, tol),
+    )
+
+
+def _arcs_z(problem: PlanningProblem, x, forces):
+    """The decision vector x with the given forces [N] and their contact-free arcs."""
+    seg = problem.segment
+    modes = _arc_modes(seg, forces)
+    start = _n_forces(problem) + 3 * problem.n_contacts  # where alpha begins in z
+    x = x.at[: _n_forces(problem)].set(jnp.ravel(forces / _force_max(problem)))
+    return x.at[start : start + modes.shape[0]].set(modes)
+
+
+SHRINK_BISECTIONS = 6  # halvings of the force scale t in [0, 1] of the contact-free fallback
+
+
+def _shrunk_arcs(problem: PlanningProblem, sol, forces, tol: Tolerances):
+    """The assessed arcs of t * forces, t in [0, 1] the largest (to 1 / 2^SHRINK_BISECTIONS)
+    whose backbone clears every obstacle on the dense check; t = 0 when none does."""
+    seg = problem.segment
+    margin = -tol.penetration * body.length_scale(seg)
+
+    def arcs(t):
+        return _arcs_z(problem, sol.x, t * forces)
+
+    def clears(t):
+        _, q, _, _ = _physical(problem, arcs(t))
+        return min_gap(seg, q, problem.obstacles, tol.dense_points)[0] >= margin
+
+    def step(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        ok = clears(mid)
+        return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
+
+    t, _ = jax.lax.fori_loop(0, SHRINK_BISECTIONS, step, (jnp.asarray(0.0), jnp.asarray(1.0)))
+    return _assess(problem, dataclasses.replace(sol, x=arcs(t)), tol)
 
 
 def _plan_batch(

@@ -59,3 +59,25 @@ def test_contact_free_plan_clears_the_obstacles():
     # a contact-free plan is an equilibrium of its forces alone
     r = sc.equilibrium_residual(seg, jnp.asarray(res.q), jnp.asarray(res.forces))
     assert np.max(np.abs(np.asarray(r))) <= 1e-8 * float(body.moment_scale(seg))
+
+
+def test_when_every_arc_to_the_target_penetrates_the_answer_still_clears():
+    """A planted two-post scene (the two-post suite's scenario 0): the target needs a strong
+    clockwise bend, and every arc that bends so far sweeps through the small post beside the
+    base. Before the fallback on a share of the forces, every start ended PENETRATION."""
+    problem = sc.PlanningProblem(
+        sc.Segment(),
+        [-0.21263136, -0.71185231, -2.43863659],
+        [
+            ((0.2052999083, -0.1281550208), 0.0763483431),
+            ((0.1106753330, -0.7756298178), 0.1794768384),
+        ],
+        n_contacts=2,
+    )
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False)
+    assert all(sc.PlanStatus(int(s)) in FREE for s in res.starts["status"])
+    assert res.status == sc.PlanStatus.NOT_REACHED
+    gap = float(min_gap(problem.segment, jnp.asarray(res.q), problem.obstacles, 5001)[0])
+    assert gap >= -1e-9
+    assert res.position_error > 0.1  # honestly not reached: the target needs the post
+    assert np.max(res.forces) > 10.0  # and not simply the unpressurised rest shape
