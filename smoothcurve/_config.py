@@ -53,6 +53,13 @@ _SCHEMA = {
     "target": {"pose": (True, "vec3")},
     "solver": {"starts": (False, "int+"), "seed": (False, "int"), "n_check": (False, "int+")},
     "arm": {"modules": (True, "int+")},
+    "trajectory": {
+        "steps": (False, "int+"),
+        "max_force_step": (False, "pos"),
+        "max_pressure_step": (False, "pos"),
+        "start": (False, "start"),
+        "dwell": (False, "pos"),
+    },
 }
 MAX_MODULES = 64  # an arm of more modules is refused (its programs grow with M)
 _OBSTACLES = {  # [[obstacles]] type -> its keys (model.md §9)
@@ -75,6 +82,8 @@ DEFAULTS = {
     "starts": 64,
     "seed": 0,
     "n_check": 20,
+    "steps": 20,
+    "dwell": 5.0,  # actuator time constants per trajectory step
 }
 
 
@@ -120,6 +129,10 @@ def _value(where: str, value, kind: str):
     if kind == "units":
         if not isinstance(value, str) or value not in _PRESSURE_UNITS:
             bad(f"must be one of {', '.join(_PRESSURE_UNITS)}")
+        return value
+    if kind == "start":
+        if value != "rest":
+            bad('must be "rest" (the unpressurised arm)')
         return value
     if kind == "bool":
         if not isinstance(value, bool):
@@ -290,8 +303,33 @@ def parse_problem(
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
         "units": units,
+        "trajectory": _trajectory(data.get("trajectory", {}), units, area),
     }
     return problem, settings
+
+
+def _trajectory(table, units: str, area) -> dict:
+    """``[trajectory]``: steps, the rate max_force_step [N per actuator per step] (or, with a
+    calibration, max_pressure_step in the [actuators] units: the smallest piston area's force),
+    start ("rest") and dwell (the time per step in actuator time constants)."""
+    traj = _section(table, "trajectory", _SCHEMA["trajectory"], "trajectory")
+    if "max_pressure_step" in traj:
+        if "max_force_step" in traj:
+            raise ConfigError("trajectory: give max_force_step or max_pressure_step, not both")
+        if area is None:
+            raise ConfigError(
+                "trajectory.max_pressure_step: converting a pressure to a force needs a module "
+                "calibration (--calibration FILE, written by smoothcurve calibrate)"
+            )
+        areas = area if isinstance(area, (list, tuple)) else [area]
+        pa = pressure_to_pa(traj.pop("max_pressure_step"), units)
+        traj["max_force_step"] = min(float(a) * pa for a in areas)
+    return {
+        "steps": traj.get("steps", DEFAULTS["steps"]),
+        "max_force_step": traj.get("max_force_step"),
+        "start": traj.get("start", "rest"),
+        "dwell": traj.get("dwell", DEFAULTS["dwell"]),
+    }
 
 
 def _segment(table, where: str) -> Segment:

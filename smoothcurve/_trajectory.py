@@ -852,7 +852,7 @@ def plan_trajectory(
             starts["status"][i] = TrajectoryStatus.NOT_EXECUTABLE
     verify_s = time.perf_counter() - t0
     if best is None:
-        best = _closest(problem, starts)
+        best = _closest(out, starts)
         status = TrajectoryStatus(int(starts["status"][best]))
     else:
         status = (
@@ -941,10 +941,14 @@ def _judge(problem, out, f_start, rate) -> dict:
                 model_ok=code == TrajectoryStatus.SOLVED, step_status=status)  # fmt: skip
 
 
-def _closest(problem, starts) -> int:
-    """With no schedule holding in the model: a NOT_REACHED start, else the first."""
+def _closest(out, starts) -> int:
+    """With no schedule holding in the model: the NOT_REACHED start whose last step comes
+    closest to the target, else the start whose failure comes latest."""
     reached = np.flatnonzero(starts["status"] == TrajectoryStatus.NOT_REACHED)
-    return int(reached[0]) if reached.size else 0
+    if reached.size:
+        err = np.asarray(out["position_error"])[reached, -1]
+        return int(reached[np.argmin(np.where(np.isfinite(err), err, np.inf))])
+    return int(np.argmax(starts["first_failure"]))
 
 
 def _with_start(out, i, f_start, q_start):

@@ -1,4 +1,5 @@
-"""The command line: ``smoothcurve plan``, ``statics``, ``calibrate``, ``batch`` and ``merge``.
+"""The command line: ``smoothcurve plan``, ``trajectory``, ``statics``, ``calibrate``, ``batch``
+and ``merge``.
 
 Every command checks its inputs (files readable and decodable, the problem itself) and its
 outputs (writable paths in existing folders) before it compiles anything; a failure exits with
@@ -191,6 +192,117 @@ def _plan_exit_code(status: str) -> int:
     )
 
 
+def _calibrated_tau(paths):
+    """The actuator time constant tau [s] of the calibration files (the slowest), or None."""
+    if not paths:
+        return None
+    from .actuators import load_calibration
+
+    return max(float(load_calibration(path).value("tau")) for path in paths)
+
+
+def trajectory_csv(result, dwell_s: float, area=None, units: str = "psi") -> str:
+    """The schedule for the arm's pressure controller: one row a step; columns ``step``,
+    ``time_s``, ``N_a1_j``, ``N_a2_j`` per module j (from 1), ``P1_j``, ``P2_j`` (in
+    ``units``) with a piston ``area`` [m^2], then ``tip_x_m``, ``tip_y_m``,
+    ``tip_heading_rad``."""
+    import numpy as np
+
+    from ._body import n_modules
+    from ._config import pressure_to_pa
+
+    M = n_modules(result.problem.segment)
+    F = np.asarray(result.forces, dtype=float).reshape(-1, M, 2)
+    cols = ["step", "time_s"]
+    cols += [f"N_a{i}_{j + 1}" for j in range(M) for i in (1, 2)]
+    if area is not None:
+        cols += [f"P{i}_{j + 1}" for j in range(M) for i in (1, 2)]
+        areas = np.repeat(_module_areas(area, M), 2)
+        P = F.reshape(F.shape[0], -1) / areas / pressure_to_pa(1.0, units)
+    cols += ["tip_x_m", "tip_y_m", "tip_heading_rad"]
+    lines = [",".join(cols)]
+    for k, t in enumerate(result.times(dwell_s)):
+        row = [str(k), f"{t:.6g}"] + [f"{v:.9g}" for v in F[k].ravel()]
+        if area is not None:
+            row += [f"{v:.9g}" for v in P[k]]
+        row += [f"{v:.9g}" for v in result.tip_pose[k]]
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def _cmd_trajectory(args) -> int:
+    for option in ("steps", "starts"):  # before JAX is imported
+        value = getattr(args, option)
+        if value is not None and value < 1:
+            raise UsageError(f"--{option} must be >= 1, got {value}")
+    _preflight_outputs(args)
+    t0 = time.perf_counter()
+    from ._config import load_problem  # JAX from here on
+
+    area = _calibrated_area(args.calibration)
+    tau = _calibrated_tau(args.calibration)
+    problem, settings = load_problem(args.problem, area=area)
+    traj = settings["trajectory"]
+    setup_s = time.perf_counter() - t0
+    steps = args.steps if args.steps is not None else traj["steps"]
+    starts = args.starts if args.starts is not None else settings["starts"]
+    seed = args.seed if args.seed is not None else settings["seed"]
+    dwell_s = traj["dwell"] * tau if tau is not None else 1.0
+
+    import jax
+
+    from . import _cache
+    from ._body import n_modules
+    from ._trajectory import plan_trajectory
+
+    cache = _cache.enable_compilation_cache()
+    rate = traj["max_force_step"]
+    _progress(
+        f"trajectory {args.problem}: {steps} steps, {starts} starts, seed {seed}, rate "
+        + ("unlimited" if rate is None else f"{rate:g} N per actuator a step")
+        + f", {dwell_s:g} s a step (first run compiles; cache in {cache})"
+    )
+    result = plan_trajectory(problem, jax.random.key(seed), starts, steps, max_force_step=rate)
+    _checkpoint()
+    print(result.summary())
+    print(
+        f"where the time went: JAX import and problem {setup_s:.2f} s; compile "
+        f"{result.compile_s:.2f} s; solve {result.solve_s:.2f} s; verify {result.verify_s:.2f} s"
+    )
+    out = result.to_dict(dwell_s)
+    out["dwell_s"] = dwell_s
+    if area is not None:
+        out["pressures"] = [
+            _pressures(f, area, settings["units"], n_modules(problem.segment))[1]
+            for f in result.forces
+        ]
+    if args.json:
+        _write_json(args.json, out)
+    if args.csv:
+        _checkpoint()
+        write_text(args.csv, trajectory_csv(result, dwell_s, area, settings["units"]))
+        _progress(f"wrote {args.csv}")
+    if args.plot:
+
+        def draw(plt, _):
+            from .plotting import plot_schedule, plot_trajectory
+
+            fig, axes = plt.subplots(1, 2, figsize=(11, 5))
+            plot_trajectory(result, axes[0])
+            plot_schedule(result, axes[1], area=area, units=settings["units"])
+            fig.tight_layout()
+            return fig
+
+        _figure(draw, args.plot)
+    if args.animate:
+        from .plotting import animate_trajectory
+
+        _checkpoint()
+        animate_trajectory(result, args.animate)
+        _progress(f"wrote {args.animate}")
+    return EXIT_SOLVED if result.status.name == "SOLVED" else EXIT_NOT_SOLVED
+
+
 def _cmd_statics(args) -> int:
     import numpy as np
 
@@ -367,6 +479,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="module calibration (JSON) for pressures: one file for all modules or one per module",
     )
     p.set_defaults(func=_cmd_plan)
+    t = sub.add_parser(
+        "trajectory",
+        help="plan a quasi-static schedule of forces from rest to the target, proved executable",
+        epilog="exit codes: 0 solved (an executable schedule), 1 not solved, 2 bad input, "
+        "130/143 interrupted",
+    )
+    t.add_argument("problem", help="problem file (TOML), with an optional [trajectory] section")
+    t.add_argument("--steps", type=int, help="steps after the start (default 20)")
+    t.add_argument("--starts", type=int, help="number of starts (default 64)")
+    t.add_argument("--seed", type=int, help="PRNG seed of the starts (default 0)")
+    t.add_argument("--json", metavar="T.json", help="write the schedule as JSON")
+    t.add_argument("--csv", metavar="SCHEDULE.csv", help="write the schedule as CSV (a row a step)")
+    t.add_argument("--plot", metavar="T.png", help="draw the shapes and the force schedule")
+    t.add_argument("--animate", metavar="T.gif", help="write an animation of the steps (GIF)")
+    t.add_argument(
+        "--calibration",
+        nargs="+",
+        metavar="FILE",
+        help="module calibration (JSON): pressures and the time constant of the dwell",
+    )
+    t.set_defaults(func=_cmd_trajectory)
     s = sub.add_parser("statics", help="equilibrium of given actuator forces among the obstacles")
     s.add_argument("problem", help="problem file (TOML); [target] is optional")
     s.add_argument(

@@ -173,3 +173,107 @@ def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201
         ax.plot(*np.asarray(_point_heading(segment, q, s)[0]), "o", color="tab:blue", ms=5)
     _setup(ax, title or f"statics: {solution.status.name.lower()}")
     return ax
+
+
+def _contact_arrows(ax, seg, q, contacts, fmax, L0, color="tab:blue"):
+    for k in contacts:
+        p, phi = (np.asarray(v) for v in _point_heading(seg, q, k.s))
+        vec = k.force * np.array([np.sin(phi), -np.cos(phi)]) / fmax * 0.3 * L0
+        ax.annotate("", xy=p, xytext=p - vec, arrowprops=dict(arrowstyle="->", color=color, lw=1.5))
+
+
+def plot_trajectory(result, ax=None, title=None, n_points=101, every=1):
+    """A filmstrip of a :class:`TrajectoryResult`: every ``every``-th step's backbone coloured
+    by step (viridis, start dark), the obstacles, each step's contact forces and the target."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 5))
+    problem = result.problem
+    seg = problem.segment
+    L0 = float(body.length_scale(seg))
+    _draw_obstacles(ax, problem.obstacles)
+    K = result.n_steps
+    steps = sorted(set(range(0, K + 1, every)) | {K})
+    s = jnp.linspace(0.0, body.span(seg), n_points)
+    pts = np.asarray(_backbones(seg, jnp.asarray(result.q[steps]), s))
+    cmap = plt.get_cmap("viridis")
+    for k, p in zip(steps, pts, strict=True):
+        color = cmap(k / max(K, 1))
+        ax.plot(p[:, 0], p[:, 1], color=color, lw=2.2 if k == K else 1.0)
+        _contact_arrows(ax, seg, jnp.asarray(result.q[k]), result.contacts[k],
+                        float(problem.contact_force_max), L0, color=color)  # fmt: skip
+    ax.plot([0], [0], "ks", ms=6)
+    _pose_arrow(ax, problem.target, 0.15 * L0, color="tab:red")
+    ax.plot(*np.asarray(problem.target[:2]), "o", color="tab:red", ms=7, mfc="none", label="target")
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, K))
+    ax.figure.colorbar(sm, ax=ax, label="step", shrink=0.8)
+    _setup(ax, title or f"{result.status.name.lower()}: {K} steps")
+    ax.legend(loc="best", fontsize=8)
+    return ax
+
+
+def plot_schedule(result, ax=None, area=None, units="psi"):
+    """The actuator forces [N] (or, with a piston ``area`` [m^2], pressures in ``units``)
+    against the step, one line per actuator."""
+    from ._config import pressure_to_pa
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    M = body.n_modules(result.problem.segment)
+    F = np.asarray(result.forces, dtype=float).reshape(-1, M, 2)
+    areas = np.ones(M) if area is None else np.broadcast_to(np.asarray(area, float), (M,))
+    scale = 1.0 if area is None else pressure_to_pa(1.0, units)
+    steps = np.arange(F.shape[0])
+    for j in range(M):
+        for i, style in ((0, "-"), (1, "--")):
+            name = f"{'N_a' if area is None else 'P'}{i + 1}" + (
+                f" module {j + 1}" if M > 1 else ""
+            )
+            ax.plot(steps, F[:, j, i] / areas[j] / scale, style, marker=".", label=name)
+    ax.set_xlabel("step")
+    ax.set_ylabel("force [N]" if area is None else f"pressure [{units}]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("schedule", fontsize=10)
+    return ax
+
+
+def animation_frames(result, n_points=101) -> np.ndarray:
+    """Every step's backbone [m]: (K + 1, n_points, 2), the frames of the animation."""
+    seg = result.problem.segment
+    s = jnp.linspace(0.0, body.span(seg), n_points)
+    return np.asarray(_backbones(seg, jnp.asarray(result.q), s))
+
+
+def animate_trajectory(result, path, fps=4, n_points=101):
+    """Write a GIF of the steps (matplotlib's FuncAnimation with the Pillow writer)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from ._files import check_writable
+
+    check_writable(path, "animation")
+    frames = animation_frames(result, n_points)
+    problem = result.problem
+    fig, ax = plt.subplots(figsize=(5, 5))
+    _draw_obstacles(ax, problem.obstacles)
+    ax.plot([0], [0], "ks", ms=6)
+    L0 = float(body.length_scale(problem.segment))
+    _pose_arrow(ax, problem.target, 0.15 * L0, color="tab:red")
+    lo, hi = frames.reshape(-1, 2).min(axis=0), frames.reshape(-1, 2).max(axis=0)
+    pad = 0.1 * L0
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    (line,) = ax.plot([], [], color="black", lw=2.5)
+    text = ax.set_title("")
+
+    def draw(k):
+        line.set_data(frames[k, :, 0], frames[k, :, 1])
+        f = np.ravel(result.forces[k])
+        text.set_text(f"step {k}: forces " + ", ".join(f"{v:.1f}" for v in f) + " N")
+        return line, text
+
+    anim = FuncAnimation(fig, draw, frames=frames.shape[0], blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path

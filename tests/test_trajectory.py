@@ -1,0 +1,234 @@
+"""Quasi-static trajectories (issue 14, model.md §10): every check here is computed by the test
+itself (the forward statics, the equilibrium residual, a dense gap sample), not read from the
+planner's own assessment.
+
+Both scenes use one segment, one circular obstacle, 16 starts and 12 steps, so that they share
+every compiled program (the plan, the steps, the statics)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import smoothcurve as sc
+from smoothcurve._trajectory import check_executable, naive_ramp
+
+SEG = sc.Segment()
+STEPS, STARTS, RATE = 12, 16, 6.0  # steps, starts, N per actuator per step
+# Planted behind an obstacle: a small circle just above the straight arm's line, beyond its
+# rest tip. The target is where the arm ends when it first extends under the circle (both
+# forces to 40 N in 8 steps) and then bends up against it (N_a2 to 52 N in 4): it presses on
+# the circle from below near its tip. The straight ramp to the same forces bends up too early
+# and passes above the circle (checked below, with the statics).
+BEHIND = sc.Obstacles.from_list([sc.Circle((1.25, 0.09), 0.08)])
+BEHIND_TARGET = (1.30251847, 0.01955517, 0.2255305)  # from that schedule's statics
+# Free space: the target of an arc (N_a1, N_a2) = (5, 30) N; the circle is far away.
+FAR = sc.Obstacles.from_list([sc.Circle((-1.0, -1.0), 0.2)])
+FREE_FORCES = np.array([5.0, 30.0])
+
+
+def _backbone(q):
+    return np.asarray(sc.backbone(SEG, q, 401))
+
+
+def _deviation(q_a, q_b) -> float:
+    return float(np.max(np.linalg.norm(_backbone(q_a) - _backbone(q_b), axis=1)))
+
+
+@pytest.fixture(scope="module")
+def behind():
+    problem = sc.PlanningProblem(SEG, BEHIND_TARGET, BEHIND)
+    return problem, sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE)
+
+
+@pytest.fixture(scope="module")
+def free():
+    tip = sc.tip_pose(SEG, sc.solve_statics(SEG, FREE_FORCES).q)
+    problem = sc.PlanningProblem(SEG, np.asarray(tip), FAR)
+    return problem, sc.plan_trajectory(problem, 1, STARTS, STEPS, max_force_step=RATE)
+
+
+def test_free_space_is_executable_and_ends_at_the_shape_plan(free):
+    problem, result = free
+    assert result.status == sc.TrajectoryStatus.SOLVED, result.message
+    assert result.verification.executable
+    # the last step is the shape plan of the target: the contact-free arc of the same tip pose,
+    # whose forces are unique (tip heading and length fix N_a2 - N_a1 and N_a1 + N_a2)
+    np.testing.assert_allclose(result.forces[-1], FREE_FORCES, atol=1e-2)
+    np.testing.assert_allclose(result.forces[-1], result.plan.forces, atol=1e-2)
+    assert _deviation(result.q[-1], result.plan.q) < 1e-4
+    assert result.contacts[-1] == []
+    tip = np.asarray(sc.tip_pose(SEG, result.q[-1]))
+    assert np.linalg.norm(tip[:2] - np.asarray(problem.target[:2])) < 1e-3 * SEG.L0
+    np.testing.assert_array_equal(result.forces[0], [0.0, 0.0])  # step 0: rest
+
+
+@pytest.fixture(scope="module")
+def ramp(behind):
+    problem, result = behind
+    return naive_ramp(problem, result.plan, STEPS)
+
+
+def test_behind_obstacle_naive_ramp_fails(behind, ramp):
+    _, result = behind
+    final = result.plan.forces
+    q = None
+    for k in range(1, STEPS + 1):  # the arm under the ramp, step by step
+        sol = sc.solve_statics(SEG, final * k / STEPS, BEHIND, q0=q)
+        q = np.asarray(sol.q)
+    # the ramped arm lands far from the planned shape (it passes above the circle, free)
+    assert _deviation(q, result.plan.q) > 0.1
+    assert sol.contacts == []
+    assert not ramp.executable and ramp.final_deviation > 0.1
+    np.testing.assert_allclose(ramp.q[-1], q, atol=1e-9)
+
+
+def test_behind_obstacle_schedule_is_executable_step_by_step(behind):
+    _, result = behind
+    assert result.status == sc.TrajectoryStatus.SOLVED, result.message
+    L0 = float(SEG.L0)
+    for k in range(1, STEPS + 1):
+        sol = sc.solve_statics(SEG, result.forces[k], BEHIND, q0=result.q[k - 1])
+        assert sol.status == sc.StaticsStatus.SOLVED, (k, sol.reason)
+        assert sol.stable, (k, sol.reason)
+        assert _deviation(sol.q, result.q[k]) <= 1e-6 * L0, k
+    # the schedule leans on the circle at the end, as the target needs
+    assert result.contacts[-1] and result.contacts[-1][0].force != 0.0
+
+
+def test_rate_equilibrium_penetration_and_complementarity(behind):
+    problem, result = behind
+    F, Q = result.forces, result.q
+    assert np.all(np.abs(np.diff(F, axis=0)) <= RATE * (1 + 1e-9))
+    assert np.all(F >= 0.0) and np.all(F <= problem.force_max + 1e-9)
+    center, radius = np.array([1.25, 0.09]), 0.08
+    for k in range(1, STEPS + 1):
+        contacts = result.contacts[k]
+        s = np.array([c.sigma for c in contacts])
+        f = np.array([c.force for c in contacts])
+        r = np.asarray(sc.equilibrium_residual(SEG, Q[k], F[k], contacts=(s, f)))
+        assert np.max(np.abs(r)) < 1e-7 * SEG.EI / SEG.L0, k
+        L = Q[k][-1]
+        assert abs(L - SEG.L0 - F[k].sum() / SEG.k_axial) < 1e-12  # the length condition
+        gap = np.linalg.norm(_backbone(Q[k]) - center, axis=1) - radius
+        assert gap.min() > -1e-8 * SEG.L0, k  # non-penetration, dense
+        for c in contacts:
+            p = np.asarray(sc.point(SEG, Q[k], c.sigma))
+            phi = float(sc.heading(SEG, Q[k], c.sigma))
+            n_out = (p - center) / np.linalg.norm(p - center)
+            g = np.linalg.norm(p - center) - radius
+            force = c.force * np.array([np.sin(phi), -np.cos(phi)])
+            assert abs(g) < 1e-7 * SEG.L0, k  # complementarity: a force only at a touch
+            assert force @ n_out > 0.0, k  # repulsion
+    tip = np.asarray(sc.tip_pose(SEG, Q[-1]))
+    assert np.linalg.norm(tip[:2] - np.asarray(BEHIND_TARGET[:2])) < 1e-3 * SEG.L0
+
+
+def test_check_executable_catches_a_jump(behind, ramp):
+    problem, result = behind
+    # step K - 1 replaced by the ramp's end: the arm above the circle with the final forces.
+    # From step K - 2 the statics does not go there (it stays below the circle): a jump.
+    forces, q = result.forces.copy(), result.q.copy()
+    forces[-2], q[-2] = ramp.forces[-1], ramp.q[-1]
+    v = check_executable(problem, forces, q)
+    assert not v.executable and v.first_failure == STEPS - 1 and v.failure == "jumped"
+    assert v.deviation[STEPS - 2] > 0.1
+
+
+def test_bad_input(free):
+    problem, result = free
+    with pytest.raises(ValueError, match="n_steps"):
+        sc.plan_trajectory(problem, 0, 4, 0)
+    with pytest.raises(ValueError, match="max_force_step"):
+        sc.plan_trajectory(problem, 0, 4, 4, max_force_step=-1.0)
+    sol = sc.solve_statics(SEG, FREE_FORCES, FAR)
+    moved = dataclasses.replace(sol, q=np.asarray(sol.q) + np.array([0.0, 0.3, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="not a stable equilibrium"):
+        sc.plan_trajectory(problem, 0, 4, 4, start=moved)
+    with pytest.raises(TypeError, match="start"):
+        sc.plan_trajectory(problem, 0, 4, 4, start="rest")
+    blocked = sc.PlanningProblem(SEG, BEHIND_TARGET, [sc.Circle((0.5, 0.0), 0.1)])
+    with pytest.raises(ValueError, match="at rest"):
+        sc.plan_trajectory(blocked, 0, 4, 4)
+
+
+def test_json_keys(behind):
+    _, result = behind
+    d = result.to_dict()
+    for key in ("status", "target", "tip_error", "starts", "timing", "verification", "steps"):
+        assert key in d
+    assert set(d["starts"]) >= {"total", "solved"}
+    assert set(d["timing"]) >= {"compile_s", "solve_s"}
+    assert set(d["verification"]) >= {"executable", "first_failure", "max_deviation"}
+    assert len(d["steps"]) == STEPS + 1
+    step = d["steps"][-1]
+    assert set(step) >= {"modules", "contacts", "tip_pose"}
+    assert set(step["modules"][0]) >= {"q", "forces", "tip_pose"}
+    assert set(step["modules"][0]["forces"]) == {"N_a1", "N_a2"}
+    assert d["steps"][0]["modules"][0]["forces"] == {"N_a1": 0.0, "N_a2": 0.0}
+
+
+BEHIND_TOML = """
+[segment]
+EI = 1.0
+k_axial = 300.0
+L0 = 1.0
+d = 0.05
+
+[target]
+pose = [1.30251847, 0.01955517, 0.2255305]
+
+[[obstacles]]
+center = [1.25, 0.09]
+radius = 0.08
+
+[trajectory]
+steps = 12
+max_force_step = 6.0
+start = "rest"
+"""
+
+
+def test_cli_json_and_csv(tmp_path, behind, capsys):
+    from smoothcurve.cli import main
+
+    path = tmp_path / "p.toml"
+    path.write_text(BEHIND_TOML)
+    out, csv = tmp_path / "t.json", tmp_path / "s.csv"
+    code = main(["trajectory", str(path), "--starts", str(STARTS), "--json", str(out),
+                 "--csv", str(csv)])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    import json
+
+    d = json.loads(out.read_text())
+    assert d["status"] == "solved" and len(d["steps"]) == STEPS + 1
+    assert set(d["verification"]) >= {"executable", "first_failure", "max_deviation"}
+    lines = csv.read_text().splitlines()
+    assert lines[0].split(",") == [
+        "step", "time_s", "N_a1_1", "N_a2_1", "tip_x_m", "tip_y_m", "tip_heading_rad",
+    ]  # fmt: skip
+    assert len(lines) == STEPS + 2
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    np.testing.assert_allclose(rows[:, 1], np.arange(STEPS + 1) * 1.0)  # 1 s a step
+    forces = [[s["modules"][0]["forces"][n] for n in ("N_a1", "N_a2")] for s in d["steps"]]
+    np.testing.assert_allclose(rows[:, 2:4], forces, rtol=1e-8)
+    np.testing.assert_allclose(rows[-1, 4:6], BEHIND_TARGET[:2], atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "argv_extra, toml_extra, needle",
+    [
+        (["--steps", "0"], "", "--steps"),
+        ([], "[trajectory]\nmax_force_step = -1.0\n", "max_force_step"),
+        ([], '[trajectory]\nstart = "elsewhere"\n', "start"),
+        ([], "[trajectory]\nmax_pressure_step = 2.0\n", "calibration"),
+    ],
+)
+def test_cli_bad_input_exits_2(tmp_path, capsys, argv_extra, toml_extra, needle):
+    from smoothcurve.cli import main
+
+    text = BEHIND_TOML.split("[trajectory]")[0] + toml_extra
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    assert main(["trajectory", str(path), *argv_extra]) == 2
+    assert needle in capsys.readouterr().err
