@@ -303,15 +303,18 @@ def parse_problem(
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
         "units": units,
-        "trajectory": _trajectory(data.get("trajectory", {}), units, area),
     }
+    if "trajectory" in data:
+        settings["trajectory"] = trajectory_settings(data["trajectory"], units, area)
     return problem, settings
 
 
-def _trajectory(table, units: str, area) -> dict:
-    """``[trajectory]``: steps, the rate max_force_step [N per actuator per step] (or, with a
-    calibration, max_pressure_step in the [actuators] units: the smallest piston area's force),
-    start ("rest") and dwell (the time per step in actuator time constants)."""
+def trajectory_settings(table=None, units: str = "psi", area=None) -> dict:
+    """``[trajectory]``, or its defaults without one: steps, the rate max_force_step [N per
+    actuator per step] (or, with a calibration, max_pressure_step in the [actuators] units:
+    the smallest piston area's force), start ("rest") and dwell (the time per step in actuator
+    time constants)."""
+    table = {} if table is None else table
     traj = _section(table, "trajectory", _SCHEMA["trajectory"], "trajectory")
     if "max_pressure_step" in traj:
         if "max_force_step" in traj:

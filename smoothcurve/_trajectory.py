@@ -51,6 +51,7 @@ from ._obstacles import min_gap
 from ._output import body_json, contact_json, module_rows
 from ._planning import (
     _STAGES,
+    ALPHA_MAX,
     START_CHUNK,
     _assess,
     _bounds,
@@ -62,10 +63,13 @@ from ._planning import (
     _free_inequalities,
     _inequalities,
     _n_forces,
+    _physical,
     _release_floating,
     _residual,
     _run,
     _unpack,
+    _witness_gaps,
+    _witnesses,
     plan,
 )
 from ._problem import PlanningProblem, PlanStatus
@@ -86,7 +90,7 @@ from ._tolerances import Tolerances
 # forces are tracked closely, its shapes weakly (they only tell the side of an obstacle), and a
 # change of shape from the previous step costs a little, so that each step is the equilibrium
 # next to the previous one.
-TRACK_FORCE = 1.0
+TRACK_FORCE = 1e2
 TRACK_SHAPE = 1e-4
 SMOOTH_SHAPE = 1e-3
 # The steps' budget: a step starts next to its answer (the previous step's), so it needs less
@@ -389,6 +393,42 @@ def _planner_rows(fn):
     return lambda z, params: fn(z, params[:2])
 
 
+PREDICTOR_STEPS = 8
+
+
+def _predicted(problem, z):
+    """The start of a step: the previous shape moved by Newton on the equilibrium rows to the
+    new forces, the contact forces and places held, and each idle contact (force 0) moved to
+    where the backbone comes closest to an obstacle. Without the latter an idle contact drifts
+    (nothing holds it in free steps), and when the arm reaches the obstacle the solve would
+    rather undo the new forces (they are free variables too) than find the contact."""
+    seg = problem.segment
+    u, f, c, y, alpha = _unpack(problem, z)
+    forces, _, cs, cf = _physical(problem, z)
+    L = body.lengths(seg, forces)
+
+    def residual(a):
+        q = body.assemble(seg, a, L)
+        r = body.equilibrium_residual(seg, q, forces, cs, cf, jnp.zeros((0,)), jnp.zeros((0, 2)))
+        return r / body.moment_scale(seg)
+
+    def newton(_, a):
+        step = jnp.linalg.solve(jax.jacfwd(residual)(a), residual(a))
+        return a - jnp.clip(jnp.nan_to_num(step), -0.5, 0.5)
+
+    moved = jax.lax.fori_loop(0, PREDICTOR_STEPS, newton, alpha)
+    ok = jnp.all(jnp.isfinite(moved)) & (jnp.max(jnp.abs(residual(moved))) < 1e-6)
+    alpha = jnp.where(ok, jnp.clip(moved, -ALPHA_MAX, ALPHA_MAX), alpha)
+    if problem.obstacles.count:
+        # an idle contact waits where the backbone comes closest to an obstacle (the lowest
+        # gap minima first): there it can take up the load when the arm arrives
+        q = body.assemble(seg, alpha, L)
+        order = jnp.argsort(_witness_gaps(problem, q))
+        s_w = jnp.resize(_witnesses(problem, q)[order], c.shape)
+        c = jnp.where(f == 0.0, s_w, c)
+    return jnp.concatenate([u, f, c, y, alpha])
+
+
 def _solve_step(problem, z_prev, ref, du, contact: bool, options: SolverOptions):
     """Step k: the planner's NLP from the previous step's answer ``z_prev``, the rate limit as
     bounds on u (``du`` per actuator, in u units), the stage schedule of :func:`_solve_one`."""
@@ -403,7 +443,7 @@ def _solve_step(problem, z_prev, ref, du, contact: bool, options: SolverOptions)
 
     u_prev = z_prev[:a]
     rate_lo, rate_hi = jnp.maximum(u_prev - du, 0.0), jnp.minimum(u_prev + du, 1.0)
-    x0 = z_prev.at[:a].set(jnp.clip(ref["u"], rate_lo, rate_hi))
+    x0 = _predicted(problem, z_prev.at[:a].set(jnp.clip(ref["u"], rate_lo, rate_hi)))
 
     def stage(z, s):
         lower, upper = _bounds(problem, contact, s[1])

@@ -237,12 +237,12 @@ def _cmd_trajectory(args) -> int:
             raise UsageError(f"--{option} must be >= 1, got {value}")
     _preflight_outputs(args)
     t0 = time.perf_counter()
-    from ._config import load_problem  # JAX from here on
+    from ._config import load_problem, trajectory_settings  # JAX from here on
 
     area = _calibrated_area(args.calibration)
     tau = _calibrated_tau(args.calibration)
     problem, settings = load_problem(args.problem, area=area)
-    traj = settings["trajectory"]
+    traj = settings.get("trajectory") or trajectory_settings()
     setup_s = time.perf_counter() - t0
     steps = args.steps if args.steps is not None else traj["steps"]
     starts = args.starts if args.starts is not None else settings["starts"]

@@ -195,9 +195,11 @@ def test_cli_json_and_csv(tmp_path, behind, capsys):
     path = tmp_path / "p.toml"
     path.write_text(BEHIND_TOML)
     out, csv = tmp_path / "t.json", tmp_path / "s.csv"
+    png, gif = tmp_path / "t.png", tmp_path / "t.gif"
     code = main(["trajectory", str(path), "--starts", str(STARTS), "--json", str(out),
-                 "--csv", str(csv)])  # fmt: skip
+                 "--csv", str(csv), "--plot", str(png), "--animate", str(gif)])  # fmt: skip
     assert code == 0, capsys.readouterr().err
+    assert png.read_bytes()[:4] == b"\x89PNG" and gif.read_bytes()[:3] == b"GIF"
     import json
 
     d = json.loads(out.read_text())
@@ -232,3 +234,29 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, argv_extra, toml_extra, needle)
     path.write_text(text)
     assert main(["trajectory", str(path), *argv_extra]) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_cli_pressures_and_dwell_with_a_calibration(tmp_path, behind, capsys):
+    from pathlib import Path
+
+    from smoothcurve import actuators
+    from smoothcurve._config import pressure_to_pa
+    from smoothcurve.cli import main
+
+    cal = actuators.calibrate(Path(actuators.__file__).parent / "examples" / "calibration")
+    cal_path = tmp_path / "cal.json"
+    actuators.save_calibration(cal, cal_path)
+    area, tau = float(cal.value("area")), float(cal.value("tau"))
+    step_psi = RATE / (area * pressure_to_pa(1.0, "psi"))  # the same rate, in psi
+    text = BEHIND_TOML.replace("max_force_step = 6.0", f"max_pressure_step = {step_psi!r}")
+    path, csv = tmp_path / "p.toml", tmp_path / "s.csv"
+    path.write_text(text)
+    argv = ["trajectory", str(path), "--starts", str(STARTS), "--csv", str(csv)]
+    assert main([*argv, "--calibration", str(cal_path)]) == 0, capsys.readouterr().err
+    lines = csv.read_text().splitlines()
+    cols = lines[0].split(",")
+    assert cols[:6] == ["step", "time_s", "N_a1_1", "N_a2_1", "P1_1", "P2_1"]
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    np.testing.assert_allclose(rows[:, 1], np.arange(STEPS + 1) * 5.0 * tau, rtol=1e-6)
+    np.testing.assert_allclose(rows[:, 4:6], rows[:, 2:4] / area / pressure_to_pa(1.0, "psi"))
+    assert np.all(np.abs(np.diff(rows[:, 2:4], axis=0)) <= RATE * (1 + 1e-6))
