@@ -8,7 +8,8 @@ linearly from zero), both checked with the forward statics.
 The planted suites are those of ``benchmarks/planning_suite.py`` (one module: the reference
 segment; three modules: thirds of it, three times its k_axial), keeping the scenarios whose arm
 at rest clears the obstacle (a planted circle may cover the straight arm: no schedule from rest
-exists then). Writes ``benchmarks/results/trajectory.md``.
+exists then). Writes ``benchmarks/results/trajectory.md`` (``trajectory_<modules>.md`` for other
+``--modules``).
 """
 
 from __future__ import annotations
@@ -102,7 +103,10 @@ def main():
                     f"ramp {'executable' if r['ramp'] else 'not executable'}), "
                     f"run {r['run_s']:.2f} s" for r in rows]  # fmt: skip
     lines += ["", "Per target:", "", *details, ""]
-    write_result("trajectory.md", lines)
+    name = (
+        "trajectory.md" if a.modules == [1, 3] else f"trajectory_{'_'.join(map(str, a.modules))}.md"
+    )
+    write_result(name, lines)
 
 
 if __name__ == "__main__":

@@ -930,11 +930,84 @@ ax.set_title("tip compliance ellipses (sqrt of the principal compliances, scaled
 plt.show()"""),
 ]
 
+trajectories = [
+("md", """# 05 · Quasi-static trajectories: a schedule the arm can follow
+
+A shape plan says where the arm should end, not how to get there. `sc.plan_trajectory` plans
+the whole path as a sequence of contact-implicit equilibria, steps k = 0…K from rest, with at
+most `max_force_step` N per actuator a step, and proves it *executable* with the forward
+statics: from step k − 1's shape with step k's forces, the statics must land on step k's shape
+(within 1e-6 of the arm's length) and find it stable (model.md §10). Lengths in m, forces in N."""),
+("code", """import numpy as np
+import matplotlib.pyplot as plt
+
+import smoothcurve as sc
+from smoothcurve._files import example_path
+from smoothcurve._trajectory import naive_ramp
+from smoothcurve.plotting import animation_frames, plot_schedule, plot_trajectory
+
+sc.enable_compilation_cache()
+seg = sc.Segment()  # EI = 1 N m^2, k_axial = 300 N/m, L0 = 1 m, d = 0.05 m
+STEPS, STARTS, RATE = 12, 16, 6.0"""),
+("md", """## The report's scene as a trajectory
+The built-in example: the arm leans on a circle to reach a pose behind it. Here the plain ramp
+of the plan's forces happens to work as well: the arm meets the circle on the side it needs."""),
+("code", """problem, _ = sc.load_problem(example_path("behind_obstacle"))
+report = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE)
+print(report.summary())
+ramp = naive_ramp(problem, report.plan, STEPS)
+print("naive ramp executable:", ramp.executable, ramp.reason)
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+plot_trajectory(report, axes[0]); plot_schedule(report, axes[1])
+fig.tight_layout(); plt.show()"""),
+("md", """## Behind an obstacle: the naive ramp fails
+A small circle sits just above the line of the straight arm, beyond its rest tip. The target
+is planted: the arm first extends under the circle, then bends up against it from below. The
+ramp of the same final forces bends up too early and passes above the circle: it meets the
+obstacle on the wrong side, and ends far from the planned shape. The planned schedule extends
+first, then bends."""),
+("code", """obstacles = sc.Obstacles.from_list([sc.Circle((1.25, 0.09), 0.08)])
+problem = sc.PlanningProblem(seg, (1.30251847, 0.01955517, 0.2255305), obstacles)
+result = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE)
+print(result.summary())
+ramp = naive_ramp(problem, result.plan, STEPS)
+print("naive ramp executable:", ramp.executable, "-", ramp.reason)
+# check the schedule step by step with our own statics calls
+for k in range(1, STEPS + 1):
+    sol = sc.solve_statics(seg, result.forces[k], obstacles, q0=result.q[k - 1])
+    assert sol.stable and np.abs(np.asarray(sol.q) - result.q[k]).max() < 1e-6"""),
+("code", """fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+plot_trajectory(result, axes[0], title="planned schedule (executable)")
+s = np.linspace(0, 1, 101)
+for k, q in enumerate(ramp.q):
+    pts = np.asarray(sc.backbone(seg, q, 101))
+    axes[1].plot(pts[:, 0], pts[:, 1], color=plt.cm.viridis(k / STEPS), lw=2 if k == STEPS else 1)
+axes[1].add_patch(plt.Circle((1.25, 0.09), 0.08, color="tab:red", alpha=0.35))
+axes[1].plot(*problem.target[:2], "o", color="tab:red", mfc="none")
+axes[1].set_aspect("equal"); axes[1].grid(alpha=0.3); axes[1].set_title("naive ramp (followed by the statics)")
+plot_schedule(result, axes[2])
+fig.tight_layout(); plt.show()"""),
+("md", """## The animation frames
+`smoothcurve trajectory PROBLEM.toml --animate T.gif` writes these frames as a GIF
+(`smoothcurve.plotting.animate_trajectory`, matplotlib's Pillow writer)."""),
+("code", """frames = animation_frames(result)
+fig, axes = plt.subplots(2, 7, figsize=(16, 5), sharex=True, sharey=True)
+for k, ax in enumerate(axes.ravel()):
+    if k > STEPS:
+        ax.axis("off"); continue
+    ax.add_patch(plt.Circle((1.25, 0.09), 0.08, color="tab:red", alpha=0.35))
+    ax.plot(frames[k, :, 0], frames[k, :, 1], "k", lw=2)
+    ax.set_title(f"step {k}: {result.forces[k][0]:.0f}, {result.forces[k][1]:.0f} N", fontsize=8)
+    ax.set_aspect("equal")
+fig.tight_layout(); plt.show()"""),
+]
+
 NOTEBOOKS = {
     "01_model_tour": tour,
     "02_gradient_checks": grad,
     "03_planning_behind_an_obstacle": planning,
     "04_batch_and_sweep": batch,
+    "05_trajectories": trajectories,
     "06_differentiable_statics": diff,
 }
 which = sys.argv[1:] or list(NOTEBOOKS)

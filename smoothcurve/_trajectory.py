@@ -229,8 +229,8 @@ class TrajectoryResult:
             schedule held in the model.
         plan: the :class:`PlanResult` of the target that the schedules were drawn towards.
         starts: per start: ``status`` (TrajectoryStatus codes), ``first_failure`` (the
-            failing step, 0 when none), ``smoothness`` (sum of squared shape steps).
-        n_starts, n_solved: starts, and starts whose schedule holds in the model.
+            failing step, 0 when none), ``smoothness`` (squared steps of q, summed).
+        n_starts, n_solved: schedules solved (each path twice), and those holding in the model.
         n_checked: schedules checked with the statics. best: the start returned.
         compile_s, solve_s, verify_s: seconds (the plan's included in compile_s and solve_s).
     """
@@ -374,7 +374,7 @@ def _step_residual(z, params):
     final = ref["final"]
     track = jnp.concatenate(
         [
-            jnp.sqrt(TRACK_FORCE) * (u - ref["u"]),
+            jnp.sqrt(ref["track"]) * (u - ref["u"]),
             jnp.sqrt(TRACK_SHAPE) * (alpha - ref["alpha"]),
         ]
     )
@@ -443,7 +443,8 @@ def _solve_step(problem, z_prev, ref, du, contact: bool, options: SolverOptions)
 
     u_prev = z_prev[:a]
     rate_lo, rate_hi = jnp.maximum(u_prev - du, 0.0), jnp.minimum(u_prev + du, 1.0)
-    x0 = _predicted(problem, z_prev.at[:a].set(jnp.clip(ref["u"], rate_lo, rate_hi)))
+    plain = z_prev.at[:a].set(jnp.clip(ref["u"], rate_lo, rate_hi))
+    x0 = jnp.where(ref["predict"] > 0, _predicted(problem, plain), plain)
 
     def stage(z, s):
         lower, upper = _bounds(problem, contact, s[1])
@@ -570,6 +571,19 @@ def _via(u0, u1, kind: int, rng) -> np.ndarray:
     if kind == 3:
         return np.where(larger, pair0, pair1).ravel()
     return rng.uniform(0.0, VIA_SPREAD, u0.shape[0])
+
+
+def _both_ways(refs: dict, n_steps: int) -> dict:
+    """Every reference path twice: first followed loosely (forces tracked with weight 1, each
+    step started from the previous shape), so that the solve may trade the reference forces
+    for a nearby branch; then closely (weight TRACK_FORCE, each step started from the
+    predictor :func:`_predicted`), so that the arm keeps to the reference forces."""
+    n = refs["u"].shape[0]
+    out = {k: np.concatenate([v, v]) for k, v in refs.items()}
+    ones = np.ones((n, n_steps))
+    out["track"] = np.concatenate([ones, TRACK_FORCE * ones])
+    out["predict"] = np.concatenate([0.0 * ones, ones])
+    return out
 
 
 _arc_modes_path = jax.jit(jax.vmap(_arc_modes, in_axes=(None, 0)))
@@ -867,13 +881,14 @@ def plan_trajectory(
     du = np.ones_like(fmax) if rate is None else np.minimum(rate / fmax, 1.0)
     rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel()[-1].item())
     refs, _ = _reference_paths(problem, z_start, finals, n_starts, n_steps, du, rng)
+    refs = _both_ways(refs, n_steps)
     options = options or TRAJECTORY_OPTIONS
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
     fixed = (problem, jnp.asarray(z_start), jnp.asarray(du))
     rows = jax.tree.map(jnp.asarray, refs)
     out, c_s, s_s = _run(_schedules_jit, fixed, rows, static)
     compile_s, solve_s = compile_s + c_s, solve_s + s_s
-    starts = _judge(problem, out, f_start, rate)
+    starts = _judge(problem, out, f_start, q_start, rate)
     t0 = time.perf_counter()
     candidates = np.flatnonzero(starts["status"] == TrajectoryStatus.SOLVED)
     candidates = candidates[np.argsort(starts["smoothness"][candidates], kind="stable")]
@@ -919,7 +934,7 @@ def plan_trajectory(
         verification=verification,
         plan=plan_result,
         starts=starts,
-        n_starts=n_starts,
+        n_starts=2 * n_starts,
         n_solved=int(np.sum(starts["model_ok"])),
         n_checked=n_checked,
         best=best,
@@ -952,9 +967,9 @@ def _finals(problem, plan_result, max_finals: int) -> list:
     return finals[:max_finals]
 
 
-def _judge(problem, out, f_start, rate) -> dict:
+def _judge(problem, out, f_start, q_start, rate) -> dict:
     """Per start: its TrajectoryStatus in the model, its first failing step (0: none) and the
-    smoothness sum |alpha_k - alpha_{k-1}|^2 of its shapes."""
+    smoothness: sum over the steps of |q_k - q_{k-1}|^2."""
     status = np.asarray(out["status"])  # (n_starts, K) PlanStatus per step
     n, K = status.shape
     code = np.full(n, int(TrajectoryStatus.SOLVED))
@@ -975,8 +990,11 @@ def _judge(problem, out, f_start, rate) -> dict:
                 TrajectoryStatus.RATE_LIMIT,
                 int(np.argmax(steps[i] > rate * (1 + 1e-6))) + 1,
             )
+    # the squared shape changes summed over the steps (the start included): a schedule that
+    # reaches the target from another branch shows it as one big last step
     alpha = np.asarray(out["q"]).reshape(n, K, -1)
-    smooth = np.sum(np.diff(alpha, axis=1) ** 2, axis=(1, 2))
+    q0 = np.broadcast_to(np.ravel(q_start), (n, 1, alpha.shape[2]))
+    smooth = np.sum(np.diff(np.concatenate([q0, alpha], axis=1), axis=1) ** 2, axis=(1, 2))
     return dict(status=code, first_failure=first, smoothness=smooth,
                 model_ok=code == TrajectoryStatus.SOLVED, step_status=status)  # fmt: skip
 

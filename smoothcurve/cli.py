@@ -222,7 +222,7 @@ def trajectory_csv(result, dwell_s: float, area=None, units: str = "psi") -> str
     cols += ["tip_x_m", "tip_y_m", "tip_heading_rad"]
     lines = [",".join(cols)]
     for k, t in enumerate(result.times(dwell_s)):
-        row = [str(k), f"{t:.6g}"] + [f"{v:.9g}" for v in F[k].ravel()]
+        row = [str(k), f"{t:.9g}"] + [f"{v:.9g}" for v in F[k].ravel()]
         if area is not None:
             row += [f"{v:.9g}" for v in P[k]]
         row += [f"{v:.9g}" for v in result.tip_pose[k]]
