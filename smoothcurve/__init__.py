@@ -66,6 +66,8 @@ _EXPORTS = {
     "plan_trajectory": ("_trajectory", "plan_trajectory"),
     "TrajectoryResult": ("_trajectory", "TrajectoryResult"),
     "TrajectoryStatus": ("_trajectory", "TrajectoryStatus"),
+    "naive_ramp": ("_trajectory", "naive_ramp"),
+    "check_executable": ("_trajectory", "check_executable"),
     "Verification": ("_verify", "Verification"),
     "verify": ("_verify", "verify"),
     "verify_many": ("_verify", "verify_many"),
