@@ -52,6 +52,7 @@ from ._output import body_json, contact_json, module_rows
 from ._planning import (
     _STAGES,
     ALPHA_MAX,
+    PLAN_OPTIONS,
     START_CHUNK,
     _assess,
     _bounds,
@@ -95,17 +96,7 @@ TRACK_SHAPE = 1e-4
 SMOOTH_SHAPE = 1e-3
 # The steps' budget: a step starts next to its answer (the previous step's), so it needs less
 # than a plan from a random start; the last step, which reaches the target, gets the same.
-TRAJECTORY_OPTIONS = SolverOptions(
-    least_squares=True,
-    max_steps=8,
-    max_inner_steps=8,
-    rho_init=1e3,
-    violation_decrease=0.01,
-    inner_tol_init=1e-6,
-    feasibility_tol=1e-10,
-    complementarity_tol=1e-10,
-    stationarity_tol=1e-7,
-)
+TRAJECTORY_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=8)
 PATHS_PER_FINAL = 8  # starts per final plan: the ramp, three structured via points, random ones
 DISTINCT = 1e-3  # scaled z: two solved plans closer than this are one final shape
 VERIFY_TRIES = 8  # schedules checked with the forward statics per problem, smoothest first
