@@ -197,8 +197,7 @@ def _check_gap(obstacles, p):
     """
     if obstacles.count <= 1:
         return gaps(obstacles, p)
-    j = jnp.argmin(jax.lax.stop_gradient(gaps(obstacles, p)))
-    return gap_of(obstacles, j, p)[None]
+    return nearest(obstacles, p)[0][None]
 
 
 WITNESS_BISECTIONS = 8  # halvings of each witness's bracket before its final secant step
