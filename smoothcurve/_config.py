@@ -243,14 +243,7 @@ def parse_problem(
     sol = _section(data.get("solver", {}), "solver", _SCHEMA["solver"], "solver")
     units = act.get("units", "psi")
     if "pressure_max" in act:
-        if "force_max" in act:
-            raise ConfigError("actuators: give force_max or pressure_max, not both")
-        if area is None:
-            raise ConfigError(
-                "actuators.pressure_max: converting a pressure to a force needs a module "
-                "calibration (--calibration FILE, written by smoothcurve calibrate)"
-            )
-        areas = area if isinstance(area, (list, tuple)) else [area]
+        areas = _pressure_areas(act, "actuators", "pressure_max", "force_max", area)
         n_mod = segment.M if isinstance(segment, Arm) else 1
         if len(areas) not in (1, n_mod):
             raise ConfigError(
@@ -309,6 +302,19 @@ def parse_problem(
     return problem, settings
 
 
+def _pressure_areas(table: dict, where: str, pressure_key: str, force_key: str, area) -> list:
+    """The piston areas [m^2] (a list) that turn ``where.pressure_key`` into a force: refuses
+    a table that also gives ``force_key``, and a pressure without a calibration."""
+    if force_key in table:
+        raise ConfigError(f"{where}: give {force_key} or {pressure_key}, not both")
+    if area is None:
+        raise ConfigError(
+            f"{where}.{pressure_key}: converting a pressure to a force needs a module "
+            "calibration (--calibration FILE, written by smoothcurve calibrate)"
+        )
+    return list(area) if isinstance(area, (list, tuple)) else [area]
+
+
 def trajectory_settings(table=None, units: str = "psi", area=None) -> dict:
     """``[trajectory]``, or its defaults without one: steps, the rate max_force_step [N per
     actuator per step] (or, with a calibration, max_pressure_step in the [actuators] units:
@@ -317,14 +323,7 @@ def trajectory_settings(table=None, units: str = "psi", area=None) -> dict:
     table = {} if table is None else table
     traj = _section(table, "trajectory", _SCHEMA["trajectory"], "trajectory")
     if "max_pressure_step" in traj:
-        if "max_force_step" in traj:
-            raise ConfigError("trajectory: give max_force_step or max_pressure_step, not both")
-        if area is None:
-            raise ConfigError(
-                "trajectory.max_pressure_step: converting a pressure to a force needs a module "
-                "calibration (--calibration FILE, written by smoothcurve calibrate)"
-            )
-        areas = area if isinstance(area, (list, tuple)) else [area]
+        areas = _pressure_areas(traj, "trajectory", "max_pressure_step", "max_force_step", area)
         pa = pressure_to_pa(traj.pop("max_pressure_step"), units)
         traj["max_force_step"] = min(float(a) * pa for a in areas)
     return {
