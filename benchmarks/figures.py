@@ -23,7 +23,9 @@ OUT = Path(__file__).parent / "results"
 
 def wall_and_post():
     problem, settings = sc.load_problem(example_path("wall_and_post"))
-    result = sc.plan(problem, jax.random.key(settings["seed"]), settings["starts"])
+    result = sc.plan(
+        problem, jax.random.key(settings["seed"]), settings["starts"], model=settings["model"]
+    )
     print(result.summary())
     fig, ax = plt.subplots(figsize=(5.5, 5))
     plot_plan(result, ax, title="leaning on a wall and a post at once (2 contacts)")
@@ -39,7 +41,9 @@ def main():
     if sys.argv[1:] == ["wall_and_post"]:
         return wall_and_post()
     problem, settings = sc.load_problem(example_path())
-    result = sc.plan(problem, jax.random.key(settings["seed"]), settings["starts"])
+    result = sc.plan(
+        problem, jax.random.key(settings["seed"]), settings["starts"], model=settings["model"]
+    )
     print(result.summary())
     fig, axes = plt.subplots(1, 2, figsize=(10, 5))
     plot_plan(result, axes[0])

@@ -1,19 +1,22 @@
 """Wall time of one-off CLI runs (issue 15): ``smoothcurve plan`` on the built-in examples, first
 (empty compilation cache) and repeat (warm cache), beside IPOPT's one-off run of the same problem.
 
-    python benchmarks/latency.py [--starts 64] [--cases n3,n6,n12,arm3] [--no-ipopt]
+    python benchmarks/latency.py [--starts 64] [--cases rod,n3,n6,n12,arm3] [--no-ipopt]
         [--against REV]
 
-Cases: the built-in example ``behind_obstacle`` at n_modes 3 (as shipped), 6 and 12 (the same
-file with ``n_modes`` changed), and the three-module example ``three_modules``. Each run is a
+Cases: ``rod``, the default example ``on_the_rod`` (planned with the default, contact-adapted
+model, issue 19); the report's example ``behind_obstacle`` (the global model) at n_modes 3 (as
+shipped), 6 and 12 (the same file with ``n_modes`` changed); the three-module example
+``three_modules``. Each run is a
 fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder, so the
 first run compiles everything); the split comes from the CLI's own "where the time went" line.
 IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and runs IPOPT
 (``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them one after another, as
 a user without smoothcurve's planner would. ``--against REV`` also runs the same first and
-repeat runs of the one-module example with the package of git revision REV (a temporary
-worktree), in the same session, for a before/after on the same machine state. Writes
-``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``).
+repeat runs of every case with the package of git revision REV (a temporary worktree), in
+the same session, for a before/after on the same machine state. Writes
+``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``; another
+``--cases`` list writes ``latency_<cases>.md``).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "smoothcurve.cli"]
 EXAMPLES = ROOT / "smoothcurve" / "examples"
 IPOPT_STARTS = 16
+CASES = "rod,n3,n6,n12,arm3"  # the default; other case lists write latency_<cases>.md
 
 
 def run(cmd, env, cwd=None) -> tuple[float, int, str]:
@@ -65,12 +69,15 @@ def first_and_repeat(path, starts, cache, source=None):
     return rows
 
 
-def problem_file(case: str, folder: Path) -> Path:
-    """The TOML of a case: a shipped example, or the one-module example with n_modes changed."""
+def problem_file(case: str, folder: Path, examples: Path = EXAMPLES) -> Path:
+    """The TOML of a case: a shipped example, or the one-module example with n_modes changed
+    (from ``examples``, the package's examples folder)."""
     if case == "arm3":
-        return EXAMPLES / "three_modules.toml"
+        return examples / "three_modules.toml"
+    if case == "rod":
+        return examples / "on_the_rod.toml"
     n = int(case[1:])
-    text = (EXAMPLES / "behind_obstacle.toml").read_text()
+    text = (examples / "behind_obstacle.toml").read_text()
     text, count = re.subn(r"(?m)^n_modes = \d+", f"n_modes = {n}", text)
     assert count == 1, "the example sets n_modes once"
     path = folder / f"behind_obstacle_n{n}.toml"
@@ -104,7 +111,7 @@ print(f"IPOPT: {solved} of {len(z0s)} starts solved; setup {t1 - t0:.2f} s, solv
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--starts", type=int, default=64)
-    ap.add_argument("--cases", default="n3,n6,n12,arm3")
+    ap.add_argument("--cases", default=CASES)
     ap.add_argument("--no-ipopt", action="store_true")
     ap.add_argument("--against", metavar="REV", help="also time the example with revision REV")
     args = ap.parse_args()
@@ -115,7 +122,7 @@ def main():
             path = problem_file(case, tmp)
             for row in first_and_repeat(path, args.starts, tmp / f"cache-{case}"):
                 rows.append((case, *row))
-            if not args.no_ipopt and case != "arm3":
+            if not args.no_ipopt and case not in ("arm3", "rod"):
                 wall, code, text = run(
                     [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ
                 )
@@ -139,9 +146,11 @@ def main():
                 check=True,
             )
             try:
-                example = tree / "smoothcurve" / "examples" / "behind_obstacle.toml"
-                for row in first_and_repeat(example, args.starts, tmp / "cache-against", tree):
-                    rows.append((f"against {args.against}", *row))
+                for case in args.cases.split(","):
+                    example = problem_file(case, tree, tree / "smoothcurve" / "examples")
+                    cache = tmp / f"cache-against-{case}"
+                    for row in first_and_repeat(example, args.starts, cache, tree):
+                        rows.append((f"{case}, against {args.against}", *row))
             finally:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
         env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp / "cache-n3"))
@@ -156,6 +165,7 @@ def main():
         "n6": "example, n_modes 6",
         "n12": "example, n_modes 12",
         "arm3": "three_modules",
+        "rod": "on_the_rod (contact-adapted)",
     }
     command = " ".join(["python benchmarks/latency.py", *sys.argv[1:]])
     lines = [
@@ -172,7 +182,8 @@ def main():
         f"| {names.get(case, case)} | {label} | {wall:.1f} | {code} | {status} | {split} |"
         for case, label, wall, code, status, split in rows
     ]
-    write_result("latency_against.md" if args.against else "latency.md", lines)
+    name = "latency" if args.cases == CASES else "latency_" + args.cases.replace(",", "-")
+    write_result(f"{name}_against.md" if args.against else f"{name}.md", lines)
 
 
 if __name__ == "__main__":

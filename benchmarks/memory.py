@@ -22,9 +22,9 @@ import jax
 import smoothcurve as sc
 from smoothcurve._config import example_path, load_problem
 n, chunk = int(sys.argv[1]), int(sys.argv[2])
-problem, _ = load_problem(example_path())
+problem, _ = load_problem(example_path("behind_obstacle"))
 t0 = time.perf_counter()
-r = sc.plan(problem, jax.random.key(0), n, verify=False, chunk=chunk or n)
+r = sc.plan(problem, jax.random.key(0), n, verify=False, chunk=chunk or n, model="global")
 wall = time.perf_counter() - t0
 print(json.dumps(dict(compile_s=r.compile_s, solve_s=r.solve_s, wall_s=wall, solved=r.n_solved,
                       peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))

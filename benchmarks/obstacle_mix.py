@@ -30,17 +30,17 @@ SCENES = {
 CHILD = """
 import json, time, jax, numpy as np, smoothcurve as sc
 from smoothcurve._config import example_path
-problem, _ = sc.load_problem(example_path())
+problem, _ = sc.load_problem(example_path("behind_obstacle"))
 circle = sc.Circle(problem.obstacles.centers[0], problem.obstacles.radii[0])
 scenes = {{name: sc.PlanningProblem(problem.segment, problem.target, [circle, *extra])
           for name, extra in {scenes}.items()}}
-first = {{name: sc.plan(p, jax.random.key(0), {starts}, verify=False)
+first = {{name: sc.plan(p, jax.random.key(0), {starts}, verify=False, model="global")
          for name, p in scenes.items()}}
 solve = {{name: [] for name in scenes}}
 status = {{name: [r.status.name] for name, r in first.items()}}
 for k in range({rounds}):  # the scenes in turn, so that a change of machine load hits them alike
     for name, p in scenes.items():
-        r = sc.plan(p, jax.random.key(1 + k), {starts}, verify=False)
+        r = sc.plan(p, jax.random.key(1 + k), {starts}, verify=False, model="global")
         solve[name].append(r.solve_s)
         status[name].append(r.status.name)
 print(json.dumps({{name: {{"compile_s": first[name].compile_s,

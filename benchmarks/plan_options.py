@@ -31,7 +31,9 @@ def run(suite, n_starts, outer, inner, n_check):
     solved, frac, times, compile_s = 0, [], [], 0.0
     for i, s in enumerate(suite):
         problem = dataclasses.replace(s.problem, n_check=n_check)
-        r = sc.plan(problem, jax.random.key(i), n_starts, options=options, verify=False)
+        r = sc.plan(
+            problem, jax.random.key(i), n_starts, options=options, verify=False, model="global"
+        )
         solved += r.status == sc.PlanStatus.SOLVED
         frac.append(r.n_solved / n_starts)
         times.append(r.solve_s)

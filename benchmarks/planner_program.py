@@ -30,7 +30,7 @@ from smoothcurve._config import example_path
 variant, n = sys.argv[1], int(sys.argv[2])
 if variant == "vmap":
     P._chunked_vmap = lambda fn, xs, chunk: jax.vmap(fn)(xs)
-problem, _ = sc.load_problem(example_path())
+problem, _ = sc.load_problem(example_path("behind_obstacle"))
 z0s = P._random_starts(problem, jax.random.key(0), n, True)
 options = P._default_options(None, True, problem)
 f = jax.jit(P._plan_batch, static_argnames=P._STATIC)

@@ -181,7 +181,11 @@ class CasadiModel:
     alpha_1 and moved to the earlier modules' composed tip. A contact's arm coordinate c picks
     its module with floor (the JAX ``Arm.locate``) through ``if_else``."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, dense_checks: int | None = None, witnesses: int = 0):
+        """``dense_checks``: check points per module instead of the planner's panels.
+        ``witnesses``: that many more gap rows, each at an arm coordinate given as a trailing
+        parameter (the caller moves them to the backbone's gap minimum between solves: the
+        JAX witness rows, whose argmin has no smooth form)."""
         seg, w = problem.segment, problem.weights
         if problem.obstacles.count != 1:
             raise ValueError("the CasADi model handles exactly one obstacle")
@@ -199,7 +203,7 @@ class CasadiModel:
         a = 2 * M
         nz = a + 3 * m + M * n
         z = ca.SX.sym("z", nz)
-        p = ca.SX.sym("p", 8 + M)
+        p = ca.SX.sym("p", 8 + M + witnesses)
         h, target, centre, radius = p[0], p[1:4], p[4:6], p[6]
         fmax, cfmax = p[7 : 7 + M], p[7 + M]
         u, f, c = z[0:a], z[a : a + m], z[a + m : a + 2 * m]
@@ -283,11 +287,14 @@ class CasadiModel:
             float(np.sqrt(w.beta1)) * y,
         )
         eqs = ca.vertcat(r_eq / moment_scale, f * dg / L0)
-        checks, panels = [], check_panels(problem)
+        checks, panels = [], dense_checks or check_panels(problem)
         for j in range(M):
             for k in range(1, panels + 1):
                 diff = on_module(j, k / panels)[0] - centre
                 checks.append(ca.sqrt(ca.dot(diff, diff)) - radius)
+        for k in range(witnesses):
+            diff = at(p[8 + M + k])[0] - centre
+            checks.append(ca.sqrt(ca.dot(diff, diff)) - radius)
         comp = g / L0 * f
         ineqs = ca.vertcat(-ca.vertcat(*checks) / L0, -g / L0, -lam, comp - y, -comp - y)
         self.n_eq, self.n_ineq = eqs.shape[0], ineqs.shape[0]
@@ -486,7 +493,7 @@ def main():
         for method in methods:
             for n in fd_starts if method == "slsqp-fd" else starts:
                 if method == "smoothcurve":
-                    r = sc.plan(problem, key, n, verify=False)
+                    r = sc.plan(problem, key, n, verify=False, model="global")
                     compile_s.setdefault(n, r.compile_s)
                     ok = r.status == PlanStatus.SOLVED
                     rec = (ok, r.solve_s, r.solve_s if ok else np.nan, False, r.n_solved)

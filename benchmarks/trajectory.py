@@ -1,15 +1,39 @@
-"""Quasi-static trajectories (issue 14) on the planted suites: executable schedules from rest
-by ``smoothcurve.plan_trajectory`` against the naive ramp (plan the final shape, ramp the forces
-linearly from zero), both checked with the forward statics.
+"""Quasi-static trajectories (issue 14): executable schedules from rest by
+``smoothcurve.plan_trajectory``, against the naive ramp (plan the final shape, ramp the forces
+linearly from zero) and against IPOPT (CasADi) on the same transcription, all checked with the
+forward statics.
 
     python benchmarks/trajectory.py [--targets 10] [--starts 64] [--steps 20] [--rate 6]
-        [--modules 1 3] [--seed 0]
+        [--modules 1 3] [--seed 0] [--suite reachable | ramp-misses | shape] [--ipopt]
+        [--ipopt-cap 120]
 
-The planted suites are those of ``benchmarks/planning_suite.py`` (one module: the reference
-segment; three modules: thirds of it, three times its k_axial), keeping the scenarios whose arm
-at rest clears the obstacle (a planted circle may cover the straight arm: no schedule from rest
-exists then). Writes ``benchmarks/results/trajectory.md`` (``trajectory_<modules>.md`` for other
-``--modules``).
+Suites:
+
+- ``reachable`` (default): ``smoothcurve._scenarios.planted_trajectories``. Each target is the
+  last shape of a known schedule from rest (straight to a random via point, then to random last
+  forces, within the rate) that the forward statics follows step by step, pressed on a circle
+  at a pose no contact-free shape reaches. An executable schedule exists by construction. The
+  table also says how often the straight ramp of the witness's own last forces gets there.
+- ``ramp-misses``: the same, keeping only targets that the straight ramp of the witness's last
+  forces misses: the arm meets the circle on the other side, or takes another branch.
+- ``shape``: the shape suites of ``benchmarks/planning_suite.py``, keeping the scenarios whose
+  arm at rest clears the obstacle. Most of their targets sit on a branch that no force path
+  from rest reaches (see the notes it writes).
+
+One module is the reference segment; three modules are thirds of it, three times its k_axial.
+
+``--ipopt``: for each target, the same reference paths as ``plan_trajectory`` (the same key,
+both passes, the same plan), each step the same NLP (``_trajectory._step_residual``'s cost,
+the planner's equality and inequality rows, the rate as bounds on the forces, the two stages)
+solved by IPOPT through CasADi (``benchmarks/planning.py``'s CasADi model of the planner's
+rows), one schedule after another in the same order, each judged by the planner's ``_assess``
+and checked with the same ``check_executable``, until one is executable or ``--ipopt-cap``
+seconds pass. The JAX steps' witness rows (each obstacle's gap at the backbone's gap minimum)
+have no smooth CasADi form: IPOPT's steps have 40 check points per module instead of the
+planner's panels, so that a shape cannot pass through the circle between them.
+
+Writes ``benchmarks/results/trajectory.md`` (``trajectory_<suite>_<modules>.md`` for other
+choices).
 """
 
 from __future__ import annotations
@@ -17,14 +41,26 @@ from __future__ import annotations
 import argparse
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from _machine import machine, write_result
 
 import smoothcurve as sc
 from smoothcurve import _body as body
 from smoothcurve._obstacles import min_gap
-from smoothcurve._scenarios import planted_suite
-from smoothcurve._trajectory import naive_ramp
+from smoothcurve._planning import _STAGES, PlanStatus, _bounds, _physical, _release_floating
+from smoothcurve._scenarios import planted_suite, planted_trajectories
+from smoothcurve._tolerances import Tolerances
+from smoothcurve._trajectory import (
+    SMOOTH_SHAPE,
+    TRACK_SHAPE,
+    _predicted,
+    _references,
+    _start_state,
+    check_executable,
+    naive_ramp,
+)
 
 
 def arm_of(modules: int):
@@ -40,27 +76,179 @@ def clear_at_rest(problem) -> bool:
     return float(min_gap(seg, q, problem.obstacles, 1001)[0]) >= 0.0
 
 
-def run_suite(modules, targets, starts, steps, rate, seed):
+def targets_of(suite, modules, n, steps, rate, seed):
+    """[(index, problem, witness or None)]: n targets, and how many were drawn."""
     seg = arm_of(modules)
-    rows, drawn = [], 0
-    pool = planted_suite(4 * targets, seed=seed, segment=seg)
-    for i, s in enumerate(pool):
-        if len(rows) == targets:
+    if suite in ("reachable", "ramp-misses"):
+        kept = planted_trajectories(n, seed=seed, segment=seg, n_steps=steps, max_force_step=rate,
+                                    ramp_misses=suite == "ramp-misses", max_tries=300)  # fmt: skip
+        return [(i, p.problem, p) for i, p in enumerate(kept)], n
+    out, drawn = [], 0
+    for i, s in enumerate(planted_suite(4 * n, seed=seed, segment=seg)):
+        if len(out) == n:
             break
         drawn += 1
-        if not clear_at_rest(s.problem):
+        if clear_at_rest(s.problem):
+            out.append((i, s.problem, None))
+    return out, drawn
+
+
+# --- IPOPT on the same transcription ------------------------------------------------------------
+
+_predicted_jit = jax.jit(_predicted)
+_release_jit = jax.jit(_release_floating)
+_physical_jit = jax.jit(_physical)
+WITNESS_ROUNDS = 4  # IPOPT solves per stage at most, each adding the gap minimum as a witness
+TOL = Tolerances()
+
+
+@jax.jit
+def _min_gap_jit(problem, z):
+    _, q, _, _ = _physical(problem, z)
+    return min_gap(problem.segment, q, problem.obstacles, TOL.dense_points)
+
+
+class IpoptSteps:
+    """One step's NLP in CasADi: ``_step_residual``'s cost over the planner's rows (the CasADi
+    model of ``benchmarks/planning.py``), the rate as bounds on u. The check-point rows are dense
+    (``dense_checks`` per module) in place of the JAX witness rows."""
+
+    def __init__(self, problem, dense_checks: int = 40):
+        import casadi as ca
+        from planning import CasadiModel
+
+        self.model = model = CasadiModel(problem, dense_checks, witnesses=WITNESS_ROUNDS)
+        a, m, n_alpha = 2 * model.M, model.m, model.M * model.n
+        z = ca.SX.sym("z", a + 3 * m + n_alpha)
+        p = ca.SX.sym("p", model.functions.size1_in(1))  # the model's, its witness last
+        ref = ca.SX.sym("ref", a + 2 * n_alpha + 2)  # u_ref, alpha_ref, alpha_prev, track, final
+        u_ref, alpha_ref = ref[:a], ref[a : a + n_alpha]
+        alpha_prev, track, final = ref[a + n_alpha : a + 2 * n_alpha], ref[-2], ref[-1]
+        residual, eqs, ineqs = model.functions(z, p)
+        u, y, alpha = z[:a], z[a + 2 * m : a + 3 * m], z[a + 3 * m :]
+        cost = (
+            final * ca.sumsqr(residual)
+            + (1 - final) * float(problem.weights.beta1) * ca.sumsqr(y)
+            + (1 - final) * track * ca.sumsqr(u - u_ref)
+            + (1 - final) * TRACK_SHAPE * ca.sumsqr(alpha - alpha_ref)
+            + SMOOTH_SHAPE * ca.sumsqr(alpha - alpha_prev)
+        )
+        nlp = {"x": z, "p": ca.vertcat(p, ref), "f": cost, "g": ca.vertcat(eqs, ineqs)}
+        opts = {
+            "print_time": False,
+            "ipopt": {"print_level": 0, "tol": 1e-10, "max_iter": 200, "sb": "yes",
+                      "bound_relax_factor": 0.0},
+        }  # fmt: skip
+        self.solver = ca.nlpsol("steps", "ipopt", nlp, opts)
+        self.a, self.n_alpha = a, n_alpha
+        self.L0 = float(body.length_scale(problem.segment))
+
+    @staticmethod
+    def _gap_minimum(problem, z):
+        """(gap [m], arm coordinate) of the backbone's gap minimum, as the planner checks it."""
+        gap, s, _ = _min_gap_jit(problem, jnp.asarray(z))
+        return float(gap), float(s)
+
+    def schedule(self, problem, z_start, du, ref):
+        """One start's steps in order, as ``_trajectory._schedule`` takes them: (z per step
+        (K, nz), PlanStatus per step as the planner's ``_assess`` judges it)."""
+        from planning import judge, params
+
+        a, model = self.a, self.model
+        K = ref["u"].shape[0]
+        z_prev, zs, status = np.asarray(z_start, float), [], []
+        for k in range(K):
+            final = float(k == K - 1)
+            lo_u, hi_u = np.maximum(z_prev[:a] - du, 0.0), np.minimum(z_prev[:a] + du, 1.0)
+            x = z_prev.copy()
+            x[:a] = np.clip(ref["u"][k], lo_u, hi_u)
+            if ref["predict"][k] > 0:
+                x = np.asarray(_predicted_jit(problem, jnp.asarray(x)))
+            r = np.concatenate([ref["u"][k], ref["alpha"][k], z_prev[-self.n_alpha :],
+                                [ref["track"][k], final]])  # fmt: skip
+            result, steps = 0, 0
+            witness = np.full(WITNESS_ROUNDS, self._gap_minimum(problem, x)[1])
+            for h, y_max in _STAGES:
+                lo, hi = (np.array(b) for b in _bounds(problem, True, y_max))
+                lo[:a], hi[:a] = lo_u, hi_u
+                for w in range(WITNESS_ROUNDS):  # add the gap minimum as a witness, re-solve
+                    p = np.concatenate([model.parameters(problem, h * final), witness, r])
+                    sol = self.solver(
+                        x0=np.clip(x, lo, hi), p=p, lbx=lo, ubx=hi, lbg=model.lbg, ubg=model.ubg
+                    )
+                    st = self.solver.stats()
+                    x = np.asarray(sol["x"]).ravel()
+                    result = 0 if st.get("success", False) else 1
+                    steps += int(st.get("iter_count", 0))
+                    gap, at = self._gap_minimum(problem, x)
+                    if gap >= -TOL.penetration * self.L0 or w + 1 == WITNESS_ROUNDS:
+                        break
+                    witness[w + 1 :] = at
+            x = np.asarray(_release_jit(problem, jnp.asarray(x)))
+            status.append(judge(problem, x, params(problem, 0.0), result, steps))
+            zs.append(x)
+            z_prev = x
+        return np.stack(zs), np.asarray(status)
+
+
+def ipopt_trajectory(problem, result, key, n_starts, n_steps, rate, cap):
+    """IPOPT's schedules on the same reference paths, one after another, until one holds in
+    the model at every step and is executable: (executable, wall [s], schedules tried, capped)."""
+    t0 = time.perf_counter()
+    steps_nlp = IpoptSteps(problem)
+    setup = time.perf_counter() - t0
+    f0, q0, c0 = _start_state(problem, None, 40)
+    z_start, du, refs = _references(
+        problem, jax.random.key(key), result.plan, f0, q0, c0, n_starts, n_steps, rate
+    )
+    t0 = time.perf_counter()
+    tried = 0
+    for i in range(refs["u"].shape[0]):
+        if time.perf_counter() - t0 > cap:
+            return False, time.perf_counter() - t0, tried, True, setup
+        tried += 1
+        zs, status = steps_nlp.schedule(problem, z_start, du, {k: v[i] for k, v in refs.items()})
+        ok = np.isin(status[:-1], (PlanStatus.SOLVED, PlanStatus.NOT_REACHED)).all()
+        if not (ok and status[-1] == PlanStatus.SOLVED):
             continue
+        forces, q = zip(*[_physical_jit(problem, jnp.asarray(z))[:2] for z in zs], strict=True)
+        forces = np.concatenate([np.asarray(f0)[None], np.stack(forces)])
+        q = np.concatenate([np.asarray(q0)[None], np.stack(q)])
+        if check_executable(problem, forces, q).executable:
+            return True, time.perf_counter() - t0, tried, False, setup
+    return False, time.perf_counter() - t0, tried, False, setup
+
+
+# --- the table ------------------------------------------------------------------------------------
+
+
+def run_suite(a, modules):
+    targets, drawn = targets_of(a.suite, modules, a.targets, a.steps, a.rate, a.seed)
+    rows = []
+    for i, problem, witness in targets:
         t0 = time.perf_counter()
-        r = sc.plan_trajectory(s.problem, i, starts, steps, max_force_step=rate)
+        r = sc.plan_trajectory(problem, i, a.starts, a.steps, max_force_step=a.rate)
         wall = time.perf_counter() - t0
         ramp = None
         if r.plan.status == sc.PlanStatus.SOLVED:
-            ramp = naive_ramp(s.problem, r.plan, steps).executable
-        rows.append(dict(i=i, status=r.status.name.lower(), ramp=ramp, compile_s=r.compile_s,
-                         run_s=r.solve_s + r.verify_s, wall_s=wall, solved=r.n_solved,
-                         checked=r.n_checked, plan=r.plan.status.name.lower()))  # fmt: skip
-        print(modules, rows[-1], flush=True)
+            ramp = naive_ramp(problem, r.plan, a.steps).executable
+        row = dict(i=i, status=r.status.name.lower(), ramp=ramp, compile_s=r.compile_s,
+                   run_s=r.solve_s + r.verify_s, wall_s=wall, solved=r.n_solved,
+                   checked=r.n_checked, plan=r.plan.status.name.lower(),
+                   witness_ramp=None if witness is None else witness.ramp_reaches)  # fmt: skip
+        if a.ipopt:
+            ok, t, tried, capped, setup = ipopt_trajectory(
+                problem, r, i, a.starts, a.steps, a.rate, a.ipopt_cap
+            )
+            row.update(ipopt=ok, ipopt_s=t, ipopt_tried=tried, ipopt_capped=capped,
+                       ipopt_setup_s=setup)  # fmt: skip
+        rows.append(row)
+        print(modules, row, flush=True)
     return rows, drawn
+
+
+def _count(rows, key, want=True):
+    return sum(r.get(key) == want for r in rows)
 
 
 def main():
@@ -71,41 +259,82 @@ def main():
     ap.add_argument("--rate", type=float, default=6.0)
     ap.add_argument("--modules", type=int, nargs="+", default=[1, 3])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--suite", choices=("reachable", "ramp-misses", "shape"), default="reachable")
+    ap.add_argument("--ipopt", action="store_true", help="IPOPT (CasADi) on the same steps")
+    ap.add_argument("--ipopt-cap", type=float, default=120.0, help="IPOPT seconds per target")
     a = ap.parse_args()
     sc.enable_compilation_cache()
+    ipopt = f" --ipopt --ipopt-cap {a.ipopt_cap:g}" if a.ipopt else ""
+    suite = {
+        "reachable": "targets reached from rest by a known schedule "
+        "(`planted_trajectories`: an executable schedule exists)",
+        "ramp-misses": "targets reached from rest by a known schedule that the straight ramp of "
+        "the same last forces misses (`planted_trajectories(ramp_misses=True)`)",
+        "shape": "the shape suites' targets (`planted_suite`) whose arm at rest clears the "
+        "obstacle",
+    }[a.suite]
     lines = [
-        "# Quasi-static trajectories on the planted suites (issue 14)",
+        "# Quasi-static trajectories on planted suites (issue 14)",
         "",
-        f"Machine: {machine()}. {a.starts} starts, {a.steps} steps, rate {a.rate:g} N per "
-        "actuator a step, from rest. The naive ramp: the plan's final forces ramped linearly "
-        "from zero, followed by the forward statics. Executable: the statics follows every "
-        "step (within 1e-6 of the arm's length, stable). Run time: solve and verify, after "
-        "the first target's compile (the plan's included).",
+        f"Machine: {machine()}. Command: `python benchmarks/trajectory.py "
+        f"--targets {a.targets} --starts {a.starts} --steps {a.steps} --rate {a.rate:g} "
+        f"--modules {' '.join(map(str, a.modules))} --seed {a.seed} --suite {a.suite}"
+        f"{ipopt}`.",
         "",
-        "| suite | targets (drawn) | plan solved | executable schedules | naive ramp executable "
-        "| median run [s] | max run [s] | first compile [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        f"Suite: {suite}. {a.starts} starts, {a.steps} steps, rate {a.rate:g} N per actuator a "
+        "step, from rest. Naive ramp: the plan's final forces ramped linearly from zero, "
+        "followed by the forward statics. Executable: the statics follows every step (within "
+        "1e-6 of the arm's length, stable). Run: solve and verify per target, after the first "
+        "target's compile (the plan's included).",
+        "",
     ]
+    head = ("| suite | targets (drawn) | plan solved | executable schedules | naive ramp "
+            "executable | ramp of the witness's forces reaches it | median run [s] | max run [s] "
+            "| first compile [s] |")  # fmt: skip
+    sep = "|---|---|---|---|---|---|---|---|---|"
+    if a.ipopt:
+        head += " IPOPT executable | IPOPT median [s] | IPOPT capped |"
+        sep += "---|---|---|"
+    lines += [head, sep]
     details = []
     for m in a.modules:
-        rows, drawn = run_suite(m, a.targets, a.starts, a.steps, a.rate, a.seed)
+        rows, drawn = run_suite(a, m)
         n = len(rows)
-        ok = sum(r["status"] == "solved" for r in rows)
-        planned = sum(r["plan"] == "solved" for r in rows)
-        ramp = sum(bool(r["ramp"]) for r in rows)
         run = np.array([r["run_s"] for r in rows[1:]] or [rows[0]["run_s"]])
-        lines.append(
-            f"| {m} module{'s' if m > 1 else ''} | {n} ({drawn}) | {planned}/{n} | {ok}/{n} | "
-            f"{ramp}/{n} | {np.median(run):.2f} | {run.max():.2f} | {rows[0]['compile_s']:.1f} |"
+        witness = "-" if a.suite == "shape" else f"{_count(rows, 'witness_ramp')}/{n}"
+        line = (
+            f"| {m} module{'s' if m > 1 else ''} | {n} ({drawn}) | "
+            f"{sum(r['plan'] == 'solved' for r in rows)}/{n} | "
+            f"{sum(r['status'] == 'solved' for r in rows)}/{n} | {_count(rows, 'ramp')}/{n} | "
+            f"{witness} | {np.median(run):.2f} | {run.max():.2f} | {rows[0]['compile_s']:.1f} |"
         )
-        details += [f"- {m} module(s), scenario {r['i']}: {r['status']} (plan {r['plan']}, "
-                    f"{r['solved']} starts hold in the model, {r['checked']} checked; naive "
-                    f"ramp {'executable' if r['ramp'] else 'not executable'}), "
-                    f"run {r['run_s']:.2f} s" for r in rows]  # fmt: skip
+        if a.ipopt:
+            line += (
+                f" {_count(rows, 'ipopt')}/{n} | {np.median([r['ipopt_s'] for r in rows]):.1f} "
+                f"| {_count(rows, 'ipopt_capped')}/{n} |"
+            )
+        lines.append(line)
+        for r in rows:
+            text = (
+                f"- {m} module(s), target {r['i']}: {r['status']} (plan {r['plan']}, "
+                f"{r['solved']} schedules hold in the model, {r['checked']} checked; naive "
+                f"ramp {'executable' if r['ramp'] else 'not executable'}"
+            )
+            if r["witness_ramp"] is not None:
+                text += f"; the witness's ramp {'reaches' if r['witness_ramp'] else 'misses'} it"
+            text += f"), run {r['run_s']:.2f} s"
+            if a.ipopt:
+                text += (
+                    f"; IPOPT {'executable' if r['ipopt'] else 'none executable'} after "
+                    f"{r['ipopt_tried']} schedules, {r['ipopt_s']:.1f} s"
+                    f"{' (capped)' if r['ipopt_capped'] else ''}"
+                )
+            details.append(text)
     lines += ["", "Per target:", "", *details, ""]
-    name = (
-        "trajectory.md" if a.modules == [1, 3] else f"trajectory_{'_'.join(map(str, a.modules))}.md"
-    )
+    default = a.modules == [1, 3] and a.suite == "reachable"
+    name = "trajectory.md" if default else (
+        f"trajectory_{a.suite}_{'_'.join(map(str, a.modules))}.md"
+    )  # fmt: skip
     write_result(name, lines)
 
 

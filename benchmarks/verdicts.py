@@ -41,7 +41,7 @@ def floating_case():
 
 
 def scaled_example(a, b):
-    base, _ = load_problem(example_path())
+    base, _ = load_problem(example_path("behind_obstacle"))
     seg = sc.Segment(EI=a * a * b, k_axial=300.0 * b / a, L0=a, d=0.05 * a)
     c, r = np.asarray(base.obstacles.centers[0]) * a, float(base.obstacles.radii[0]) * a
     target = np.asarray(base.target) * np.array([a, a, 1.0])
@@ -71,7 +71,7 @@ def main():
         "## 1. A force that touches nothing",
         "",
     ]
-    r = sc.plan(floating_case(), jax.random.key(0), n)
+    r = sc.plan(floating_case(), jax.random.key(0), n, model="global")
     lines += [
         f"Plan status `{r.status.name.lower()}`, {r.n_solved}/{n} starts solved ({counts(r)}); "
         f"best tip error {r.position_error:.3g} m.",
@@ -84,7 +84,7 @@ def main():
     ]
     ref = None
     for a, b in [(1.0, 1.0), (1e-3, 1e-4), (10.0, 1e3)]:
-        r = sc.plan(scaled_example(a, b), jax.random.key(0), n)
+        r = sc.plan(scaled_example(a, b), jax.random.key(0), n, model="global")
         ref = ref or r
         same = bool(np.array_equal(r.starts["status"], ref.starts["status"]))
         diff = float(np.max(np.abs(r.forces / b - ref.forces)))
@@ -96,7 +96,7 @@ def main():
     suite, _ = load_or_build(20, 0)
     gaps, angles, failed = [], [], []
     for i, s in enumerate(suite):
-        r = sc.plan(s.problem, jax.random.key(i), n)
+        r = sc.plan(s.problem, jax.random.key(i), n, model="global")
         ok = r.starts["status"] == sc.PlanStatus.SOLVED
         act = r.starts["contact_active"][ok]
         gaps += list(np.abs(r.starts["contact_gap"][ok][act]) / float(s.problem.segment.L0))

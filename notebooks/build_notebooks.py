@@ -330,16 +330,19 @@ N_STARTS = 16"""),
 ("md", """## Contact off and contact on (report Fig. 4)
 `plan(..., contact=False)` fixes every contact force at zero; the obstacle stays solid. The
 printed summaries give each plan's status, forces, tip error and contact (arc fraction σ and
-signed normal force); the first call of each kind compiles the planner."""),
-("code", """problem, settings = sc.load_problem(example_path())
+signed normal force); the first call of each kind compiles the planner. This section plans the
+report's example (`behind_obstacle`, its target planted in the report's whole-module model) with
+`model="global"`; the exact-rod section below plans the default example with the default,
+contact-adapted model."""),
+("code", """problem, settings = sc.load_problem(example_path("behind_obstacle"))
 key = jax.random.key(settings["seed"])
 print("target pose [m, m, rad]:", np.asarray(problem.target))
 print("what counts as solved:", sc.Tolerances())
 print("obstacle: centre", np.asarray(problem.obstacles.centers[0]), "m, radius",
       float(problem.obstacles.radii[0]), "m")
 t0 = time.perf_counter()
-free = sc.plan(problem, key, N_STARTS, contact=False)
-result = sc.plan(problem, key, N_STARTS)
+free = sc.plan(problem, key, N_STARTS, contact=False, model="global")
+result = sc.plan(problem, key, N_STARTS, model="global")
 print(f"both plans in {time.perf_counter() - t0:.1f} s (compiles and forward-statics checks included)")
 for name, r in [("contact off", free), ("contact on", result)]:
     print(f"\\n--- {name}\\n{r.summary()}")
@@ -413,7 +416,8 @@ hidden contact solution and no contact-free arc near its target. All use the com
 the contact plan above, since they have the same shape and start count."""),
 ("code", """suite = planted_suite(12, seed=0)
 t0 = time.perf_counter()
-runs = [sc.plan(s.problem, jax.random.key(i), N_STARTS, verify=False) for i, s in enumerate(suite)]
+runs = [sc.plan(s.problem, jax.random.key(i), N_STARTS, verify=False, model="global")
+        for i, s in enumerate(suite)]
 elapsed = time.perf_counter() - t0
 print(f"{len(runs)} scenarios x {N_STARTS} starts in {elapsed:.1f} s ({elapsed / len(runs):.2f} s a "
       f"scenario; compile {sum(r.compile_s for r in runs):.2f} s: the program is reused)")
@@ -495,6 +499,47 @@ planned contact force, and the equilibrium is stable when the smallest eigenvalu
 Remove the obstacle and the same actuator forces give a plain arc that passes through where the
 obstacle was and ends away from the target (the distance is printed): the contact force is what
 bends the arm behind it."""),
+("md", """## On the exact elastic rod: the contact-adapted model
+The plans above hold in the model, but on an exact elastic rod (an inextensible Kirchhoff rod
+that finds its own contact, `smoothcurve.reference.exact_rod`) the example's forces land the tip
+27 mm away: the exact curvature has a kink at the contact, which three whole-module Legendre
+modes smooth over. `model="contact-adapted"` splits the module at its contact into two pieces,
+each with its own modes, curvature continuous at the break. `on_the_rod.toml` asks for the exact
+rod's tip under the example's forces. Below, each model's plan of it, its shape against the
+exact rod under the plan's own forces, and their distance along the backbone."""),
+("code", """from smoothcurve.reference import exact_rod
+
+rod_problem, _ = sc.load_problem(example_path("on_the_rod"))
+centre, radius = np.asarray(rod_problem.obstacles.centers[0]), float(rod_problem.obstacles.radii[0])
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+for model, color in [("global", "tab:orange"), ("contact-adapted", "tab:blue")]:
+    r = sc.plan(rod_problem, key, N_STARTS, model=model)
+    pts = np.asarray(r.to_dict()["backbone"][0])
+    n1, n2 = np.asarray(r.forces)
+    L = float(np.asarray(r.q)[-1])
+    rod = exact_rod(L, seg.EI, seg.d * (n2 - n1), obstacles=[(centre, radius)], n_samples=201)
+    gap = np.linalg.norm(pts - rod.points, axis=1)
+    print(f"{model}: {r.status.name.lower()}, forces ({n1:.4f}, {n2:.4f}) N, tip error in the "
+          f"model {r.position_error:.2e} m; the exact rod's tip is "
+          f"{np.linalg.norm(rod.tip_pose[:2] - np.asarray(rod_problem.target[:2])):.2e} m from "
+          f"the target, the largest backbone distance {gap.max():.2e} m")
+    axes[0].plot(pts[:, 0], pts[:, 1], color=color, lw=2, label=f"{model} plan")
+    axes[0].plot(rod.points[:, 0], rod.points[:, 1], "k:", lw=1.5)
+    axes[1].semilogy(np.linspace(0.0, 1.0, 201), np.maximum(gap, 1e-12), color=color, label=model)
+axes[0].add_patch(plt.Circle(centre, radius, color="tab:red", alpha=0.3))
+axes[0].plot(*np.asarray(rod_problem.target[:2]), "o", mfc="none", color="tab:red", ms=8)
+axes[0].plot([], [], "k:", label="exact rod, same forces")
+axes[0].set_aspect("equal", adjustable="datalim"); axes[0].legend(fontsize=8)
+axes[0].set_title("the plans and the exact rod under their forces")
+axes[1].set_xlabel("arc fraction σ"); axes[1].set_ylabel("|plan − exact rod| [m]")
+axes[1].set_title("distance along the backbone (log scale)"); axes[1].legend(fontsize=8)
+axes[1].grid(alpha=0.3)
+fig.tight_layout(); plt.show()"""),
+("md", """The global model cannot reach the rod's target (it stops millimetres short), and the exact
+rod under its forces departs from its shape by centimetres beyond the contact. The adapted plan
+finds the planted forces back, and the exact rod under them follows its backbone to about
+1e-7 m. `benchmarks/fidelity.py` measures the same on 20 planted scenarios
+(`benchmarks/results/fidelity.md`).""")
 ]
 
 batch = [
@@ -506,6 +551,8 @@ over problems around the `vmap` over starts. The problems must share `PlanningPr
 weights may differ. Problem i gets the starts that `plan(problems[i], jax.random.fold_in(key, i),
 n_starts)` would use. Here the problems are a grid of targets around the obstacle of the
 built-in example, planned with contact and without, to map where leaning on the obstacle helps.
+The grid is planned in the report's global model (`model="global"`), whose batch is one
+compiled call; the contact-adapted model (the default) refines each problem after it, one by one.
 Lengths in m, forces in N, angles in rad."""),
 ("code", """import time
 
@@ -519,7 +566,7 @@ from smoothcurve._scenarios import arc_pose_distance
 from smoothcurve.plotting import plot_plan
 
 print("compilation cache:", sc.enable_compilation_cache())  # a second run does not compile again
-example, _ = sc.load_problem(example_path())
+example, _ = sc.load_problem(example_path("behind_obstacle"))
 seg, obstacles = example.segment, example.obstacles
 centre, radius = np.asarray(obstacles.centers[0]), float(obstacles.radii[0])
 L_max = seg.L0 + 2 * example.force_max / seg.k_axial
@@ -564,7 +611,9 @@ key = jax.random.key(0)
 runs = {}
 for contact in (True, False):
     t0 = time.perf_counter()
-    runs[contact] = sc.plan_batch(problems, key, N_STARTS, contact=contact, tolerances=tolerances)
+    runs[contact] = sc.plan_batch(
+        problems, key, N_STARTS, contact=contact, tolerances=tolerances, model="global"
+    )
     r = runs[contact][0]
     print(f"contact {'on ' if contact else 'off'}: {len(problems)} problems x {N_STARTS} starts, "
           f"compile {r.compile_s:.1f} s, solve {r.solve_s:.2f} s = {1e3 * r.solve_s / len(problems):.0f} ms "
@@ -838,7 +887,8 @@ def peg_problem(c):
     return sc.PlanningProblem(seg, target, sc.Obstacles.from_list([(tuple(map(float, c)), 0.15)]),
                               weights=position_only)
 
-free_plan = sc.plan(peg_problem((5.0, 5.0)), 0, 32, contact=False, tolerances=any_heading, exact=False)
+free_plan = sc.plan(peg_problem((5.0, 5.0)), 0, 32, contact=False, tolerances=any_heading,
+                    exact=False, model="global")
 free_effort = float(np.sum(free_plan.forces ** 2))
 print("free arc:", free_plan.status.name, "N =", free_plan.forces.round(3), f"effort {free_effort:.0f} N^2")
 
@@ -848,7 +898,7 @@ state = opt.init(c)
 path, prediction_errors, previous = [], [], None
 t0 = time.perf_counter()
 for step in range(60):
-    r = sc.plan(peg_problem(c), 0, 32, tolerances=any_heading, exact=False)
+    r = sc.plan(peg_problem(c), 0, 32, tolerances=any_heading, exact=False, model="global")
     if r.status != sc.PlanStatus.SOLVED:
         print(f"step {step}: {r.status.name} at c = {np.asarray(c)}; keeping the last design")
         break

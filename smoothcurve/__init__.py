@@ -62,6 +62,7 @@ _EXPORTS = {
     "StaticsStatus": ("_statics", "StaticsStatus"),
     "solve_statics": ("_statics", "solve_statics"),
     "solve_statics_batch": ("_statics", "solve_statics_batch"),
+    "solve_statics_adapted": ("_adapted", "solve_statics_adapted"),
     "Tolerances": ("_tolerances", "Tolerances"),
     "plan_trajectory": ("_trajectory", "plan_trajectory"),
     "TrajectoryResult": ("_trajectory", "TrajectoryResult"),

@@ -262,7 +262,8 @@ def _plan_call(problems, keys, n_starts, devices):
     """One compiled call of the batch (verified plans)."""
     from ._planning import plan_batch
 
-    return plan_batch(problems, keys, n_starts, devices=devices)
+    # the global model: the contact-adapted refinement runs one problem after another
+    return plan_batch(problems, keys, n_starts, devices=devices, model="global")
 
 
 def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, progress):

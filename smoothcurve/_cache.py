@@ -19,9 +19,12 @@ XLA loaded from its own cache serializes without its kernels, so it is not used.
 
 from __future__ import annotations
 
+import concurrent.futures
 import hashlib
 import os
+import queue
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -29,7 +32,12 @@ import jax
 import jaxlib
 
 _MAGIC = b"smoothcurve-program-1\n"
+CACHE_MAX_BYTES = 4 * 2**30  # JAX's cache evicts its least recently used entries beyond this
 _memory: dict = {}  # program key -> compiled program, for this process
+_pending: dict = {}  # program key -> future of a program that prefetch() is building
+_lock = threading.Lock()
+_queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, built one at a time
+_worker = None  # the background thread that builds them, started on first use
 stats = {"traced": 0, "loaded": 0, "rebuilt": 0}  # counts, for tests and the CLI
 # seconds spent building programs in this process, for the CLI's account of a run: "trace" is
 # tracing and lowering (or loading a stored program instead), "xla" the XLA compile (or
@@ -44,7 +52,9 @@ def enable_compilation_cache(path=None) -> Path:
     The folder is ``path``, else ``$SMOOTHCURVE_CACHE_DIR``, else ``~/.cache/smoothcurve/jax``.
     XLA programs that took at least 0.5 s to compile are stored; a later process with the same
     JAX version, flags and shapes loads them. The planner's and the verification's whole
-    programs are stored under ``programs/``. Call it before the first plan of a session.
+    programs are stored under ``programs/``. Processes may share the folder: JAX's entries are
+    read and written under a file lock, and the least recently used ones are evicted beyond
+    ``CACHE_MAX_BYTES``. Call it before the first plan of a session.
     """
     default = Path.home() / ".cache" / "smoothcurve" / "jax"
     cache = Path(path if path is not None else os.environ.get("SMOOTHCURVE_CACHE_DIR", default))
@@ -52,7 +62,25 @@ def enable_compilation_cache(path=None) -> Path:
     jax.config.update("jax_compilation_cache_dir", str(cache))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # A positive size turns on JAX's file lock around every read and write of its cache.
+    # Without it an entry is written in place, and another process that reads it half-written
+    # (two CLI runs, a notebook beside a script, pytest's workers) aborts inside XLA.
+    jax.config.update("jax_compilation_cache_max_size", CACHE_MAX_BYTES)
+    _stamp_unstamped(cache)
     return cache
+
+
+def _stamp_unstamped(cache: Path) -> None:
+    """Give each JAX entry written without eviction (an older smoothcurve) its access-time file,
+    dated by its modification time: JAX's eviction reads one for every entry, and without it
+    every later write fails."""
+    for entry in cache.glob("*-cache"):
+        stamp = entry.with_name(entry.name.removesuffix("-cache") + "-atime")
+        try:
+            if not stamp.exists():
+                stamp.write_bytes(entry.stat().st_mtime_ns.to_bytes(8, "little"))
+        except OSError:  # read-only, or removed meanwhile: JAX reports its own failure
+            pass
 
 
 def _folder() -> Path | None:
@@ -152,25 +180,77 @@ def _flat_program(fn, static, treedef, impls):
     return jax.jit(program)
 
 
+def _program_key(fn, static, flat, treedef, impls):
+    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in flat)
+    program_key = (fn.__name__, repr(sorted(static.items())), str(treedef), shapes)
+    return program_key + (tuple(map(str, impls)),)
+
+
 def compiled(fn, args, static: dict):
     """A compiled ``fn(*args, **static)`` for the shapes of ``args``, kept in memory and, when
     the cache is enabled, on disk (see the module docstring). Returns a callable of ``args``.
 
     The program is named by ``fn``'s name, the static arguments and the inputs' tree structure
-    (static pytree fields included), shapes and dtypes.
+    (static pytree fields included), shapes and dtypes. A program that :func:`prefetch` is
+    building is waited for, not built twice.
     """
     flat, treedef, impls = _flat_inputs(args)
-    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in flat)
-    program_key = (fn.__name__, repr(sorted(static.items())), str(treedef), shapes)
-    program_key += (tuple(map(str, impls)),)
-    program = _memory.get(program_key)
+    program_key = _program_key(fn, static, flat, treedef, impls)
+    with _lock:
+        program = _memory.get(program_key)
+        pending = _pending.pop(program_key, None) if program is None else None
     if program is None:
-        program = _memory[program_key] = _build(fn, static, treedef, impls, flat, program_key)
+        program = None if pending is None else _result_or_none(pending)
+        if program is None:
+            program = _build(fn, static, treedef, impls, flat, program_key)
+        with _lock:
+            _memory[program_key] = program
 
     def call(*call_args):
         return program(*_flat_inputs(call_args)[0])
 
     return call
+
+
+def prefetch(fn, args, static: dict) -> None:
+    """Start building the program that ``compiled(fn, args, static)`` will ask for, on a
+    background thread, so that its tracing and XLA compile overlap the caller's other work
+    (XLA compiles one program on one core). ``args`` may hold ``jax.ShapeDtypeStruct`` leaves:
+    only shapes and dtypes count. Nothing happens when the program is built or being built."""
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    if any(_is_key(x) for x in leaves):
+        return
+    flat = [x if isinstance(x, jax.ShapeDtypeStruct) else jax.numpy.asarray(x) for x in leaves]
+    impls = [None] * len(flat)
+    program_key = _program_key(fn, static, flat, treedef, impls)
+    global _worker
+    with _lock:
+        if program_key in _memory or program_key in _pending:
+            return
+        future = _pending[program_key] = concurrent.futures.Future()
+        _queue.put((future, (fn, static, treedef, impls, flat, program_key)))
+        if _worker is None:  # a daemon: a process never waits at exit for a program unused
+            _worker = threading.Thread(target=_serve, name="smoothcurve-jit", daemon=True)
+            _worker.start()
+
+
+def _serve():
+    while True:
+        future, job = _queue.get()
+        if future.set_running_or_notify_cancel():
+            try:
+                future.set_result(_build(*job))
+            except BaseException as err:  # handed to the caller, who builds it again
+                future.set_exception(err)
+
+
+def _result_or_none(future):
+    """A prefetched program, or None when its build failed (the caller then builds it and
+    sees the error itself)."""
+    try:
+        return future.result()
+    except Exception:
+        return None
 
 
 def _build(fn, static, treedef, impls, flat, program_key):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ._arm import Arm
-from ._files import EXAMPLES, FileError, example_path, one_line, read_text, show_path  # noqa: F401
+from ._files import EXAMPLES, MODELS, FileError, example_path, one_line, read_text, show_path  # noqa: F401
 from ._obstacles import Obstacles
 from ._problem import PlanningProblem
 from ._segment import Segment
@@ -51,7 +51,12 @@ _SCHEMA = {
         "n_contacts": (False, "int+"),  # another name for points
     },
     "target": {"pose": (True, "vec3")},
-    "solver": {"starts": (False, "int+"), "seed": (False, "int"), "n_check": (False, "int+")},
+    "solver": {
+        "starts": (False, "int+"),
+        "seed": (False, "int"),
+        "n_check": (False, "int+"),
+        "model": (False, "model"),
+    },
     "arm": {"modules": (True, "int+")},
     "trajectory": {
         "steps": (False, "int+"),
@@ -129,6 +134,10 @@ def _value(where: str, value, kind: str):
     if kind == "units":
         if not isinstance(value, str) or value not in _PRESSURE_UNITS:
             bad(f"must be one of {', '.join(_PRESSURE_UNITS)}")
+        return value
+    if kind == "model":
+        if value not in MODELS:
+            bad(f"must be one of {', '.join(map(repr, MODELS))}")
         return value
     if kind == "start":
         if value != "rest":
@@ -295,6 +304,7 @@ def parse_problem(
     settings = {
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
+        "model": sol.get("model"),  # None: the default (smoothcurve._files.model_for)
         "units": units,
     }
     if "trajectory" in data:

@@ -110,13 +110,26 @@ def save_figure(fig, path, **kwargs) -> None:
         fig.savefig(tmp, **kwargs)
 
 
+MODELS = ("global", "contact-adapted")  # the curvature models (smoothcurve._adapted.MODEL)
+DEFAULT_MODEL = "contact-adapted"  # the one whose plans hold on the exact rod (issue 19)
+
+
+def model_for(model: str | None, follower_force: bool) -> str:
+    """``model``, or by default (None) :data:`DEFAULT_MODEL`: "global" for a follower-force
+    segment, which the contact-adapted model is not built for."""
+    if model is not None:
+        return model
+    return "global" if follower_force else DEFAULT_MODEL
+
+
 EXAMPLES = (
+    "on_the_rod",
     "behind_obstacle",
     "three_modules",
     "wall_and_post",
-)  # problem files shipped in examples/
+)  # problem files shipped in examples/; the first is the default
 
 
-def example_path(name: str = "behind_obstacle") -> Path:
+def example_path(name: str = EXAMPLES[0]) -> Path:
     """Path of a problem file shipped with the package."""
     return Path(__file__).parent / "examples" / f"{name}.toml"

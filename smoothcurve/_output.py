@@ -11,6 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from . import _adapted
 from . import _body as body
 from . import _chain as chain
 from ._kinematics import _backbone_jit
@@ -77,18 +78,25 @@ def backbone_json(b, q) -> list:
     return pts.reshape(body.n_modules(b), BACKBONE_POINTS, 2).tolist()
 
 
-def shape_json(b, q, forces, contacts) -> dict:
-    """The shape keys of a result. ``contacts``: (s, force [N], obstacle) triples."""
+def shape_json(b, q, forces, contacts, pieces=None) -> dict:
+    """The shape keys of a result. ``contacts``: (s, force [N], obstacle) triples. With the
+    contact-adapted model's ``pieces`` (:class:`smoothcurve._adapted.Pieces`), ``model`` names it,
+    ``pieces`` lists each module's pieces and the backbone is theirs; ``q`` is then each module's
+    global modes nearest the pieces' curvature (an L2 projection, alpha_1 the exact turn)."""
     Q, F, tips = module_rows(b, q, forces)
     out = {}
     if not body.is_arm(b):
         out["forces"] = _forces_json(F[0])
         out["q"] = [float(v) for v in Q[0]]
-    out["model"] = "global"
+    out["model"] = "global" if pieces is None else _adapted.MODEL
     out["modules"] = [
         {"q": [float(v) for v in Q[j]], "forces": _forces_json(F[j]), "tip_pose": tips[j].tolist()}
         for j in range(Q.shape[0])
     ]
     out["contacts"] = [contact_json(b, s, f, k) for s, f, k in contacts]
-    out["backbone"] = backbone_json(b, q)
+    if pieces is None:
+        out["backbone"] = backbone_json(b, q)
+    else:
+        out["pieces"] = pieces.to_json(body.n_modules(b))
+        out["backbone"] = _adapted.points(b, pieces, BACKBONE_POINTS).tolist()
     return out

@@ -43,9 +43,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _adapted, _cache
 from . import _body as body
-from . import _cache
 from ._energy import _normal
+from ._files import MODELS, model_for
 from ._obstacles import (
     gap_of,
     gaps,
@@ -66,7 +67,7 @@ from ._sharding import pad_rows, resolve_devices, run_sharded
 from ._solver import SolverOptions, solve_constrained
 from ._statics import _arc_modes
 from ._tolerances import Tolerances
-from ._verify import _exact_rod_or_none
+from ._verify import _exact_rod_or_none, prefetch_verify, verify_adapted
 
 ALPHA_MAX = 2.0 * np.pi  # rad; the quadrature rule of Segment.n_nodes holds up to here
 
@@ -461,7 +462,11 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     def masked(fn):
         return fn if contact else (lambda z, p: fn(z * keep, p))
 
-    ineq = _inequalities if contact or problem.obstacles.count == 0 else _free_inequalities
+    # With one mode every shape is an arc, contact or not, and it can graze an obstacle between
+    # the check points (the behind_obstacle example at n_modes = 1: every start ended 1.5 mm
+    # deep, PENETRATION, instead of the honest NOT_REACHED): it gets the witness rows too.
+    witness = not contact or problem.segment.n_modes == 1
+    ineq = _free_inequalities if witness and problem.obstacles.count > 0 else _inequalities
 
     def stage(z, s):
         lower, upper = _bounds(problem, contact, s[1])
@@ -786,6 +791,7 @@ def plan(
     chunk: int = START_CHUNK,
     exact: bool | None = None,
     devices=None,
+    model: str | None = None,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
@@ -814,12 +820,25 @@ def plan(
         devices: the local devices the starts are spread over (``shard_map``): None (default)
             uses all of them, an int the first that many, or give a sequence of devices. With
             one device the compiled program is also kept on disk (:mod:`smoothcurve._cache`).
+        model: "contact-adapted" (:mod:`smoothcurve._adapted`) or "global" (the report's
+            whole-module modes); None (default) is "contact-adapted", or "global" for a
+            follower-force segment. Contact-adapted: the starts run in the global model, which
+            finds the contact branch, and the best of them (solved, or closest) is then
+            re-solved with each module split at its contacts, so that the plan holds on the
+            exact rod (the global model misses it by 2.7% of L on the example); ``pieces``
+            holds the shape. Without contact both are the same (the arcs are exact).
     """
+    model = _check_model(model, problem)
     devices = resolve_devices(devices)
     _check_n_starts(n_starts)
     _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
+    if len(devices) == 1:  # what the answer will need compiles on a second core meanwhile
+        if verify:
+            prefetch_verify(problem)
+        if model == _adapted.MODEL and contact:
+            _adapted.prefetch(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     options = _default_options(options, contact, problem)
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
@@ -829,11 +848,19 @@ def plan(
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
+    if model == _adapted.MODEL and contact:
+        return _adapted_answer(result, tolerances, verify, exact)
+    if model == _adapted.MODEL:
+        result = dataclasses.replace(result, model_note="no contact: its arcs are exact")
     if not verify:
         return result
     result = _verified([result], tolerances)[0]
     if result.verification is None:
         return result
+    return _with_exact_rod(result, exact)
+
+
+def _with_exact_rod(result, exact):
     t0 = time.perf_counter()
     rod = _exact_rod_or_none(result, exact)
     return dataclasses.replace(
@@ -841,6 +868,121 @@ def plan(
         verification=dataclasses.replace(result.verification, exact_rod=rod),
         verify_s=result.verify_s + time.perf_counter() - t0,
     )
+
+
+ADAPT_TRIES = 4  # global candidates refined, of the solved (cheapest first) and of the closest
+
+
+def _check_model(model, problem) -> str:
+    """The model a plan uses (see :func:`plan`), or a ValueError."""
+    model = model_for(model, problem.segment.follower_force)
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(map(repr, MODELS))}, got {model!r}")
+    if model == _adapted.MODEL and problem.segment.follower_force:
+        raise ValueError(
+            "the contact-adapted model is built for the main-text actuation; a Segment with "
+            "follower_force=True plans with model='global'"
+        )
+    return model
+
+
+def _adapted_candidates(result) -> list:
+    starts = result.starts
+    solved = list(_solved_by_cost(starts)[:ADAPT_TRIES])
+    feasible = np.flatnonzero(starts["status"] == PlanStatus.NOT_REACHED)
+    L0 = float(body.length_scale(result.problem.segment))
+    err = starts["position_error"][feasible] / L0 + starts["heading_error"][feasible]
+    return solved + list(feasible[np.argsort(err, kind="stable")][:ADAPT_TRIES])
+
+
+def _adapted_status(problem, ref, tol: Tolerances):
+    """(status, position error [m], heading error [rad]) of a contact-adapted answer."""
+    L0 = float(body.length_scale(problem.segment))
+    d = ref.tip_pose - np.asarray(problem.target)
+    pos, head = float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+    if not (np.isfinite(ref.residual) and np.all(np.isfinite(ref.tip_pose))):
+        status = PlanStatus.NONFINITE
+    elif ref.residual > tol.equilibrium or not ref.in_bounds:
+        status = PlanStatus.NOT_IN_EQUILIBRIUM
+    elif ref.min_gap < -tol.penetration * L0:
+        status = PlanStatus.PENETRATION
+    elif not ref.repulsion_ok:
+        status = PlanStatus.CONTACT_INVALID
+    elif pos > tol.position * L0 or head > tol.heading:
+        status = PlanStatus.NOT_REACHED
+    else:
+        status = PlanStatus.SOLVED
+    return status, pos, head
+
+
+def _adapted_answer(result, tol: Tolerances, verify: bool, exact):
+    """Refine global candidates in the contact-adapted model (:func:`plan`'s ``model``): the
+    first that solves (and, with ``verify``, whose adapted statics holds it), else the
+    reachable one closest to the target; the global answer stays when none refines. The
+    refinement's time (its compile included, on a first call) joins ``solve_s``."""
+    refine_s = verify_s = 0.0
+    problem = result.problem
+    seg = problem.segment
+    L0 = float(body.length_scale(seg))
+    best, note = None, "no start of the global model to refine"
+    for k in _adapted_candidates(result):
+        cand = _summarise_as(result, int(k))
+        contacts = [(c.module, c.sigma, c.force, c.obstacle) for c in cand.contacts]
+        if not contacts:
+            note = "the global answer touches nothing: its arcs are exact"
+            continue
+        t1 = time.perf_counter()
+        ref = _adapted.refine_plan(problem, cand.q, cand.forces, contacts)
+        refine_s += time.perf_counter() - t1
+        status, pos, head = _adapted_status(problem, ref, tol)
+        if status not in (PlanStatus.SOLVED, PlanStatus.NOT_REACHED):
+            note = f"the contact-adapted refinement failed: {status.message}"
+            continue
+        contacts = [
+            Contact(float(c), float(f), int(o), int(j))
+            for j, c, f, o in zip(
+                ref.contact_module,
+                ref.contact_sigma,
+                ref.contact_force,
+                ref.contact_obstacle,
+                strict=True,
+            )
+        ]
+        adapted = dataclasses.replace(
+            cand,
+            status=status,
+            forces=ref.forces if body.is_arm(seg) else ref.forces[0],
+            q=ref.global_q(seg),
+            contacts=contacts,
+            tip_pose=ref.tip_pose,
+            position_error=pos,
+            heading_error=head,
+            model=_adapted.MODEL,
+            pieces=ref.pieces,
+            verification=None,
+        )
+        if status == PlanStatus.SOLVED and verify:
+            t1 = time.perf_counter()
+            v = verify_adapted(adapted, tolerances=tol)
+            verify_s += time.perf_counter() - t1
+            adapted = dataclasses.replace(adapted, verification=v)
+            if not v.holds:
+                adapted = dataclasses.replace(adapted, status=PlanStatus.VERIFICATION_FAILED)
+        err = pos / L0 + head
+        if best is None or _better(adapted, err, best):
+            best = (adapted, err)
+        if adapted.status == PlanStatus.SOLVED:
+            break
+    timing = dict(solve_s=result.solve_s + refine_s, verify_s=verify_s, refine_s=refine_s)
+    if best is None:
+        return dataclasses.replace(result, model_note=note, **timing)
+    out = dataclasses.replace(best[0], **timing)
+    return _with_exact_rod(out, exact) if out.verification is not None else out
+
+
+def _better(adapted, err, best) -> bool:
+    rank = {PlanStatus.SOLVED: 0, PlanStatus.VERIFICATION_FAILED: 1, PlanStatus.NOT_REACHED: 2}
+    return (rank[adapted.status], err) < (rank[best[0].status], best[1])
 
 
 def plan_batch(
@@ -854,6 +996,7 @@ def plan_batch(
     verify: bool = True,
     chunk: int = START_CHUNK,
     devices=None,
+    model: str | None = None,
 ) -> list[PlanResult]:
     """Plan many problems at once: one compiled call over problems x starts (a ``vmap`` of rows).
 
@@ -873,11 +1016,15 @@ def plan_batch(
     plan with the forward statics, all problems in one compiled call a round (see
     :func:`plan`); their ``verify_s`` is that of the whole batch. With ``verify=False`` each
     result says that it was not verified. Problems x starts run in chunks of about ``chunk``
-    starts (see :func:`plan`).
+    starts (see :func:`plan`). ``model`` as in :func:`plan`: the contact-adapted model (the
+    default) refines each problem's answer as :func:`plan` does, one problem after another
+    (every problem shares the compiled kernels of one contact layout), without the exact-rod
+    check.
     """
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
         raise ValueError("problems must be a non-empty sequence of PlanningProblem")
+    model = [_check_model(model, p) for p in problems][0]  # one key: one follower_force
     shapes = {p.key for p in problems}
     if len(shapes) > 1:
         raise ValueError(
@@ -910,6 +1057,8 @@ def plan_batch(
         _summarise(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts)
         for i, p in enumerate(problems)
     ]
+    if model == _adapted.MODEL and contact:
+        return [_adapted_answer(r, tolerances, verify, exact=False) for r in results]
     return _verified(results, tolerances) if verify else results
 
 
@@ -938,7 +1087,8 @@ def _timed_starts(problems, keys, n_starts, contact):
 
 def _default_options(options, contact, problem=None):
     if options is None:
-        if not contact:
+        one_mode = problem is not None and problem.segment.n_modes == 1
+        if not contact or one_mode:  # one mode: arcs with witness rows, as with contact off
             return FREE_PLAN_OPTIONS
         arm = problem is not None and body.n_modules(problem.segment) > 1
         return ARM_PLAN_OPTIONS if arm else PLAN_OPTIONS

@@ -66,6 +66,10 @@ class PlanResult:
     contact_enabled: bool
     verification: object = None
     verify_s: float = 0.0
+    model: str = "global"
+    pieces: object = None
+    model_note: str = ""
+    refine_s: float = 0.0
 
     @property
     def message(self) -> str:
@@ -77,6 +81,7 @@ class PlanResult:
         lines = [
             f"status: {self.status.name.lower()} ({self.message})",
             f"starts: {self.n_solved} of {self.n_starts} solved"
+            + ("" if self.model == "global" else " in the global model")
             + ("" if self.contact_enabled else " (contact disabled)"),
         ]
         for j in range(Q.shape[0]):
@@ -89,6 +94,10 @@ class PlanResult:
             f"tip error: position {self.position_error:.3e} m, "
             f"heading {self.heading_error:.3e} rad",
         ]
+        if self.model != "global":
+            lines.append(f"model: {self.model} ({len(self.pieces.module)} pieces)")
+        elif self.model_note:
+            lines.append(f"model: global ({self.model_note})")
         for k in self.contacts:
             where = f"module {k.module + 1}, " if body.is_arm(seg) else ""
             lines.append(
@@ -113,11 +122,17 @@ class PlanResult:
                     f"{rod['heading_deviation_rad']:.1e} rad off"
                     + ("" if rod["converged"] else " (the exact rod did not converge)")
                 )
+                if self.model == "global" and rod["tip_deviation_m"] > Tolerances().position * L0:
+                    lines.append(
+                        "  (the contact-adapted model plans for the exact rod: --model "
+                        'contact-adapted, or model="contact-adapted")'
+                    )
         else:
             lines.append(f"verification: {self.verification_note}")
         lines.append(
-            f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s, "
-            f"verify {self.verify_s:.2f} s"
+            f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s"
+            + (f" (of which contact-adapted {self.refine_s:.2f} s)" if self.refine_s else "")
+            + f", verify {self.verify_s:.2f} s"
         )
         return "\n".join(lines)
 
@@ -126,6 +141,8 @@ class PlanResult:
         """Why there is no verification ("" when there is one)."""
         if self.verification is not None:
             return ""
+        if self.model != "global" and self.status != PlanStatus.SOLVED:
+            return "not run: the contact-adapted plan is not solved"
         if self.n_solved == 0:
             return "not run: no start is solved"
         return "not run (verify=False): the plan holds in the model, untested by the statics"
@@ -137,7 +154,7 @@ class PlanResult:
             "status": self.status.name.lower(),
             "message": self.message,
             **body_json(seg),
-            **shape_json(seg, self.q, self.forces, contacts),
+            **shape_json(seg, self.q, self.forces, contacts, self.pieces),
             "tip_pose": [float(v) for v in self.tip_pose],
             "target": [float(v) for v in self.problem.target],
             "obstacles": self.problem.obstacles.to_json(),
@@ -151,7 +168,9 @@ class PlanResult:
                 "compile_s": self.compile_s,
                 "solve_s": self.solve_s,
                 "verify_s": self.verify_s,
+                **({"refine_s": self.refine_s} if self.model != "global" else {}),
             },
+            **({"model_note": self.model_note} if self.model_note else {}),
             "contact_enabled": self.contact_enabled,
             "verification": {"holds": None, "reason": self.verification_note}
             if self.verification is None

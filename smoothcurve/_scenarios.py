@@ -172,7 +172,13 @@ def planted_suite(
     """``n`` planted scenarios from a fixed seed (the reference segment by default; an
     :class:`Arm` gives the arm's suite, :func:`planted_arm_scenario`). ``kinds``, a tuple of
     obstacle kinds ("circle", "wall", "box"), one per contact, gives
-    :func:`planted_contact_scenario`'s suites instead (circles alone: the original suite)."""
+    :func:`planted_contact_scenario`'s suites instead (circles alone: the original suite).
+
+    Plan a suite with the segment it was planted with: the contact equilibria on a fixed
+    obstacle form a two-parameter family (the actuator forces), so the reachable tip poses are
+    a surface in pose space that moves with ``n_modes``. Targets planted at n_modes = 3 and
+    planned at 6 miss by 1.5 to 15 mm (0 of 6 solved), as the built-in example does at 4 to 8
+    modes (13 to 15 mm); planted and planned at the same n_modes = 2 to 8, the suite solves."""
     segment = Segment() if segment is None else segment
     rng = np.random.default_rng(seed)
     if kinds is not None:
@@ -368,3 +374,167 @@ def planted_arm_scenario(
             problem, dist = kept
             return PlantedScenario(problem, forces, np.asarray(q), float(s_c), f, dist)
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
+
+
+# --- targets reached from rest along a known schedule (issue 14) -----------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantedTrajectory:
+    """A target that the arm reaches from rest along a known schedule, the witness: the forward
+    statics followed every step of it (each step solved from the previous step's shape, stable,
+    no jump), so an executable schedule exists by construction.
+
+    Attributes:
+        problem: the planning problem; its target is the witness's last tip pose [m, m, rad].
+        forces: (K + 1, *force_shape) the witness schedule [N]; row 0 is rest (all zero). It
+            goes straight to a via point, then straight to its last forces, within the rate.
+        q: (K + 1, ...) the shapes along it (row 0 the straight arm at rest).
+        max_force_step: the rate [N per actuator per step] the witness keeps.
+        ramp_reaches: whether the straight ramp from rest to the witness's last forces, in K
+            steps and followed the same way, ends on the same shape (within
+            ``Tolerances.verify_position`` of L0 at every backbone point).
+        arc_distance: the target pose's distance from every contact-free shape
+            (:func:`arc_pose_distance`: sqrt(|dp|^2 / L0^2 + dheading^2)).
+    """
+
+    problem: PlanningProblem
+    forces: np.ndarray
+    q: np.ndarray
+    max_force_step: float
+    ramp_reaches: bool
+    arc_distance: float
+
+
+_body_point_heading_jit = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
+
+
+def _witness_forces(rng, last, n_steps: int, rate: float, force_max: float):
+    """A schedule rest -> a random via point -> ``last`` [N] in n_steps steps of at most
+    ``rate`` per actuator, the via point drawn by rejection (None when no draw fits)."""
+    shape = last.shape
+    for _ in range(200):
+        via = rng.uniform(0.0, force_max, shape)
+        legs = np.array([np.max(via), np.max(np.abs(last - via))])
+        k1 = int(np.clip(np.round(n_steps * legs[0] / legs.sum()), 1, n_steps - 1))
+        if max(legs[0] / k1, legs[1] / (n_steps - k1)) > rate:
+            continue
+        up = via * (np.arange(k1 + 1) / k1).reshape((-1,) + (1,) * len(shape))
+        t = (np.arange(1, n_steps - k1 + 1) / (n_steps - k1)).reshape((-1,) + (1,) * len(shape))
+        return np.concatenate([up, via + (last - via) * t])
+    return None
+
+
+def _follow_all(segment, rows, obstacles, q0, n_check, span):
+    """The forward statics along each schedule of ``rows`` (P, K + 1, *force_shape) [N], each
+    step from the previous step's shape (one batched call a step): the shapes (P, K + 1, ...),
+    whether every step solved, was stable and moved the backbone by at most 0.1 ``span``, and
+    the last step's solutions."""
+    from ._trajectory import _deviation, _follow
+
+    qs, ok = [np.stack([q0] * len(rows))], np.ones(len(rows), bool)
+    sols = []
+    for k in range(1, rows.shape[1]):
+        sols = _follow(segment, rows[:, k], obstacles, qs[-1], n_check)
+        q_k = np.stack([np.asarray(sol.q) for sol in sols])
+        for i, sol in enumerate(sols):
+            moved = _deviation(segment, q_k[i], qs[-1][i])
+            ok[i] &= bool(sol.status == 0 and sol.stable) and moved <= 0.1 * span
+        qs.append(q_k)
+    return np.stack(qs, axis=1), ok, sols
+
+
+def planted_trajectory(
+    rng: np.random.Generator,
+    segment: Segment | Arm,
+    n_steps: int = 20,
+    max_force_step: float = 6.0,
+    force_max: float = 60.0,
+    contact_force_max: float = 20.0,
+    arc_margin: float = 0.05,
+    min_contact_force: float = 0.5,
+    paths: int = 4,
+    max_tries: int = 60,
+    n_check: int = 40,
+    ramp_misses: bool = False,
+) -> PlantedTrajectory:
+    """Draw a target reached from rest by a known executable schedule (retries until one is
+    kept).
+
+    Each try draws last forces [N] (uniform in [0, ``force_max``] per actuator, within
+    ``n_steps`` steps of ``max_force_step`` [N] from rest) and places a circle (radius
+    0.05-0.15 of the arm's length) across the contact-free arc of those forces, 20-80% of its
+    radius deep at a random arc fraction 0.3-0.9 and on a random side, clear of the straight
+    arm at rest. It draws ``paths`` schedules rest -> a random via point -> the last forces,
+    and the forward statics follows each. A schedule is kept when every step solves, is stable
+    and moves the backbone by at most 0.1 lengths, and its last shape presses on the circle
+    with at least ``min_contact_force`` [N] at a tip pose ``arc_margin`` or more from every
+    contact-free shape: a target only contact reaches, and a schedule that reaches it.
+    ``ramp_misses=True`` keeps only targets that the straight ramp of the same last forces
+    misses (the arm meets the circle on the other side, or takes another branch).
+    """
+    from ._tolerances import Tolerances
+    from ._trajectory import _deviation
+
+    shape = body.force_shape(segment)
+    span = float(body.length_scale(segment))  # the arm's rest length [m]
+    tol = Tolerances().verify_position * span
+    zero = np.zeros(shape)
+    rest = np.asarray(body.assemble(segment, jnp.zeros(body.n_alpha(segment)),
+                                    body.lengths(segment, zero)))  # fmt: skip
+    for _ in range(max_tries):
+        last = rng.uniform(0.0, force_max, shape)
+        if np.max(last) > n_steps * max_force_step:
+            continue
+        free = body.assemble(segment, _arc_modes(segment, jnp.asarray(last)),
+                             body.lengths(segment, jnp.asarray(last)))  # fmt: skip
+        s = rng.uniform(0.3, 0.9) * body.span(segment)
+        p, phi = _body_point_heading_jit(segment, free, s)
+        radius = rng.uniform(0.05, 0.15) * span
+        depth = rng.uniform(0.2, 0.8) * radius
+        center = np.asarray(p) + rng.choice([-1.0, 1.0]) * (radius - depth) * np.asarray(
+            _normal(phi)
+        )
+        obstacles = Obstacles.from_list([Circle(tuple(center), radius)])
+        if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles)) < 0.01 * span:
+            continue
+        drawn = [_witness_forces(rng, last, n_steps, max_force_step, force_max)
+                 for _ in range(paths)]  # fmt: skip
+        drawn = [w for w in drawn if w is not None]
+        if not drawn:
+            continue
+        rows = np.stack(drawn)
+        qs, ok, last_sols = _follow_all(segment, rows, obstacles, rest, n_check, span)
+        ramp = None  # the straight ramp to the last forces, followed once a schedule is kept
+        for i, sol in enumerate(last_sols):
+            active = bool(np.asarray(sol.contact_active)[0])
+            force = abs(float(np.asarray(sol.contact_force)[0]))
+            if not (ok[i] and active and force >= min_contact_force):
+                continue
+            tip = np.asarray(sol.tip_pose)
+            dist = _arc_distance(segment, force_max, tip)
+            if dist < arc_margin:
+                continue
+            if ramp is None:
+                t = (np.arange(n_steps + 1) / n_steps).reshape((-1,) + (1,) * len(shape))
+                ramp = _follow_all(segment, (last * t)[None], obstacles, rest, n_check, span)
+            reaches = bool(ramp[1][0]) and _deviation(segment, ramp[0][0, -1], qs[i, -1]) <= tol
+            if ramp_misses and reaches:
+                continue
+            problem = PlanningProblem(
+                segment=segment,
+                target=jnp.asarray(tip),
+                obstacles=obstacles,
+                force_max=force_max,
+                contact_force_max=contact_force_max,
+            )
+            return PlantedTrajectory(problem, rows[i], qs[i], max_force_step, reaches, dist)
+    raise RuntimeError(f"no planted trajectory kept in {max_tries} tries")
+
+
+def planted_trajectories(n: int, seed: int = 0, segment: Segment | Arm | None = None, **kwargs):
+    """``n`` targets reached from rest by a known schedule (:func:`planted_trajectory`), from a
+    fixed seed (the reference segment by default)."""
+    segment = Segment() if segment is None else segment
+    rng = np.random.default_rng(seed)
+    return [planted_trajectory(rng, segment, **kwargs) for _ in range(n)]

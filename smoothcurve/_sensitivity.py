@@ -97,6 +97,11 @@ def plan_jacobian(result, wrt: str) -> dict:
         raise ValueError(
             f"plan_jacobian needs a solved plan, got status {result.status.name.lower()}"
         )
+    if getattr(result, "model", "global") != "global":
+        raise NotImplementedError(
+            f"plan_jacobian differentiates the global model's plans; this plan is "
+            f"{result.model} (plan with model='global' to differentiate it)"
+        )
     problem = result.problem
     seg = problem.segment
     if problem.segment.follower_force:

@@ -730,7 +730,12 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
     else:
         q0 = np.asarray(q0, dtype=float)
         check = chain.check_Q if body.is_arm(segment) else check_q
-        if batched and q0.ndim == len(shape):
+        if batched and q0.ndim == len(shape) + 1:  # one guess per member: (b, n+1) or (b, M, n+1)
+            if q0.shape[0] != forces.shape[0]:
+                raise ValueError(
+                    f"q0 holds {q0.shape[0]} guesses for {forces.shape[0]} forces: give one "
+                    "guess for all, or one per row of forces"
+                )
             alpha0 = np.stack([np.asarray(body.alpha_of(segment, check(segment, qi))) for qi in q0])
         else:
             alpha0 = np.asarray(body.alpha_of(segment, check(segment, q0)))
@@ -939,7 +944,8 @@ def solve_statics_batch(
 ) -> list[StaticsSolution]:
     """:func:`solve_statics` for a batch of forces (b, 2) in one jitted call.
 
-    ``q0`` is None (arcs), one guess (n+1,) for all, or (b, n+1). ``vectorize=False`` (default)
+    ``q0`` is None (arcs), one guess for all ((n+1,); (M, n+1) for an arm), or one per member
+    ((b, n+1); (b, M, n+1)). ``vectorize=False`` (default)
     runs the kernel over the batch with ``lax.map`` (sequential, one compile); ``True`` uses
     ``jax.vmap`` of the same kernel.
 

@@ -859,20 +859,15 @@ def plan_trajectory(
     seg = problem.segment
     key = jax.random.key(key) if isinstance(key, int) else key
     f_start, q_start, c_start = _start_state(problem, start, n_check)
-    z_start = _z_of(problem, f_start, q_start, [(s, f) for s, f, _ in c_start])
     contact = problem.obstacles.count > 0
     if plan_result is None:
-        plan_result = plan(problem, key, n_starts, verify=False, chunk=chunk)
+        plan_result = plan(problem, key, n_starts, verify=False, chunk=chunk, model="global")
     elif not isinstance(plan_result, PlanResult):
         raise TypeError("plan_result must be a PlanResult")
     compile_s, solve_s = plan_result.compile_s, plan_result.solve_s
-    # with none solved, the plan's closest start
-    finals = _finals(problem, plan_result, max(1, n_starts // PATHS_PER_FINAL))
-    fmax = np.broadcast_to(np.asarray(_force_max(problem)), body.force_shape(seg)).ravel()
-    du = np.ones_like(fmax) if rate is None else np.minimum(rate / fmax, 1.0)
-    rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel()[-1].item())
-    refs, _ = _reference_paths(problem, z_start, finals, n_starts, n_steps, du, rng)
-    refs = _both_ways(refs, n_steps)
+    z_start, du, refs = _references(
+        problem, key, plan_result, f_start, q_start, c_start, n_starts, n_steps, rate
+    )
     options = options or TRAJECTORY_OPTIONS
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
     fixed = (problem, jnp.asarray(z_start), jnp.asarray(du))
@@ -933,6 +928,20 @@ def plan_trajectory(
         solve_s=solve_s,
         verify_s=verify_s,
     )
+
+
+def _references(problem, key, plan_result, f_start, q_start, c_start, n_starts, n_steps, rate):
+    """(z_start, du, refs): the start as a planner z, the rate in u units per actuator, and the
+    reference paths of every start, both ways (:func:`_both_ways`), to the plan's solved shapes
+    (with none solved, its closest start). The same key gives the same paths."""
+    seg = problem.segment
+    z_start = _z_of(problem, f_start, q_start, [(s, f) for s, f, _ in c_start])
+    finals = _finals(problem, plan_result, max(1, n_starts // PATHS_PER_FINAL))
+    fmax = np.broadcast_to(np.asarray(_force_max(problem)), body.force_shape(seg)).ravel()
+    du = np.ones_like(fmax) if rate is None else np.minimum(rate / fmax, 1.0)
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel()[-1].item())
+    refs, _ = _reference_paths(problem, z_start, finals, n_starts, n_steps, du, rng)
+    return z_start, du, _both_ways(refs, n_steps)
 
 
 def _finals(problem, plan_result, max_finals: int) -> list:

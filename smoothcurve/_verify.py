@@ -13,10 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _adapted, _cache
 from . import _body as body
-from . import _cache
 from ._files import one_line
-from ._output import contact_json, module_rows
+from ._output import contact_json, locate, module_rows
 from ._statics import (
     TOL,
     StaticsSolution,
@@ -71,14 +71,25 @@ class Verification:
 
 
 def _compare(sol: StaticsSolution, plan_result, tol: Tolerances) -> Verification:
+    q_difference = float(np.max(np.abs(sol.q - np.asarray(plan_result.q))))
+    return _verdict(sol, sol.tip_pose, plan_result, tol, q_difference)
+
+
+def _verdict(
+    sol, tip, plan_result, tol: Tolerances, q_difference, what="forward statics", failed=""
+) -> Verification:
+    """Does the statics ``sol`` (its ``what`` tip at ``tip``) hold the plan? ``failed`` names
+    a failure found before the comparison ("" for none)."""
     L0 = float(body.length_scale(plan_result.problem.segment))
-    d = sol.tip_pose - np.asarray(plan_result.tip_pose)
+    d = np.asarray(tip) - np.asarray(plan_result.tip_pose)
     distance = float(np.linalg.norm(d[:2]))
     if sol.status != StaticsStatus.SOLVED:
         reason = f"the forward statics did not solve: {sol.reason}"
+    elif failed:
+        reason = failed
     elif distance > tol.verify_position * L0:
         reason = (
-            f"the forward statics of the planned forces settles {distance:.3g} m "
+            f"the {what} of the planned forces settles {distance:.3g} m "
             f"({distance / L0:.3g} L0) from the planned tip, beyond {tol.verify_position:g} L0"
         )
     elif not sol.stable:
@@ -89,8 +100,8 @@ def _compare(sol: StaticsSolution, plan_result, tol: Tolerances) -> Verification
         statics=sol,
         position_difference=distance,
         heading_difference=float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
-        q_difference=float(np.max(np.abs(sol.q - np.asarray(plan_result.q)))),
-        stable=sol.stable,
+        q_difference=q_difference,
+        stable=bool(sol.stable),
         holds=reason == "",
         reason=reason,
     )
@@ -110,9 +121,12 @@ def verify(
     from a pressed contact (issue 12). ``exact=True`` also applies the forces to the exact
     elastic rod (:func:`exact_rod_check`); None does so when SciPy is installed.
     The exact rod reports how far the model is from the real rod; it does not change ``holds``.
+    A contact-adapted plan (``plan_result.model``) is verified by :func:`verify_adapted`.
     """
     problem = plan_result.problem
-    if problem.segment.follower_force:
+    if _model(plan_result) != "global":
+        v = verify_adapted(plan_result, n_check, tolerances)
+    elif problem.segment.follower_force:
         sol = solve_statics(
             problem.segment, plan_result.forces, problem.obstacles, q0=plan_result.q,
             n_check=n_check,
@@ -121,6 +135,11 @@ def verify(
     else:
         v = verify_many([plan_result], n_check, tolerances)[0]
     return dataclasses.replace(v, exact_rod=_exact_rod_or_none(plan_result, exact))
+
+
+def _model(plan_result) -> str:
+    """The curvature model of a plan (any object with a plan's fields; "global" without one)."""
+    return getattr(plan_result, "model", "global")
 
 
 def _exact_rod_or_none(plan_result, exact):
@@ -196,22 +215,31 @@ def _plan_guess(plan_result, L, EI):
 
     seg, q = plan_result.problem.segment, jnp.asarray(plan_result.q)
     starts = np.concatenate([[0.0], np.cumsum(L)[:-1]])
-    contacts = []
-    for k in plan_result.contacts:
-        point = np.asarray(body.point(seg, q, k.s))
-        contacts.append(
-            RodContact(
-                starts[k.module] + k.sigma * L[k.module], abs(k.force), k.obstacle, point,
-                float(body.heading(seg, q, k.s)), np.zeros(2), False,
-            )
-        )  # fmt: skip
-    base_moment = float(EI[0] * body.curvature(seg, q, 0.0))
+    s = jnp.asarray([k.s for k in plan_result.contacts], dtype=jnp.float64)
+    points, headings, kappa0 = map(np.asarray, _guess_geometry(seg, q, s))
+    contacts = [
+        RodContact(
+            starts[k.module] + k.sigma * L[k.module], abs(k.force), k.obstacle, points[i],
+            float(headings[i]), np.zeros(2), False,
+        )
+        for i, k in enumerate(plan_result.contacts)
+    ]  # fmt: skip
+    base_moment = float(EI[0] * kappa0)
     none = np.zeros(0)
     return RodSolution(
         s=none, points=np.zeros((0, 2)), heading=none, moment=none, tip_pose=np.zeros(3),
         base_moment=base_moment, contacts=contacts, min_gap=np.nan, residual=np.nan,
         converged=False, message="the plan, as a start",
     )  # fmt: skip
+
+
+@jax.jit
+def _guess_geometry(seg, q, s):
+    """Points [m] and headings [rad] at the arm coordinates ``s``, and the base curvature
+    [1/m]: one small program, not one per operation."""
+    points = jax.vmap(lambda si: body.point(seg, q, si))(s)
+    headings = jax.vmap(lambda si: body.heading(seg, q, si))(s)
+    return points, headings, body.curvature(seg, q, 0.0)
 
 
 def _arm_coordinate(lengths, metres: float) -> float:
@@ -240,9 +268,12 @@ def _statics_many(leaves, forces, alpha0, hints, treedef, n_check, warm):
 _statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check", "warm"))
 
 
-def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -> list:
+def verify_many(
+    plan_results, n_check: int = 40, tolerances: Tolerances = TOL, cold: bool = True
+) -> list:
     """:func:`verify` for many plans of one static shape in compiled ``lax.map`` calls: the warm
-    statics of every plan in one, then the cold statics of those it does not hold in another.
+    statics of every plan in one, then (``cold``) the cold statics of those it does not hold in
+    another.
 
     Plans whose problems differ in their static shape (modes, nodes, follower force, obstacle
     count) are verified one by one.
@@ -250,6 +281,8 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
     plan_results = list(plan_results)
     if not plan_results:
         return []
+    if any(_model(r) != "global" for r in plan_results):  # contact-adapted: one by one
+        return [verify(r, n_check, tolerances) for r in plan_results]
     problems = [r.problem for r in plan_results]
     keys = {(p.key[:3], p.obstacles.count) for p in problems}
     if len(keys) > 1 or problems[0].segment.follower_force:
@@ -258,19 +291,13 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
         _check_inputs(r.problem.segment, r.forces, r.problem.obstacles, None, r.q, n_check)
 
     def run(members, warm):
-        flat = [
-            jax.tree.flatten((plan_results[i].problem.segment, problems[i].obstacles))
-            for i in members
-        ]
-        leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
         rs = [plan_results[i] for i in members]
         forces = jnp.asarray(np.stack([r.forces for r in rs]))
         alpha0 = jnp.asarray(
             np.stack([np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in rs])
         )
         hints = tuple(np.stack(h) for h in zip(*(_contact_hint(r) for r in rs), strict=True))
-        args = (leaves, forces, alpha0, hints)
-        static = dict(treedef=flat[0][1], n_check=n_check, warm=warm)
+        args, static = _many_args([r.problem for r in rs], forces, alpha0, hints, n_check, warm)
         program = _cache.compiled(_statics_many_jit, args, static)
         out = dict(program(*args))
         out["follower"] = False
@@ -284,12 +311,39 @@ def verify_many(plan_results, n_check: int = 40, tolerances: Tolerances = TOL) -
         for i, v in enumerate(checks)
         if not v.holds and not _unstable_in_place(v, plan_results[i], tolerances)
     ]
-    if failed:
+    if failed and cold:
         padded = failed + [failed[-1]] * (len(plan_results) - len(failed))  # one compile
         for i, c in zip(failed, run(padded, warm=False), strict=False):
             reason = f"from the plan's own contacts: {checks[i].reason}; cold: {c.reason}"
             checks[i] = c if c.holds else dataclasses.replace(checks[i], reason=reason)
     return checks
+
+
+def _many_args(problems, forces, alpha0, hints, n_check, warm):
+    """(args, static) of ``_statics_many_jit`` for these problems (one static shape): their
+    segments and obstacles stacked, leaf by leaf."""
+    flat = [jax.tree.flatten((p.segment, p.obstacles)) for p in problems]
+    leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
+    return (leaves, forces, alpha0, hints), dict(treedef=flat[0][1], n_check=n_check, warm=warm)
+
+
+def prefetch_verify(problem, n_check: int = 40) -> None:
+    """Start compiling, in the background (:func:`smoothcurve._cache.prefetch`), the statics
+    that verifies one plan of ``problem`` (:func:`verify_many`'s warm program)."""
+    if problem.segment.follower_force:
+        return  # verified by solve_statics itself
+    seg, K = problem.segment, problem.obstacles.count
+    n_alpha = body.n_modules(seg) * seg.n_modes
+    f64 = jnp.float64
+    hints = (
+        jax.ShapeDtypeStruct((1, K), jnp.bool_),
+        jax.ShapeDtypeStruct((1, K), f64),
+        jax.ShapeDtypeStruct((1, K), f64),
+    )
+    forces = jax.ShapeDtypeStruct((1, *body.force_shape(seg)), f64)
+    alpha0 = jax.ShapeDtypeStruct((1, n_alpha), f64)
+    args, static = _many_args([problem], forces, alpha0, hints, n_check, True)
+    _cache.prefetch(_statics_many_jit, args, static)
 
 
 def _unstable_in_place(v: Verification, plan_result, tol: Tolerances) -> bool:
@@ -316,3 +370,36 @@ def _contact_hint(plan_result):
         if not active[k.obstacle]:
             active[k.obstacle], s[k.obstacle], f[k.obstacle] = True, k.s, k.force / unit
     return active, s, f
+
+
+def verify_adapted(plan_result, n_check: int = 40, tolerances: Tolerances = TOL) -> Verification:
+    """:func:`verify` for a plan of the contact-adapted model (:mod:`smoothcurve._adapted`).
+
+    The global model's statics of the plan's forces, warm from the plan (nearest global modes
+    and contacts), finds the branch and its contacts; the adapted statics then solves the same
+    forces from there, with those contacts as the breaks, and its tip is compared with the
+    planned tip. Stability is the global statics' (the same branch).
+    """
+    problem = plan_result.problem
+    seg = problem.segment
+    L0 = float(body.length_scale(seg))
+    proxy = dataclasses.replace(plan_result, model="global", pieces=None)
+    sol = verify_many([proxy], n_check, tolerances, cold=False)[0].statics
+    if sol.status != StaticsStatus.SOLVED:
+        return _verdict(sol, sol.tip_pose, plan_result, tolerances, float("nan"))
+    contacts = [(*locate(seg, s), f, k) for s, f, k in sol.contacts]
+    _, F, _ = module_rows(seg, sol.q, plan_result.forces)
+    ref = _adapted.refine_statics(seg, F, problem.obstacles, sol.q, contacts)
+    if not ref.residual <= tolerances.equilibrium:
+        failed = f"the adapted statics did not converge (residual {ref.residual:.2g})"
+    elif ref.min_gap < -tolerances.penetration * L0:
+        failed = f"the adapted statics penetrates an obstacle by {-ref.min_gap:.3g} m"
+    else:
+        failed = ""
+    same = ref.pieces.alpha.shape == plan_result.pieces.alpha.shape
+    q_difference = (
+        float(np.max(np.abs(ref.pieces.alpha - plan_result.pieces.alpha))) if same else np.nan
+    )
+    return _verdict(
+        sol, ref.tip_pose, plan_result, tolerances, q_difference, "adapted statics", failed
+    )

@@ -18,7 +18,16 @@ import sys
 import threading
 import time
 
-from ._files import FileError, check_writable, one_line, save_figure, write_text
+from ._files import (
+    EXAMPLES,
+    MODELS,
+    FileError,
+    check_writable,
+    model_for,
+    one_line,
+    save_figure,
+    write_text,
+)
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT, EXIT_NOT_HELD = 0, 1, 2, 3
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
@@ -114,7 +123,7 @@ def _write_json(path, data) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from ._files import EXAMPLES, example_path
+    from ._files import example_path
 
     if args.example is not None and args.problem is not None:
         raise UsageError("give a PROBLEM.toml or --example NAME, not both")
@@ -149,7 +158,8 @@ def _cmd_plan(args) -> int:
         f"planning {path}: {starts} starts, seed {seed}, contact "
         f"{'on' if contact else 'off'} (first run compiles; cache in {cache})"
     )
-    result = plan(problem, jax.random.key(seed), starts, contact=contact)
+    model = args.model if args.model is not None else settings["model"]
+    result = plan(problem, jax.random.key(seed), starts, contact=contact, model=model)
     _checkpoint()
     _progress(
         f"programs: {_cache.stats['loaded']} loaded from the cache, {_cache.stats['traced']} "
@@ -159,8 +169,11 @@ def _cmd_plan(args) -> int:
     print(
         f"where the time went: JAX import and problem {setup_s:.2f} s; programs (planner, "
         f"starts, statics): trace and lower {_cache.seconds['trace']:.2f} s, XLA "
-        f"{_cache.seconds['xla']:.2f} s (within compile and verify); solve "
-        f"{result.solve_s:.2f} s; verify {result.verify_s:.2f} s"
+        f"{_cache.seconds['xla']:.2f} s (within compile and verify, summed over the main and "
+        "the background compile thread); solve "
+        f"{result.solve_s:.2f} s"
+        + (f" (contact-adapted refinement {result.refine_s:.2f} s)" if result.refine_s else "")
+        + f"; verify {result.verify_s:.2f} s"
     )
     out = result.to_dict()
     if area is not None:
@@ -183,6 +196,17 @@ def _cmd_plan(args) -> int:
 
         _figure(draw, args.plot)
     return _plan_exit_code(result.status.name)
+
+
+def _model_option(parser):
+    parser.add_argument(
+        "--model",
+        choices=MODELS,
+        default=None,
+        help="curvature model (default: [solver] model of the file, else contact-adapted; "
+        "global for a follower-force segment): contact-adapted splits each module at its "
+        "contacts, so the plan holds on the exact rod; global is the report's whole-module modes",
+    )
 
 
 def _plan_exit_code(status: str) -> int:
@@ -315,7 +339,7 @@ def _cmd_statics(args) -> int:
     area = _calibrated_area(args.calibration)
     if args.pressures is not None and area is None:
         raise UsageError("--pressures needs --calibration FILE (smoothcurve calibrate)")
-    problem, _ = load_problem(args.problem, require_target=False, area=area)
+    problem, settings = load_problem(args.problem, require_target=False, area=area)
     seg = problem.segment
     M = n_modules(seg)
     given = args.forces if args.forces is not None else args.pressures
@@ -331,28 +355,48 @@ def _cmd_statics(args) -> int:
         _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
 
     from ._cache import enable_compilation_cache
-    from ._output import module_rows
+    from ._output import module_rows, shape_json
     from ._statics import StaticsStatus, solve_statics
 
     enable_compilation_cache()
     f = np.asarray(args.forces, dtype=float).reshape(force_shape(seg))
-    sol = solve_statics(seg, f, problem.obstacles, n_check=max(problem.n_check, 40))
+    n_check = max(problem.n_check, 40)
+    model = model_for(args.model or settings["model"], seg.follower_force)
+    if model == "global":
+        sol, ref = solve_statics(seg, f, problem.obstacles, n_check=n_check), None
+    else:
+        from ._adapted import solve_statics_adapted
+
+        sol, ref = solve_statics_adapted(seg, f, problem.obstacles, n_check=n_check)
     _checkpoint()
-    Q, F, _ = module_rows(seg, sol.q, f)
+    q, tip, contacts = (sol.q, sol.tip_pose, sol.contacts) if ref is None else (
+        ref.global_q(seg), ref.tip_pose, ref.contacts
+    )  # fmt: skip
+    Q, F, _ = module_rows(seg, q, f)
     lines = [f"status: {sol.status.name.lower()} ({sol.message})"]
     for j in range(M):
         name = f"module {j + 1} " if M > 1 else ""
         lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
         lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in Q[j]) + "]")
     lines += [
-        f"tip pose: [{sol.tip_pose[0]:.6f} m, {sol.tip_pose[1]:.6f} m, {sol.tip_pose[2]:.6f} rad]",
+        f"tip pose: [{tip[0]:.6f} m, {tip[1]:.6f} m, {tip[2]:.6f} rad]",
         f"stable: {'yes' if sol.stable else 'no'}" + (f" ({sol.reason})" if sol.reason else ""),
         f"equilibrium residual: {sol.residuals['equilibrium']:.3e} N m",
     ]
-    for s, fk, k in sol.contacts:
+    if ref is not None:
+        lines.append(
+            f"model: contact-adapted ({len(ref.pieces.module)} pieces; the global model's tip "
+            f"was {np.linalg.norm(np.asarray(sol.tip_pose[:2]) - tip[:2]):.3g} m away; "
+            f"adapted residual {ref.residual:.1e})"
+        )
+    for s, fk, k in contacts:
         where = "s" if M > 1 else "sigma"
         lines.append(f"contact: {where} = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
     out = sol.to_dict(seg, f)
+    if ref is not None:
+        out.update(shape_json(seg, q, f, contacts, ref.pieces))
+        out["tip_pose"] = [float(v) for v in tip]
+        out["residuals"]["adapted"] = ref.residual
     out["obstacles"] = problem.obstacles.to_json()
     if area is not None:
         more, out["pressures"] = _pressures(f, area, args.units, M)
@@ -366,7 +410,7 @@ def _cmd_statics(args) -> int:
             from .plotting import plot_statics
 
             fig, ax = plt.subplots(figsize=size)
-            plot_statics(seg, sol, problem.obstacles, ax)
+            plot_statics(seg, sol, problem.obstacles, ax, adapted=ref)
             return fig
 
         _figure(draw, args.plot)
@@ -462,14 +506,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--example",
         nargs="?",
-        const="behind_obstacle",
+        const=EXAMPLES[0],
         metavar="NAME",
-        help="use a built-in example: behind_obstacle (the default, one module) or "
-        "three_modules (a three-module arm leaning on an obstacle)",
+        help="use a built-in example: on_the_rod (the default: one module leaning on an "
+        "obstacle, a target the exact rod reaches), behind_obstacle (the report's target, "
+        "planted in the global model), three_modules (a three-module arm leaning on an "
+        "obstacle) or wall_and_post",
     )
     p.add_argument("--starts", type=int, help="number of random starts (default 64)")
     p.add_argument("--seed", type=int, help="PRNG seed of the starts (default 0)")
     p.add_argument("--no-contact", action="store_true", help="fix all contact forces at zero")
+    _model_option(p)
     p.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     p.add_argument("--plot", metavar="OUT.png", help="draw the plan and the spread of starts")
     p.add_argument(
@@ -528,6 +575,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="module calibration (JSON): one file for all modules or one per module",
     )
+    _model_option(s)
     s.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="draw the equilibrium")
     s.set_defaults(func=_cmd_statics)

@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as MplPolygon
 
+from . import _adapted
 from . import _body as body
 from ._obstacles import _size, gaps
 
@@ -18,12 +19,16 @@ _gaps_at = jax.jit(jax.vmap(gaps, in_axes=(None, 0)))
 _SHADES = ("black", "0.45")  # modules alternate between these, base to tip
 
 
-def _draw_backbone(ax, seg, q, n_points, lw=2.5, label="backbone"):
-    """The backbone, each module in its shade, the couplings marked by short bars."""
+def _draw_backbone(ax, seg, q, n_points, lw=2.5, label="backbone", pieces=None):
+    """The backbone, each module in its shade, the couplings marked by short bars; with
+    ``pieces``, the contact-adapted shape (:mod:`smoothcurve._adapted`) instead of q's."""
     M = body.n_modules(seg)
-    sig = np.linspace(0.0, 1.0, n_points)
-    s = np.concatenate([j + sig for j in range(M)])
-    pts = np.asarray(_points(seg, q, jnp.asarray(s))).reshape(M, n_points, 2)
+    if pieces is None:
+        sig = np.linspace(0.0, 1.0, n_points)
+        s = np.concatenate([j + sig for j in range(M)])
+        pts = np.asarray(_points(seg, q, jnp.asarray(s))).reshape(M, n_points, 2)
+    else:
+        pts = _adapted.points(seg, pieces, n_points)
     for j in range(M):
         ax.plot(
             pts[j, :, 0],
@@ -33,7 +38,8 @@ def _draw_backbone(ax, seg, q, n_points, lw=2.5, label="backbone"):
             label=label if j == 0 else (f"modules (alternate shades, {M})" if j == 1 else None),
         )
     for j in range(1, M):  # couplings: a bar across the backbone at each joint
-        p, h = (np.asarray(v) for v in _point_heading(seg, q, float(j)))
+        p, t = pts[j, 0], pts[j, 1] - pts[j, 0]
+        h = np.arctan2(t[1], t[0])
         n = 0.03 * float(body.length_scale(seg)) * np.array([-np.sin(h), np.cos(h)])
         ax.plot(*np.stack([p - n, p + n]).T, color="tab:orange", lw=2.5)
     if M > 1:
@@ -91,12 +97,16 @@ def plot_plan(result, ax=None, title=None, n_points=201):
     problem = result.problem
     seg, q = problem.segment, jnp.asarray(result.q)
     L0 = float(body.length_scale(seg))
+    pieces = getattr(result, "pieces", None)  # the contact-adapted shape, when planned so
     _draw_obstacles(ax, problem.obstacles)
-    _draw_backbone(ax, seg, q, n_points)
+    _draw_backbone(ax, seg, q, n_points, pieces=pieces)
     ax.plot([0], [0], "ks", ms=6)
     fmax = float(problem.contact_force_max)
     for k in result.contacts:
-        p, phi = (np.asarray(v) for v in _point_heading(seg, q, k.s))
+        if pieces is None:
+            p, phi = (np.asarray(v) for v in _point_heading(seg, q, k.s))
+        else:
+            p, phi = _adapted.break_pose(seg, pieces, k.module, k.sigma)
         vec = k.force * np.array([np.sin(phi), -np.cos(phi)]) / fmax * 0.3 * L0
         ax.annotate(
             "", xy=p, xytext=p - vec, arrowprops=dict(arrowstyle="->", color="tab:blue", lw=2)
@@ -157,22 +167,35 @@ def plot_starts(result, ax=None, n_points=101):
     ax.plot([], [], color="tab:green", label=f"solved ({int(solved.sum())})")
     ax.plot([], [], color="0.6", label=f"not solved ({int((~solved).sum())})")
     _pose_arrow(ax, problem.target, 0.15 * float(body.length_scale(seg)), color="tab:red")
-    _setup(ax, f"{result.n_starts} starts")
+    refined = getattr(result, "model", "global") != "global"  # the starts ran in the global model
+    _setup(ax, f"{result.n_starts} starts" + (" (global model)" if refined else ""))
     ax.legend(loc="best", fontsize=8)
     return ax
 
 
-def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201):
-    """A forward-statics equilibrium: backbone, obstacles and contact points."""
+def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201, adapted=None):
+    """A forward-statics equilibrium: backbone, obstacles and contact points; with ``adapted``
+    (the contact-adapted :class:`smoothcurve._adapted.Refined`), its shape instead."""
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     q = jnp.asarray(solution.q)
-    _draw_backbone(ax, segment, q, n_points, lw=2)
+    pieces = None if adapted is None else adapted.pieces
+    _draw_backbone(ax, segment, q, n_points, lw=2, pieces=pieces)
     _draw_obstacles(ax, obstacles)
-    for s, _, _ in solution.contacts:
-        ax.plot(*np.asarray(_point_heading(segment, q, s)[0]), "o", color="tab:blue", ms=5)
+    for s, _, _ in solution.contacts if adapted is None else adapted.contacts:
+        p = (
+            _point_heading(segment, q, s)[0]
+            if adapted is None
+            else _adapted.break_pose(segment, pieces, *_module_sigma(segment, s))[0]
+        )
+        ax.plot(*np.asarray(p), "o", color="tab:blue", ms=5)
     _setup(ax, title or f"statics: {solution.status.name.lower()}")
     return ax
+
+
+def _module_sigma(seg, s):
+    j = min(int(s), body.n_modules(seg) - 1)
+    return j, s - j
 
 
 def _contact_arrows(ax, seg, q, contacts, fmax, L0, color="tab:blue"):

@@ -66,7 +66,7 @@ def test_planted_three_module_scenarios_are_solved_and_hold():
     arm = sc.Arm.uniform(sc.Segment(L0=1 / 3, k_axial=900.0), 3)
     suite = planted_suite(3, seed=0, segment=arm)  # benchmarks/planning_suite.py --modules 3
     for i, scenario in enumerate(suite):  # has the full suite: these three are robust
-        result = sc.plan(scenario.problem, i, N_STARTS, exact=False)
+        result = sc.plan(scenario.problem, i, N_STARTS, exact=False, model="global")
         assert result.status == sc.PlanStatus.SOLVED, (i, result.summary())
         _check_plan(result)
 
@@ -76,7 +76,7 @@ def test_three_module_example_from_the_command_line(tmp_path, capsys, three):
     plot = tmp_path / "plan.png"
     code = main(
         ["plan", "--example", "three_modules", "--starts", str(N_STARTS), "--json", str(out),
-         "--plot", str(plot)]
+         "--plot", str(plot), "--model", "global"]
     )  # fmt: skip
     text = capsys.readouterr().out
     assert code == 0, text

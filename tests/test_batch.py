@@ -260,8 +260,9 @@ SHARDED = textwrap.dedent(
     key = jax.random.key(3)
     out = {}
     for devices in (1, 4):  # 3 problems x 3 starts = 9 rows, padded to 12 on 4 devices
-        out[f"batch{devices}"] = rows(sc.plan_batch(problems, key, 3, devices=devices))
-        out[f"plan{devices}"] = rows([sc.plan(problems[1], key, 5, devices=devices)])
+        glob = dict(devices=devices, model="global")
+        out[f"batch{devices}"] = rows(sc.plan_batch(problems, key, 3, **glob))
+        out[f"plan{devices}"] = rows([sc.plan(problems[1], key, 5, **glob)])
     print(json.dumps(out))
     """
 )
@@ -292,7 +293,7 @@ def test_device_selection_is_checked():
         with pytest.raises(ValueError):
             resolve_devices(bad)
     with pytest.raises(ValueError, match="one per problem"):
-        sc.plan_batch([_free_problem()] * 2, [0], 1, verify=False)
+        sc.plan_batch([_free_problem()] * 2, [0], 1, verify=False, model="global")
 
 
 def _free_problem():

@@ -17,7 +17,7 @@ from smoothcurve._planning import _timed_starts
 
 if sys.argv[1] != "none":  # "none": no cache, the plain trace, lower and compile
     sc.enable_compilation_cache(sys.argv[1])
-problem, _ = sc.load_problem(example_path())
+problem, _ = sc.load_problem(example_path("behind_obstacle"))
 (z,), _, _ = _timed_starts([problem], [jax.random.key(3)], 8, True)
 print(json.dumps({"stats": _cache.stats, "z": np.asarray(z).tolist()}))
 """
@@ -42,6 +42,10 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     assert first == {"traced": 1, "loaded": 0, "rebuilt": 0}
     files = list((tmp_path / "programs").glob("*.bin"))
     assert len(files) == 1
+    # JAX's entries were read and written under its file lock, so processes sharing the folder
+    # never read one half-written (an abort inside XLA, seen with pytest's workers)
+    assert (tmp_path / ".lockfile").exists()
+    assert list(tmp_path.glob("*-atime"))
 
     second, z_loaded = _run(tmp_path)
     assert second == {"traced": 0, "loaded": 1, "rebuilt": 0}  # no tracing in a fresh process
@@ -87,3 +91,42 @@ def test_import_help_and_a_refused_argument_do_not_import_jax():
     lines = out.stdout.strip().splitlines()
     assert lines[-2] == "False", out.stdout + out.stderr
     assert lines[-1] == "float64"
+
+
+def test_entries_of_an_older_cache_get_the_access_time_that_eviction_reads(tmp_path):
+    """A cache folder written before eviction was on has no ``-atime`` files; JAX's eviction
+    reads one for every entry, so without them every later write would fail."""
+    from smoothcurve import _cache
+
+    old = tmp_path / "jit_f-abc-cache"
+    old.write_bytes(b"x" * 10)
+    kept = tmp_path / "jit_g-def-atime"
+    kept.write_bytes((7).to_bytes(8, "little"))
+    (tmp_path / "jit_g-def-cache").write_bytes(b"y")
+    _cache._stamp_unstamped(tmp_path)
+    stamp = tmp_path / "jit_f-abc-atime"
+    assert int.from_bytes(stamp.read_bytes(), "little") == old.stat().st_mtime_ns
+    assert int.from_bytes(kept.read_bytes(), "little") == 7  # an existing stamp is kept
+
+
+def test_a_prefetched_program_is_built_once_in_the_background_and_used():
+    import jax
+    import jax.numpy as jnp
+
+    from smoothcurve import _cache
+
+    def scaled_sum(x, y, *, scale):
+        return scale * jnp.sum(x * y)
+
+    x, y = jnp.arange(3.0), jnp.full(3, 2.0)
+    shape = jax.ShapeDtypeStruct((3,), jnp.float64)
+    before = sum(_cache.stats.values())
+    _cache.prefetch(scaled_sum, (shape, y), {"scale": 0.5})
+    _cache.prefetch(scaled_sum, (shape, shape), {"scale": 0.5})  # the same program: a no-op
+    assert len([k for k in _cache._pending if k[0] == "scaled_sum"]) <= 1
+    out = _cache.compiled(scaled_sum, (x, y), {"scale": 0.5})(x, y)
+    assert float(out) == 3.0  # 0.5 * (0 + 2 + 4)
+    assert sum(_cache.stats.values()) == before + 1  # built (or loaded) once
+    assert not [k for k in _cache._pending if k[0] == "scaled_sum"]
+    other = _cache.compiled(scaled_sum, (x, y), {"scale": 1.0})(x, y)  # not prefetched: built
+    assert float(other) == 6.0 and sum(_cache.stats.values()) == before + 2

@@ -33,13 +33,24 @@ def _one_line_error(capsys, *needles):
         (["plan", "--example", "--json", "/nonexistent/x.json"], "/nonexistent"),
         (["plan", "--example", "--plot", "/nonexistent/sub/p.png"], "--plot"),
         (["plan", "--example", "--json", "."], "is a folder"),
-        (["statics", str(example_path()), "--forces", "1", "2", "--json", "/no/x.json"], "/no"),
+        (
+            [
+                "statics",
+                str(example_path("behind_obstacle")),
+                "--forces",
+                "1",
+                "2",
+                "--json",
+                "/no/x.json",
+            ],
+            "/no",
+        ),
         (["calibrate", "smoothcurve/examples/calibration", "--plot", "/no/x.png"], "/no"),
         (["plan", "--example", "--calibration", "/nonexistent.json"], "/nonexistent.json"),
         (["plan", "--example", "--starts", "0"], "--starts"),
         (["plan"], "--example"),
         (["plan", "--example", "--starts", "many"], "--starts"),
-        (["statics", str(example_path()), "--forces", "-1", "2"], ">= 0"),
+        (["statics", str(example_path("behind_obstacle")), "--forces", "-1", "2"], ">= 0"),
     ],
 )
 def test_bad_arguments_exit_2_at_once_with_one_line(argv, needle, capsys):
@@ -69,7 +80,7 @@ def test_unreadable_problem_file_is_named(tmp_path, capsys):
 
 def test_target_inside_an_obstacle_is_refused_up_front(tmp_path, capsys):
     text = (
-        example_path()
+        example_path("behind_obstacle")
         .read_text()
         .replace("pose = [0.309408, 0.748798, 2.672624]", "pose = [0.22, 0.22, 0.0]")
     )
@@ -140,15 +151,17 @@ def test_chunked_vmap_matches_vmap():
 
 
 def test_chunked_plan_matches_unchunked():
-    problem, _ = load_problem(example_path())
+    problem, _ = load_problem(example_path("behind_obstacle"))
     key = jax.random.key(0)
-    whole = sc.plan(problem, key, N_STARTS, verify=False)
-    parts = sc.plan(problem, key, N_STARTS, verify=False, chunk=6)  # 3 chunks, 2 padded
+    whole = sc.plan(problem, key, N_STARTS, verify=False, model="global")
+    parts = sc.plan(
+        problem, key, N_STARTS, verify=False, chunk=6, model="global"
+    )  # 3 chunks, 2 padded
     np.testing.assert_array_equal(parts.starts["status"], whole.starts["status"])
     np.testing.assert_allclose(parts.starts["q"], whole.starts["q"], atol=1e-9)
     np.testing.assert_allclose(parts.starts["forces"], whole.starts["forces"], atol=1e-9)
     with pytest.raises(ValueError, match="chunk"):
-        sc.plan(problem, key, N_STARTS, chunk=0)
+        sc.plan(problem, key, N_STARTS, chunk=0, model="global")
 
 
 def test_public_namespace_holds_only_the_packages_names():

@@ -47,7 +47,7 @@ def test_contact_free_plan_clears_the_obstacles():
     tip = np.asarray(body.tip_pose(seg, q_target))
     np.testing.assert_allclose(tip, np.asarray(problem.target), atol=1e-12)
     assert _check_points_miss(problem, q_target)
-    res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False)
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False, model="global")
     assert res.status in FREE, res.status
     assert res.contacts == [] and not res.contact_enabled
     gap = float(min_gap(seg, jnp.asarray(res.q), problem.obstacles, 1001)[0])
@@ -74,7 +74,7 @@ def test_when_every_arc_to_the_target_penetrates_the_answer_still_clears():
         ],
         n_contacts=2,
     )
-    res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False)
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False, model="global")
     assert all(sc.PlanStatus(int(s)) in FREE for s in res.starts["status"])
     assert res.status == sc.PlanStatus.NOT_REACHED
     gap = float(min_gap(problem.segment, jnp.asarray(res.q), problem.obstacles, 5001)[0])

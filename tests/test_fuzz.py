@@ -205,6 +205,7 @@ def oracle(data, area=None, require_target=True):
         "settings": {
             "starts": sol.get("starts", 64),
             "seed": sol.get("seed", 0),
+            "model": sol.get("model"),  # None: the default model
             "units": tables["actuators"].get("units", "psi"),
         },
     }

@@ -14,8 +14,8 @@ from smoothcurve._obstacles import Obstacles
 
 @pytest.fixture(scope="module")
 def solved():
-    problem, _ = load_problem(example_path())
-    result = sc.plan(problem, jax.random.key(0), 16, verify=False)
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    result = sc.plan(problem, jax.random.key(0), 16, verify=False, model="global")
     assert result.status == sc.PlanStatus.SOLVED and len(result.contacts) == 1
     return result
 
@@ -125,7 +125,7 @@ def test_an_arm_follows_a_moved_target_in_every_direction_to_second_order():
     """Three modules (six actuators) reach a neighbourhood of the target: the tip follows any
     small step of the target, and the predicted plan stays an equilibrium on its contact."""
     problem, _ = load_problem(example_path("three_modules"))
-    result = sc.plan(problem, jax.random.key(0), 16, verify=False)
+    result = sc.plan(problem, jax.random.key(0), 16, verify=False, model="global")
     assert result.status == sc.PlanStatus.SOLVED and len(result.contacts) == 1
     jac = sc.plan_jacobian(result, "target")
     assert jac["forces"].shape == (3, 2, 3) and jac["q"].shape == (3, 4, 3)

@@ -19,13 +19,13 @@ N_STARTS = 16  # every test here shares one compile per contact mode (notebook 0
 
 @pytest.fixture(scope="module")
 def example():
-    problem, _ = load_problem(example_path())
+    problem, _ = load_problem(example_path("behind_obstacle"))
     return problem
 
 
 @pytest.fixture(scope="module")
 def example_plan(example):
-    return sc.plan(example, jax.random.key(0), N_STARTS)
+    return sc.plan(example, jax.random.key(0), N_STARTS, model="global")
 
 
 def _independent_check(problem, result):
@@ -80,7 +80,7 @@ def test_example_needs_contact(example):
     # no contact-free arc comes near the target (the scenario is planted that way)...
     assert arc_pose_distance(example.segment, float(example.force_max), example.target) > 0.05
     # ...so the contact-free planner cannot solve it, and says so with its closest feasible plan
-    res = sc.plan(example, jax.random.key(0), N_STARTS, contact=False)
+    res = sc.plan(example, jax.random.key(0), N_STARTS, contact=False, model="global")
     assert res.n_solved == 0 and res.contacts == []
     assert res.status in (sc.PlanStatus.NOT_REACHED, sc.PlanStatus.PENETRATION)
     assert res.position_error > 1e-2
@@ -94,13 +94,13 @@ def test_example_needs_contact(example):
 
 
 def test_same_key_same_result_and_no_recompile(example, example_plan):
-    again = sc.plan(example, jax.random.key(0), N_STARTS)
+    again = sc.plan(example, jax.random.key(0), N_STARTS, model="global")
     np.testing.assert_array_equal(again.q, example_plan.q)
     np.testing.assert_array_equal(again.starts["status"], example_plan.starts["status"])
     size = len(_compiled)
     other = planted_suite(1, seed=5)[0].problem
     assert other.key == example.key
-    res = sc.plan(other, jax.random.key(1), N_STARTS)
+    res = sc.plan(other, jax.random.key(1), N_STARTS, model="global")
     assert len(_compiled) == size  # the same compiled batch served a new problem
     assert res.compile_s < 1.0
     assert res.status == sc.PlanStatus.SOLVED
@@ -169,7 +169,7 @@ def test_config_defaults_and_file_errors(tmp_path):
     problem, settings = parse_problem(_base_config())
     assert float(problem.force_max) == 60.0 and float(problem.contact_force_max) == 20.0
     assert problem.n_contacts == 1 and problem.n_check == 20 and problem.segment.n_modes == 3
-    assert settings == {"starts": 64, "seed": 0, "units": "psi"}
+    assert settings == {"starts": 64, "seed": 0, "model": None, "units": "psi"}  # None: default
     bad = tmp_path / "bad.toml"
     bad.write_text("[segment\nEI = 1")
     with pytest.raises(ConfigError, match="not valid TOML"):
@@ -193,9 +193,9 @@ def test_bad_problem_input():
         sc.PlanningProblem(seg, [1.5, 0.0, 0.0], obs)
     problem = sc.PlanningProblem(seg, [0.5, 0.2, 0.0], obs)
     with pytest.raises(ValueError, match="n_starts"):
-        sc.plan(problem, 0, 0)
+        sc.plan(problem, 0, 0, model="global")
     with pytest.raises(ValueError, match="n_points >= 2"):
-        sc.plan(problem, 0, N_STARTS, tolerances=sc.Tolerances(dense_points=1))
+        sc.plan(problem, 0, N_STARTS, tolerances=sc.Tolerances(dense_points=1), model="global")
     with pytest.raises(ValueError, match="Tolerances.equilibrium"):
         sc.Tolerances(equilibrium=float("nan"))
 
@@ -207,7 +207,7 @@ def test_cli_plan_writes_json_and_plot(tmp_path, capsys):
     code = main(
         [
             "plan",
-            str(example_path()),
+            str(example_path("behind_obstacle")),
             "--starts",
             str(N_STARTS),
             "--json",
@@ -237,7 +237,7 @@ def test_free_space_target_is_an_arc():
     L = 1.0 + forces.sum() / 300.0
     t = 0.05 * (forces[1] - forces[0]) * L
     target = [L * np.sin(t) / t, 2 * L * np.sin(t / 2) ** 2 / t, t]
-    res = sc.plan(sc.PlanningProblem(seg, target, []), jax.random.key(3), N_STARTS)
+    res = sc.plan(sc.PlanningProblem(seg, target, []), jax.random.key(3), N_STARTS, model="global")
     assert res.status == sc.PlanStatus.SOLVED and res.contacts == []
     assert res.position_error < 1e-3 and res.heading_error < 1e-2
     # the arc condition and the length fix the forces up to the tiny cost of R u^2
@@ -249,10 +249,12 @@ def test_plan_batch_matches_plan_one_at_a_time(example):
     """One nested-vmap call over problems gives each problem the result of its own plan()."""
     problems = [example] + [s.problem for s in planted_suite(2, seed=5)]
     key = jax.random.key(7)
-    batch = sc.plan_batch(problems, key, N_STARTS)
+    batch = sc.plan_batch(problems, key, N_STARTS, model="global")
     assert len(batch) == len(problems)
     for i, (problem, res) in enumerate(zip(problems, batch, strict=True)):
-        single = sc.plan(problem, jax.random.fold_in(key, i), N_STARTS, verify=False)
+        single = sc.plan(
+            problem, jax.random.fold_in(key, i), N_STARTS, verify=False, model="global"
+        )
         np.testing.assert_array_equal(res.starts["status"], single.starts["status"])
         np.testing.assert_allclose(res.starts["q"], single.starts["q"], atol=1e-6)
         assert res.problem is problem
@@ -264,11 +266,11 @@ def test_plan_batch_matches_plan_one_at_a_time(example):
 def test_plan_batch_rejects_mixed_shapes(example):
     free = sc.PlanningProblem(sc.Segment(), [0.5, 0.5, 1.0], [])
     with pytest.raises(ValueError, match="one static shape"):
-        sc.plan_batch([example, free], 0, N_STARTS)
+        sc.plan_batch([example, free], 0, N_STARTS, model="global")
     with pytest.raises(ValueError, match="non-empty"):
-        sc.plan_batch([], 0, N_STARTS)
+        sc.plan_batch([], 0, N_STARTS, model="global")
     with pytest.raises(ValueError, match="n_starts"):
-        sc.plan_batch([example], 0, 0)
+        sc.plan_batch([example], 0, 0, model="global")
 
 
 def test_reaching_starts_touch_the_obstacle_at_the_target(example):

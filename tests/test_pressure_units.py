@@ -57,7 +57,7 @@ def test_pressure_bound_becomes_a_force_bound():
 def test_cli_plan_and_statics_report_pressures(calibration, tmp_path, capsys):
     cal, area = calibration
     text = (
-        example_path()
+        example_path("behind_obstacle")
         .read_text()
         .replace("force_max = 60.0   # N per actuator", 'pressure_max = 40.0\nunits = "psi"')
     )

@@ -225,3 +225,20 @@ def test_statics_command_writes_json(tmp_path):
     assert {"status", "segment", "forces", "q", "contacts", "tip_pose", "stable"} <= set(data)
     assert data["status"] == "solved" and len(data["contacts"]) == 1
     assert jnp.isfinite(jnp.asarray(data["q"])).all()
+
+
+def test_batch_takes_one_guess_for_all_or_one_per_member(press):
+    """q0 of solve_statics_batch: a single shape is the guess of every member, a stack of shapes
+    one guess each; either way each member equals solve_statics from the same guess."""
+    seg, obs, sols = press
+    forces = np.array([[0.0, 45.0], [0.0, 50.0], [0.0, 55.0]])
+    per_member = np.stack([s.q for s in sols[:3]])
+    for q0 in (per_member, sols[1].q):
+        batch = solve_statics_batch(seg, forces, obs, q0=q0)
+        guesses = q0 if q0.ndim == 2 else [q0] * len(forces)
+        for f, g, b in zip(forces, guesses, batch, strict=True):
+            one = solve_statics(seg, f, obs, q0=g)
+            assert b.status == one.status == StaticsStatus.SOLVED
+            np.testing.assert_allclose(b.q, one.q, atol=1e-9)
+    with pytest.raises(ValueError, match="2 guesses for 3 forces"):
+        solve_statics_batch(seg, forces, obs, q0=per_member[:2])

@@ -260,3 +260,29 @@ def test_cli_pressures_and_dwell_with_a_calibration(tmp_path, behind, capsys):
     np.testing.assert_allclose(rows[:, 1], np.arange(STEPS + 1) * 5.0 * tau, rtol=1e-6)
     np.testing.assert_allclose(rows[:, 4:6], rows[:, 2:4] / area / pressure_to_pa(1.0, "psi"))
     assert np.all(np.abs(np.diff(rows[:, 2:4], axis=0)) <= RATE * (1 + 1e-6))
+
+
+def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
+    """The reachable suite's targets: the test's own statics loop follows the witness step by
+    step (rate, stability, landing on its shapes), the last shape's tip is the target, it
+    presses on the circle, and no contact-free arc (closed form) comes near its pose."""
+    from smoothcurve._scenarios import planted_trajectories
+
+    p = planted_trajectories(1, seed=0, n_steps=STEPS, max_force_step=RATE)[0]
+    assert np.all(p.forces[0] == 0.0) and len(p.forces) == STEPS + 1
+    assert np.max(np.abs(np.diff(p.forces, axis=0))) <= RATE * (1 + 1e-12)
+    sol = None
+    for k in range(1, STEPS + 1):
+        sol = sc.solve_statics(SEG, p.forces[k], p.problem.obstacles, q0=p.q[k - 1])
+        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, k
+        assert _deviation(sol.q, p.q[k]) < 1e-6 * SEG.L0, k
+    np.testing.assert_allclose(sol.tip_pose, p.problem.target, atol=1e-9)
+    assert len(sol.contacts) == 1 and abs(sol.contacts[0][1]) >= 0.5
+    # every contact-free arc of forces in [0, 60]^2 N: angle t = d (N2 - N1) L / EI
+    n1, n2 = np.meshgrid(np.linspace(0, 60, 301), np.linspace(0, 60, 301))
+    L = SEG.L0 + (n1 + n2) / SEG.k_axial
+    t = np.where(n1 == n2, 1e-12, SEG.d * (n2 - n1) * L / SEG.EI)
+    x, y = L * np.sin(t) / t, L * (1 - np.cos(t)) / t
+    tx, ty, th = p.problem.target
+    dist = np.sqrt((x - tx) ** 2 + (y - ty) ** 2 + np.angle(np.exp(1j * (t - th))) ** 2)
+    assert dist.min() >= 0.05 - 1e-3

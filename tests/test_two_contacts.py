@@ -35,7 +35,7 @@ def test_planted_scenarios_of_every_kind_are_held_by_the_statics(kinds):
 def test_the_wall_and_post_example_is_planned_with_two_contacts():
     problem, settings = load_problem("smoothcurve/examples/wall_and_post.toml")
     assert problem.n_contacts == 2
-    r = sc.plan(problem, settings["seed"], settings["starts"])
+    r = sc.plan(problem, settings["seed"], settings["starts"], model="global")
     assert r.status == sc.PlanStatus.SOLVED, r.summary()
     assert r.verification is not None and r.verification.holds
     assert sorted(c.obstacle for c in r.contacts) == [0, 1]  # the wall and the post

@@ -82,8 +82,8 @@ def test_a_lambda_only_check_would_accept_the_floating_force(floating):
 def test_a_force_off_the_normal_is_judged_invalid():
     """A real contact, with the force's arc moved along the backbone: the gap there is still
     small, but the backbone is no longer tangent, so the force is off the obstacle's normal."""
-    problem, _ = load_problem(example_path())
-    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     (k,) = res.contacts
     good, _ = _candidate(problem, res.forces, res.q, k.sigma, k.force)
     assert good == sc.PlanStatus.SOLVED
@@ -95,7 +95,7 @@ def test_a_force_off_the_normal_is_judged_invalid():
 
 def test_floating_force_target_is_never_solved(floating):
     problem, _, _ = floating
-    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     for i in np.flatnonzero(res.starts["status"] == sc.PlanStatus.SOLVED):
         q = res.starts["q"][i]
         for s, f, o, a in zip(
@@ -126,8 +126,8 @@ def test_a_plan_that_fails_verification_is_not_solved(monkeypatch, tmp_path, cap
     from smoothcurve import _planning
     from smoothcurve.cli import main
 
-    problem, _ = load_problem(example_path())
-    good = sc.plan(problem, jax.random.key(0), N_STARTS)
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    good = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     assert good.status == sc.PlanStatus.SOLVED and good.verification.holds
     bad = _planning._verified([_perturbed_plan(good)], sc.Tolerances())[0]
     assert bad.status == sc.PlanStatus.VERIFICATION_FAILED
@@ -147,10 +147,12 @@ def test_a_plan_that_fails_verification_is_not_solved(monkeypatch, tmp_path, cap
 
 
 def test_plan_batch_verifies_by_default():
-    problem, _ = load_problem(example_path())
-    (res,) = sc.plan_batch([problem], jax.random.key(0), N_STARTS)
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    (res,) = sc.plan_batch([problem], jax.random.key(0), N_STARTS, model="global")
     assert res.verification is not None and res.verification.holds
-    (unverified,) = sc.plan_batch([problem], jax.random.key(0), N_STARTS, verify=False)
+    (unverified,) = sc.plan_batch(
+        [problem], jax.random.key(0), N_STARTS, verify=False, model="global"
+    )
     assert unverified.verification is None
     assert unverified.to_dict()["verification"] == {
         "holds": None,
@@ -207,8 +209,8 @@ def test_exact_check_finds_penetration_between_samples():
 
 
 def test_exact_check_on_the_example_plan_matches_fine_sampling():
-    problem, _ = load_problem(example_path())
-    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     fine = np.asarray(sc.backbone(problem.segment, res.q, 200_001))
     c, r = np.asarray(problem.obstacles.centers[0]), float(problem.obstacles.radii[0])
     truth = (np.linalg.norm(fine - c, axis=1) - r).min()
@@ -224,7 +226,7 @@ def test_exact_check_on_the_example_plan_matches_fine_sampling():
 
 def _scaled_example(a, b):
     """The example with lengths x a and forces x b (EI x a^2 b, k_axial x b / a)."""
-    base, _ = load_problem(example_path())
+    base, _ = load_problem(example_path("behind_obstacle"))
     seg = sc.Segment(EI=a * a * b, k_axial=300.0 * b / a, L0=a, d=0.05 * a)
     target = np.asarray(base.target) * np.array([a, a, 1.0])
     centre = tuple(np.asarray(base.obstacles.centers[0]) * a)
@@ -236,9 +238,9 @@ def _scaled_example(a, b):
 
 @pytest.mark.parametrize("a, b", [(1e-3, 1e-4), (10.0, 1e3)])
 def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(a, b):
-    reference = sc.plan(_scaled_example(1.0, 1.0), jax.random.key(0), N_STARTS)
+    reference = sc.plan(_scaled_example(1.0, 1.0), jax.random.key(0), N_STARTS, model="global")
     problem = _scaled_example(a, b)
-    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     assert res.status == sc.PlanStatus.SOLVED and res.verification.holds
     assert res.n_solved == reference.n_solved
     np.testing.assert_array_equal(res.starts["status"], reference.starts["status"])
@@ -269,8 +271,8 @@ def test_plan_reports_its_forces_on_the_exact_rod():
     checked independently in tests/test_exact_rod.py; here, that the plan carries its numbers."""
     from smoothcurve.reference import exact_rod
 
-    problem, _ = load_problem(example_path())
-    res = sc.plan(problem, jax.random.key(0), N_STARTS)
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     rod = res.verification.exact_rod
     assert rod is not None and rod["converged"]
     n1, n2 = res.forces

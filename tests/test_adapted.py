@@ -1,0 +1,231 @@
+"""The contact-adapted curvature (issue 19): each module split at its contacts.
+
+References: the exact elastic rod (smoothcurve.reference.exact_rod, shooting with SciPy) and
+model.md §11's values for the built-in example's forces.
+"""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import smoothcurve as sc
+from smoothcurve import _adapted, _planning
+from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.cli import main
+
+pytest.importorskip("scipy")
+from smoothcurve.reference import exact_rod  # noqa: E402
+
+FORCES = np.array([0.164, 51.444])  # model.md §11: the example's planted forces [N]
+CENTER, RADIUS = np.array([0.223671, 0.223591]), 0.179477
+# the exact rod under these forces, as tests/test_exact_rod.py finds it (model.md §11 rounds
+# these and its base moment contradicts its own geometry: see that file's strict xfail)
+ROD_TIP = np.array([0.2838626, 0.7578494, 2.7000979])  # [m, m, rad]
+ROD_CONTACT = (0.2779008, 5.958296)  # s/L and force [N]
+
+
+def _adapted_statics(n_modes: int):
+    seg = sc.Segment(n_modes=n_modes)
+    obstacles = sc.Obstacles.from_list([(tuple(CENTER), RADIUS)])
+    sol = sc.solve_statics(seg, FORCES, obstacles)
+    contacts = [(0, s, f, k) for s, f, k in sol.contacts]
+    return seg, sol, _adapted.refine_statics(seg, FORCES[None], obstacles, sol.q, contacts)
+
+
+@pytest.fixture(scope="module")
+def rod():
+    L = 1.0 + FORCES.sum() / 300.0
+    return exact_rod(L, 1.0, 0.05 * (FORCES[1] - FORCES[0]), obstacles=[(CENTER, RADIUS)])
+
+
+def test_the_reference_rod_is_the_one_of_test_exact_rod(rod):
+    assert np.allclose(rod.tip_pose, ROD_TIP, atol=2e-6)
+    assert len(rod.contacts) == 1
+    L = 1.0 + FORCES.sum() / 300.0
+    assert rod.contacts[0].s / L == pytest.approx(ROD_CONTACT[0], abs=2e-6)
+    assert rod.contacts[0].force == pytest.approx(ROD_CONTACT[1], rel=1e-5)
+
+
+def test_adapted_statics_lands_on_the_exact_rod_where_the_global_model_misses(rod):
+    seg, sol, ref = _adapted_statics(3)
+    L0 = 1.0
+    glob = np.linalg.norm(np.asarray(sol.tip_pose)[:2] - rod.tip_pose[:2])
+    adapted = np.linalg.norm(ref.tip_pose[:2] - rod.tip_pose[:2])
+    assert glob > 2e-2 * L0  # the global model: 25 mm off on this rod (model.md §11)
+    assert adapted < 5e-5 * L0
+    assert ref.residual < 1e-12
+    # the contact: same arc and force as the rod's (|F| along the outward normal)
+    L = ref.pieces.length.sum()
+    assert ref.contact_sigma[0] == pytest.approx(rod.contacts[0].s / L, abs=1e-4)
+    assert abs(ref.contact_force[0]) == pytest.approx(rod.contacts[0].force, rel=1e-3)
+    assert ref.repulsion_ok and ref.min_gap > -1e-9
+
+
+def test_curvature_is_continuous_at_the_break_and_an_arc_beyond_it():
+    seg, _, ref = _adapted_statics(3)
+    a, ell = ref.pieces.alpha, ref.pieces.length
+    n = a.shape[1]
+    assert n == seg.n_modes + _adapted.PIECE_EXTRA_MODES
+    left = a[0] @ np.ones(n) / ell[0]
+    right = a[1] @ ((-1.0) ** np.arange(n)) / ell[1]
+    assert left == pytest.approx(right, rel=1e-12)
+    # beyond the last contact the moment is M_a alone: curvature M_a / EI (model.md §11)
+    m_a = 0.05 * (FORCES[1] - FORCES[0])
+    assert a[1, 0] / ell[1] == pytest.approx(m_a / 1.0, rel=1e-4)
+    # the pieces tile the module and their lengths add up to L
+    assert ref.pieces.sigma[0, 0] == 0.0 and ref.pieces.sigma[-1, 1] == 1.0
+    assert ref.pieces.sigma[0, 1] == ref.pieces.sigma[1, 0]
+    assert ell.sum() == pytest.approx(1.0 + FORCES.sum() / 300.0, rel=1e-13)
+
+
+def test_adding_modes_per_piece_converges_to_the_exact_rod(rod):
+    errors = []
+    for n in (1, 2, 3):  # the body's n_modes; each piece has n + PIECE_EXTRA_MODES
+        _, _, ref = _adapted_statics(n)
+        errors.append(np.linalg.norm(ref.tip_pose[:2] - rod.tip_pose[:2]))
+    assert errors[1] < errors[0] / 5 and errors[2] < errors[1] / 5, errors
+
+
+def test_the_initial_pieces_reproduce_the_global_curvature():
+    """Each piece starts with its share of the global polynomial, which is exact."""
+    seg = sc.Segment()
+    q = np.array([2.6, 0.8, -0.9, 1.17])
+    modules, c = (0,), np.array([0.3])
+    x = _adapted.start_vector(seg, modules, q, FORCES, c, np.array([1.0]), np.ones(1), 1.0)
+    forces, arm, Q, s, f, _ = _adapted._shape(seg, modules, x, np.ones(1), 1.0)
+    Q = Q.at[:, -1].set(np.array([0.3, 0.7]) * q[-1])  # the global q's length
+    tip = np.asarray(sc.tip_pose(arm, Q))
+    assert np.allclose(tip, np.asarray(sc.tip_pose(seg, q)), atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def on_the_rod():
+    """The built-in example (the default of ``example_path`` and of ``--example``), planned with
+    the default model."""
+    assert example_path() == example_path("on_the_rod")
+    problem, settings = load_problem(example_path())
+    assert settings["model"] == "contact-adapted"
+    return problem, sc.plan(problem, jax.random.key(0), 16)
+
+
+def test_the_default_plan_of_the_example_holds_on_the_exact_rod(on_the_rod):
+    problem, r = on_the_rod
+    assert r.status == sc.PlanStatus.SOLVED and r.model == "contact-adapted"
+    assert r.verification.holds
+    rod = r.verification.exact_rod
+    assert rod["converged"] and rod["tip_deviation_m"] <= 1e-3 * 1.0
+    assert rod["plan_difference_m"] < 5e-5  # the adapted model is the rod to ~1e-5 L0
+    f = np.asarray(r.forces)
+    assert np.all(f >= 0.0) and np.all(f <= problem.force_max)
+    assert np.allclose(f, FORCES, atol=0.05)  # the forces the target was planted with
+    assert r.summary().count("model: contact-adapted (2 pieces)") == 1
+
+
+def test_adapted_plan_json_carries_model_pieces_and_backbone(on_the_rod):
+    _, r = on_the_rod
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["model"] == "contact-adapted"
+    (pieces,) = d["pieces"]
+    assert len(pieces) == 2 and pieces[0]["sigma"][1] == pieces[1]["sigma"][0]
+    assert pieces[0]["sigma"][1] == pytest.approx(d["contacts"][0]["sigma"], abs=1e-12)
+    backbone = np.asarray(d["backbone"][0])
+    assert backbone.shape == (201, 2)
+    assert np.allclose(backbone[-1], d["tip_pose"][:2], atol=1e-12)
+    obstacles = sc.Obstacles.from_list([(tuple(CENTER), RADIUS)])
+    g = np.asarray(jax.vmap(lambda p: sc._obstacles.gaps(obstacles, p))(backbone))
+    assert g.min() > -1e-9
+
+
+def test_plan_jacobian_refuses_a_contact_adapted_plan(on_the_rod):
+    _, r = on_the_rod
+    with pytest.raises(NotImplementedError, match="model='global'"):
+        sc.plan_jacobian(r, "target")
+
+
+def test_the_global_model_cannot_plan_the_rods_target(on_the_rod):
+    problem, _ = on_the_rod
+    r = sc.plan(problem, jax.random.key(0), 16, model="global")
+    assert r.status == sc.PlanStatus.NOT_REACHED and r.model == "global"
+    assert r.position_error > 1e-3
+
+
+def test_model_key_and_flag_are_checked(tmp_path):
+    text = example_path("on_the_rod").read_text()
+    import tomllib
+
+    data = tomllib.loads(text)
+    data["solver"]["model"] = "spline"
+    with pytest.raises(ConfigError, match="solver.model"):
+        parse_problem(data)
+    with pytest.raises(ValueError, match="model must be one of"):
+        sc.plan(load_problem(example_path("behind_obstacle"))[0], 0, 4, model="spline")
+    with pytest.raises(SystemExit):
+        main(["plan", "--example", "--model", "spline"])
+
+
+def test_an_arm_plan_holds_on_the_exact_rod():
+    """Three modules: more forces than pose coordinates, so the adapted model reaches a target
+    planted in the global model exactly, and the exact rod confirms it."""
+    problem, _ = load_problem(example_path("three_modules"))
+    r = sc.plan(problem, jax.random.key(0), 16, model="contact-adapted")
+    assert r.status == sc.PlanStatus.SOLVED and r.verification.holds
+    assert r.position_error < 1e-6 * 1.0 and r.heading_error < 1e-6
+    (contact,) = r.contacts
+    expected = sorted([0, 1, 2, contact.module])  # each module, and one more for the break
+    assert r.pieces.module.tolist() == expected
+    rod = r.verification.exact_rod
+    length = float(np.sum(np.asarray(r.q)[:, -1]))
+    assert rod["converged"] and rod["tip_deviation_m"] < 1e-5 * length
+    F = np.asarray(r.forces)
+    assert np.all(F >= 0.0) and np.all(F <= np.reshape(np.asarray(problem.force_max), (-1, 1)))
+    d = r.to_dict()
+    assert d["model"] == "contact-adapted" and [len(m) for m in d["pieces"]].count(2) == 1
+    assert np.asarray(d["backbone"]).shape == (3, 201, 2)
+
+
+def test_follower_force_is_refused_by_the_adapted_model():
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    follower = problem.__class__(
+        segment=sc.Segment(follower_force=True), target=problem.target, obstacles=problem.obstacles
+    )
+    with pytest.raises(ValueError, match="follower_force"):
+        sc.plan(follower, 0, 4, model="contact-adapted")
+    # by default a follower-force segment plans in the global model; every other, adapted
+    assert _planning._check_model(None, follower) == "global"
+    assert _planning._check_model(None, problem) == "contact-adapted"
+    assert load_problem(example_path("behind_obstacle"))[1]["model"] == "global"
+
+
+def test_plan_batch_refines_each_problem(on_the_rod):
+    problem, single = on_the_rod
+    shifted = problem.__class__(
+        segment=problem.segment,
+        target=problem.target,
+        obstacles=problem.obstacles,
+        force_max=problem.force_max,
+        contact_force_max=problem.contact_force_max,
+    )
+    batch = sc.plan_batch([problem, shifted], [0, 0], 16, model="contact-adapted")
+    for r in batch:
+        assert r.status == sc.PlanStatus.SOLVED and r.model == "contact-adapted"
+        assert r.verification.holds and r.verification.exact_rod is None
+        assert np.allclose(r.forces, single.forces, atol=1e-6)
+
+
+@pytest.mark.parametrize("obstacles", [[], [((3.0, 3.0), 0.2)]], ids=["none", "far"])
+def test_adapted_statics_without_contact_is_the_exact_arc(obstacles):
+    """No contact (no obstacle, or one out of reach): one piece per module, and the tip of the
+    closed-form arc, L = L0 + (N1 + N2) / k, turn d (N2 - N1) L / EI (model.md §3)."""
+    seg = sc.Segment()
+    n1, n2 = 1.0, 10.0
+    sol, ref = sc.solve_statics_adapted(seg, [n1, n2], obstacles)
+    L = seg.L0 + (n1 + n2) / seg.k_axial
+    turn = seg.d * (n2 - n1) * L / seg.EI
+    arc = [L * np.sin(turn) / turn, L * (1 - np.cos(turn)) / turn, turn]
+    assert ref.residual < 1e-12 and len(ref.pieces.module) == 1 and not ref.contacts
+    np.testing.assert_allclose(ref.tip_pose, arc, atol=1e-12)
+    np.testing.assert_allclose(sol.tip_pose, arc, atol=1e-12)
