@@ -22,6 +22,7 @@ _EXPORTS = {
     "analytic": ("analytic", None),
     "Arm": ("_arm", "Arm"),
     "enable_compilation_cache": ("_cache", "enable_compilation_cache"),
+    "clear_programs": ("_cache", "clear_programs"),
     "backbone": ("_chain", "backbone"),
     "curvature": ("_chain", "curvature"),
     "equilibrium_residual": ("_chain", "equilibrium_residual"),

@@ -20,6 +20,7 @@ XLA loaded from its own cache serializes without its kernels, so it is not used.
 from __future__ import annotations
 
 import concurrent.futures
+import gc
 import hashlib
 import os
 import queue
@@ -210,6 +211,28 @@ def compiled(fn, args, static: dict):
         return program(*_flat_inputs(call_args)[0])
 
     return call
+
+
+def clear_programs() -> None:
+    """Free the compiled programs this process holds: the package's (planners, verification,
+    sharded batches) and JAX's own caches. The disk cache stays, so a later plan loads its
+    program from there instead of compiling it again.
+
+    Every compiled program keeps its machine code mapped in the process; a process that
+    compiles thousands of distinct programs (a test session, a sweep over many sizes) can reach
+    the system's limit on memory mappings (``vm.max_map_count``), where XLA aborts. Calling
+    this between independent parts of such a run keeps the count bounded. Programs that
+    :func:`prefetch` is still building are kept.
+    """
+    from smoothcurve import _sharding
+
+    with _lock:
+        _memory.clear()
+        for key in [k for k, future in _pending.items() if future.done()]:
+            del _pending[key]
+        _sharding._programs.clear()
+    jax.clear_caches()
+    gc.collect()
 
 
 def prefetch(fn, args, static: dict) -> None:

@@ -50,3 +50,12 @@ def contact_is_real(problem, q, contact, tol_gap=1e-8, tol_angle=1e-6):
     cos_angle = np.dot(F, n_out) / np.linalg.norm(F)
     gap = np.linalg.norm(p - c) - r
     return abs(gap) <= tol_gap * float(seg.L0) and cos_angle >= np.cos(tol_angle) - 1e-15
+
+
+def mappings() -> int:
+    """The number of memory mappings this process holds (0 where /proc is missing)."""
+    try:
+        with open("/proc/self/maps", "rb") as maps:
+            return sum(1 for _ in maps)
+    except OSError:
+        return 0

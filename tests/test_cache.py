@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+from helpers import mappings
 
 SCRIPT = """
 import json, sys
@@ -130,3 +131,29 @@ def test_a_prefetched_program_is_built_once_in_the_background_and_used():
     assert not [k for k in _cache._pending if k[0] == "scaled_sum"]
     other = _cache.compiled(scaled_sum, (x, y), {"scale": 1.0})(x, y)  # not prefetched: built
     assert float(other) == 6.0 and sum(_cache.stats.values()) == before + 2
+
+
+def test_clear_programs_frees_the_mappings_of_compiled_code_and_programs_still_run():
+    import jax
+    import jax.numpy as jnp
+
+    import smoothcurve as sc
+    from smoothcurve import _cache
+
+    def shifted(x, *, shift):
+        return jnp.sin(x) + shift
+
+    sc.clear_programs()
+    start = mappings()
+    x = jnp.arange(3.0)
+    for shift in range(60):  # 60 distinct programs, each with its own machine code
+        _cache.compiled(shifted, (x,), {"shift": float(shift)})(x)
+    grown = mappings()
+    sc.clear_programs()
+    assert not _cache._memory
+    freed = mappings()
+    if start:  # Linux: each executable held at least one mapping, and clearing gave them back
+        assert grown - start >= 60 and freed - start < (grown - start) / 4
+    again = _cache.compiled(shifted, (x,), {"shift": 2.0})(x)  # rebuilt (or loaded from disk)
+    np.testing.assert_allclose(np.asarray(again), np.sin(np.arange(3.0)) + 2.0, rtol=1e-15)
+    assert jax.numpy.asarray(again).dtype == jnp.float64
