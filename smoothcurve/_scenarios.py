@@ -25,7 +25,7 @@ from ._kinematics import _heading, _point, _tip_pose
 from ._obstacles import Box, Circle, HalfPlane, Obstacles, min_gap
 from ._problem import PlanningProblem
 from ._segment import Segment
-from ._statics import _arc_modes, _stability
+from ._statics import StaticsStatus, _arc_modes, _stability
 
 STABILITY_MARGIN = 1e-2  # smallest reduced-Hessian eigenvalue kept, in EI / L (dimensionless)
 
@@ -439,7 +439,7 @@ def _follow_all(segment, rows, obstacles, q0, n_check, span):
         q_k = np.stack([np.asarray(sol.q) for sol in sols])
         for i, sol in enumerate(sols):
             moved = _deviation(segment, q_k[i], qs[-1][i])
-            ok[i] &= bool(sol.status == 0 and sol.stable) and moved <= 0.1 * span
+            ok[i] &= bool(sol.status == StaticsStatus.SOLVED and sol.stable) and moved <= 0.1 * span
         qs.append(q_k)
     return np.stack(qs, axis=1), ok, sols
 
