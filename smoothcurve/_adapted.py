@@ -46,6 +46,7 @@ from ._basis import gauss_legendre01, legendre
 from ._energy import _normal
 from ._files import MODELS
 from ._obstacles import gap_of, gaps, normal_of
+from ._validate import is_concrete
 
 MODEL = MODELS[1]
 ITERATIONS = 60
@@ -99,7 +100,10 @@ def _structure(n_modules: int, modules: tuple):
 
 
 def _module_params(b):
-    return tuple(jnp.atleast_1d(getattr(b, f)) for f in ("EI", "k_axial", "L0", "d"))
+    params = tuple(getattr(b, f) for f in ("EI", "k_axial", "L0", "d"))
+    if is_concrete(params):  # numpy: no eager JAX operations (each one a small program)
+        return tuple(np.atleast_1d(np.asarray(v)) for v in params)
+    return tuple(jnp.atleast_1d(v) for v in params)
 
 
 def piece_arm(b, owner):

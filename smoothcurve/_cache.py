@@ -34,6 +34,10 @@ import jaxlib
 
 _MAGIC = b"smoothcurve-program-1\n"
 CACHE_MAX_BYTES = 4 * 2**30  # JAX's cache evicts its least recently used entries beyond this
+# XLA programs that compile in at least this long [s] are stored: the verification's and the
+# output's small programs too (a repeat `smoothcurve plan --example`: 6-7.5 s at 0.03, 8-8.5 s
+# at 0.1, 10 s at 0.5), but not the tiny ones of single eager operations
+MIN_COMPILE_S = 0.03
 _memory: dict = {}  # program key -> compiled program, for this process
 _pending: dict = {}  # program key -> future of a program that prefetch() is building
 _lock = threading.Lock()
@@ -51,17 +55,17 @@ def enable_compilation_cache(path=None) -> Path:
     and return their folder.
 
     The folder is ``path``, else ``$SMOOTHCURVE_CACHE_DIR``, else ``~/.cache/smoothcurve/jax``.
-    XLA programs that took at least 0.5 s to compile are stored; a later process with the same
-    JAX version, flags and shapes loads them. The planner's and the verification's whole
-    programs are stored under ``programs/``. Processes may share the folder: JAX's entries are
-    read and written under a file lock, and the least recently used ones are evicted beyond
-    ``CACHE_MAX_BYTES``. Call it before the first plan of a session.
+    XLA programs that took at least ``MIN_COMPILE_S`` (0.03 s) to compile are stored; a later
+    process with the same JAX version, flags and shapes loads them. The planner's and the
+    verification's whole programs are stored under ``programs/``. Processes may share the
+    folder: JAX's entries are read and written under a file lock, and the least recently used
+    ones are evicted beyond ``CACHE_MAX_BYTES``. Call it before the first plan of a session.
     """
     default = Path.home() / ".cache" / "smoothcurve" / "jax"
     cache = Path(path if path is not None else os.environ.get("SMOOTHCURVE_CACHE_DIR", default))
     cache.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(cache))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     # A positive size turns on JAX's file lock around every read and write of its cache.
     # Without it an entry is written in place, and another process that reads it half-written

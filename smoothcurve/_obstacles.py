@@ -363,6 +363,10 @@ def gaps(obstacles: Obstacles, p):
     return jax.vmap(_signed_distance, in_axes=(0, 0, 0, 0, 0, None))(*_rows(obstacles), p)
 
 
+# for checks on concrete values (one program instead of one per eager operation)
+_gaps_jit = jax.jit(gaps)
+
+
 def _row(obstacles: Obstacles, k):
     return tuple(a[k] for a in _rows(obstacles))
 
@@ -428,7 +432,7 @@ def check_base_outside(obstacles: Obstacles) -> None:
     """Refuse an obstacle that contains (or touches) the base of the arm (the origin)."""
     if obstacles.count == 0 or not is_concrete(obstacles):
         return
-    for i, g in enumerate(np.asarray(gaps(obstacles, jnp.zeros(2)))):
+    for i, g in enumerate(np.asarray(_gaps_jit(obstacles, jnp.zeros(2)))):
         if g <= 0:
             raise ValueError(
                 f"obstacle {i} ({obstacles.kind(i)}) contains the base of the arm at the origin "

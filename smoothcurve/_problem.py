@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps
+from ._obstacles import Obstacles, _gaps_jit, check_base_outside, check_resolvable
 from ._tolerances import Tolerances
 from ._validate import check_finite, is_concrete
 
@@ -99,7 +99,7 @@ class PlanningProblem:
         check_base_outside(self.obstacles)
         check_resolvable(self.obstacles, L0)
         if self.obstacles.count:
-            inside = np.asarray(gaps(self.obstacles, target[:2]))
+            inside = np.asarray(_gaps_jit(self.obstacles, target[:2]))
             for i, g in enumerate(inside):
                 if g < -Tolerances().penetration * L0:  # on the surface is fine
                     raise ValueError(

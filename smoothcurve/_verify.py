@@ -323,7 +323,7 @@ def _many_args(problems, forces, alpha0, hints, n_check, warm):
     """(args, static) of ``_statics_many_jit`` for these problems (one static shape): their
     segments and obstacles stacked, leaf by leaf."""
     flat = [jax.tree.flatten((p.segment, p.obstacles)) for p in problems]
-    leaves = [jnp.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
+    leaves = [jnp.asarray(np.stack(column)) for column in zip(*(f[0] for f in flat), strict=True)]
     return (leaves, forces, alpha0, hints), dict(treedef=flat[0][1], n_check=n_check, warm=warm)
 
 
