@@ -430,16 +430,15 @@ def _follow_all(segment, rows, obstacles, q0, n_check, span):
     step from the previous step's shape (one batched call a step): the shapes (P, K + 1, ...),
     whether every step solved, was stable and moved the backbone by at most 0.1 ``span``, and
     the last step's solutions."""
-    from ._trajectory import _deviation, _follow
+    from ._trajectory import _deviations, _follow
 
     qs, ok = [np.stack([q0] * len(rows))], np.ones(len(rows), bool)
     sols = []
     for k in range(1, rows.shape[1]):
         sols = _follow(segment, rows[:, k], obstacles, qs[-1], n_check)
         q_k = np.stack([np.asarray(sol.q) for sol in sols])
-        for i, sol in enumerate(sols):
-            moved = _deviation(segment, q_k[i], qs[-1][i])
-            ok[i] &= bool(sol.status == StaticsStatus.SOLVED and sol.stable) and moved <= 0.1 * span
+        held = np.array([sol.status == StaticsStatus.SOLVED and bool(sol.stable) for sol in sols])
+        ok &= held & (_deviations(segment, q_k, qs[-1]) <= 0.1 * span)
         qs.append(q_k)
     return np.stack(qs, axis=1), ok, sols
 

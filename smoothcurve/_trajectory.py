@@ -591,7 +591,7 @@ def _start_state(problem: PlanningProblem, start, n_check: int):
         forces = np.zeros(body.force_shape(seg))
         q = np.asarray(body.assemble(seg, jnp.zeros(body.n_alpha(seg)), body.lengths(seg, forces)))
         if problem.obstacles.count:
-            g = float(min_gap(seg, jnp.asarray(q), problem.obstacles, 1001)[0])
+            g = float(_min_gap_jit(seg, jnp.asarray(q), problem.obstacles, 1001)[0])
             if g < 0.0:
                 raise ValueError(
                     f"the arm at rest (straight, no pressure) penetrates an obstacle ({-g:.3g} m "
@@ -657,12 +657,25 @@ def _forces_of(seg, q, contacts) -> np.ndarray:
 BACKBONE_SAMPLES = 41  # per module, for the deviation between two shapes
 
 
+def _max_distance(seg, q_a, q_b):
+    s = jnp.linspace(0.0, float(body.span(seg)), BACKBONE_SAMPLES * body.n_modules(seg))
+    return jnp.max(jnp.linalg.norm(body.points(seg, q_a, s) - body.points(seg, q_b, s), axis=1))
+
+
+_deviations_jit = jax.jit(jax.vmap(_max_distance, in_axes=(None, 0, 0)))
+_min_gap_jit = jax.jit(min_gap, static_argnums=3)
+
+
+def _deviations(seg, q_a, q_b) -> np.ndarray:
+    """The largest distance [m] between the backbones of each pair of shapes (rows of q_a and
+    q_b), in one compiled call."""
+    q_a, q_b = jnp.asarray(q_a, dtype=float), jnp.asarray(q_b, dtype=float)
+    return np.asarray(_deviations_jit(seg, q_a, q_b))
+
+
 def _deviation(seg, q_a, q_b) -> float:
     """The largest distance [m] between the backbones of two shapes."""
-    s = jnp.linspace(0.0, float(body.span(seg)), BACKBONE_SAMPLES * body.n_modules(seg))
-    pa = body.points(seg, jnp.asarray(q_a, dtype=float), s)
-    pb = body.points(seg, jnp.asarray(q_b, dtype=float), s)
-    return float(jnp.max(jnp.linalg.norm(pa - pb, axis=1)))
+    return float(_deviations(seg, np.asarray(q_a, float)[None], np.asarray(q_b, float)[None])[0])
 
 
 def _follow(seg, forces, obstacles, q_prev, n_check) -> list:
@@ -695,7 +708,7 @@ def check_executable(
     forces, q = np.asarray(forces, float), np.asarray(q, float)
     sols = _follow(seg, forces[1:], problem.obstacles, q[:-1], n_check)
     tol_m = tolerances.verify_position * float(body.length_scale(seg))
-    dev = np.array([_deviation(seg, s.q, q[k + 1]) for k, s in enumerate(sols)])
+    dev = _deviations(seg, np.stack([np.asarray(s.q) for s in sols]), q[1:])
     solved = np.array([s.status == StaticsStatus.SOLVED for s in sols])
     stable = np.array([bool(s.stable) for s in sols])
     bad = ~solved | (dev > tol_m) | ~stable
