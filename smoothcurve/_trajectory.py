@@ -99,7 +99,10 @@ SMOOTH_SHAPE = 1e-3
 TRAJECTORY_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=8)
 PATHS_PER_FINAL = 8  # starts per final plan: the ramp, three structured via points, random ones
 DISTINCT = 1e-3  # scaled z: two solved plans closer than this are one final shape
-VERIFY_TRIES = 8  # schedules checked with the forward statics per problem, smoothest first
+VERIFY_TRIES = 8  # schedules checked with the forward statics per group, smoothest first
+# with stop_early, schedules are solved in groups of this many (the loose and close way of
+# each path side by side), and the rest is skipped once a group holds an executable one
+EARLY_GROUP = 32
 VIA_SPREAD = 1.0  # via points are drawn uniformly in [0, VIA_SPREAD * force_max] per actuator
 DEFAULT_STATICS_CHECK = 40  # check points per obstacle of the verifying statics
 
@@ -115,6 +118,7 @@ class TrajectoryStatus(enum.IntEnum):
     NOT_IN_EQUILIBRIUM = 5
     CONTACT_INVALID = 6
     NONFINITE = 7
+    NOT_RUN = 8
 
     @property
     def message(self) -> str:
@@ -133,6 +137,8 @@ _MESSAGES = {
     TrajectoryStatus.CONTACT_INVALID: "a step's contact force does not sit on its obstacle, "
     "pulls, or acts off the obstacle's normal",
     TrajectoryStatus.NONFINITE: "the solve produced NaN or infinity",
+    TrajectoryStatus.NOT_RUN: "not solved: an earlier group of schedules held an executable one, "
+    "so this start was not needed",
 }
 
 _FROM_PLAN = {
@@ -221,7 +227,9 @@ class TrajectoryResult:
         plan: the :class:`PlanResult` of the target that the schedules were drawn towards.
         starts: per start: ``status`` (TrajectoryStatus codes), ``first_failure`` (the
             failing step, 0 when none), ``smoothness`` (squared steps of q, summed).
-        n_starts, n_solved: schedules solved (each path twice), and those holding in the model.
+        n_starts, n_solved: schedules (each path twice), and those holding in the model.
+        n_run: schedules solved (all of them, unless ``stop_early`` skipped the rest, whose
+            status is NOT_RUN).
         n_checked: schedules checked with the statics. best: the start returned.
         compile_s, solve_s, verify_s: seconds (the plan's included in compile_s and solve_s).
     """
@@ -241,6 +249,7 @@ class TrajectoryResult:
     n_starts: int
     n_solved: int
     n_checked: int
+    n_run: int
     best: int
     compile_s: float
     solve_s: float
@@ -279,8 +288,8 @@ class TrajectoryResult:
                 if self.max_force_step is None
                 else f", at most {self.max_force_step:g} N per actuator a step"
             ),
-            f"starts: {self.n_solved} of {self.n_starts} hold in the model, "
-            f"{self.n_checked} checked with the statics",
+            f"starts: {self.n_solved} of {self.n_run} solved hold in the model "
+            f"({self.n_starts} in all), {self.n_checked} checked with the statics",
             f"last step tip pose: [{self.tip_pose[-1, 0]:.6f} m, {self.tip_pose[-1, 1]:.6f} m, "
             f"{self.tip_pose[-1, 2]:.6f} rad]",
             f"tip error: position {self.position_error:.3e} m, "
@@ -333,6 +342,7 @@ class TrajectoryResult:
             "max_force_step": self.max_force_step,
             "starts": {
                 "total": self.n_starts,
+                "run": self.n_run,
                 "solved": self.n_solved,
                 "checked": self.n_checked,
                 "status": [TrajectoryStatus(int(s)).name.lower() for s in self.starts["status"]],
@@ -832,6 +842,7 @@ def plan_trajectory(
     tries: int = VERIFY_TRIES,
     n_check: int = DEFAULT_STATICS_CHECK,
     chunk: int = START_CHUNK,
+    stop_early: bool = True,
 ) -> TrajectoryResult:
     """Plan a quasi-static schedule of forces from ``start`` to ``problem.target`` (§10).
 
@@ -849,9 +860,14 @@ def plan_trajectory(
         options: the solver settings of every step (default ``TRAJECTORY_OPTIONS``).
         plan_result: a solved plan of the target to aim for (default: :func:`plan` with
             ``n_starts`` starts, unverified).
-        tries: schedules checked with the forward statics, smoothest first.
+        tries: schedules checked with the forward statics, smoothest first, in each group
+            (so whenever ``stop_early=False`` finds an executable schedule among the ``tries``
+            smoothest of all, its group finds it, or an earlier group another one).
         n_check: check points per obstacle of the verifying statics.
         chunk: starts solved at once (see :func:`plan`).
+        stop_early: solve the schedules in groups of ``EARLY_GROUP`` and stop after the first
+            group that holds an executable one (the rest: NOT_RUN); False solves all of them
+            (full per-start statistics) and checks the smoothest of all.
 
     Returns:
         A :class:`TrajectoryResult`; SOLVED only when its schedule is executable.
@@ -884,27 +900,39 @@ def plan_trajectory(
     options = options or TRAJECTORY_OPTIONS
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
     fixed = (problem, jnp.asarray(z_start), jnp.asarray(du))
-    rows = jax.tree.map(jnp.asarray, refs)
-    out, c_s, s_s = _run(_schedules_jit, fixed, rows, static)
-    compile_s, solve_s = compile_s + c_s, solve_s + s_s
-    starts = _judge(problem, out, f_start, q_start, rate)
-    t0 = time.perf_counter()
-    candidates = np.flatnonzero(starts["status"] == TrajectoryStatus.SOLVED)
-    candidates = candidates[np.argsort(starts["smoothness"][candidates], kind="stable")]
-    best, verification, n_checked = None, None, 0
-    for i in candidates[:tries]:
-        forces, q = _with_start(out, i, f_start, q_start)
-        v = check_executable(problem, forces, q, tolerances, n_check)
-        n_checked += 1
-        if verification is None:
-            best, verification = int(i), v
-        if v.executable:
-            best, verification = int(i), v
+    total = refs["u"].shape[0]
+    half = total // 2  # the loose way of each path, then the close way (_both_ways)
+    order = np.stack([np.arange(half), half + np.arange(half)], axis=1).ravel()
+    rows = jax.tree.map(lambda a: jnp.asarray(a[order]), refs)
+    group = EARLY_GROUP if stop_early else total
+    parts, checked = [], []
+    best, verification, verify_s = None, None, 0.0
+    for lo in range(0, total, group):
+        these = jax.tree.map(lambda a, lo=lo: a[lo : lo + group], rows)
+        part, c_s, s_s = _run(_schedules_jit, fixed, these, static)
+        parts.append(part)
+        compile_s, solve_s = compile_s + c_s, solve_s + s_s
+        out = {k: np.concatenate([p[k] for p in parts]) for k in part}
+        starts = _judge(problem, out, f_start, q_start, rate)
+        t0 = time.perf_counter()
+        new = np.flatnonzero(starts["status"][lo:] == TrajectoryStatus.SOLVED) + lo
+        for i in new[np.argsort(starts["smoothness"][new], kind="stable")][:tries]:
+            forces, q = _with_start(out, i, f_start, q_start)
+            v = check_executable(problem, forces, q, tolerances, n_check)
+            checked.append(int(i))
+            if verification is None or v.executable:
+                best, verification = int(i), v
+            if v.executable:
+                break
+        verify_s += time.perf_counter() - t0
+        if verification is not None and verification.executable:
             break
-    for i in candidates[:n_checked]:
+    for i in checked:
         if not (i == best and verification.executable):
             starts["status"][i] = TrajectoryStatus.NOT_EXECUTABLE
-    verify_s = time.perf_counter() - t0
+    n_run = out["status"].shape[0]
+    starts = _with_not_run(starts, total - n_run)
+    n_checked = len(checked)
     if best is None:
         best = _closest(out, starts)
         status = TrajectoryStatus(int(starts["status"][best]))
@@ -936,6 +964,7 @@ def plan_trajectory(
         n_starts=2 * n_starts,
         n_solved=int(np.sum(starts["model_ok"])),
         n_checked=n_checked,
+        n_run=n_run,
         best=best,
         compile_s=compile_s,
         solve_s=solve_s,
@@ -1010,6 +1039,18 @@ def _judge(problem, out, f_start, q_start, rate) -> dict:
     smooth = np.sum(np.diff(np.concatenate([q0, alpha], axis=1), axis=1) ** 2, axis=(1, 2))
     return dict(status=code, first_failure=first, smoothness=smooth,
                 model_ok=code == TrajectoryStatus.SOLVED, step_status=status)  # fmt: skip
+
+
+def _with_not_run(starts: dict, m: int) -> dict:
+    """``starts`` (of the schedules solved) followed by ``m`` schedules NOT_RUN."""
+    if m == 0:
+        return starts
+    fill = dict(status=TrajectoryStatus.NOT_RUN, first_failure=0, smoothness=np.inf,
+                model_ok=False, step_status=-1)  # fmt: skip
+    return {
+        k: np.concatenate([v, np.full((m, *v.shape[1:]), fill[k], dtype=v.dtype)])
+        for k, v in starts.items()
+    }
 
 
 def _closest(out, starts) -> int:

@@ -286,3 +286,28 @@ def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
     tx, ty, th = p.problem.target
     dist = np.sqrt((x - tx) ** 2 + (y - ty) ** 2 + np.angle(np.exp(1j * (t - th))) ** 2)
     assert dist.min() >= 0.05 - 1e-3
+
+
+def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(behind, monkeypatch):
+    from smoothcurve import _trajectory
+
+    problem, _ = behind
+    full = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE, stop_early=False)
+    assert full.n_run == full.n_starts == 2 * STARTS
+    assert not np.any(full.starts["status"] == sc.TrajectoryStatus.NOT_RUN)
+    monkeypatch.setattr(_trajectory, "EARLY_GROUP", 8)
+    early = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE)
+    assert early.status == sc.TrajectoryStatus.SOLVED, early.message
+    status = early.starts["status"]
+    assert early.n_run % 8 == 0 and 0 < early.n_run <= early.n_starts == 2 * STARTS
+    assert np.all(status[early.n_run :] == sc.TrajectoryStatus.NOT_RUN)
+    assert not np.any(status[: early.n_run] == sc.TrajectoryStatus.NOT_RUN)
+    assert early.n_solved <= full.n_solved and early.best < early.n_run
+    assert early.n_checked <= _trajectory.VERIFY_TRIES * early.n_run // 8  # per group
+    for k in range(1, STEPS + 1):  # the returned schedule, followed by the test's own statics
+        sol = sc.solve_statics(SEG, early.forces[k], BEHIND, q0=early.q[k - 1])
+        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, (k, sol.reason)
+        assert _deviation(sol.q, early.q[k]) <= 1e-6 * float(SEG.L0), k
+    d = early.to_dict()
+    assert d["starts"]["run"] == early.n_run and d["starts"]["total"] == 2 * STARTS
+    assert d["starts"]["status"].count("not_run") == 2 * STARTS - early.n_run
