@@ -233,7 +233,8 @@ def run_suite(a, modules):
         if r.plan.status == sc.PlanStatus.SOLVED:
             ramp = naive_ramp(problem, r.plan, a.steps).executable
         row = dict(i=i, status=r.status.name.lower(), ramp=ramp, compile_s=r.compile_s,
-                   run_s=r.solve_s + r.verify_s, wall_s=wall, solved=r.n_solved,
+                   run_s=r.solve_s + r.verify_s, wall_s=wall, solved=r.n_solved, run=r.n_run,
+                   total=r.n_starts,
                    checked=r.n_checked, plan=r.plan.status.name.lower(),
                    witness_ramp=None if witness is None else witness.ramp_reaches)  # fmt: skip
         if a.ipopt:
@@ -317,7 +318,8 @@ def main():
         for r in rows:
             text = (
                 f"- {m} module(s), target {r['i']}: {r['status']} (plan {r['plan']}, "
-                f"{r['solved']} schedules hold in the model, {r['checked']} checked; naive "
+                f"{r['solved']} of {r['run']} solved schedules ({r['total']} drawn) hold in the "
+                f"model, {r['checked']} checked; naive "
                 f"ramp {'executable' if r['ramp'] else 'not executable'}"
             )
             if r["witness_ramp"] is not None:
