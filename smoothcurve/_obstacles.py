@@ -520,3 +520,6 @@ def min_gap(seg, q, obstacles: Obstacles, n_points: int = 1001):
         jnp.where(use_ref, s_ref[k_r, c_r], sig[i_s]),
         jnp.where(use_ref, k_r, k_s).astype(jnp.int32),
     )
+
+
+_min_gap_jit = jax.jit(min_gap, static_argnums=3)  # for checks on concrete shapes

@@ -21,8 +21,8 @@ import numpy as np
 from . import _body as body
 from ._arm import Arm
 from ._energy import _normal, _static_residual
-from ._kinematics import _heading, _point, _tip_pose
-from ._obstacles import Box, Circle, HalfPlane, Obstacles, min_gap
+from ._kinematics import _heading, _point, _tip_pose_jit
+from ._obstacles import Box, Circle, HalfPlane, Obstacles, _min_gap_jit
 from ._problem import PlanningProblem
 from ._segment import Segment
 from ._statics import StaticsStatus, _arc_modes, _stability
@@ -55,8 +55,6 @@ def _solve_with_contact(seg, forces, sigma_c, f, steps=6):
     return q, res
 
 
-_min_gap_jit = jax.jit(lambda seg, q, obs: min_gap(seg, q, obs, 2001)[0])
-_tip_pose_jit = jax.jit(_tip_pose)
 _point_heading_jit = jax.jit(lambda seg, q, s: (_point(seg, q, s), _heading(seg, q, s)))
 
 
@@ -148,7 +146,7 @@ def _tangent_circle(
     obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
     if float(np.linalg.norm(center)) <= radius * 1.05:
         return None
-    if float(_min_gap_jit(b, q, obstacles)) < -1e-12 * float(np.sum(b.L0)):
+    if float(_min_gap_jit(b, q, obstacles, 2001)[0]) < -1e-12 * float(np.sum(b.L0)):
         return None
     if not _stable(b, forces, obstacles, q, s, f):
         return None
@@ -283,7 +281,7 @@ def planted_contact_scenario(
         except ValueError:  # an obstacle holds the base, or the target
             continue
         obstacles = problem.obstacles
-        if float(_min_gap_jit(segment, q, obstacles)) < -1e-12 * scale:
+        if float(_min_gap_jit(segment, q, obstacles, 2001)[0]) < -1e-12 * scale:
             continue
         if not _stable(segment, forces, obstacles, q, s, f):
             continue
@@ -495,7 +493,7 @@ def planted_trajectory(
             _normal(phi)
         )
         obstacles = Obstacles.from_list([Circle(tuple(center), radius)])
-        if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles)) < 0.01 * span:
+        if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
             continue
         drawn = [_witness_forces(rng, last, n_steps, max_force_step, force_max)
                  for _ in range(paths)]  # fmt: skip

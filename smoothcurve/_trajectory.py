@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._obstacles import min_gap
+from ._obstacles import _min_gap_jit
 from ._output import body_json, contact_json, module_rows
 from ._planning import (
     _STAGES,
@@ -673,7 +673,6 @@ def _max_distance(seg, q_a, q_b):
 
 
 _deviations_jit = jax.jit(jax.vmap(_max_distance, in_axes=(None, 0, 0)))
-_min_gap_jit = jax.jit(min_gap, static_argnums=3)
 
 
 def _deviations(seg, q_a, q_b) -> np.ndarray:
