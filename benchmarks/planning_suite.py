@@ -2,7 +2,7 @@
 
     python benchmarks/planning_suite.py [--scenarios 20] [--starts 64] [--seed 0] [--modules 1]
         [--n-modes 3] [--model global | contact-adapted] [--targets model | rod]
-        [--obstacles wall | box | circle,circle | wall,circle | ...]
+        [--obstacles wall | box | circle,circle | wall,circle | ...] [--no-contact-off]
 
 Builds (or reloads) the suite from a fixed seed under ``benchmarks/data/``, plans every scenario
 with contact and with contact disabled, and writes ``benchmarks/results/planning_suite.md``
@@ -123,6 +123,11 @@ def main():
         default=None,
         help="comma-separated kinds, one contact each (circle, wall, box)",
     )
+    ap.add_argument(
+        "--no-contact-off",
+        action="store_true",
+        help="plan with contact only (the contact-off columns read 'not run')",
+    )
     args = ap.parse_args()
     kinds = None if args.obstacles is None else tuple(args.obstacles.split(","))
     if args.targets == "rod" and (args.modules != 1 or kinds is not None):
@@ -143,7 +148,9 @@ def main():
                 continue
         r = sc.plan(problem, jax.random.key(i), args.starts, model=args.model)
         L0 = float(np.sum(problem.segment.L0))
-        free = sc.plan(problem, jax.random.key(i), args.starts, contact=False, model="global")
+        free = None
+        if not args.no_contact_off:
+            free = sc.plan(problem, jax.random.key(i), args.starts, contact=False, model="global")
         verdict = "-"
         if r.verification is not None:
             v = r.verification  # plan() checked up to 4 solved starts; time one check alone
@@ -161,7 +168,8 @@ def main():
             if r.status.name == "SOLVED" and v.exact_rod and "tip_deviation_m" in v.exact_rod:
                 rod.append(v.exact_rod["tip_deviation_m"] / L0)
         compile_s.setdefault("contact", r.compile_s)
-        compile_s.setdefault("free", free.compile_s)
+        if free is not None:
+            compile_s.setdefault("free", free.compile_s)
         rows.append(
             (
                 i,
@@ -170,15 +178,15 @@ def main():
                 r.solve_s,
                 r.position_error,
                 verdict,
-                free.status.name,
-                free.n_solved,
-                free.solve_s,
+                "NOT_RUN" if free is None else free.status.name,
+                0 if free is None else free.n_solved,
+                np.nan if free is None else free.solve_s,
             )
         )
         print(
             f"{i:3d} contact: {r.status.name:12s} {r.n_solved:3d}/{args.starts} "
-            f"{r.solve_s:6.2f} s {verdict:10s} | contact off: {free.status.name:12s} "
-            f"{free.n_solved:3d} {free.solve_s:6.2f} s",
+            f"{r.solve_s:6.2f} s {verdict:10s} | contact off: {rows[-1][6]:12s} "
+            f"{rows[-1][7]:3d} {rows[-1][8]:6.2f} s",
             flush=True,
         )
     solved = sum(r[1] == "SOLVED" for r in rows)
@@ -190,6 +198,10 @@ def main():
     if kinds is not None:
         what += f", obstacles {' + '.join(kinds)} ({len(kinds)} contacts)"
     free_penetration = sum(r[6] == "PENETRATION" for r in rows)
+
+    def off(count):
+        return "not run" if args.no_contact_off else f"{count}/{len(rows)}"
+
     held = sum(d <= 1e-3 for d in rod)
     # a contact-adapted plan refines the best global starts: its count is the global model's
     starts_note = "" if args.model == "global" else " (by the global multi-start)"
@@ -207,14 +219,15 @@ def main():
         + ("" if args.n_modes == 3 else f" --n-modes {args.n_modes}")
         + ("" if args.model == "global" else f" --model {args.model}")
         + ("" if args.targets == "model" else f" --targets {args.targets}")
+        + (" --no-contact-off" if args.no_contact_off else "")
         + "`.",
         "",
         "| measure | value |",
         "| --- | --- |",
         f"| scenarios solved (contact on) | {solved}/{len(rows)} "
         f"({100 * solved / len(rows):.0f}%) |",
-        f"| scenarios solved (contact off) | {free_solved}/{len(rows)} |",
-        f"| contact off: plans reported as penetration | {free_penetration}/{len(rows)} |",
+        f"| scenarios solved (contact off) | {off(free_solved)} |",
+        f"| contact off: plans reported as penetration | {off(free_penetration)} |",
         f"| mean fraction of starts solved{starts_note} | {100 * starts_frac:.0f}% |",
         f"| median solve time per scenario (after compile) | {np.median(times):.2f} s |",
         f"| worst solve time per scenario | {times.max():.2f} s |",
@@ -228,7 +241,8 @@ def main():
         f"| of the scenarios, solved and holding on the exact rod (within 1e-3 L0) | "
         f"{held}/{len(rows)} ({100 * held / max(len(rows), 1):.0f}%) |",
         f"| compile time (contact on, once) | {compile_s['contact']:.1f} s |",
-        f"| compile time (contact off, once) | {compile_s['free']:.1f} s |",
+        "| compile time (contact off, once) | "
+        + (f"{compile_s['free']:.1f} s |" if "free" in compile_s else "not run |"),
         "",
         "| # | contact on | starts solved | solve [s] | tip error [m] | verify | contact off | "
         "starts solved | solve [s] |",
@@ -237,7 +251,7 @@ def main():
     for i, st, ns, t, e, verdict, fst, fns, ft in rows:
         lines.append(
             f"| {i} | {st.lower()} | {ns} | {t:.2f} | {e:.1e} | {verdict} | {fst.lower()} | {fns} "
-            f"| {ft:.2f} |"
+            + ("| - |" if np.isnan(ft) else f"| {ft:.2f} |")
         )
     print("\n".join(lines[:18]))
     tag = _tag(args.modules, kinds, args.n_modes)

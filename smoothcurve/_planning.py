@@ -314,6 +314,11 @@ def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     a1 = problem.target[2] / M + spread * jax.random.uniform(
         ka, (n_starts, M, 1), minval=-1, maxval=1
     )
+    if M > 1:  # every other start shares the heading unevenly among the modules (same sum)
+        d = jax.random.uniform(
+            jax.random.fold_in(key, 7), (n_starts, M, 1), minval=-SHARE_SPREAD, maxval=SHARE_SPREAD
+        )
+        a1 = a1 + (d - d.mean(axis=1, keepdims=True)) * (jnp.arange(n_starts) % 2)[:, None, None]
     rest = jax.random.uniform(kb, (n_starts, M, n - 1), minval=-3.0, maxval=3.0)
     if M > 1:  # shorter modules bend less each: planted arm shapes have |alpha_3..| < 1
         rest = rest * jnp.concatenate([jnp.ones(1), jnp.full(n - 2, 1.0 / 3.0)])
@@ -321,6 +326,11 @@ def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     return jnp.concatenate([u, f, c, y, alpha.reshape(n_starts, M * n)], axis=1)
 
 
+# rad: how unevenly an arm's starts share the tip heading among the modules. Planted arm
+# shapes turn unevenly (alpha_1 of (1.7, 1.32, 0.48) for a heading of 3.5 rad); with equal
+# shares only (+-0.1) the three-module arm against a wall solved 18/20 (64 starts), and two
+# scenarios at no start; with every other start spread by +-0.8, those two at 7-8 starts each
+SHARE_SPREAD = 0.8
 _SEED_GRID = 100  # backbone points per module searched for each start's contact
 
 
@@ -445,6 +455,11 @@ FREE_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_ste
 # 8 x 6 20/20 at 1.39 s, 6 x 6 20/20 at 1.09 s, 7 x 5 18/20 at 1.08 s, 6 x 5 18/20 at 0.94 s;
 # 20 per module: 8 x 8 20/20 at 2.76 s, 8 x 5 19/20 at 1.72 s
 ARM_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=6, max_inner_steps=6)
+# Two or more contacts: each start must find every contact's branch, and few starts do. On the
+# planted two-contact suites (64 starts, 2-core AMD EPYC) 8 x 10 solved, for one module, a wall
+# and a post 20/20 and two posts 19/20 (6 x 5: 19/20 and 18/20, at about 0.85 of the time), and
+# for three modules a wall and a post 18/20 (6 x 6: 17/20, at about 0.6 of the time)
+MULTI_CONTACT_STEPS = {"max_steps": 8, "max_inner_steps": 10}
 # (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity
 _STAGES = ((1.0, 1.0), (0.0, 0.0))
 
@@ -1091,7 +1106,10 @@ def _default_options(options, contact, problem=None):
         if not contact or one_mode:  # one mode: arcs with witness rows, as with contact off
             return FREE_PLAN_OPTIONS
         arm = problem is not None and body.n_modules(problem.segment) > 1
-        return ARM_PLAN_OPTIONS if arm else PLAN_OPTIONS
+        options = ARM_PLAN_OPTIONS if arm else PLAN_OPTIONS
+        if problem is not None and problem.n_contacts > 1:
+            return dataclasses.replace(options, **MULTI_CONTACT_STEPS)
+        return options
     if not isinstance(options, SolverOptions):
         raise TypeError(f"options must be a SolverOptions, got {type(options).__name__}")
     return options

@@ -37,6 +37,24 @@ def test_formulation_of_a_one_module_arm_is_the_segments():
         np.testing.assert_allclose(b, a, atol=1e-13)
 
 
+def test_arm_starts_share_the_tip_heading_evenly_and_unevenly_with_the_same_sum():
+    arm = sc.Arm.uniform(sc.Segment(L0=1 / 3, k_axial=900.0), 3)
+    problem = _planning.PlanningProblem(
+        arm, jnp.array([-0.4, 0.5, 3.0]), [sc.Circle((0.3, 0.4), 0.1)]
+    )
+    z = np.asarray(_planning._random_starts(problem, jax.random.key(2), 400, True))
+    _, _, _, _, alpha = _planning._unpack(problem, z.T)
+    a1 = alpha.reshape(3, 3, -1)[:, 0, :]  # (module, start): each module's alpha_1
+    share = 3.0 / 3  # target heading / M
+    # every start's heading (the sum of the alpha_1) is within 3 x 0.1 of the target's
+    assert np.max(np.abs(a1.sum(axis=0) - 3.0)) <= 0.3 + 1e-12
+    even, odd = a1[:, 0::2], a1[:, 1::2]
+    assert np.max(np.abs(even - share)) <= 0.1 + 1e-12  # equal shares, +-0.1
+    spread = np.abs(odd - share).max(axis=0)
+    assert np.max(spread) <= 0.1 + 2 * _planning.SHARE_SPREAD * 2 / 3 + 1e-12
+    assert np.mean(spread > 0.3) > 0.5  # most uneven starts turn modules by > 0.3 rad apart
+
+
 def _check_plan(result):
     """An independent check of a solved arm plan from its own numbers."""
     problem = result.problem
