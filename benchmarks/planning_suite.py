@@ -238,8 +238,8 @@ def main():
         f"{np.median(verify_s[1:] or verify_s):.3f} s median |",
         "| exact elastic rod: tip from the target, solved plans (median, worst) | "
         + (f"{np.median(rod):.1e} L0, {np.max(rod):.1e} L0 |" if rod else "not run |"),
-        f"| of the scenarios, solved and holding on the exact rod (within 1e-3 L0) | "
-        f"{held}/{len(rows)} ({100 * held / max(len(rows), 1):.0f}%) |",
+        "| of the scenarios, solved and holding on the exact rod (within 1e-3 L0) | "
+        + (f"{held}/{len(rows)} ({100 * held / max(len(rows), 1):.0f}%) |" if rod else "not run |"),
         f"| compile time (contact on, once) | {compile_s['contact']:.1f} s |",
         "| compile time (contact off, once) | "
         + (f"{compile_s['free']:.1f} s |" if "free" in compile_s else "not run |"),
