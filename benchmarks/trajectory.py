@@ -21,6 +21,8 @@ Suites:
   from rest reaches (see the notes it writes).
 
 One module is the reference segment; three modules are thirds of it, three times its k_axial.
+A three-module arm reaches nearly every pose near the circle without contact, so its
+``reachable`` targets only press on the circle at the end (``ARC_MARGIN``).
 
 ``--ipopt``: for each target, the same reference paths as ``plan_trajectory`` (the same key,
 both passes, the same plan), each step the same NLP (``_trajectory._step_residual``'s cost,
@@ -76,12 +78,20 @@ def clear_at_rest(problem) -> bool:
     return float(min_gap(seg, q, problem.obstacles, 1001)[0]) >= 0.0
 
 
+# L0: how far every contact-free shape stays from a target's pose. A three-module arm reaches
+# nearly every pose near a circle without contact (300 draws kept no target at 0.05; at 0 the
+# kept targets' contact-free shapes came within 4-9 mm), so its targets need only press on the
+# circle at the end: a schedule from rest among the obstacle, not a pose only contact reaches
+ARC_MARGIN = {False: 0.05, True: 0.0}
+
+
 def targets_of(suite, modules, n, steps, rate, seed):
     """[(index, problem, witness or None)]: n targets, and how many were drawn."""
     seg = arm_of(modules)
     if suite in ("reachable", "ramp-misses"):
         kept = planted_trajectories(n, seed=seed, segment=seg, n_steps=steps, max_force_step=rate,
-                                    ramp_misses=suite == "ramp-misses", max_tries=300)  # fmt: skip
+                                    ramp_misses=suite == "ramp-misses", max_tries=300,
+                                    arc_margin=ARC_MARGIN[modules > 1])  # fmt: skip
         return [(i, p.problem, p) for i, p in enumerate(kept)], n
     out, drawn = [], 0
     for i, s in enumerate(planted_suite(4 * n, seed=seed, segment=seg)):

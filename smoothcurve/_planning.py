@@ -298,6 +298,13 @@ def _bounds(problem: PlanningProblem, contact, y_max):
     return lower, upper
 
 
+# rad: how unevenly an arm's starts share the tip heading among the modules. Planted arm
+# shapes turn unevenly (alpha_1 of (1.7, 1.32, 0.48) for a heading of 3.5 rad); with equal
+# shares only (+-0.1) the three-module arm against a wall solved 18/20 (64 starts), and two
+# scenarios at no start; with every other start spread by +-0.8, those two at 7-8 starts each
+SHARE_SPREAD = 0.8
+
+
 def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     seg = problem.segment
     m, n, M = problem.n_contacts, seg.n_modes, body.n_modules(seg)
@@ -326,11 +333,6 @@ def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     return jnp.concatenate([u, f, c, y, alpha.reshape(n_starts, M * n)], axis=1)
 
 
-# rad: how unevenly an arm's starts share the tip heading among the modules. Planted arm
-# shapes turn unevenly (alpha_1 of (1.7, 1.32, 0.48) for a heading of 3.5 rad); with equal
-# shares only (+-0.1) the three-module arm against a wall solved 18/20 (64 starts), and two
-# scenarios at no start; with every other start spread by +-0.8, those two at 7-8 starts each
-SHARE_SPREAD = 0.8
 _SEED_GRID = 100  # backbone points per module searched for each start's contact
 
 

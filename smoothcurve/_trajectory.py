@@ -100,9 +100,12 @@ TRAJECTORY_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_st
 PATHS_PER_FINAL = 8  # starts per final plan: the ramp, three structured via points, random ones
 DISTINCT = 1e-3  # scaled z: two solved plans closer than this are one final shape
 VERIFY_TRIES = 8  # schedules checked with the forward statics per group, smoothest first
-# with stop_early, schedules are solved in groups of this many (the loose and close way of
-# each path side by side), and the rest is skipped once a group holds an executable one
-EARLY_GROUP = 32
+# with stop_early, schedules are solved in groups (the loose and close way of each path side by
+# side), this many in the first and twice the one before in each next, and the rest is skipped
+# once a group holds an executable one. One program block (START_BLOCK) first: 20-31 of the
+# first 32 schedules held in the model on every target of the one-module suite, and 28 of 32 on
+# the first three-module target, whose 32 took 49 s
+EARLY_GROUP = 16
 VIA_SPREAD = 1.0  # via points are drawn uniformly in [0, VIA_SPREAD * force_max] per actuator
 DEFAULT_STATICS_CHECK = 40  # check points per obstacle of the verifying statics
 
@@ -864,9 +867,10 @@ def plan_trajectory(
             smoothest of all, its group finds it, or an earlier group another one).
         n_check: check points per obstacle of the verifying statics.
         chunk: starts solved at once (see :func:`plan`).
-        stop_early: solve the schedules in groups of ``EARLY_GROUP`` and stop after the first
-            group that holds an executable one (the rest: NOT_RUN); False solves all of them
-            (full per-start statistics) and checks the smoothest of all.
+        stop_early: solve the schedules in groups (``EARLY_GROUP`` of them, then each group
+            twice the one before) and stop after the first group that holds an executable one
+            (the rest: NOT_RUN); False solves all of them (full per-start statistics) and
+            checks the smoothest of all.
 
     Returns:
         A :class:`TrajectoryResult`; SOLVED only when its schedule is executable.
@@ -903,11 +907,10 @@ def plan_trajectory(
     half = total // 2  # the loose way of each path, then the close way (_both_ways)
     order = np.stack([np.arange(half), half + np.arange(half)], axis=1).ravel()
     rows = jax.tree.map(lambda a: jnp.asarray(a[order]), refs)
-    group = EARLY_GROUP if stop_early else total
     parts, checked = [], []
     best, verification, verify_s = None, None, 0.0
-    for lo in range(0, total, group):
-        these = jax.tree.map(lambda a, lo=lo: a[lo : lo + group], rows)
+    for lo, hi in _groups(total, EARLY_GROUP if stop_early else total):
+        these = jax.tree.map(lambda a, lo=lo, hi=hi: a[lo:hi], rows)
         part, c_s, s_s = _run(_schedules_jit, fixed, these, static)
         parts.append(part)
         compile_s, solve_s = compile_s + c_s, solve_s + s_s
@@ -969,6 +972,14 @@ def plan_trajectory(
         solve_s=solve_s,
         verify_s=verify_s,
     )
+
+
+def _groups(total: int, first: int):
+    """(lo, hi) of each group of schedules: ``first`` of them, then twice the group before."""
+    lo, size = 0, first
+    while lo < total:
+        yield lo, min(total, lo + size)
+        lo, size = lo + size, 2 * size
 
 
 def _references(problem, key, plan_result, f_start, q_start, c_start, n_starts, n_steps, rate):
