@@ -311,3 +311,14 @@ def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(behin
     d = early.to_dict()
     assert d["starts"]["run"] == early.n_run and d["starts"]["total"] == 2 * STARTS
     assert d["starts"]["status"].count("not_run") == 2 * STARTS - early.n_run
+
+
+def test_schedule_groups_start_at_one_block_and_double():
+    from smoothcurve._trajectory import _groups
+
+    assert list(_groups(128, 16)) == [(0, 16), (16, 48), (48, 112), (112, 128)]
+    assert list(_groups(10, 16)) == [(0, 10)]
+    assert list(_groups(40, 40)) == [(0, 40)]  # stop_early=False: one group of all
+    bounds = list(_groups(1000, 8))
+    assert bounds[0][0] == 0 and bounds[-1][1] == 1000
+    assert all(a[1] == b[0] for a, b in zip(bounds[:-1], bounds[1:], strict=True))  # contiguous
