@@ -45,6 +45,7 @@ from ._arm import Arm
 from ._basis import gauss_legendre01, legendre
 from ._energy import _normal
 from ._files import MODELS
+from ._jit import jit
 from ._obstacles import gap_of, gaps, normal_of
 from ._validate import is_concrete
 
@@ -278,7 +279,7 @@ def global_modes(pieces_alpha, lo, hi, owner, n_modules: int, n: int):
     return out
 
 
-@functools.partial(jax.jit, static_argnames=("modules",))
+@functools.partial(jit, static_argnames=("modules",))
 def start_vector(b, modules, Q_global, forces, c, f_N, fmax, fcmax):
     """x from a shape of the global model: its forces and contacts, each piece its share of the
     global curvature, mu = 0."""

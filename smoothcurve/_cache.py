@@ -32,6 +32,8 @@ from pathlib import Path
 import jax
 import jaxlib
 
+from ._jit import COMPILER_OPTIONS
+
 _MAGIC = b"smoothcurve-program-1\n"
 CACHE_MAX_BYTES = 4 * 2**30  # JAX's cache evicts its least recently used entries beyond this
 # XLA programs that compile in at least this long [s] are stored: the verification's and the
@@ -308,7 +310,7 @@ def _build(fn, static, treedef, impls, flat, program_key):
                 pass
         lowered = (program if exported is None else jax.jit(exported.call)).lower(*flat)
     t1 = time.perf_counter()
-    executable = lowered.compile()
+    executable = lowered.compile(compiler_options=COMPILER_OPTIONS)
     seconds["trace"] += t1 - t0
     seconds["xla"] += time.perf_counter() - t1
     return executable

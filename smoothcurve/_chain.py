@@ -19,6 +19,7 @@ from . import _kinematics as seg_kin
 from ._arm import Arm, proto
 from ._basis import bending_weights
 from ._energy import _normal
+from ._jit import jit
 from ._segment import Segment
 from ._validate import check_finite, is_concrete
 
@@ -153,17 +154,17 @@ def _tip_jacobian(arm: Arm, Q):
     return jax.jacfwd(_tip_pose, argnums=1)(arm, Q)
 
 
-_heading_jit = jax.jit(jax.vmap(_heading, in_axes=(None, None, 0)))
-_curvature_jit = jax.jit(jax.vmap(_curvature, in_axes=(None, None, 0)))
-_point_jit = jax.jit(_point)
-_frames_jit = jax.jit(_frames)
-_points_jit = jax.jit(_points)
-_tip_pose_jit = jax.jit(_tip_pose)
-_point_jacobian_jit = jax.jit(_point_jacobian)
-_tip_jacobian_jit = jax.jit(_tip_jacobian)
-_potential_energy_jit = jax.jit(_potential_energy)
-_equilibrium_residual_jit = jax.jit(_equilibrium_residual)
-_length_residual_jit = jax.jit(_length_residual)
+_heading_jit = jit(jax.vmap(_heading, in_axes=(None, None, 0)))
+_curvature_jit = jit(jax.vmap(_curvature, in_axes=(None, None, 0)))
+_point_jit = jit(_point)
+_frames_jit = jit(_frames)
+_points_jit = jit(_points)
+_tip_pose_jit = jit(_tip_pose)
+_point_jacobian_jit = jit(_point_jacobian)
+_tip_jacobian_jit = jit(_tip_jacobian)
+_potential_energy_jit = jit(_potential_energy)
+_equilibrium_residual_jit = jit(_equilibrium_residual)
+_length_residual_jit = jit(_length_residual)
 
 
 # --- checks at the public boundary ----------------------------------------------------------

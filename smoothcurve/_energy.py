@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from ._basis import bending_weights
+from ._jit import jit
 from ._kinematics import _heading, _point_jacobian_closed
 from ._segment import Segment
 from ._validate import check_finite, check_q, check_sigma
@@ -68,9 +69,9 @@ def _static_residual(seg: Segment, q, forces, contact_sigma, contact_force, load
     return jnp.concatenate([r, _length_residual(seg, q, forces)[None]])
 
 
-_potential_energy_jit = jax.jit(_potential_energy)
-_equilibrium_residual_jit = jax.jit(_equilibrium_residual)
-_length_residual_jit = jax.jit(_length_residual)
+_potential_energy_jit = jit(_potential_energy)
+_equilibrium_residual_jit = jit(_equilibrium_residual)
+_length_residual_jit = jit(_length_residual)
 
 
 def _check_forces(forces):

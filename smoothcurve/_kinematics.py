@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from ._basis import gauss_legendre01, heading_basis, legendre
+from ._jit import jit
 from ._segment import Segment
 from ._trig import _sincos
 from ._validate import check_q, check_sigma
@@ -147,13 +148,13 @@ def _tip_jacobian(seg: Segment, q):
     return jax.jacfwd(_tip_pose, argnums=1)(seg, q)
 
 
-_heading_jit = jax.jit(_heading)
-_curvature_jit = jax.jit(_curvature)
-_point_jit = jax.jit(_point)
-_tip_pose_jit = jax.jit(_tip_pose)
-_backbone_jit = jax.jit(_backbone)
-_point_jacobian_jit = jax.jit(_point_jacobian)
-_tip_jacobian_jit = jax.jit(_tip_jacobian)
+_heading_jit = jit(_heading)
+_curvature_jit = jit(_curvature)
+_point_jit = jit(_point)
+_tip_pose_jit = jit(_tip_pose)
+_backbone_jit = jit(_backbone)
+_point_jacobian_jit = jit(_point_jacobian)
+_tip_jacobian_jit = jit(_tip_jacobian)
 
 
 # --- public API -------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
+from ._jit import jit
 from ._validate import check_finite, is_concrete
 
 KINDS = ("circle", "halfplane", "box", "polygon", "capsule")
@@ -364,7 +365,7 @@ def gaps(obstacles: Obstacles, p):
 
 
 # for checks on concrete values (one program instead of one per eager operation)
-_gaps_jit = jax.jit(gaps)
+_gaps_jit = jit(gaps)
 
 
 def _row(obstacles: Obstacles, k):
@@ -522,4 +523,4 @@ def min_gap(seg, q, obstacles: Obstacles, n_points: int = 1001):
     )
 
 
-_min_gap_jit = jax.jit(min_gap, static_argnums=3)  # for checks on concrete shapes
+_min_gap_jit = jit(min_gap, static_argnums=3)  # for checks on concrete shapes

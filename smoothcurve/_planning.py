@@ -47,6 +47,7 @@ from . import _adapted, _cache
 from . import _body as body
 from ._energy import _normal
 from ._files import MODELS, model_for
+from ._jit import jit
 from ._obstacles import (
     gap_of,
     gaps,
@@ -408,7 +409,7 @@ def _reaching_start(problem: PlanningProblem, z):
     return jnp.where(ok, z_new, z), ok
 
 
-@functools.partial(jax.jit, static_argnames=("n_starts", "contact"))
+@functools.partial(jit, static_argnames=("n_starts", "contact"))
 def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
     """The starts: random, then (with contact) moved onto target-reaching contact shapes.
 
@@ -774,7 +775,7 @@ def _plan_batch(
 
 
 _STATIC = ("contact", "tol", "options", "chunk")
-_plan_batch_jit = jax.jit(_plan_batch, static_argnames=(*_STATIC, "reach"))
+_plan_batch_jit = jit(_plan_batch, static_argnames=(*_STATIC, "reach"))
 
 
 def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
@@ -793,7 +794,7 @@ def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
     return _chunked_vmap(one, (leaves, z0s), chunk)
 
 
-_plan_rows_jit = jax.jit(_plan_rows, static_argnames=("treedef", *_STATIC))
+_plan_rows_jit = jit(_plan_rows, static_argnames=("treedef", *_STATIC))
 
 
 def plan(

@@ -21,6 +21,7 @@ import numpy as np
 from . import _body as body
 from ._arm import Arm
 from ._energy import _normal, _static_residual
+from ._jit import jit
 from ._kinematics import _heading, _point, _tip_pose_jit
 from ._obstacles import Box, Circle, HalfPlane, Obstacles, _min_gap_jit
 from ._problem import PlanningProblem
@@ -30,7 +31,7 @@ from ._statics import StaticsStatus, _arc_modes, _stability
 STABILITY_MARGIN = 1e-2  # smallest reduced-Hessian eigenvalue kept, in EI / L (dimensionless)
 
 
-@jax.jit
+@jit
 def _newton_static(seg, forces, cs, cf, q0):
     empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
 
@@ -55,7 +56,7 @@ def _solve_with_contact(seg, forces, sigma_c, f, steps=6):
     return q, res
 
 
-_point_heading_jit = jax.jit(lambda seg, q, s: (_point(seg, q, s), _heading(seg, q, s)))
+_point_heading_jit = jit(lambda seg, q, s: (_point(seg, q, s), _heading(seg, q, s)))
 
 
 def arc_pose_distance(seg: Segment, force_max: float, pose, grid: int = 241) -> float:
@@ -190,7 +191,7 @@ def planted_suite(
 PLANTED_KINDS = ("circle", "wall", "box")
 
 
-@jax.jit
+@jit
 def _stability_many_jit(b, forces, obstacles, q, s, f):
     """:func:`_stability_jit` with every obstacle k pressed at s[k] with force f[k] [N]."""
     empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
@@ -295,7 +296,7 @@ def planted_contact_scenario(
 # --- arms ---------------------------------------------------------------------------------------
 
 
-@jax.jit
+@jit
 def _newton_arm(arm, forces, cs, cf, alpha0):
     """Newton on the bending rows of an arm, lengths fixed by the length condition."""
     L = body.lengths(arm, forces)
@@ -311,7 +312,7 @@ def _newton_arm(arm, forces, cs, cf, alpha0):
     return body.assemble(arm, alpha, L), jnp.max(jnp.abs(res(alpha)))
 
 
-_arm_geometry_jit = jax.jit(
+_arm_geometry_jit = jit(
     lambda arm, q, s: (body.point(arm, q, s), body.heading(arm, q, s), body.tip_pose(arm, q))
 )
 
@@ -404,7 +405,7 @@ class PlantedTrajectory:
     arc_distance: float
 
 
-_body_point_heading_jit = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
+_body_point_heading_jit = jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
 
 
 def _witness_forces(rng, last, n_steps: int, rate: float, force_max: float):

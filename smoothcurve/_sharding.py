@@ -19,6 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
+from ._jit import jit
+
 AXIS = "batch"
 _programs: dict = {}  # (fn, static, devices, shapes) -> compiled program, for this process
 
@@ -92,7 +94,7 @@ def run_sharded(fn, replicated, rows, static: dict, devices):
     t0 = time.perf_counter()
     program = _programs.get(key)
     if program is None:
-        program = _programs[key] = jax.jit(mapped).lower(*args).compile()
+        program = _programs[key] = jit(mapped).lower(*args).compile()
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     out = jax.block_until_ready(program(*args))

@@ -54,6 +54,7 @@ import numpy as np
 from . import _body as body
 from . import _chain as chain
 from ._energy import _normal, as_loads
+from ._jit import jit
 from ._obstacles import (
     Obstacles,
     check_base_outside,
@@ -497,8 +498,8 @@ def _contact_newton(seg, forces, obstacles, load_sigma, load, alpha0, active, s0
     return out
 
 
-_statics_jit = jax.jit(_statics_kernel, static_argnums=6)
-_statics_batch_jit = jax.jit(
+_statics_jit = jit(_statics_kernel, static_argnums=6)
+_statics_batch_jit = jit(
     jax.vmap(_statics_kernel, in_axes=(None, 0, None, None, None, 0, None)), static_argnums=6
 )
 
@@ -510,13 +511,13 @@ def _statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     return jax.lax.map(one, (forces, alpha0))
 
 
-_statics_map_jit = jax.jit(_statics_map, static_argnums=6)
+_statics_map_jit = jit(_statics_map, static_argnums=6)
 
 
 # --- follower force among obstacles: residual form, active set along the loading path -------
 
 
-@jax.jit
+@jit
 def _kkt_newton(seg, forces, obs, ls, lf, x0, active, s_pin):
     n, K = seg.n_modes, obs.radii.shape[0]
     lo = jnp.concatenate([jnp.full(n + K, -jnp.inf), jnp.zeros(K)])
@@ -529,7 +530,7 @@ def _kkt_newton(seg, forces, obs, ls, lf, x0, active, s_pin):
     return x, jnp.max(jnp.abs(res(x)))
 
 
-@jax.jit
+@jit
 def _contact_state(seg, forces, obs, x, active, n_dense_sigma):
     """Per obstacle: smallest gap on the dense points, its sigma, and the repulsion lambda."""
     n, K = seg.n_modes, obs.radii.shape[0]
@@ -543,7 +544,7 @@ def _contact_state(seg, forces, obs, x, active, n_dense_sigma):
     return jnp.min(g, axis=0), n_dense_sigma[j], lam
 
 
-_finish_jit = jax.jit(_finish)
+_finish_jit = jit(_finish)
 
 
 def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_STEPS * 2):
@@ -654,7 +655,7 @@ def _implicit_tangents(out, leaves, d_leaves, treedef):
     return jax.jvp(outputs, (x, theta), (dx, dtheta))[1]
 
 
-_implicit_tangents_jit = jax.jit(_implicit_tangents, static_argnums=3)
+_implicit_tangents_jit = jit(_implicit_tangents, static_argnums=3)
 
 
 def _traced_inputs(segment, forces, obstacles, loads, q0):
@@ -750,7 +751,7 @@ def _arc_modes(seg, forces):
     return jnp.zeros(body.n_alpha(seg)).at[body.turn_index(seg)].set(jnp.ravel(turns))
 
 
-_arc_modes_many = jax.jit(jax.vmap(_arc_modes, in_axes=(None, 0)))  # one call for a batch
+_arc_modes_many = jit(jax.vmap(_arc_modes, in_axes=(None, 0)))  # one call for a batch
 
 
 def _reason(sol: StaticsSolution) -> str:
@@ -892,7 +893,7 @@ def _compliance(seg, forces, obs, ls, lf, out):
     return jax.jacfwd(tip)(x[:n]) @ dx[:n]
 
 
-_compliance_jit = jax.jit(_compliance)
+_compliance_jit = jit(_compliance)
 EQUILIBRIUM_MATCH = 1e-6  # L0 (lengths) and rad: how close Q must be to the statics from it
 
 

@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
+from ._jit import jit
 from ._obstacles import _min_gap_jit
 from ._output import body_json, contact_json, module_rows
 from ._planning import (
@@ -499,7 +500,7 @@ def _schedules(problem, z_start, du, refs, contact, tol, options, chunk=START_CH
     return _chunked_vmap(one, refs, chunk)
 
 
-_schedules_jit = jax.jit(_schedules, static_argnames=("contact", "tol", "options", "chunk"))
+_schedules_jit = jit(_schedules, static_argnames=("contact", "tol", "options", "chunk"))
 
 
 # --- the reference paths ---------------------------------------------------------------------
@@ -590,7 +591,7 @@ def _both_ways(refs: dict, n_steps: int) -> dict:
     return out
 
 
-_arc_modes_path = jax.jit(jax.vmap(_arc_modes, in_axes=(None, 0)))
+_arc_modes_path = jit(jax.vmap(_arc_modes, in_axes=(None, 0)))
 
 
 # --- the start -------------------------------------------------------------------------------
@@ -675,7 +676,7 @@ def _max_distance(seg, q_a, q_b):
     return jnp.max(jnp.linalg.norm(body.points(seg, q_a, s) - body.points(seg, q_b, s), axis=1))
 
 
-_deviations_jit = jax.jit(jax.vmap(_max_distance, in_axes=(None, 0, 0)))
+_deviations_jit = jit(jax.vmap(_max_distance, in_axes=(None, 0, 0)))
 
 
 def _deviations(seg, q_a, q_b) -> np.ndarray:

@@ -16,6 +16,7 @@ import numpy as np
 from . import _adapted, _cache
 from . import _body as body
 from ._files import one_line
+from ._jit import jit
 from ._output import contact_json, locate, module_rows
 from ._statics import (
     TOL,
@@ -233,7 +234,7 @@ def _plan_guess(plan_result, L, EI):
     )  # fmt: skip
 
 
-@jax.jit
+@jit
 def _guess_geometry(seg, q, s):
     """Points [m] and headings [rad] at the arm coordinates ``s``, and the base curvature
     [1/m]: one small program, not one per operation."""
@@ -265,7 +266,7 @@ def _statics_many(leaves, forces, alpha0, hints, treedef, n_check, warm):
     return jax.lax.map(one, (segs, obstacles, forces, alpha0, hints))
 
 
-_statics_many_jit = jax.jit(_statics_many, static_argnames=("treedef", "n_check", "warm"))
+_statics_many_jit = jit(_statics_many, static_argnames=("treedef", "n_check", "warm"))
 
 
 def verify_many(

@@ -58,6 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._files import FileError, read_text, save_figure, write_text
+from ._jit import jit
 from ._segment import Segment
 
 jax.config.update("jax_enable_x64", True)
@@ -203,7 +204,7 @@ def _simulate_impl(area, k, c, t, p, z0, substeps):
     return jnp.concatenate([z0[None], zs])
 
 
-_simulate = jax.jit(_simulate_impl, static_argnums=6)
+_simulate = jit(_simulate_impl, static_argnums=6)
 
 
 def relaxation_force(t, f0, f_inf, tau):

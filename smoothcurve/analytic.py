@@ -40,6 +40,7 @@ from . import _chain
 from ._arm import Arm
 from ._basis import bending_weights, gauss_legendre01, heading_basis
 from ._energy import _actuation, _check_forces, _equilibrium_residual, _potential_energy
+from ._jit import jit
 from ._kinematics import (
     _curvature,
     _heading,
@@ -139,15 +140,15 @@ def _lagrangian_hessian(seg: Segment, q):
     return jnp.concatenate([top, bottom])
 
 
-_dheading_dalpha_jit = jax.jit(_dheading_dalpha)
-_dheading_dL_jit = jax.jit(_dheading_dL)
-_dpoint_dalpha_jit = jax.jit(_dpoint_dalpha)
-_dpoint_dL_jit = jax.jit(_dpoint_dL)
-_point_jacobian_jit = jax.jit(_point_jacobian_analytic)
-_tip_jacobian_jit = jax.jit(_tip_jacobian_analytic)
-_tip_pose_and_jacobian_jit = jax.jit(_tip_pose_and_jacobian)
-_dlagrangian_dq_jit = jax.jit(_dlagrangian_dq)
-_lagrangian_hessian_jit = jax.jit(_lagrangian_hessian)
+_dheading_dalpha_jit = jit(_dheading_dalpha)
+_dheading_dL_jit = jit(_dheading_dL)
+_dpoint_dalpha_jit = jit(_dpoint_dalpha)
+_dpoint_dL_jit = jit(_dpoint_dL)
+_point_jacobian_jit = jit(_point_jacobian_analytic)
+_tip_jacobian_jit = jit(_tip_jacobian_analytic)
+_tip_pose_and_jacobian_jit = jit(_tip_pose_and_jacobian)
+_dlagrangian_dq_jit = jit(_dlagrangian_dq)
+_lagrangian_hessian_jit = jit(_lagrangian_hessian)
 
 
 # --- public API -------------------------------------------------------------------------------
@@ -224,7 +225,7 @@ def tip_pose_and_jacobian(seg: Segment, q):
     slices so that the (batch x nodes) intermediates stay in cache (about twice as fast on a
     CPU; see ``benchmarks/kinematics.py``)::
 
-        fast = jax.jit(lambda qs: jax.lax.map(
+        fast = jit(lambda qs: jax.lax.map(
             lambda q: tip_pose_and_jacobian(seg, q), qs, batch_size=8192))
         poses, jacobians = fast(qs)  # (N, 3), (N, 3, n_modes + 1)
     """
@@ -280,7 +281,7 @@ def _central_hessian(f, q, h):
     return jax.vmap(lambda ei: jax.vmap(lambda ej: entry(ei, ej))(eye))(eye)
 
 
-@jax.jit
+@jit
 def _references(seg: Segment, q, sigma, forces, h, h2):
     """Autodiff and central-difference versions of every closed form, one compiled call."""
     s = sigma * q[-1]
@@ -424,7 +425,7 @@ def _arm_dlagrangian_dq(arm: Arm, Q):
     return jnp.concatenate([d_alpha, d_L[:, None]], axis=1)
 
 
-@jax.jit
+@jit
 def _arm_references(arm: Arm, Q, s, forces, h):
     shape = Q.shape
     flat = Q.ravel()

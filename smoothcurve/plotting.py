@@ -10,12 +10,13 @@ from matplotlib.patches import Polygon as MplPolygon
 
 from . import _adapted
 from . import _body as body
+from ._jit import jit
 from ._obstacles import _size, gaps
 
-_points = jax.jit(body.points)
-_backbones = jax.jit(jax.vmap(body.points, in_axes=(None, 0, None)))
-_point_heading = jax.jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
-_gaps_at = jax.jit(jax.vmap(gaps, in_axes=(None, 0)))
+_points = jit(body.points)
+_backbones = jit(jax.vmap(body.points, in_axes=(None, 0, None)))
+_point_heading = jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
+_gaps_at = jit(jax.vmap(gaps, in_axes=(None, 0)))
 _SHADES = ("black", "0.45")  # modules alternate between these, base to tip
 
 

@@ -157,3 +157,32 @@ def test_clear_programs_frees_the_mappings_of_compiled_code_and_programs_still_r
     again = _cache.compiled(shifted, (x,), {"shift": 2.0})(x)  # rebuilt (or loaded from disk)
     np.testing.assert_allclose(np.asarray(again), np.sin(np.arange(3.0)) + 2.0, rtol=1e-15)
     assert jax.numpy.asarray(again).dtype == jnp.float64
+
+
+def test_package_jit_compiles_with_its_options_at_the_top_level_and_plain_inside_a_trace():
+    """JAX refuses compile options on a nested jit: the package's ``jit`` runs its own options
+    only at the top level and is an ordinary jit inside jit, vmap and grad, with equal values."""
+    import jax
+    import jax.numpy as jnp
+
+    from smoothcurve._jit import COMPILER_OPTIONS, jit
+
+    def f(x, p):
+        return jnp.sin(x) * p + jnp.sum(jnp.cos(x) ** 2)
+
+    fast = jit(f, static_argnames="p")
+    x = jnp.linspace(0.0, 1.0, 5)
+    top = fast(x, p=2.0)
+    np.testing.assert_allclose(top, jax.jit(f, static_argnames="p")(x, p=2.0), rtol=1e-15)
+    np.testing.assert_allclose(jax.jit(lambda y: fast(y, p=2.0))(x), top, rtol=1e-15)
+    rows = jnp.stack([x, 2.0 * x])
+    np.testing.assert_allclose(
+        jax.vmap(lambda y: fast(y, p=2.0))(rows), jnp.stack([f(r, 2.0) for r in rows]), rtol=1e-15
+    )
+    g = jax.grad(lambda y: jnp.sum(fast(y, p=2.0)))(x)
+    # d/dx_j of sum_i (p sin x_i + sum_k cos^2 x_k) = p cos x_j - n sin 2x_j
+    np.testing.assert_allclose(g, 2.0 * jnp.cos(x) - x.size * jnp.sin(2.0 * x), rtol=1e-13)
+    assert fast.__name__ == "f"
+    # the top-level program carries the options (lower and compile reach it too)
+    assert fast.lower(x, p=2.0).compile(compiler_options=COMPILER_OPTIONS) is not None
+    assert COMPILER_OPTIONS == {"xla_cpu_use_fusion_emitters": False}

@@ -50,6 +50,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._jit import jit
 from .._validate import is_concrete
 from . import _adapter, _lm
 from ._kkt import Problem, kkt_tangent
@@ -354,7 +355,7 @@ def _solve_raw(problem: Problem, options: SolverOptions, x0, theta):
     return sol, mu_all
 
 
-_solve_raw_jit = jax.jit(_solve_raw, static_argnums=(0, 1))
+_solve_raw_jit = jit(_solve_raw, static_argnums=(0, 1))
 
 
 def _tangent(problem: Problem, theta, dtheta, sol: Solution, mu_all):
@@ -375,7 +376,7 @@ def _tangent(problem: Problem, theta, dtheta, sol: Solution, mu_all):
     )
 
 
-_tangent_jit = jax.jit(_tangent, static_argnums=(0,))
+_tangent_jit = jit(_tangent, static_argnums=(0,))
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))

@@ -1,0 +1,47 @@
+"""``jax.jit`` with the XLA options the package compiles its programs with.
+
+XLA's CPU compiler emits each fusion either with its newer fusion emitters (the default) or
+with its older loop emitters (``xla_cpu_use_fusion_emitters = False``). For this package's
+programs, which are many small loops over a few dozen unknowns, the older emitters compile
+about a third faster at the same run time. Measured on the built-in example's planner (2-core
+AMD EPYC, jax 0.10.2, 64 starts, each in a fresh process without a cache): XLA 8.3-10.4 s with
+the default, 5.9-6.9 s with the older emitters; the run 0.14-0.27 s either way. The option
+is a compile option of the one program (part of JAX's cache key), not a process-wide flag, so
+a user's own programs keep XLA's defaults; other backends ignore it.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+from jax._src import core
+
+COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+class _Jitted:
+    """A jitted function that compiles with :data:`COMPILER_OPTIONS` when it is called at the
+    top level. JAX accepts compile options on top-level programs only, so inside another trace
+    (a jit, vmap or grad that calls it) it is the plain ``jax.jit`` of the same function, which
+    the outer program inlines. ``lower``, ``trace`` and the rest are the top-level program's."""
+
+    def __init__(self, fun, kwargs):
+        self._top = jax.jit(fun, compiler_options=COMPILER_OPTIONS, **kwargs)
+        self._nested = jax.jit(fun, **kwargs)
+        functools.update_wrapper(self, fun)
+
+    def __call__(self, *args, **kwargs):
+        program = self._top if core.trace_state_clean() else self._nested
+        return program(*args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self._top, name)
+
+
+def jit(fun=None, **kwargs):
+    """``jax.jit(fun, **kwargs)`` compiled with :data:`COMPILER_OPTIONS` (see :class:`_Jitted`);
+    usable as a decorator, bare or with arguments (``@jit``, ``@jit(static_argnames=...)``)."""
+    if fun is None:
+        return functools.partial(jit, **kwargs)
+    return _Jitted(fun, kwargs)
