@@ -7,7 +7,9 @@
 Cases: ``rod``, the default example ``on_the_rod`` (planned with the default, contact-adapted
 model, issue 19); the report's example ``behind_obstacle`` (the global model) at n_modes 3 (as
 shipped), 6 and 12 (the same file with ``n_modes`` changed); the three-module example
-``three_modules``. Each run is a
+``three_modules``. The package ships the exported programs of ``rod`` and ``arm3``
+(``smoothcurve/_shipped.py``), so their first run traces nothing; each also gets a first run
+with those ignored (``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"). Each run is a
 fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder, so the
 first run compiles everything); the split comes from the CLI's own "where the time went" line.
 IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and runs IPOPT
@@ -37,6 +39,7 @@ CLI = [sys.executable, "-m", "smoothcurve.cli"]
 EXAMPLES = ROOT / "smoothcurve" / "examples"
 IPOPT_STARTS = 16
 CASES = "rod,n3,n6,n12,arm3"  # the default; other case lists write latency_<cases>.md
+SHIPPED_CASES = ("rod", "arm3")  # examples whose programs come with the package (_shipped.py)
 
 
 def run(cmd, env, cwd=None) -> tuple[float, int, str]:
@@ -45,14 +48,17 @@ def run(cmd, env, cwd=None) -> tuple[float, int, str]:
     return time.perf_counter() - t0, out.returncode, out.stdout + out.stderr
 
 
-def first_and_repeat(path, starts, cache, source=None):
+def first_and_repeat(path, starts, cache, source=None, runs=("first", "repeat"), shipped=True):
     """Rows (run, wall, exit code, status, split) of a first and a repeat CLI run of ``path``
-    with the cache folder ``cache``; ``source``: a checkout whose package is run instead."""
+    with the cache folder ``cache``; ``source``: a checkout whose package is run instead;
+    ``shipped=False``: the package's shipped programs ignored (``SMOOTHCURVE_NO_SHIPPED``)."""
     env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(cache))
     if source is not None:
         env["PYTHONPATH"] = str(source)
+    if not shipped:
+        env["SMOOTHCURVE_NO_SHIPPED"] = "1"
     rows = []
-    for label in ("first", "repeat"):
+    for label in runs:
         wall, code, text = run(CLI + ["plan", str(path), "--starts", str(starts)], env, source)
         split = re.search(r"where the time went: (.*)", text) or re.search(r"timing: (.*)", text)
         status = re.search(r"^status: (\S+)", text, re.M)
@@ -122,6 +128,11 @@ def main():
             path = problem_file(case, tmp)
             for row in first_and_repeat(path, args.starts, tmp / f"cache-{case}"):
                 rows.append((case, *row))
+            if case in SHIPPED_CASES:  # the same first run without the package's programs
+                runs = ("first, nothing shipped",)
+                cache = tmp / f"cache-{case}-unshipped"
+                for row in first_and_repeat(path, args.starts, cache, runs=runs, shipped=False):
+                    rows.append((case, *row))
             if not args.no_ipopt and case not in ("arm3", "rod"):
                 wall, code, text = run(
                     [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ

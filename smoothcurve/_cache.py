@@ -13,6 +13,13 @@ Two layers share one folder (:func:`enable_compilation_cache`):
   shapes and dtypes of its inputs), so a stale file is never looked up; a file whose checksum
   or deserialization fails is rebuilt.
 
+A third source comes with the package: ``_programs/``, the exported programs of the built-in
+examples (``smoothcurve plan --example`` and ``--example three_modules``), built by ``python -m
+smoothcurve._shipped`` from the package's own source and named the same way. So a first run of
+an example, with an empty cache, traces nothing either; a package whose source differs from
+the one they were built from (an edited checkout) never finds them, and
+``SMOOTHCURVE_NO_SHIPPED=1`` ignores them.
+
 (``jax.experimental.serialize_executable`` would skip XLA's cache too, but an executable that
 XLA loaded from its own cache serializes without its kernels, so it is not used.)
 """
@@ -45,7 +52,9 @@ _pending: dict = {}  # program key -> future of a program that prefetch() is bui
 _lock = threading.Lock()
 _queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, built one at a time
 _worker = None  # the background thread that builds them, started on first use
-stats = {"traced": 0, "loaded": 0, "rebuilt": 0}  # counts, for tests and the CLI
+# counts, for tests and the CLI: "loaded" from the cache folder, "shipped" from the package
+stats = {"traced": 0, "loaded": 0, "shipped": 0, "rebuilt": 0}
+SHIPPED = Path(__file__).parent / "_programs"  # the built-in examples' programs (docstring)
 # seconds spent building programs in this process, for the CLI's account of a run: "trace" is
 # tracing and lowering (or loading a stored program instead), "xla" the XLA compile (or
 # loading the executable from XLA's cache)
@@ -282,17 +291,32 @@ def _result_or_none(future):
         return None
 
 
+def _shipped(name: str):
+    """The package's own exported program of that file name, or None (absent, turned off by
+    ``SMOOTHCURVE_NO_SHIPPED``, or unreadable: then the caller builds it as usual)."""
+    path = SHIPPED / name
+    if os.environ.get("SMOOTHCURVE_NO_SHIPPED") or not path.exists():
+        return None
+    try:
+        exported = _load(path)
+    except Exception:
+        return None
+    stats["shipped"] += 1
+    return exported
+
+
 def _build(fn, static, treedef, impls, flat, program_key):
     t0 = time.perf_counter()
     program = _flat_program(fn, static, treedef, impls)
     folder = _folder()
-    exported = None
-    if folder is None:  # no cache: the plain trace, lower and compile
+    name = f"{_signature(program_key)}.bin"
+    exported = _shipped(name)
+    if exported is None and folder is None:  # no cache: the plain trace, lower and compile
         stats["traced"] += 1
         lowered = program.lower(*flat)
     else:
-        path = folder / f"{_signature(program_key)}.bin"
-        if path.exists():
+        path = None if folder is None else folder / name
+        if exported is None and path.exists():
             try:
                 exported = _load(path)
                 stats["loaded"] += 1

@@ -1,13 +1,20 @@
 """``jax.jit`` with the XLA options the package compiles its programs with.
 
-XLA's CPU compiler emits each fusion either with its newer fusion emitters (the default) or
-with its older loop emitters (``xla_cpu_use_fusion_emitters = False``). For this package's
-programs, which are many small loops over a few dozen unknowns, the older emitters compile
-about a third faster at the same run time. Measured on the built-in example's planner (2-core
-AMD EPYC, jax 0.10.2, 64 starts, each in a fresh process without a cache): XLA 8.3-10.4 s with
-the default, 5.9-6.9 s with the older emitters; the run 0.14-0.27 s either way. The option
-is a compile option of the one program (part of JAX's cache key), not a process-wide flag, so
-a user's own programs keep XLA's defaults; other backends ignore it.
+The package's programs are many small loops over a few dozen unknowns, and XLA's CPU compile
+of them, not their run, is what a one-off user waits for. Two options cut it at the same run
+time; measured on the built-in example's planner (2-core AMD EPYC, jax 0.10.2, 64 starts, each
+in a fresh process without a cache, ``benchmarks/planner_program.py``):
+
+- ``xla_cpu_use_fusion_emitters = False``: each fusion is emitted with XLA's older loop
+  emitters instead of its newer fusion emitters. XLA 8.3-10.4 s -> 5.9-6.9 s; the run
+  0.14-0.27 s either way.
+- ``xla_disable_hlo_passes = "while-loop-invariant-code-motion"``: the pass that hoists
+  loop-invariant code out of while loops (1.1 s of the HLO passes, and it enlarges the code
+  that LLVM then compiles). With the first option: 7.2-8.2 s -> 5.0-6.9 s in the same
+  session, the run 0.17-0.26 s either way.
+
+They are compile options of each program (part of JAX's cache key), not a process-wide flag,
+so a user's own programs keep XLA's defaults; other backends ignore the CPU one.
 """
 
 from __future__ import annotations
@@ -17,7 +24,10 @@ import functools
 import jax
 from jax._src import core
 
-COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+COMPILER_OPTIONS = {
+    "xla_cpu_use_fusion_emitters": False,
+    "xla_disable_hlo_passes": "while-loop-invariant-code-motion",
+}
 
 
 class _Jitted:

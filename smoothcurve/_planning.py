@@ -852,11 +852,12 @@ def plan(
     _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
-    if len(devices) == 1:  # what the answer will need compiles on a second core meanwhile
-        if verify:
-            prefetch_verify(problem)
+    if len(devices) == 1:  # what the answer will need compiles on a second core meanwhile,
+        # in the order it is needed: the refinement right after the starts, the statics last
         if model == _adapted.MODEL and contact:
             _adapted.prefetch(problem)
+        if verify:
+            prefetch_verify(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     options = _default_options(options, contact, problem)
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)

@@ -162,8 +162,8 @@ def _cmd_plan(args) -> int:
     result = plan(problem, jax.random.key(seed), starts, contact=contact, model=model)
     _checkpoint()
     _progress(
-        f"programs: {_cache.stats['loaded']} loaded from the cache, {_cache.stats['traced']} "
-        "traced and compiled"
+        f"programs: {_cache.stats['loaded']} loaded from the cache, {_cache.stats['shipped']} "
+        f"from the package, {_cache.stats['traced']} traced and compiled"
     )
     print(result.summary())
     print(

@@ -2,6 +2,7 @@
 file is rebuilt, and the loaded program gives the traced program's results bit for bit."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -37,10 +38,10 @@ def _run(cache_dir):
 
 def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     plain, z_plain = _run("none")
-    assert plain == {"traced": 1, "loaded": 0, "rebuilt": 0}
+    assert plain == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 0}
     first, z_traced = _run(tmp_path)
     np.testing.assert_array_equal(z_traced, z_plain)  # the exported program = the traced one
-    assert first == {"traced": 1, "loaded": 0, "rebuilt": 0}
+    assert first == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 0}
     files = list((tmp_path / "programs").glob("*.bin"))
     assert len(files) == 1
     # JAX's entries were read and written under its file lock, so processes sharing the folder
@@ -49,21 +50,22 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     assert list(tmp_path.glob("*-atime"))
 
     second, z_loaded = _run(tmp_path)
-    assert second == {"traced": 0, "loaded": 1, "rebuilt": 0}  # no tracing in a fresh process
+    # no tracing in a fresh process
+    assert second == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
     np.testing.assert_array_equal(z_loaded, z_traced)
 
     blob = bytearray(files[0].read_bytes())
     blob[len(blob) // 2] ^= 0xFF  # one flipped byte: the checksum no longer matches
     files[0].write_bytes(bytes(blob))
     third, z_rebuilt = _run(tmp_path)
-    assert third == {"traced": 1, "loaded": 0, "rebuilt": 1}
+    assert third == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 1}
     np.testing.assert_array_equal(z_rebuilt, z_traced)
 
     files[0].write_bytes(b"not a program")  # truncated or foreign: rebuilt as well
     fourth, _ = _run(tmp_path)
-    assert fourth == {"traced": 1, "loaded": 0, "rebuilt": 1}
+    assert fourth == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 1}
     fifth, z_again = _run(tmp_path)  # and the rebuilt file is good again
-    assert fifth == {"traced": 0, "loaded": 1, "rebuilt": 0}
+    assert fifth == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
     np.testing.assert_array_equal(z_again, z_traced)
 
 
@@ -185,4 +187,82 @@ def test_package_jit_compiles_with_its_options_at_the_top_level_and_plain_inside
     assert fast.__name__ == "f"
     # the top-level program carries the options (lower and compile reach it too)
     assert fast.lower(x, p=2.0).compile(compiler_options=COMPILER_OPTIONS) is not None
-    assert COMPILER_OPTIONS == {"xla_cpu_use_fusion_emitters": False}
+    assert COMPILER_OPTIONS["xla_cpu_use_fusion_emitters"] is False
+
+
+def _offset_square(x, *, shift):
+    return (x + shift) ** 2
+
+
+def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_over(
+    tmp_path, monkeypatch
+):
+    """The package's own programs (``_programs/``) are looked up before the cache folder; an
+    unreadable one, or any with ``SMOOTHCURVE_NO_SHIPPED`` set, is passed over, never trusted."""
+    import shutil
+
+    import jax.numpy as jnp
+
+    from smoothcurve import _cache
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    monkeypatch.setattr(_cache, "SHIPPED", shipped)
+    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED", raising=False)
+    x, static = jnp.arange(4.0), {"shift": 0.25}
+    expected = np.asarray((x + 0.25) ** 2)
+    flat, treedef, impls = _cache._flat_inputs((x,))
+    name = _cache._signature(_cache._program_key(_offset_square, static, flat, treedef, impls))
+
+    def run():
+        _cache.clear_programs()
+        before = dict(_cache.stats)
+        out = _cache.compiled(_offset_square, (x,), static)(x)
+        np.testing.assert_array_equal(np.asarray(out), expected)
+        return {k: v - before[k] for k, v in _cache.stats.items()}
+
+    first = run()
+    assert first["traced"] + first["loaded"] == 1 and first["shipped"] == 0
+    shutil.copyfile(_cache._folder() / f"{name}.bin", shipped / f"{name}.bin")
+    assert run() == {"traced": 0, "loaded": 0, "shipped": 1, "rebuilt": 0}
+    monkeypatch.setenv("SMOOTHCURVE_NO_SHIPPED", "1")
+    assert run() == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
+    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED")
+    (shipped / f"{name}.bin").write_bytes(b"not a program")
+    assert run() == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
+
+
+def test_shipped_programs_are_built_from_this_source():
+    """The programs in ``smoothcurve/_programs/`` are named by the package's source hash: after
+    an edit none is found, and a first ``plan --example`` traces again. Rebuild them with
+    ``python -m smoothcurve._shipped``."""
+    import pytest
+
+    from smoothcurve import _cache, _shipped
+
+    info = json.loads((_cache.SHIPPED / "MANIFEST.json").read_text())
+    now = _shipped.manifest()
+    if (info["jax"], info["jaxlib"]) != (now["jax"], now["jaxlib"]):
+        pytest.skip(f"built with jax {info['jax']}, this is {now['jax']}: they are not used")
+    assert info["source"] == now["source"], "stale: run python -m smoothcurve._shipped"
+    assert sorted(info["examples"]) == sorted(_shipped.EXAMPLES)
+    for files in info["examples"].values():
+        assert files and all((_cache.SHIPPED / f).is_file() for f in files)
+
+
+def test_a_first_plan_of_the_example_with_an_empty_cache_traces_nothing(tmp_path):
+    """Issue 15: the default example's programs come with the package, so a first run loads
+    every one of them (the CLI says how many it loaded, and from where) and traces none."""
+    from smoothcurve import _cache
+
+    env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("SMOOTHCURVE_NO_SHIPPED", None)
+    cmd = [sys.executable, "-m", "smoothcurve.cli", "plan", "--example"]
+    out = subprocess.run(
+        [*cmd, "--json", str(tmp_path / "plan.json")], capture_output=True, text=True, env=env
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    n = len(json.loads((_cache.SHIPPED / "MANIFEST.json").read_text())["examples"]["on_the_rod"])
+    line = f"programs: 0 loaded from the cache, {n} from the package, 0 traced and compiled"
+    assert line in out.stderr, out.stderr
+    assert json.loads((tmp_path / "plan.json").read_text())["status"] == "solved"
