@@ -160,7 +160,8 @@ def heading_basis_coefficients(n: int) -> list[np.ndarray]:
     s = np.linspace(0, 1, 7)
     ref = np.asarray(heading_basis(n, jnp.asarray(s)))
     mine = np.stack([np.polynomial.polynomial.polyval(s, c) for c in coefs])
-    assert np.max(np.abs(ref - mine)) < 1e-13
+    scale = max(1.0, max(np.abs(c).sum() for c in coefs))  # the power series' rounding grows
+    assert np.max(np.abs(ref - mine)) < 1e-13 * scale  # with its coefficients (n = 12: ~1e6)
     return coefs
 
 
