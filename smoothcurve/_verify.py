@@ -8,6 +8,8 @@ plan's own contacts first, cold when that does not hold; optionally the exact el
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -330,7 +332,8 @@ def _many_args(problems, forces, alpha0, hints, n_check, warm):
 
 def prefetch_verify(problem, n_check: int = 40) -> None:
     """Start compiling, in the background (:func:`smoothcurve._cache.prefetch`), the statics
-    that verifies one plan of ``problem`` (:func:`verify_many`'s warm program)."""
+    that verifies one plan of ``problem`` (:func:`verify_many`'s warm program), and import the
+    SciPy of its exact-rod check (0.6 s) in another thread."""
     if problem.segment.follower_force:
         return  # verified by solve_statics itself
     seg, K = problem.segment, problem.obstacles.count
@@ -345,6 +348,20 @@ def prefetch_verify(problem, n_check: int = 40) -> None:
     alpha0 = jax.ShapeDtypeStruct((1, n_alpha), f64)
     args, static = _many_args([problem], forces, alpha0, hints, n_check, True)
     _cache.prefetch(_statics_many_jit, args, static)
+    threading.Thread(target=_import_quietly, args=(EXACT_ROD_MODULES,), daemon=True).start()
+
+
+EXACT_ROD_MODULES = ("scipy.integrate", "scipy.optimize")  # what smoothcurve.reference imports
+
+
+def _import_quietly(names) -> None:
+    """Import ``names`` now (a background thread's work, while XLA compiles or runs); a missing
+    one is left for its caller to report."""
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
 
 
 def _unstable_in_place(v: Verification, plan_result, tol: Tolerances) -> bool:
