@@ -8,8 +8,9 @@ Cases: ``rod``, the default example ``on_the_rod`` (planned with the default, co
 model, issue 19); the report's example ``behind_obstacle`` (the global model) at n_modes 3 (as
 shipped), 6 and 12 (the same file with ``n_modes`` changed); the three-module example
 ``three_modules``. The package ships the exported programs of ``rod`` and ``arm3``
-(``smoothcurve/_shipped.py``), so their first run traces nothing; each also gets a first run
-with those ignored (``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"). Each run is a
+(``smoothcurve/_shipped.py``), so their first run traces nothing, and ``n3`` shares the rod's
+planner and statics; each of the three also gets a first run with those ignored
+(``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"), the one to compare n_modes 6 and 12 with. Each run is a
 fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder, so the
 first run compiles everything); the split comes from the CLI's own "where the time went" line.
 IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and runs IPOPT
@@ -39,7 +40,7 @@ CLI = [sys.executable, "-m", "smoothcurve.cli"]
 EXAMPLES = ROOT / "smoothcurve" / "examples"
 IPOPT_STARTS = 16
 CASES = "rod,n3,n6,n12,arm3"  # the default; other case lists write latency_<cases>.md
-SHIPPED_CASES = ("rod", "arm3")  # examples whose programs come with the package (_shipped.py)
+SHIPPED_CASES = ("rod", "n3", "arm3")  # whose programs come with the package (_shipped.py)
 
 
 def run(cmd, env, cwd=None) -> tuple[float, int, str]:
