@@ -15,7 +15,9 @@ Suites:
   at a pose no contact-free shape reaches. An executable schedule exists by construction. The
   table also says how often the straight ramp of the witness's own last forces gets there.
 - ``ramp-misses``: the same, keeping only targets that the straight ramp of the witness's last
-  forces misses: the arm meets the circle on the other side, or takes another branch.
+  forces misses: the arm meets the circle on the other side, or takes another branch. Such
+  targets are rare: for one module, 100 draws (5.5 min on 2 cores) kept none; every draw that
+  passed the other tests was reached by the straight ramp of its own last forces.
 - ``shape``: the shape suites of ``benchmarks/planning_suite.py``, keeping the scenarios whose
   arm at rest clears the obstacle. Most of their targets sit on a branch that no force path
   from rest reaches (see the notes it writes).
