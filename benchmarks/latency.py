@@ -10,17 +10,16 @@ shipped), 6 and 12 (the same file with ``n_modes`` changed); the three-module ex
 ``three_modules``. The package ships the exported programs of ``rod`` and ``arm3``
 (``smoothcurve/_shipped.py``), so their first run traces nothing, and ``n3`` shares the rod's
 planner and statics; each of the three also gets a first run with those ignored
-(``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"), the one to compare n_modes 6 and 12 with. Each run is a
-fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder, so the
-first run compiles everything); the split comes from the CLI's own "where the time went" line.
-IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and runs IPOPT
-(``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them one after another, as
-a user without smoothcurve's planner would. ``--against REV`` also runs the same first and
-repeat runs of every case with the package of git revision REV (a temporary worktree), in
-the same session, for a before/after on the same machine state. Writes
+(``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"), the one to compare n_modes 6 and 12 with.
+Each run is a fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary
+folder, so the first run compiles everything); the split comes from the CLI's own "where the
+time went" line. IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and
+runs IPOPT (``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them one after
+another, as a user without smoothcurve's planner would. ``--against REV`` also runs the same
+first and repeat runs of every case with the package of git revision REV (a temporary worktree),
+in the same session, for a before/after on the same machine state. Writes
 ``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``; another
-``--cases`` list writes ``latency_<cases>.md``).
-"""
+``--cases`` list writes ``latency_<cases>.md``)."""
 
 from __future__ import annotations
 
