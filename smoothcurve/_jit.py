@@ -1,20 +1,24 @@
 """``jax.jit`` with the XLA options the package compiles its programs with.
 
 The package's programs are many small loops over a few dozen unknowns, and XLA's CPU compile
-of them, not their run, is what a one-off user waits for. Two options cut it at the same run
+of them, not their run, is what a one-off user waits for. One option cuts it at the same run
 time; measured on the built-in example's planner (2-core AMD EPYC, jax 0.10.2, 64 starts, each
 in a fresh process without a cache, ``benchmarks/planner_program.py``):
 
 - ``xla_cpu_use_fusion_emitters = False``: each fusion is emitted with XLA's older loop
   emitters instead of its newer fusion emitters. XLA 8.3-10.4 s -> 5.9-6.9 s; the run
-  0.14-0.27 s either way.
-- ``xla_disable_hlo_passes = "while-loop-invariant-code-motion"``: the pass that hoists
-  loop-invariant code out of while loops (1.1 s of the HLO passes, and it enlarges the code
-  that LLVM then compiles). With the first option: 7.2-8.2 s -> 5.0-6.9 s in the same
-  session, the run 0.17-0.26 s either way.
+  0.14-0.27 s either way. A user's own jit of a package function (``jax.jit(jax.vmap(...))``)
+  compiles without it and agrees with the package's program to 1e-12
+  (``tests/test_solver.py``).
 
-They are compile options of each program (part of JAX's cache key), not a process-wide flag,
-so a user's own programs keep XLA's defaults; other backends ignore the CPU one.
+Not kept: ``xla_disable_hlo_passes = "while-loop-invariant-code-motion"`` (that pass is 1.1 s
+of XLA's HLO passes on the planner). It gained little and unevenly (first runs of ``plan
+--example`` 36-45 s against 43-47 s, alternating), and a user's ``jax.jit(jax.vmap(...))`` of
+the augmented Lagrangian then took another outer step than the package's own program and
+ended 3e-7 away.
+
+The option is a compile option of each program (part of JAX's cache key), not a process-wide
+flag, so a user's own programs keep XLA's defaults; other backends ignore it.
 """
 
 from __future__ import annotations
@@ -26,7 +30,6 @@ from jax._src import core
 
 COMPILER_OPTIONS = {
     "xla_cpu_use_fusion_emitters": False,
-    "xla_disable_hlo_passes": "while-loop-invariant-code-motion",
 }
 
 
