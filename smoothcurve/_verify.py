@@ -177,6 +177,8 @@ def exact_rod_check(plan_result) -> dict:
     ``plan_difference_m`` (|rod tip - planned tip| [m]), ``contacts`` (``sigma``, ``force``
     [N] along the outward normal, ``obstacle``), ``converged``.
     """
+    if _importing is not None:  # never import SciPy in two threads at once
+        _importing.join()
     from .reference import exact_rod
 
     problem = plan_result.problem
@@ -348,10 +350,13 @@ def prefetch_verify(problem, n_check: int = 40) -> None:
     alpha0 = jax.ShapeDtypeStruct((1, n_alpha), f64)
     args, static = _many_args([problem], forces, alpha0, hints, n_check, True)
     _cache.prefetch(_statics_many_jit, args, static)
-    threading.Thread(target=_import_quietly, args=(EXACT_ROD_MODULES,), daemon=True).start()
+    global _importing
+    _importing = threading.Thread(target=_import_quietly, args=(EXACT_ROD_MODULES,), daemon=True)
+    _importing.start()
 
 
 EXACT_ROD_MODULES = ("scipy.integrate", "scipy.optimize")  # what smoothcurve.reference imports
+_importing = None  # the thread that imports them, which the exact-rod check waits for
 
 
 def _import_quietly(names) -> None:
