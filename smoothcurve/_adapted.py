@@ -45,7 +45,7 @@ from ._arm import Arm
 from ._basis import gauss_legendre01, legendre
 from ._energy import _normal
 from ._files import MODELS
-from ._jit import jit
+from ._jit import jit, quick
 from ._obstacles import gap_of, gaps, normal_of
 from ._validate import is_concrete
 
@@ -195,6 +195,7 @@ def _objective(x, b, modules, target, weights, fmax, fcmax):
     return jnp.sqrt(jnp.asarray(weights)) * e
 
 
+@quick
 def _solve_kernel(b, x0, free, obstacles, obstacle_idx, target, weights, fmax, fcmax, *, modules):
     """Gauss–Newton SQP from x0 with the entries where ``free`` is False held fixed.
 
@@ -388,6 +389,7 @@ def _contact_inputs(contacts):
     return modules, c, f, idx
 
 
+@quick
 def _evaluate(b, x, obstacles, idx, fmax, fcmax, *, modules, n_dense=1001):
     """Forces, the pieces' Q and arcs, the tip, each contact's repulsion F . n_out [N] and the
     smallest gap [m] on n_dense points per piece, for one x (one program)."""

@@ -39,7 +39,7 @@ from pathlib import Path
 import jax
 import jaxlib
 
-from ._jit import COMPILER_OPTIONS
+from ._jit import compiler_options
 
 _MAGIC = b"smoothcurve-program-1\n"
 CACHE_MAX_BYTES = 4 * 2**30  # JAX's cache evicts its least recently used entries beyond this
@@ -334,7 +334,7 @@ def _build(fn, static, treedef, impls, flat, program_key):
                 pass
         lowered = (program if exported is None else jax.jit(exported.call)).lower(*flat)
     t1 = time.perf_counter()
-    executable = lowered.compile(compiler_options=COMPILER_OPTIONS)
+    executable = lowered.compile(compiler_options=compiler_options(fn))
     seconds["trace"] += t1 - t0
     seconds["xla"] += time.perf_counter() - t1
     return executable

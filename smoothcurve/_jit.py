@@ -17,8 +17,17 @@ of XLA's HLO passes on the planner). It gained little and unevenly (first runs o
 the augmented Lagrangian then took another outer step than the package's own program and
 ended 3e-7 away.
 
-The option is a compile option of each program (part of JAX's cache key), not a process-wide
-flag, so a user's own programs keep XLA's defaults; other backends ignore it.
+Programs that run for milliseconds once per plan (its random starts, the contact-adapted
+refinement and its check, and the verification's forward statics) are marked :func:`quick`:
+they also compile with ``xla_backend_optimization_level = 0``, XLA's backend optimisation off.
+Measured on a first ``smoothcurve plan --example`` without shipped programs (same session, one
+run each): XLA of the starts 0.94 -> 0.32 s, of the refinement 4.5 -> 2.8 s, of the
+verification's statics 6.7 -> 2.7 s (alone: 3.4 -> 2.4 s, its run 2.8 -> 9 ms); CPU time of the
+whole run 37.7 -> 30.8 s; the refinement's run in a repeat run 0.14-0.25 s either way. The
+planner itself keeps the full optimisation: without it, its run takes three times as long.
+
+The options are compile options of each program (part of JAX's cache key), not process-wide
+flags, so a user's own programs keep XLA's defaults; other backends ignore them.
 """
 
 from __future__ import annotations
@@ -31,16 +40,32 @@ from jax._src import core
 COMPILER_OPTIONS = {
     "xla_cpu_use_fusion_emitters": False,
 }
+QUICK_OPTIONS = {**COMPILER_OPTIONS, "xla_backend_optimization_level": 0}
+
+
+def quick(fun):
+    """Mark ``fun`` as a program that runs for milliseconds: the package compiles it with
+    :data:`QUICK_OPTIONS` (its :func:`jit` and :func:`smoothcurve._cache.compiled`)."""
+    fun.compiler_options = QUICK_OPTIONS
+    return fun
+
+
+def compiler_options(fun) -> dict:
+    """The XLA options the package compiles ``fun`` with: :data:`QUICK_OPTIONS` for a
+    :func:`quick` function, else :data:`COMPILER_OPTIONS`."""
+    return getattr(fun, "compiler_options", COMPILER_OPTIONS)
 
 
 class _Jitted:
-    """A jitted function that compiles with :data:`COMPILER_OPTIONS` when it is called at the
-    top level. JAX accepts compile options on top-level programs only, so inside another trace
-    (a jit, vmap or grad that calls it) it is the plain ``jax.jit`` of the same function, which
-    the outer program inlines. ``lower``, ``trace`` and the rest are the top-level program's."""
+    """A jitted function that compiles with its options (:func:`compiler_options`) when it is
+    called at the top level. JAX accepts compile options on top-level programs only, so inside
+    another trace (a jit, vmap or grad that calls it) it is the plain ``jax.jit`` of the same
+    function, which the outer program inlines. ``lower``, ``trace`` and the rest are the
+    top-level program's."""
 
     def __init__(self, fun, kwargs):
-        self._top = jax.jit(fun, compiler_options=COMPILER_OPTIONS, **kwargs)
+        self.compiler_options = compiler_options(fun)
+        self._top = jax.jit(fun, compiler_options=self.compiler_options, **kwargs)
         self._nested = jax.jit(fun, **kwargs)
         functools.update_wrapper(self, fun)
 
@@ -53,7 +78,7 @@ class _Jitted:
 
 
 def jit(fun=None, **kwargs):
-    """``jax.jit(fun, **kwargs)`` compiled with :data:`COMPILER_OPTIONS` (see :class:`_Jitted`);
+    """``jax.jit(fun, **kwargs)`` compiled with the package's options (see :class:`_Jitted`);
     usable as a decorator, bare or with arguments (``@jit``, ``@jit(static_argnames=...)``)."""
     if fun is None:
         return functools.partial(jit, **kwargs)

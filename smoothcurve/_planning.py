@@ -47,7 +47,7 @@ from . import _adapted, _cache
 from . import _body as body
 from ._energy import _normal
 from ._files import MODELS, model_for
-from ._jit import jit
+from ._jit import jit, quick
 from ._obstacles import (
     gap_of,
     gaps,
@@ -306,6 +306,7 @@ def _bounds(problem: PlanningProblem, contact, y_max):
 SHARE_SPREAD = 0.8
 
 
+@quick
 def _random_starts(problem: PlanningProblem, key, n_starts, contact):
     seg = problem.segment
     m, n, M = problem.n_contacts, seg.n_modes, body.n_modules(seg)

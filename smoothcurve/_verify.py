@@ -18,7 +18,7 @@ import numpy as np
 from . import _adapted, _cache
 from . import _body as body
 from ._files import one_line
-from ._jit import jit
+from ._jit import jit, quick
 from ._output import contact_json, locate, module_rows
 from ._statics import (
     TOL,
@@ -254,6 +254,7 @@ def _arm_coordinate(lengths, metres: float) -> float:
     return j + (metres - (ends[j] - lengths[j])) / lengths[j]
 
 
+@quick
 def _statics_many(leaves, forces, alpha0, hints, treedef, n_check, warm):
     """The statics of many (segment, obstacles) pairs of one static shape, one after another:
     warm (:func:`_contact_newton` from alpha0 and the plan's contacts, ``hints`` = (active, s,

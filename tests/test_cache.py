@@ -190,6 +190,54 @@ def test_package_jit_compiles_with_its_options_at_the_top_level_and_plain_inside
     assert COMPILER_OPTIONS["xla_cpu_use_fusion_emitters"] is False
 
 
+def test_quick_programs_compile_without_backend_optimisation_and_the_planner_with_it(
+    monkeypatch,
+):
+    """The programs that run for milliseconds (starts, refinement, verification) compile with
+    XLA's backend optimisation off, through the cache and at the top level, to the same values;
+    the planner keeps it."""
+    import jax
+    import jax.numpy as jnp
+
+    from smoothcurve import _adapted, _cache, _planning, _verify
+    from smoothcurve._jit import COMPILER_OPTIONS, QUICK_OPTIONS, compiler_options, jit, quick
+
+    assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
+    assert "xla_backend_optimization_level" not in COMPILER_OPTIONS
+    for fn in (_planning._random_starts, _adapted._solve_kernel, _adapted._evaluate):
+        assert compiler_options(fn) == QUICK_OPTIONS, fn.__name__
+    assert _verify._statics_many_jit.compiler_options == QUICK_OPTIONS
+    assert compiler_options(_planning._plan_batch) == COMPILER_OPTIONS
+    assert _planning._plan_batch_jit.compiler_options == COMPILER_OPTIONS
+
+    seen = []
+    compile_ = jax.stages.Lowered.compile
+
+    def spy(self, compiler_options=None, **kwargs):
+        seen.append(compiler_options)
+        return compile_(self, compiler_options=compiler_options, **kwargs)
+
+    monkeypatch.setattr(jax.stages.Lowered, "compile", spy)
+
+    def _quick_probe_square(x):
+        return jnp.tanh(x) ** 2 + jnp.sum(x)
+
+    def _full_probe_square(x):
+        return jnp.tanh(x) ** 2 + jnp.sum(x)
+
+    x = jnp.linspace(-1.0, 1.0, 7)
+    expected = np.tanh(np.asarray(x)) ** 2 + float(np.sum(np.asarray(x)))
+    quick_out = _cache.compiled(quick(_quick_probe_square), (x,), {})(x)
+    assert seen[-1] == QUICK_OPTIONS
+    full_out = _cache.compiled(_full_probe_square, (x,), {})(x)
+    assert seen[-1] == COMPILER_OPTIONS
+    np.testing.assert_allclose(quick_out, expected, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(full_out, expected, rtol=1e-14, atol=1e-15)
+    top = jit(quick(lambda y: jnp.tanh(y) ** 2 + jnp.sum(y)))
+    assert top.compiler_options == QUICK_OPTIONS
+    np.testing.assert_allclose(top(x), expected, rtol=1e-14, atol=1e-15)
+
+
 def _offset_square(x, *, shift):
     return (x + shift) ** 2
 
