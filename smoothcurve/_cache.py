@@ -26,6 +26,7 @@ XLA loaded from its own cache serializes without its kernels, so it is not used.
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures
 import gc
 import hashlib
@@ -280,6 +281,20 @@ def _serve():
                 future.set_result(_build(*job))
             except BaseException as err:  # handed to the caller, who builds it again
                 future.set_exception(err)
+
+
+@atexit.register
+def _settle_at_exit() -> None:
+    """At interpreter exit: cancel the programs that :func:`prefetch` has not started, and
+    wait for the one it is building. A daemon thread that is still inside XLA when the
+    interpreter finalises is killed there, and the process aborts ("terminate called ...
+    FATAL: exception not rethrown", exit code 134): a plan whose target is not reached never
+    asks for its prefetched verification, and ended so."""
+    with _lock:
+        futures = list(_pending.values())
+    for future in futures:
+        future.cancel()
+    concurrent.futures.wait(futures)
 
 
 def _result_or_none(future):

@@ -314,3 +314,32 @@ def test_a_first_plan_of_the_example_with_an_empty_cache_traces_nothing(tmp_path
     line = f"programs: 0 loaded from the cache, {n} from the package, 0 traced and compiled"
     assert line in out.stderr, out.stderr
     assert json.loads((tmp_path / "plan.json").read_text())["status"] == "solved"
+
+
+EXIT_DURING_PREFETCH = """
+import time
+import jax, jax.numpy as jnp
+from smoothcurve import _cache
+
+def _slow_to_compile(x):  # about a second of XLA on 2 cores
+    for i in range(50):
+        x = jnp.sin(x * (1.0 + 1e-3 * i)) + jnp.roll(x, 1) * 1e-3
+    return x
+
+_cache.prefetch(_slow_to_compile, (jax.ShapeDtypeStruct((64,), jnp.float64),), {})
+_cache.prefetch(_slow_to_compile, (jax.ShapeDtypeStruct((65,), jnp.float64),), {})
+time.sleep(0.5)  # its trace is done: the first is in XLA
+print("done")
+"""
+
+
+def test_a_process_that_exits_while_a_program_is_prefetched_exits_cleanly():
+    """A run that never asks for its prefetched program (a plan whose target is not reached
+    skips its verification) exits while the background thread is inside XLA: the exit waits
+    for that build and cancels the queued one instead of aborting the process (134)."""
+    out = subprocess.run(
+        [sys.executable, "-c", EXIT_DURING_PREFETCH], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "done"
+    assert "terminate called" not in out.stderr
