@@ -254,8 +254,9 @@ def clear_programs() -> None:
 def prefetch(fn, args, static: dict) -> None:
     """Start building the program that ``compiled(fn, args, static)`` will ask for, on a
     background thread, so that its tracing and XLA compile overlap the caller's other work
-    (XLA compiles one program on one core). ``args`` may hold ``jax.ShapeDtypeStruct`` leaves:
-    only shapes and dtypes count. Nothing happens when the program is built or being built."""
+    (XLA's CPU compile of one program keeps the cores only partly busy). ``args`` may hold
+    ``jax.ShapeDtypeStruct`` leaves: only shapes and dtypes count. Nothing happens when the
+    program is built or being built."""
     leaves, treedef = jax.tree_util.tree_flatten(args)
     if any(_is_key(x) for x in leaves):
         return
