@@ -853,7 +853,7 @@ def plan(
     _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
-    if len(devices) == 1:  # what the answer will need compiles on a second core meanwhile,
+    if len(devices) == 1:  # what the answer will need compiles in a background thread meanwhile,
         # in the order it is needed: the refinement right after the starts, the statics last
         if model == _adapted.MODEL and contact:
             _adapted.prefetch(problem)
