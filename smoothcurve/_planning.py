@@ -1133,12 +1133,12 @@ def _check_chunk(chunk):
 START_BLOCK = 16  # starts a compiled program takes at once on the CPU (see _run)
 
 
-def _run(fn, fixed, rows, static):
+def _run(fn, fixed, rows, static, block: int = START_BLOCK):
     """Compile the jitted ``fn(*fixed, rows, **static)`` once (kept in memory and, with the
     cache enabled, on disk: :func:`smoothcurve._cache.compiled`) and run it over ``rows`` (a
     pytree whose leaves share a leading axis: the starts).
 
-    On the CPU the program takes ``START_BLOCK`` rows and is called block after block (the
+    On the CPU the program takes ``block`` rows and is called block after block (the
     last block padded with copies of the first row), so every start count, and every
     ``chunk``, shares one compiled program: 16 and 64 starts no longer compile twice. The
     starts run one after another anyway there (:func:`_chunked_vmap`), so the blocks cost
@@ -1150,11 +1150,10 @@ def _run(fn, fixed, rows, static):
     blocks = [rows]
     if jax.default_backend() == "cpu":
         static = dict(static, chunk=START_CHUNK)  # no effect on the CPU program: share it
-        padded, _ = pad_rows(rows, START_BLOCK)
-        k = jax.tree.leaves(padded)[0].shape[0] // START_BLOCK
+        padded, _ = pad_rows(rows, block)
+        k = jax.tree.leaves(padded)[0].shape[0] // block
         blocks = [
-            jax.tree.map(lambda a, i=i: a[i * START_BLOCK : (i + 1) * START_BLOCK], padded)
-            for i in range(k)
+            jax.tree.map(lambda a, i=i: a[i * block : (i + 1) * block], padded) for i in range(k)
         ]
     t0 = time.perf_counter()
     program = _cache.compiled(fn, (*fixed, blocks[0]), static)

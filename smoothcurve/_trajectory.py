@@ -27,7 +27,10 @@ configuration):
    the planner's own cost (the target) instead of the tracking.
 4. Every step is judged by the planner's :func:`smoothcurve._planning._assess`; schedules that
    hold in the model are checked with the forward statics, smoothest first, until one is
-   executable.
+   executable. The schedules run in groups, and the rest is skipped once a group holds an
+   executable one. On the CPU, where the starts of a program run one after another, the first
+   group is the straight ramp (both ways) to the cheapest shape of a plan of one block of
+   starts; only when it falls short does the full plan run and the groups go on from there.
 
 One NLP over all K steps at once (variables K (2M + 3m + Mn)) was the first design: the
 solver's Levenberg–Marquardt steps use a dense Jacobian (one forward-mode tangent per
@@ -54,6 +57,7 @@ from ._planning import (
     _STAGES,
     ALPHA_MAX,
     PLAN_OPTIONS,
+    START_BLOCK,
     START_CHUNK,
     _assess,
     _bounds,
@@ -103,10 +107,13 @@ DISTINCT = 1e-3  # scaled z: two solved plans closer than this are one final sha
 VERIFY_TRIES = 8  # schedules checked with the forward statics per group, smoothest first
 # with stop_early, schedules are solved in groups (the loose and close way of each path side by
 # side), this many in the first and twice the one before in each next, and the rest is skipped
-# once a group holds an executable one. One program block (START_BLOCK) first: 20-31 of the
-# first 32 schedules held in the model on every target of the one-module suite, and 28 of 32 on
-# the first three-module target, whose 32 took 49 s
+# once a group holds an executable one. On an accelerator a group runs as one vmap, so the first
+# is one planner block (START_BLOCK): 20-31 of the first 32 schedules held in the model on every
+# target of the one-module suite, and 28 of 32 on the first three-module target. On the CPU the
+# schedules run one after another (_chunked_vmap), so a group costs its size: the first is the
+# straight ramp to the cheapest plan, both ways (CPU_GROUP), and the program takes that many.
 EARLY_GROUP = 16
+CPU_GROUP = 2
 VIA_SPREAD = 1.0  # via points are drawn uniformly in [0, VIA_SPREAD * force_max] per actuator
 DEFAULT_STATICS_CHECK = 40  # check points per obstacle of the verifying statics
 
@@ -228,7 +235,9 @@ class TrajectoryResult:
         max_force_step: the rate limit [N per actuator per step], or None.
         verification: the :class:`TrajectoryVerification` of the schedule, or None when no
             schedule held in the model.
-        plan: the :class:`PlanResult` of the target that the schedules were drawn towards.
+        plan: the :class:`PlanResult` of the target that the schedules were drawn towards
+            (its ``n_starts`` says how many starts it ran: see ``plan_result`` of
+            :func:`plan_trajectory`).
         starts: per start: ``status`` (TrajectoryStatus codes), ``first_failure`` (the
             failing step, 0 when none), ``smoothness`` (squared steps of q, summed).
         n_starts, n_solved: schedules (each path twice), and those holding in the model.
@@ -862,16 +871,18 @@ def plan_trajectory(
             (``verify_position``).
         options: the solver settings of every step (default ``TRAJECTORY_OPTIONS``).
         plan_result: a solved plan of the target to aim for (default: :func:`plan` with
-            ``n_starts`` starts, unverified).
+            ``n_starts`` starts, unverified; on the CPU with ``stop_early``, a plan of
+            ``START_BLOCK`` starts first, whose first group is kept when it holds an
+            executable schedule).
         tries: schedules checked with the forward statics, smoothest first, in each group
             (so whenever ``stop_early=False`` finds an executable schedule among the ``tries``
             smoothest of all, its group finds it, or an earlier group another one).
         n_check: check points per obstacle of the verifying statics.
         chunk: starts solved at once (see :func:`plan`).
-        stop_early: solve the schedules in groups (``EARLY_GROUP`` of them, then each group
-            twice the one before) and stop after the first group that holds an executable one
-            (the rest: NOT_RUN); False solves all of them (full per-start statistics) and
-            checks the smoothest of all.
+        stop_early: solve the schedules in groups (``CPU_GROUP`` of them on the CPU,
+            ``EARLY_GROUP`` elsewhere, then each group twice the one before) and stop after
+            the first group that holds an executable one (the rest: NOT_RUN); False solves
+            all of them (full per-start statistics) and checks the smoothest of all.
 
     Returns:
         A :class:`TrajectoryResult`; SOLVED only when its schedule is executable.
@@ -893,46 +904,46 @@ def plan_trajectory(
     key = jax.random.key(key) if isinstance(key, int) else key
     f_start, q_start, c_start = _start_state(problem, start, n_check)
     contact = problem.obstacles.count > 0
+    static = dict(contact=contact, tol=tolerances, options=options or TRAJECTORY_OPTIONS,
+                  chunk=chunk)  # fmt: skip
+    start_state = (f_start, q_start, c_start)
+    check = dict(rate=rate, tries=tries, tolerances=tolerances, n_check=n_check)
+    cpu = jax.default_backend() == "cpu"
+    groups = _groups(
+        2 * n_starts, (CPU_GROUP if cpu else EARLY_GROUP) if stop_early else 2 * n_starts
+    )
+
+    def search(plan_result, groups):
+        z_start, du, refs = _references(
+            problem, key, plan_result, f_start, q_start, c_start, n_starts, n_steps, rate
+        )
+        fixed = (problem, jnp.asarray(z_start), jnp.asarray(du))
+        return _search(problem, fixed, refs, static, start_state, groups, check)
+
+    if plan_result is not None and not isinstance(plan_result, PlanResult):
+        raise TypeError("plan_result must be a PlanResult")
+    found, spent = None, np.zeros(3)  # compile, solve, verify [s] of a preview that fell short
+    if plan_result is None and cpu and stop_early and n_starts > START_BLOCK:
+        # on the CPU, a plan of one block first: the ramp to its cheapest shape often suffices
+        # (its steps cost a sixteenth of the 64-start plan's), else the full plan follows
+        quick = plan(problem, key, START_BLOCK, verify=False, chunk=chunk, model="global")
+        found = search(quick, [(0, CPU_GROUP)])
+        if found["verification"] is not None and found["verification"].executable:
+            plan_result = quick
+        else:
+            spent += [quick.compile_s, quick.solve_s, 0.0]
+            spent += [found["compile_s"], found["solve_s"], found["verify_s"]]
+            found = None
     if plan_result is None:
         plan_result = plan(problem, key, n_starts, verify=False, chunk=chunk, model="global")
-    elif not isinstance(plan_result, PlanResult):
-        raise TypeError("plan_result must be a PlanResult")
-    compile_s, solve_s = plan_result.compile_s, plan_result.solve_s
-    z_start, du, refs = _references(
-        problem, key, plan_result, f_start, q_start, c_start, n_starts, n_steps, rate
-    )
-    options = options or TRAJECTORY_OPTIONS
-    static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
-    fixed = (problem, jnp.asarray(z_start), jnp.asarray(du))
-    total = refs["u"].shape[0]
-    half = total // 2  # the loose way of each path, then the close way (_both_ways)
-    order = np.stack([np.arange(half), half + np.arange(half)], axis=1).ravel()
-    rows = jax.tree.map(lambda a: jnp.asarray(a[order]), refs)
-    parts, checked = [], []
-    best, verification, verify_s = None, None, 0.0
-    for lo, hi in _groups(total, EARLY_GROUP if stop_early else total):
-        these = jax.tree.map(lambda a, lo=lo, hi=hi: a[lo:hi], rows)
-        part, c_s, s_s = _run(_schedules_jit, fixed, these, static)
-        parts.append(part)
-        compile_s, solve_s = compile_s + c_s, solve_s + s_s
-        out = {k: np.concatenate([p[k] for p in parts]) for k in part}
-        starts = _judge(problem, out, f_start, q_start, rate)
-        t0 = time.perf_counter()
-        new = np.flatnonzero(starts["status"][lo:] == TrajectoryStatus.SOLVED) + lo
-        for i in new[np.argsort(starts["smoothness"][new], kind="stable")][:tries]:
-            forces, q = _with_start(out, i, f_start, q_start)
-            v = check_executable(problem, forces, q, tolerances, n_check)
-            checked.append(int(i))
-            if verification is None or v.executable:
-                best, verification = int(i), v
-            if v.executable:
-                break
-        verify_s += time.perf_counter() - t0
-        if verification is not None and verification.executable:
-            break
-    for i in checked:
-        if not (i == best and verification.executable):
-            starts["status"][i] = TrajectoryStatus.NOT_EXECUTABLE
+    if found is None:
+        found = search(plan_result, groups)
+    out, starts, checked = found["out"], found["starts"], found["checked"]
+    best, verification = found["best"], found["verification"]
+    compile_s = plan_result.compile_s + found["compile_s"] + spent[0]
+    solve_s = plan_result.solve_s + found["solve_s"] + spent[1]
+    verify_s = found["verify_s"] + spent[2]
+    total = 2 * n_starts
     n_run = out["status"].shape[0]
     starts = _with_not_run(starts, total - n_run)
     n_checked = len(checked)
@@ -973,6 +984,49 @@ def plan_trajectory(
         solve_s=solve_s,
         verify_s=verify_s,
     )
+
+
+def _search(problem, fixed, refs, static, start_state, groups, check) -> dict:
+    """Solve the schedules of ``refs`` group after group (``groups``: (lo, hi) in the order of
+    the loose and close way of each path side by side), judge them, and check the smoothest
+    ``tries`` of each group that hold in the model with the forward statics; stop after the
+    first group that holds an executable one.
+
+    Returns dict(out (per schedule, those solved), starts (their judgement), checked, best,
+    verification, compile_s, solve_s, verify_s) [s]."""
+    f_start, q_start, _ = start_state
+    total = refs["u"].shape[0]
+    half = total // 2  # the loose way of each path, then the close way (_both_ways)
+    order = np.stack([np.arange(half), half + np.arange(half)], axis=1).ravel()
+    rows = jax.tree.map(lambda a: jnp.asarray(a[order]), refs)
+    parts, checked = [], []
+    best, verification = None, None
+    compile_s = solve_s = verify_s = 0.0
+    for lo, hi in groups:
+        these = jax.tree.map(lambda a, lo=lo, hi=hi: a[lo:hi], rows)
+        part, c_s, s_s = _run(_schedules_jit, fixed, these, static, block=CPU_GROUP)
+        parts.append(part)
+        compile_s, solve_s = compile_s + c_s, solve_s + s_s
+        out = {k: np.concatenate([p[k] for p in parts]) for k in part}
+        starts = _judge(problem, out, f_start, q_start, check["rate"])
+        t0 = time.perf_counter()
+        new = np.flatnonzero(starts["status"][lo:] == TrajectoryStatus.SOLVED) + lo
+        for i in new[np.argsort(starts["smoothness"][new], kind="stable")][: check["tries"]]:
+            forces, q = _with_start(out, i, f_start, q_start)
+            v = check_executable(problem, forces, q, check["tolerances"], check["n_check"])
+            checked.append(int(i))
+            if verification is None or v.executable:
+                best, verification = int(i), v
+            if v.executable:
+                break
+        verify_s += time.perf_counter() - t0
+        if verification is not None and verification.executable:
+            break
+    for i in checked:
+        if not (i == best and verification.executable):
+            starts["status"][i] = TrajectoryStatus.NOT_EXECUTABLE
+    return dict(out=out, starts=starts, checked=checked, best=best, verification=verification,
+                compile_s=compile_s, solve_s=solve_s, verify_s=verify_s)  # fmt: skip
 
 
 def _groups(total: int, first: int):

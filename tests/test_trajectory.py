@@ -288,29 +288,58 @@ def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
     assert dist.min() >= 0.05 - 1e-3
 
 
-def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(behind, monkeypatch):
+def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(free):
     from smoothcurve import _trajectory
 
-    problem, _ = behind
+    problem, _ = free  # its first group holds an executable schedule: the rest is skipped
     full = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE, stop_early=False)
     assert full.n_run == full.n_starts == 2 * STARTS
     assert not np.any(full.starts["status"] == sc.TrajectoryStatus.NOT_RUN)
-    monkeypatch.setattr(_trajectory, "EARLY_GROUP", 8)
     early = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE)
     assert early.status == sc.TrajectoryStatus.SOLVED, early.message
     status = early.starts["status"]
-    assert early.n_run % 8 == 0 and 0 < early.n_run <= early.n_starts == 2 * STARTS
+    groups = list(_trajectory._groups(2 * STARTS, _trajectory.CPU_GROUP))  # the tests run on CPU
+    ends = [hi for _, hi in groups]
+    assert early.n_run in ends and 0 < early.n_run < early.n_starts == 2 * STARTS
     assert np.all(status[early.n_run :] == sc.TrajectoryStatus.NOT_RUN)
     assert not np.any(status[: early.n_run] == sc.TrajectoryStatus.NOT_RUN)
     assert early.n_solved <= full.n_solved and early.best < early.n_run
-    assert early.n_checked <= _trajectory.VERIFY_TRIES * early.n_run // 8  # per group
+    n_groups = ends.index(early.n_run) + 1
+    assert early.n_checked <= _trajectory.VERIFY_TRIES * n_groups  # per group
+    # the schedules run are those of the full run: the same paths from the same plan
+    n = early.n_run
+    np.testing.assert_array_equal(early.starts["model_ok"][:n], full.starts["model_ok"][:n])
     for k in range(1, STEPS + 1):  # the returned schedule, followed by the test's own statics
-        sol = sc.solve_statics(SEG, early.forces[k], BEHIND, q0=early.q[k - 1])
+        sol = sc.solve_statics(SEG, early.forces[k], FAR, q0=early.q[k - 1])
         assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, (k, sol.reason)
         assert _deviation(sol.q, early.q[k]) <= 1e-6 * float(SEG.L0), k
     d = early.to_dict()
     assert d["starts"]["run"] == early.n_run and d["starts"]["total"] == 2 * STARTS
     assert d["starts"]["status"].count("not_run") == 2 * STARTS - early.n_run
+
+
+def test_a_preview_plan_of_one_block_is_kept_only_when_its_ramp_is_executable(free, behind):
+    """Beyond one block of starts on the CPU, a plan of START_BLOCK starts comes first, with the
+    straight ramp to its cheapest shape. In free space that ramp is executable and the full plan
+    never runs; behind the obstacle it is not (the ramp passes above the circle), and the full
+    plan runs with every start."""
+    from smoothcurve._planning import START_BLOCK
+    from smoothcurve._trajectory import CPU_GROUP
+
+    n = 2 * START_BLOCK
+    (p_free, _), (p_behind, _) = free, behind
+    quick = sc.plan_trajectory(p_free, 1, n, STEPS, max_force_step=RATE)
+    assert quick.status == sc.TrajectoryStatus.SOLVED, quick.message
+    assert quick.plan.n_starts == START_BLOCK and quick.n_run == CPU_GROUP
+    assert quick.n_starts == 2 * n
+    np.testing.assert_allclose(quick.forces[-1], FREE_FORCES, atol=1e-2)
+    slow = sc.plan_trajectory(p_behind, 0, n, STEPS, max_force_step=RATE)
+    assert slow.status == sc.TrajectoryStatus.SOLVED, slow.message
+    assert slow.plan.n_starts == n and slow.n_run > CPU_GROUP
+    for k in range(1, STEPS + 1):
+        sol = sc.solve_statics(SEG, slow.forces[k], BEHIND, q0=slow.q[k - 1])
+        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, (k, sol.reason)
+        assert _deviation(sol.q, slow.q[k]) <= 1e-6 * float(SEG.L0), k
 
 
 def test_schedule_groups_start_at_one_block_and_double():
