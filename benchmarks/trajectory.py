@@ -4,7 +4,7 @@ linearly from zero) and against IPOPT (CasADi) on the same transcription, all ch
 forward statics.
 
     python benchmarks/trajectory.py [--targets 10] [--starts 64] [--steps 20] [--rate 6]
-        [--modules 1 3] [--seed 0] [--suite reachable | ramp-misses | shape] [--ipopt]
+        [--modules 1 3] [--seed 0] [--suite reachable | behind | ramp-misses | shape] [--ipopt]
         [--ipopt-cap 120]
 
 Suites:
@@ -14,10 +14,14 @@ Suites:
   forces, within the rate) that the forward statics follows step by step, pressed on a circle
   at a pose no contact-free shape reaches. An executable schedule exists by construction. The
   table also says how often the straight ramp of the witness's own last forces gets there.
-- ``ramp-misses``: the same, keeping only targets that the straight ramp of the witness's last
-  forces misses: the arm meets the circle on the other side, or takes another branch. Such
-  targets are rare: for one module, 100 draws (5.5 min on 2 cores) kept none; every draw that
-  passed the other tests was reached by the straight ramp of its own last forces.
+- ``behind``: the report's scene (``planted_trajectories(scene="behind", ramp_misses=True)``):
+  a circle just to one side of the straight arm's line; the witness extends first, slides
+  under it and then bends into it, and every target is one that the straight ramp of the
+  witness's last forces misses (it bends too early and passes on the circle's other side).
+- ``ramp-misses``: the ``reachable`` draws, keeping only targets that the straight ramp of the
+  witness's last forces misses: the arm meets the circle on the other side, or takes another
+  branch. Such targets are rare: for one module, 100 draws (5.5 min on 2 cores) kept none;
+  every draw that passed the other tests was reached by the straight ramp of its own last forces.
 - ``shape``: the shape suites of ``benchmarks/planning_suite.py``, keeping the scenarios whose
   arm at rest clears the obstacle. Most of their targets sit on a branch that no force path
   from rest reaches (see the notes it writes).
@@ -90,10 +94,11 @@ ARC_MARGIN = {False: 0.05, True: 0.0}
 def targets_of(suite, modules, n, steps, rate, seed):
     """[(index, problem, witness or None)]: n targets, and how many were drawn."""
     seg = arm_of(modules)
-    if suite in ("reachable", "ramp-misses"):
+    if suite in ("reachable", "behind", "ramp-misses"):
         kept = planted_trajectories(n, seed=seed, segment=seg, n_steps=steps, max_force_step=rate,
-                                    ramp_misses=suite == "ramp-misses", max_tries=300,
-                                    arc_margin=ARC_MARGIN[modules > 1])  # fmt: skip
+                                    ramp_misses=suite != "reachable", max_tries=300,
+                                    arc_margin=ARC_MARGIN[modules > 1],
+                                    scene="behind" if suite == "behind" else "across")  # fmt: skip
         return [(i, p.problem, p) for i, p in enumerate(kept)], n
     out, drawn = [], 0
     for i, s in enumerate(planted_suite(4 * n, seed=seed, segment=seg)):
@@ -245,8 +250,8 @@ def run_suite(a, modules):
         if r.plan.status == sc.PlanStatus.SOLVED:
             ramp = naive_ramp(problem, r.plan, a.steps).executable
         row = dict(i=i, status=r.status.name.lower(), ramp=ramp, compile_s=r.compile_s,
-                   run_s=r.solve_s + r.verify_s, wall_s=wall, solved=r.n_solved, run=r.n_run,
-                   total=r.n_starts,
+                   run_s=r.solve_s + r.verify_s, plan_s=r.plan.solve_s, wall_s=wall,
+                   solved=r.n_solved, run=r.n_run, total=r.n_starts,
                    checked=r.n_checked, plan=r.plan.status.name.lower(),
                    witness_ramp=None if witness is None else witness.ramp_reaches)  # fmt: skip
         if a.ipopt:
@@ -272,7 +277,8 @@ def main():
     ap.add_argument("--rate", type=float, default=6.0)
     ap.add_argument("--modules", type=int, nargs="+", default=[1, 3])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--suite", choices=("reachable", "ramp-misses", "shape"), default="reachable")
+    ap.add_argument("--suite", choices=("reachable", "behind", "ramp-misses", "shape"),
+                    default="reachable")  # fmt: skip
     ap.add_argument("--ipopt", action="store_true", help="IPOPT (CasADi) on the same steps")
     ap.add_argument("--ipopt-cap", type=float, default=120.0, help="IPOPT seconds per target")
     a = ap.parse_args()
@@ -281,6 +287,10 @@ def main():
     suite = {
         "reachable": "targets reached from rest by a known schedule "
         "(`planted_trajectories`: an executable schedule exists)",
+        "behind": "the report's scene: targets behind a circle beside the straight arm's line, "
+        "reached from rest by a known schedule that extends first and then bends into the "
+        "circle, and missed by the straight ramp of the same last forces "
+        '(`planted_trajectories(scene="behind", ramp_misses=True)`)',
         "ramp-misses": "targets reached from rest by a known schedule that the straight ramp of "
         "the same last forces misses (`planted_trajectories(ramp_misses=True)`)",
         "shape": "the shape suites' targets (`planted_suite`) whose arm at rest clears the "
@@ -298,33 +308,39 @@ def main():
         "step, from rest. Naive ramp: the plan's final forces ramped linearly from zero, "
         "followed by the forward statics. Executable: the statics follows every step (within "
         "1e-6 of the arm's length, stable). Run: solve and verify per target, after the first "
-        "target's compile (the plan's included).",
+        "target's compile, the plan's included; every median leaves out the first target (on the CPU a plan of 16 starts first, and the "
+        "full plan only when the ramp to its cheapest shape falls short). IPOPT gets the same "
+        "plan and its time does not include it.",
         "",
     ]
     head = ("| suite | targets (drawn) | plan solved | executable schedules | naive ramp "
             "executable | ramp of the witness's forces reaches it | median run [s] | max run [s] "
-            "| first compile [s] |")  # fmt: skip
-    sep = "|---|---|---|---|---|---|---|---|---|"
+            "| of which the plan, median [s] | first compile [s] |")  # fmt: skip
+    sep = "|---|---|---|---|---|---|---|---|---|---|"
     if a.ipopt:
-        head += " IPOPT executable | IPOPT median [s] | IPOPT capped |"
-        sep += "---|---|---|"
+        head += " IPOPT executable | IPOPT median [s] | IPOPT capped | IPOPT median / ours |"
+        sep += "---|---|---|---|"
     lines += [head, sep]
     details = []
     for m in a.modules:
         rows, drawn = run_suite(a, m)
         n = len(rows)
         run = np.array([r["run_s"] for r in rows[1:]] or [rows[0]["run_s"]])
+        plan_s = np.array([r["plan_s"] for r in rows[1:]] or [rows[0]["plan_s"]])
         witness = "-" if a.suite == "shape" else f"{_count(rows, 'witness_ramp')}/{n}"
         line = (
             f"| {m} module{'s' if m > 1 else ''} | {n} ({drawn}) | "
             f"{sum(r['plan'] == 'solved' for r in rows)}/{n} | "
             f"{sum(r['status'] == 'solved' for r in rows)}/{n} | {_count(rows, 'ramp')}/{n} | "
-            f"{witness} | {np.median(run):.2f} | {run.max():.2f} | {rows[0]['compile_s']:.1f} |"
+            f"{witness} | {np.median(run):.2f} | {run.max():.2f} | {np.median(plan_s):.2f} | "
+            f"{rows[0]['compile_s']:.1f} |"
         )
         if a.ipopt:
+            # over the same targets as ours: the first one's is left out of both
+            ipopt_s = np.median([r["ipopt_s"] for r in rows[1:]] or [rows[0]["ipopt_s"]])
             line += (
-                f" {_count(rows, 'ipopt')}/{n} | {np.median([r['ipopt_s'] for r in rows]):.1f} "
-                f"| {_count(rows, 'ipopt_capped')}/{n} |"
+                f" {_count(rows, 'ipopt')}/{n} | {ipopt_s:.1f} "
+                f"| {_count(rows, 'ipopt_capped')}/{n} | {ipopt_s / np.median(run):.1f}x |"
             )
         lines.append(line)
         for r in rows:

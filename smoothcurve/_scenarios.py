@@ -424,6 +424,57 @@ def _witness_forces(rng, last, n_steps: int, rate: float, force_max: float):
     return None
 
 
+def _across(rng, segment, rest, n_steps, rate, force_max, span, paths):
+    """One try of the "across" scene (:func:`planted_trajectory`): (last forces [N], the circle,
+    the witness schedules), or None."""
+    shape = body.force_shape(segment)
+    last = rng.uniform(0.0, force_max, shape)
+    if np.max(last) > n_steps * rate:
+        return None
+    free = body.assemble(segment, _arc_modes(segment, jnp.asarray(last)),
+                         body.lengths(segment, jnp.asarray(last)))  # fmt: skip
+    s = rng.uniform(0.3, 0.9) * body.span(segment)
+    p, phi = _body_point_heading_jit(segment, free, s)
+    radius = rng.uniform(0.05, 0.15) * span
+    depth = rng.uniform(0.2, 0.8) * radius
+    center = np.asarray(p) + rng.choice([-1.0, 1.0]) * (radius - depth) * np.asarray(_normal(phi))
+    obstacles = Obstacles.from_list([Circle(tuple(center), radius)])
+    if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
+        return None
+    drawn = [_witness_forces(rng, last, n_steps, rate, force_max) for _ in range(paths)]
+    drawn = [w for w in drawn if w is not None]
+    return (last, obstacles, drawn) if drawn else None
+
+
+def _behind(rng, segment, rest, n_steps, rate, force_max, span):
+    """One try of the "behind" scene (:func:`planted_trajectory`): (last forces [N], the
+    circle, [the witness schedule]), or None."""
+    shape = body.force_shape(segment)
+    pairs = int(np.prod(shape)) // 2
+    extend = np.repeat(rng.uniform(0.4, 0.75, pairs) * force_max, 2)
+    side = int(rng.integers(2))  # the actuator that bends: 1 (N_a2) curls towards +y
+    bend = np.zeros((pairs, 2))
+    bend[:, side] = rng.uniform(0.1, 0.3, pairs) * force_max
+    via, last = extend.reshape(shape), (extend + bend.ravel()).reshape(shape)
+    if np.max(last) > force_max:
+        return None
+    legs = np.array([np.max(via), np.max(last - via)])
+    k1 = int(np.clip(np.round(n_steps * legs[0] / legs.sum()), 1, n_steps - 1))
+    if max(legs[0] / k1, legs[1] / (n_steps - k1)) > rate:
+        return None
+    grow = (np.arange(k1 + 1) / k1).reshape((-1,) + (1,) * len(shape))
+    t = (np.arange(1, n_steps - k1 + 1) / (n_steps - k1)).reshape((-1,) + (1,) * len(shape))
+    witness = np.concatenate([via * grow, via + (last - via) * t])
+    radius = rng.uniform(0.05, 0.1) * span
+    reach = float(np.sum(body.lengths(segment, jnp.asarray(via))))  # the extended arm [m]
+    x = rng.uniform(0.5 * span, reach)
+    y = (1.0 if side == 1 else -1.0) * (radius + rng.uniform(0.01, 0.03) * span)
+    obstacles = Obstacles.from_list([Circle((x, y), radius)])
+    if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
+        return None
+    return last, obstacles, [witness]
+
+
 def _follow_all(segment, rows, obstacles, q0, n_check, span):
     """The forward statics along each schedule of ``rows`` (P, K + 1, *force_shape) [N], each
     step from the previous step's shape (one batched call a step): the shapes (P, K + 1, ...),
@@ -455,16 +506,26 @@ def planted_trajectory(
     max_tries: int = 60,
     n_check: int = 40,
     ramp_misses: bool = False,
+    scene: str = "across",
 ) -> PlantedTrajectory:
     """Draw a target reached from rest by a known executable schedule (retries until one is
     kept).
 
-    Each try draws last forces [N] (uniform in [0, ``force_max``] per actuator, within
-    ``n_steps`` steps of ``max_force_step`` [N] from rest) and places a circle (radius
-    0.05-0.15 of the arm's length) across the contact-free arc of those forces, 20-80% of its
-    radius deep at a random arc fraction 0.3-0.9 and on a random side, clear of the straight
-    arm at rest. It draws ``paths`` schedules rest -> a random via point -> the last forces,
-    and the forward statics follows each. A schedule is kept when every step solves, is stable
+    ``scene="across"``: each try draws last forces [N] (uniform in [0, ``force_max``] per
+    actuator, within ``n_steps`` steps of ``max_force_step`` [N] from rest) and places a circle
+    (radius 0.05-0.15 of the arm's length) across the contact-free arc of those forces, 20-80%
+    of its radius deep at a random arc fraction 0.3-0.9 and on a random side, clear of the
+    straight arm at rest. It draws ``paths`` schedules rest -> a random via point -> the last
+    forces.
+
+    ``scene="behind"`` (the report's scene, model.md §10: behind an obstacle): a circle (radius
+    0.05-0.1 of the arm's length) sits 1-3% of the length to one side of the straight arm's
+    line, above it between its middle and the tip of the arm extended by the via forces. The
+    one schedule extends first (both actuators of every module to 40-75% of ``force_max``)
+    and then bends towards the circle (one actuator of every module up by 10-30% more), so
+    that the arm slides under the circle and presses it from the inside of its bend.
+
+    The forward statics follows each schedule. One is kept when every step solves, is stable
     and moves the backbone by at most 0.1 lengths, and its last shape presses on the circle
     with at least ``min_contact_force`` [N] at a tip pose ``arc_margin`` or more from every
     contact-free shape: a target only contact reaches, and a schedule that reaches it.
@@ -480,27 +541,16 @@ def planted_trajectory(
     zero = np.zeros(shape)
     rest = np.asarray(body.assemble(segment, jnp.zeros(body.n_alpha(segment)),
                                     body.lengths(segment, zero)))  # fmt: skip
+    if scene not in ("across", "behind"):
+        raise ValueError(f"scene must be 'across' or 'behind', got {scene!r}")
     for _ in range(max_tries):
-        last = rng.uniform(0.0, force_max, shape)
-        if np.max(last) > n_steps * max_force_step:
+        if scene == "behind":
+            drawn = _behind(rng, segment, rest, n_steps, max_force_step, force_max, span)
+        else:
+            drawn = _across(rng, segment, rest, n_steps, max_force_step, force_max, span, paths)
+        if drawn is None:
             continue
-        free = body.assemble(segment, _arc_modes(segment, jnp.asarray(last)),
-                             body.lengths(segment, jnp.asarray(last)))  # fmt: skip
-        s = rng.uniform(0.3, 0.9) * body.span(segment)
-        p, phi = _body_point_heading_jit(segment, free, s)
-        radius = rng.uniform(0.05, 0.15) * span
-        depth = rng.uniform(0.2, 0.8) * radius
-        center = np.asarray(p) + rng.choice([-1.0, 1.0]) * (radius - depth) * np.asarray(
-            _normal(phi)
-        )
-        obstacles = Obstacles.from_list([Circle(tuple(center), radius)])
-        if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
-            continue
-        drawn = [_witness_forces(rng, last, n_steps, max_force_step, force_max)
-                 for _ in range(paths)]  # fmt: skip
-        drawn = [w for w in drawn if w is not None]
-        if not drawn:
-            continue
+        last, obstacles, drawn = drawn
         rows = np.stack(drawn)
         qs, ok, last_sols = _follow_all(segment, rows, obstacles, rest, n_check, span)
         ramp = None  # the straight ramp to the last forces, followed once a schedule is kept

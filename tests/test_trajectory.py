@@ -288,6 +288,47 @@ def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
     assert dist.min() >= 0.05 - 1e-3
 
 
+@pytest.fixture(scope="module")
+def planted_behind():
+    from smoothcurve._scenarios import planted_trajectories
+
+    kw = dict(n_steps=STEPS, max_force_step=RATE, scene="behind", ramp_misses=True)
+    return planted_trajectories(1, seed=0, **kw)[0]
+
+
+def test_a_planted_behind_scene_is_missed_by_the_ramp_and_planned(planted_behind):
+    """The "behind" suite: the witness extends, then bends into a circle beside the straight
+    arm's line; the test's own statics follows it to the target, the straight ramp of the same
+    last forces lands elsewhere, and the planner's schedule is executable step by step."""
+    p = planted_behind
+    obstacles = p.problem.obstacles
+    assert obstacles.count == 1
+    center, radius = np.asarray(obstacles.centers[0]), float(obstacles.radii[0])
+    assert abs(center[1]) > radius  # beside the straight arm's line, clear of it
+    last = p.forces[-1]
+    via = p.forces[np.flatnonzero(np.ptp(p.forces, axis=1) == 0)[-1]]  # the last equal pair
+    assert via[0] > 0 and np.argmax(last - via) == (0 if center[1] < 0 else 1)  # bends to it
+    q = p.q[0]
+    for k in range(1, STEPS + 1):  # the witness
+        sol = sc.solve_statics(SEG, p.forces[k], p.problem.obstacles, q0=q)
+        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, k
+        q = np.asarray(sol.q)
+    np.testing.assert_allclose(sol.tip_pose, p.problem.target, atol=1e-9)
+    assert len(sol.contacts) == 1
+    q = p.q[0]
+    for k in range(1, STEPS + 1):  # the straight ramp
+        q = np.asarray(sc.solve_statics(SEG, last * k / STEPS, p.problem.obstacles, q0=q).q)
+    assert _deviation(q, p.q[-1]) > 1e-3 * SEG.L0
+    result = sc.plan_trajectory(p.problem, 0, STARTS, STEPS, max_force_step=RATE)
+    assert result.status == sc.TrajectoryStatus.SOLVED, result.message
+    for k in range(1, STEPS + 1):
+        sol = sc.solve_statics(SEG, result.forces[k], p.problem.obstacles, q0=result.q[k - 1])
+        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, (k, sol.reason)
+        assert _deviation(sol.q, result.q[k]) <= 1e-6 * float(SEG.L0), k
+    tip = np.asarray(sc.tip_pose(SEG, result.q[-1]))
+    assert np.linalg.norm(tip[:2] - np.asarray(p.problem.target[:2])) < 1e-3 * SEG.L0
+
+
 def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(free):
     from smoothcurve import _trajectory
 
