@@ -307,10 +307,10 @@ def main():
         f"Suite: {suite}. {a.starts} starts, {a.steps} steps, rate {a.rate:g} N per actuator a "
         "step, from rest. Naive ramp: the plan's final forces ramped linearly from zero, "
         "followed by the forward statics. Executable: the statics follows every step (within "
-        "1e-6 of the arm's length, stable). Run: solve and verify per target, after the first "
-        "target's compile, the plan's included; every median leaves out the first target (on the CPU a plan of 16 starts first, and the "
-        "full plan only when the ramp to its cheapest shape falls short). IPOPT gets the same "
-        "plan and its time does not include it.",
+        "1e-6 of the arm's length, stable). Run: solve and verify per target, the plan's "
+        "included (on the CPU a plan of 16 starts first, and the full plan only when the ramp "
+        "to its cheapest shape falls short). Every median leaves out the first target (ours "
+        "compiles there). IPOPT gets the same plan, and its time does not include it.",
         "",
     ]
     head = ("| suite | targets (drawn) | plan solved | executable schedules | naive ramp "
