@@ -411,17 +411,25 @@ _body_point_heading_jit = jit(lambda b, q, s: (body.point(b, q, s), body.heading
 def _witness_forces(rng, last, n_steps: int, rate: float, force_max: float):
     """A schedule rest -> a random via point -> ``last`` [N] in n_steps steps of at most
     ``rate`` per actuator, the via point drawn by rejection (None when no draw fits)."""
-    shape = last.shape
     for _ in range(200):
-        via = rng.uniform(0.0, force_max, shape)
-        legs = np.array([np.max(via), np.max(np.abs(last - via))])
-        k1 = int(np.clip(np.round(n_steps * legs[0] / legs.sum()), 1, n_steps - 1))
-        if max(legs[0] / k1, legs[1] / (n_steps - k1)) > rate:
-            continue
-        up = via * (np.arange(k1 + 1) / k1).reshape((-1,) + (1,) * len(shape))
-        t = (np.arange(1, n_steps - k1 + 1) / (n_steps - k1)).reshape((-1,) + (1,) * len(shape))
-        return np.concatenate([up, via + (last - via) * t])
+        schedule = _two_legs(rng.uniform(0.0, force_max, last.shape), last, n_steps, rate)
+        if schedule is not None:
+            return schedule
     return None
+
+
+def _two_legs(via, last, n_steps: int, rate: float):
+    """The schedule rest -> ``via`` -> ``last`` [N] in n_steps steps, each leg straight and its
+    steps split by the legs' L-inf lengths, (n_steps + 1, *shape); None when a step would move
+    an actuator by more than ``rate``."""
+    legs = np.array([np.max(via), np.max(np.abs(last - via))])
+    k1 = int(np.clip(np.round(n_steps * legs[0] / legs.sum()), 1, n_steps - 1))
+    if max(legs[0] / k1, legs[1] / (n_steps - k1)) > rate:
+        return None
+    col = (-1,) + (1,) * via.ndim
+    up = via * (np.arange(k1 + 1) / k1).reshape(col)
+    t = (np.arange(1, n_steps - k1 + 1) / (n_steps - k1)).reshape(col)
+    return np.concatenate([up, via + (last - via) * t])
 
 
 def _across(rng, segment, rest, n_steps, rate, force_max, span, paths):
@@ -458,13 +466,9 @@ def _behind(rng, segment, rest, n_steps, rate, force_max, span):
     via, last = extend.reshape(shape), (extend + bend.ravel()).reshape(shape)
     if np.max(last) > force_max:
         return None
-    legs = np.array([np.max(via), np.max(last - via)])
-    k1 = int(np.clip(np.round(n_steps * legs[0] / legs.sum()), 1, n_steps - 1))
-    if max(legs[0] / k1, legs[1] / (n_steps - k1)) > rate:
+    witness = _two_legs(via, last, n_steps, rate)
+    if witness is None:
         return None
-    grow = (np.arange(k1 + 1) / k1).reshape((-1,) + (1,) * len(shape))
-    t = (np.arange(1, n_steps - k1 + 1) / (n_steps - k1)).reshape((-1,) + (1,) * len(shape))
-    witness = np.concatenate([via * grow, via + (last - via) * t])
     radius = rng.uniform(0.05, 0.1) * span
     reach = float(np.sum(body.lengths(segment, jnp.asarray(via))))  # the extended arm [m]
     x = rng.uniform(0.5 * span, reach)
