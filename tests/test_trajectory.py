@@ -329,6 +329,13 @@ def test_a_planted_behind_scene_is_missed_by_the_ramp_and_planned(planted_behind
     assert np.linalg.norm(tip[:2] - np.asarray(p.problem.target[:2])) < 1e-3 * SEG.L0
 
 
+def test_a_planted_trajectory_refuses_an_unknown_scene():
+    from smoothcurve._scenarios import planted_trajectory
+
+    with pytest.raises(ValueError, match="scene must be 'across' or 'behind'"):
+        planted_trajectory(np.random.default_rng(0), SEG, scene="beside")
+
+
 def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(free):
     from smoothcurve import _trajectory
 
