@@ -45,7 +45,7 @@ from ._arm import Arm
 from ._basis import gauss_legendre01, legendre
 from ._energy import _normal
 from ._files import MODELS
-from ._jit import jit, quick
+from ._jit import device_array, jit, quick
 from ._obstacles import gap_of, gaps, normal_of
 from ._validate import is_concrete
 
@@ -383,9 +383,9 @@ def _contact_inputs(contacts):
     """Sorted (modules, c, f [N], obstacle) from (module, sigma, force, obstacle) tuples."""
     contacts = sorted(contacts, key=lambda k: (k[0], k[1]))
     modules = layout([k[0] for k in contacts])
-    c = jnp.asarray([k[1] for k in contacts], dtype=float)
-    f = jnp.asarray([k[2] for k in contacts], dtype=float)
-    idx = jnp.asarray([k[3] for k in contacts], dtype=jnp.int32)
+    c = device_array([k[1] for k in contacts], dtype=np.float64)
+    f = device_array([k[2] for k in contacts], dtype=np.float64)
+    idx = device_array([k[3] for k in contacts], dtype=np.int32)
     return modules, c, f, idx
 
 
@@ -415,7 +415,8 @@ def _finish(b, modules, x, obstacles, idx, fmax, fcmax, residual, in_bounds) -> 
     forces, Q, lo, hi, tip, rep, g = (
         np.asarray(v) for v in _run(_evaluate, modules, b, x, obstacles, idx, fmax, fcmax)
     )
-    c = np.asarray(_unpack(b, modules, x)[1])
+    x = np.asarray(x)
+    c = _unpack(b, modules, x)[1]
     pcs = Pieces(module=owner, sigma=np.stack([lo, hi], axis=1), alpha=Q[:, :-1], length=Q[:, -1])
     return Refined(
         forces=forces.reshape(M, 2),
@@ -464,24 +465,25 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     b = problem.segment
     M = body.n_modules(b)
     modules, c, f, idx = _contact_inputs(contacts)
-    fmax = jnp.broadcast_to(jnp.asarray(problem.force_max, dtype=jnp.float64), (M,))
-    fcmax = jnp.asarray(problem.contact_force_max, dtype=jnp.float64)
+    fmax = device_array(np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,)))
+    fcmax = device_array(problem.contact_force_max, dtype=np.float64)
     x0 = start_vector(b, modules, Q_global, forces, c, f, fmax, fcmax)
     free = np.ones(x0.shape[0], bool)
-    weights = jnp.asarray(problem.weights.Q, dtype=jnp.float64)
+    weights = device_array(problem.weights.Q, dtype=np.float64)
     for _ in range(2 * M + 1):
         x, res, _ = _run(
-            _solve_kernel, modules, b, x0, jnp.asarray(free), problem.obstacles, idx,
+            _solve_kernel, modules, b, x0, device_array(free), problem.obstacles, idx,
             problem.target, weights, fmax, fcmax,
         )  # fmt: skip
-        u = np.asarray(x[: 2 * M])
+        x = np.asarray(x)
+        u = x[: 2 * M]
         out = free[: 2 * M] & ((u < 0.0) | (u > 1.0))
         if not out.any():
             return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, True)
         free[: 2 * M] &= ~out
         x0 = np.array(x0)
         x0[: 2 * M] = np.where(out, np.clip(u, 0.0, 1.0), x0[: 2 * M])
-        x0 = jnp.asarray(x0)
+        x0 = device_array(x0)
     return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, False)
 
 
@@ -490,23 +492,12 @@ def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
     equilibrium ``Q_global`` with its active ``contacts`` (module, sigma, force [N], obstacle)."""
     M = body.n_modules(b)
     modules, c, f, idx = _contact_inputs(contacts)
-    fmax = jnp.ones(M, dtype=jnp.float64)
-    fcmax = jnp.asarray(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=jnp.float64)
-    x0 = start_vector(b, modules, Q_global, jnp.asarray(forces, dtype=float), c, f, fmax, fcmax)
-    free = jnp.asarray(np.arange(x0.shape[0]) >= 2 * M)
-    x, res, _ = _run(
-        _solve_kernel,
-        modules,
-        b,
-        x0,
-        free,
-        obstacles,
-        idx,
-        jnp.zeros(3, jnp.float64),
-        jnp.zeros(3, jnp.float64),
-        fmax,
-        fcmax,
-    )
+    fmax = device_array(np.ones(M))
+    fcmax = device_array(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=np.float64)
+    x0 = start_vector(b, modules, Q_global, device_array(forces, np.float64), c, f, fmax, fcmax)
+    free = device_array(np.arange(x0.shape[0]) >= 2 * M)
+    zero = device_array(np.zeros(3))
+    x, res, _ = _run(_solve_kernel, modules, b, x0, free, obstacles, idx, zero, zero, fmax, fcmax)
     return _finish(b, modules, x, obstacles, idx, fmax, fcmax, res, True)
 
 

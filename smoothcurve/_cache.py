@@ -40,7 +40,7 @@ from pathlib import Path
 import jax
 import jaxlib
 
-from ._jit import compiler_options
+from ._jit import compiler_options, device_array
 
 _MAGIC = b"smoothcurve-program-1\n"
 CACHE_MAX_BYTES = 4 * 2**30  # JAX's cache evicts its least recently used entries beyond this
@@ -133,7 +133,7 @@ def _flat_inputs(args):
     leaves, treedef = jax.tree_util.tree_flatten(args)
     impls = [jax.random.key_impl(x) if _is_key(x) else None for x in leaves]
     flat = [
-        jax.random.key_data(x) if impl is not None else jax.numpy.asarray(x)
+        jax.random.key_data(x) if impl is not None else device_array(x)
         for x, impl in zip(leaves, impls, strict=True)
     ]
     return flat, treedef, impls
@@ -260,7 +260,7 @@ def prefetch(fn, args, static: dict) -> None:
     leaves, treedef = jax.tree_util.tree_flatten(args)
     if any(_is_key(x) for x in leaves):
         return
-    flat = [x if isinstance(x, jax.ShapeDtypeStruct) else jax.numpy.asarray(x) for x in leaves]
+    flat = [x if isinstance(x, jax.ShapeDtypeStruct) else device_array(x) for x in leaves]
     impls = [None] * len(flat)
     program_key = _program_key(fn, static, flat, treedef, impls)
     global _worker

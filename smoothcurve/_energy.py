@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._basis import bending_weights
-from ._jit import jit
+from ._jit import device_array, jit
 from ._kinematics import _heading, _point_jacobian_closed
 from ._segment import Segment
 from ._validate import check_finite, check_q, check_sigma
@@ -101,7 +102,7 @@ def as_contacts(contacts):
 def as_loads(loads):
     """Normalise point loads to arrays (sigma (p,), [Fx, Fy] (p, 2) [N])."""
     if loads is None:
-        return jnp.zeros((0,)), jnp.zeros((0, 2))
+        return device_array(np.zeros((0,))), device_array(np.zeros((0, 2)))
     sigma, force = loads
     sigma = jnp.atleast_1d(check_sigma(sigma))
     force = jnp.asarray(force, dtype=float)

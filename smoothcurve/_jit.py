@@ -35,6 +35,7 @@ from __future__ import annotations
 import functools
 
 import jax
+import numpy as np
 from jax._src import core
 
 COMPILER_OPTIONS = {
@@ -83,3 +84,17 @@ def jit(fun=None, **kwargs):
     if fun is None:
         return functools.partial(jit, **kwargs)
     return _Jitted(fun, kwargs)
+
+
+def device_array(x, dtype=None):
+    """``jnp.asarray(x, dtype)``, for a concrete ``x`` without a compiled program: in jax 0.10
+    ``jnp.asarray`` of a NumPy array or list compiles a small program for each shape (10-60 ms
+    in a fresh process, repeat runs included), ``jax.device_put`` compiles none. A JAX array
+    of that dtype is returned as it is; Python scalars keep their weak type as in ``jnp``."""
+    if isinstance(x, core.Tracer):  # inside a trace: what jnp does
+        return jax.numpy.asarray(x, dtype=dtype)
+    if isinstance(x, jax.Array) and (dtype is None or x.dtype == dtype):
+        return x
+    if dtype is None and isinstance(x, (bool, int, float, complex)):
+        return jax.device_put(x)
+    return jax.device_put(np.asarray(x, dtype=dtype))

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._jit import jit
+from ._jit import device_array, jit
 from ._validate import check_finite, is_concrete
 
 KINDS = ("circle", "halfplane", "box", "polygon", "capsule")
@@ -257,11 +257,11 @@ class Obstacles:
             if normal is not None:
                 normals[i] = normal
         return cls(
-            jnp.asarray(np.reshape([r[1] for r in rows], (-1, 2))),
-            jnp.asarray(np.asarray([r[3] for r in rows], dtype=float)),
-            jnp.asarray(verts),
-            jnp.asarray(normals),
-            jnp.asarray(np.asarray([_CODE[r[0]] for r in rows], dtype=float)),
+            device_array(np.reshape(np.asarray([r[1] for r in rows], dtype=float), (-1, 2))),
+            device_array([r[3] for r in rows], np.float64),
+            device_array(verts),
+            device_array(normals),
+            device_array([_CODE[r[0]] for r in rows], np.float64),
         )
 
     @property
@@ -433,7 +433,7 @@ def check_base_outside(obstacles: Obstacles) -> None:
     """Refuse an obstacle that contains (or touches) the base of the arm (the origin)."""
     if obstacles.count == 0 or not is_concrete(obstacles):
         return
-    for i, g in enumerate(np.asarray(_gaps_jit(obstacles, jnp.zeros(2)))):
+    for i, g in enumerate(np.asarray(_gaps_jit(obstacles, np.zeros(2)))):
         if g <= 0:
             raise ValueError(
                 f"obstacle {i} ({obstacles.kind(i)}) contains the base of the arm at the origin "

@@ -7,10 +7,10 @@ import dataclasses
 import enum
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
+from ._jit import device_array
 from ._obstacles import Obstacles, _gaps_jit, check_base_outside, check_resolvable
 from ._tolerances import Tolerances
 from ._validate import check_finite, is_concrete
@@ -71,7 +71,7 @@ class PlanningProblem:
     def __post_init__(self):
         if not is_concrete((self.target, self.force_max, self.contact_force_max)):
             return  # rebuilt inside a trace (pytree unflatten): validated when it was made
-        target = jnp.asarray(self.target, dtype=float)
+        target = device_array(self.target, np.float64)
         if target.shape != (3,):
             raise ValueError(f"target must be [x, y, heading], got shape {target.shape}")
         check_finite("target", target)
@@ -86,7 +86,7 @@ class PlanningProblem:
                 f"shape {fmax.shape}"
             )
         if body.is_arm(seg):
-            object.__setattr__(self, "force_max", jnp.broadcast_to(fmax, (seg.M,)))
+            object.__setattr__(self, "force_max", device_array(np.broadcast_to(fmax, (seg.M,))))
         for name in ("force_max", "contact_force_max"):
             v = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(v)) or np.any(v <= 0):
@@ -99,16 +99,18 @@ class PlanningProblem:
         check_base_outside(self.obstacles)
         check_resolvable(self.obstacles, L0)
         if self.obstacles.count:
-            inside = np.asarray(_gaps_jit(self.obstacles, target[:2]))
+            tip = np.asarray(target)[:2]
+            inside = np.asarray(_gaps_jit(self.obstacles, tip))
             for i, g in enumerate(inside):
                 if g < -Tolerances().penetration * L0:  # on the surface is fine
                     raise ValueError(
-                        f"the target tip position ({float(target[0]):.4g}, {float(target[1]):.4g})"
+                        f"the target tip position ({tip[0]:.4g}, {tip[1]:.4g})"
                         f" m lies inside obstacle {i} ({-g:.3g} m deep): no arm can reach it"
                     )
         # the tip can be no farther than the longest length the actuators allow
-        L_max = float(jnp.sum(seg.L0 + 2.0 * self.force_max / seg.k_axial))
-        reach = float(jnp.linalg.norm(target[:2]))
+        L0s, k_axial = np.asarray(seg.L0), np.asarray(seg.k_axial)
+        L_max = float(np.sum(L0s + 2.0 * np.asarray(self.force_max) / k_axial))
+        reach = float(np.linalg.norm(np.asarray(target)[:2]))
         if reach > L_max:
             raise ValueError(
                 f"target is {reach:.4g} m from the base, farther than the longest length the "

@@ -54,7 +54,7 @@ import numpy as np
 from . import _body as body
 from . import _chain as chain
 from ._energy import _normal, as_loads
-from ._jit import jit
+from ._jit import device_array, jit
 from ._obstacles import (
     Obstacles,
     check_base_outside,
@@ -737,12 +737,12 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
                     f"q0 holds {q0.shape[0]} guesses for {forces.shape[0]} forces: give one "
                     "guess for all, or one per row of forces"
                 )
-            alpha0 = np.stack([np.asarray(body.alpha_of(segment, check(segment, qi))) for qi in q0])
+            alpha0 = np.stack([body.alpha_of(segment, np.asarray(check(segment, qi))) for qi in q0])
         else:
-            alpha0 = np.asarray(body.alpha_of(segment, check(segment, q0)))
+            alpha0 = body.alpha_of(segment, np.asarray(check(segment, q0)))
             if batched:
                 alpha0 = np.broadcast_to(alpha0, (forces.shape[0], alpha0.shape[0]))
-    return jnp.asarray(forces), obstacles, ls, lf, jnp.asarray(alpha0)
+    return device_array(forces), obstacles, ls, lf, device_array(alpha0)
 
 
 def _arc_modes(seg, forces):

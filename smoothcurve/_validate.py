@@ -9,6 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._jit import device_array
+
 
 def is_concrete(x) -> bool:
     """True when every leaf of x is a concrete number or array, so its values can be checked.
@@ -40,15 +42,15 @@ def check_positive(name: str, value) -> None:
 
 def check_q(seg, q):
     """q must be a float vector [alpha_1 .. alpha_n, L] with L > 0; returns it as an array."""
-    q = jnp.asarray(q, dtype=float)
+    q = device_array(q, np.float64)
     n = seg.n_modes
     if q.shape != (n + 1,):
         raise ValueError(
             f"q must have shape ({n + 1},) = [alpha_1..alpha_{n}, L] for n_modes={n}, got {q.shape}"
         )
     check_finite("q", q)
-    if is_concrete(q) and float(q[-1]) <= 0.0:
-        raise ValueError(f"the length q[-1] = L must be > 0, got {float(q[-1])!r}")
+    if is_concrete(q) and float(np.asarray(q)[-1]) <= 0.0:
+        raise ValueError(f"the length q[-1] = L must be > 0, got {float(np.asarray(q)[-1])!r}")
     return q
 
 

@@ -175,13 +175,15 @@ def _cmd_plan(args) -> int:
         + (f" (contact-adapted refinement {result.refine_s:.2f} s)" if result.refine_s else "")
         + f"; verify {result.verify_s:.2f} s"
     )
-    out = result.to_dict()
     if area is not None:
-        lines, out["pressures"] = _pressures(
+        lines, pressures = _pressures(
             result.forces, area, settings["units"], n_modules(problem.segment)
         )
         print("\n".join(lines))
-    if args.json:
+    if args.json:  # the backbone points of to_dict cost a program run: only when asked for
+        out = result.to_dict()
+        if area is not None:
+            out["pressures"] = pressures
         _write_json(args.json, out)
     if args.plot:
 
