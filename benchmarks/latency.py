@@ -1,8 +1,8 @@
 """Wall time of one-off CLI runs (issue 15): ``smoothcurve plan`` on the built-in examples, first
 (empty compilation cache) and repeat (warm cache), beside IPOPT's one-off run of the same problem.
 
-    python benchmarks/latency.py [--starts 64] [--cases rod,n3,n6,n12,arm3] [--no-ipopt]
-        [--against REV]
+    python benchmarks/latency.py [--starts 64] [--cases rod,n3,n6,n12,arm3] [--runs 3]
+        [--no-ipopt] [--against REV]
 
 Cases: ``rod``, the default example ``on_the_rod`` (planned with the default, contact-adapted
 model, issue 19); the report's example ``behind_obstacle`` (the global model) at n_modes 3 (as
@@ -11,15 +11,17 @@ shipped), 6 and 12 (the same file with ``n_modes`` changed); the three-module ex
 (``smoothcurve/_shipped.py``), so their first run traces nothing, and ``n3`` shares the rod's
 planner and statics; each of the three also gets a first run with those ignored
 (``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"), the one to compare n_modes 6 and 12 with.
-Each run is a fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary
-folder, so the first run compiles everything); the split comes from the CLI's own "where the
-time went" line. IPOPT: a fresh process that imports JAX and CasADi, makes the same starts and
-runs IPOPT (``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them one after
-another, as a user without smoothcurve's planner would. ``--against REV`` also runs the same
-first and repeat runs of every case with the package of git revision REV (a temporary worktree),
-in the same session, for a before/after on the same machine state. Writes
-``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``; another
-``--cases`` list writes ``latency_<cases>.md``)."""
+Each run is a fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder,
+so the first run compiles everything); the split comes from the CLI's own "where the time went"
+line. Timings on shared cores vary by 10-30% from run to run, so each first and repeat run is made
+``--runs`` times (each time with a new cache folder): the table gives the median, the range, and the
+split of the run nearest the median. IPOPT: a fresh process that imports JAX and CasADi, makes the
+same starts and runs IPOPT (``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them
+one after another, as a user without smoothcurve's planner would. ``--against REV`` also runs the
+same first and repeat runs of every case with the package of git revision REV (a temporary
+worktree), in the same session, for a before/after on the same machine state. Writes
+``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``; another ``--cases``
+list writes ``latency_<cases>.md``)."""
 
 from __future__ import annotations
 
@@ -75,6 +77,19 @@ def first_and_repeat(path, starts, cache, source=None, runs=("first", "repeat"),
     return rows
 
 
+def median_rows(runs: list[list[tuple]]) -> list[tuple]:
+    """One row per label from ``runs`` (each a list of first_and_repeat rows): the median wall
+    time with its range, and the exit code, status and split of the run nearest the median."""
+    out = []
+    for rows in zip(*runs, strict=True):
+        walls = sorted(r[1] for r in rows)
+        median = walls[len(walls) // 2]
+        near = min(rows, key=lambda r: abs(r[1] - median))
+        spread = f" ({walls[0]:.1f}-{walls[-1]:.1f})" if len(walls) > 1 else ""
+        out.append((near[0], f"{median:.1f}{spread}", *near[2:]))
+    return out
+
+
 def problem_file(case: str, folder: Path, examples: Path = EXAMPLES) -> Path:
     """The TOML of a case: a shipped example, or the one-module example with n_modes changed
     (from ``examples``, the package's examples folder)."""
@@ -118,6 +133,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--cases", default=CASES)
+    ap.add_argument("--runs", type=int, default=3, help="first and repeat runs of each case")
     ap.add_argument("--no-ipopt", action="store_true")
     ap.add_argument("--against", metavar="REV", help="also time the example with revision REV")
     args = ap.parse_args()
@@ -126,13 +142,16 @@ def main():
         tmp = Path(tmp)
         for case in args.cases.split(","):
             path = problem_file(case, tmp)
-            for row in first_and_repeat(path, args.starts, tmp / f"cache-{case}"):
-                rows.append((case, *row))
+            runs = [
+                first_and_repeat(path, args.starts, tmp / f"cache-{case}-{r}")
+                for r in range(args.runs)
+            ]
+            rows += [(case, *row) for row in median_rows(runs)]
             if case in SHIPPED_CASES:  # the same first run without the package's programs
-                runs = ("first, nothing shipped",)
+                labels = ("first, nothing shipped",)
                 cache = tmp / f"cache-{case}-unshipped"
-                for row in first_and_repeat(path, args.starts, cache, runs=runs, shipped=False):
-                    rows.append((case, *row))
+                run = first_and_repeat(path, args.starts, cache, runs=labels, shipped=False)
+                rows += [(case, *row) for row in median_rows([run])]
             if not args.no_ipopt and case not in ("arm3", "rod"):
                 wall, code, text = run(
                     [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ
@@ -142,7 +161,7 @@ def main():
                     (
                         case,
                         f"IPOPT, {IPOPT_STARTS} starts",
-                        wall,
+                        f"{wall:.1f}",
                         code,
                         "",
                         line.group(0) if line else text.strip().splitlines()[-1],
@@ -159,18 +178,20 @@ def main():
             try:
                 for case in args.cases.split(","):
                     example = problem_file(case, tree, tree / "smoothcurve" / "examples")
-                    cache = tmp / f"cache-against-{case}"
-                    for row in first_and_repeat(example, args.starts, cache, tree):
-                        rows.append((f"{case}, against {args.against}", *row))
+                    runs = [
+                        first_and_repeat(example, args.starts, tmp / f"against-{case}-{r}", tree)
+                        for r in range(args.runs)
+                    ]
+                    rows += [(f"{case}, against {args.against}", *row) for row in median_rows(runs)]
             finally:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
         env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp / "cache-n3"))
         wall, code, _ = run(CLI + ["plan", "--example", "--json", "/nonexistent/x.json"], env)
-        rows.append(("", "bad output path (refused)", wall, code, "", ""))
+        rows.append(("", "bad output path (refused)", f"{wall:.1f}", code, "", ""))
         wall, code, _ = run(CLI + ["--help"], env)
-        rows.append(("", "--help", wall, code, "", ""))
+        rows.append(("", "--help", f"{wall:.1f}", code, "", ""))
         wall, code, _ = run([sys.executable, "-c", "import smoothcurve, jax"], env)
-        rows.append(("", "import smoothcurve and jax", wall, code, "", ""))
+        rows.append(("", "import smoothcurve and jax", f"{wall:.1f}", code, "", ""))
     names = {
         "n3": "example, n_modes 3",
         "n6": "example, n_modes 6",
@@ -184,13 +205,13 @@ def main():
         "",
         f"Machine: {machine()}. Command: `{command}`. "
         "Wall time of a fresh process each, imports included; first = empty cache folder, "
-        "repeat = the same folder again.",
+        f"repeat = the same folder again; median of {args.runs} (range), each with a new folder.",
         "",
         "| problem | run | wall [s] | exit code | status | where the time went (the CLI's line) |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
     lines += [
-        f"| {names.get(case, case)} | {label} | {wall:.1f} | {code} | {status} | {split} |"
+        f"| {names.get(case, case)} | {label} | {wall} | {code} | {status} | {split} |"
         for case, label, wall, code, status, split in rows
     ]
     name = "latency" if args.cases == CASES else "latency_" + args.cases.replace(",", "-")

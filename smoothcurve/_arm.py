@@ -8,8 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._jit import device_array
 from ._segment import Segment
-from ._validate import is_concrete
+from ._validate import array_module, is_concrete
 
 _PARAMETERS = ("EI", "k_axial", "L0", "d")
 
@@ -68,7 +69,7 @@ class Arm:
                     raise ValueError(
                         f"Arm module {j + 1}: {name} must be a finite positive number, got {x!r}"
                     )
-            object.__setattr__(self, name, jnp.asarray(v))
+            object.__setattr__(self, name, device_array(v))
 
     @classmethod
     def from_segments(cls, segments) -> Arm:
@@ -95,7 +96,7 @@ class Arm:
         if len(segments) == 1 and segments[0].follower_force:
             raise ValueError("follower_force=True is built for a Segment; use the Segment itself")
         return cls(
-            **{f: jnp.asarray([getattr(s, f) for s in segments]) for f in _PARAMETERS},
+            **{f: np.asarray([getattr(s, f) for s in segments], float) for f in _PARAMETERS},
             n_modes=segments[0].n_modes,
             n_nodes=segments[0].n_nodes,
         )
@@ -134,8 +135,9 @@ class Arm:
 
         s = M is the tip (module M - 1, sigma 1); an integer s < M is the base of that module.
         """
-        s = jnp.asarray(s, dtype=float)
-        j = jnp.clip(jnp.floor(s), 0, self.M - 1).astype(jnp.int32)
+        xp = array_module(s)
+        s = xp.asarray(s, dtype=float)
+        j = xp.clip(xp.floor(s), 0, self.M - 1).astype(xp.int32)
         return j, s - j
 
     def replace(self, **changes) -> Arm:

@@ -18,6 +18,12 @@ from . import _kinematics as seg_kin
 from ._arm import Arm
 from ._basis import bending_weights
 from ._segment import Segment
+from ._validate import array_module
+
+
+def _on_values(x):
+    """x as a NumPy array when concrete (its reductions then compile nothing), else as is."""
+    return array_module(x).asarray(x)
 
 
 def is_arm(body) -> bool:
@@ -49,12 +55,12 @@ def force_shape(body) -> tuple:
 
 def length_scale(body):
     """The arm's rest length [m]: L0, or the sum of the modules' L0."""
-    return jnp.sum(body.L0) if is_arm(body) else body.L0
+    return _on_values(body.L0).sum() if is_arm(body) else body.L0
 
 
 def stiffness_scale(body):
     """EI [N m^2], or the largest module EI: with length_scale, the unit of the verdicts."""
-    return jnp.max(body.EI) if is_arm(body) else body.EI
+    return _on_values(body.EI).max() if is_arm(body) else body.EI
 
 
 def moment_scale(body):

@@ -52,7 +52,9 @@ _memory: dict = {}  # program key -> compiled program, for this process
 _pending: dict = {}  # program key -> future of a program that prefetch() is building
 _lock = threading.Lock()
 _queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, built one at a time
-_worker = None  # the background thread that builds them, started on first use
+WORKERS = 2  # background threads that build them, started on first use: the planner in one,
+# the programs of its answer in the other, while the caller makes the starts
+_workers: list = []
 # counts, for tests and the CLI: "loaded" from the cache folder, "shipped" from the package
 stats = {"traced": 0, "loaded": 0, "shipped": 0, "rebuilt": 0}
 SHIPPED = Path(__file__).parent / "_programs"  # the built-in examples' programs (docstring)
@@ -252,26 +254,27 @@ def clear_programs() -> None:
 
 
 def prefetch(fn, args, static: dict) -> None:
-    """Start building the program that ``compiled(fn, args, static)`` will ask for, on a
-    background thread, so that its tracing and XLA compile overlap the caller's other work
-    (XLA's CPU compile of one program keeps the cores only partly busy). ``args`` may hold
-    ``jax.ShapeDtypeStruct`` leaves: only shapes and dtypes count. Nothing happens when the
-    program is built or being built."""
+    """Start building the program that ``compiled(fn, args, static)`` will ask for, on one of
+    ``WORKERS`` background threads (in the order asked), so that its tracing and XLA compile
+    overlap the caller's other work (XLA's CPU compile of one program keeps the cores only
+    partly busy). ``args`` may hold ``jax.ShapeDtypeStruct`` leaves: only shapes and dtypes
+    count. Nothing happens when the program is built or being built."""
     leaves, treedef = jax.tree_util.tree_flatten(args)
     if any(_is_key(x) for x in leaves):
         return
     flat = [x if isinstance(x, jax.ShapeDtypeStruct) else device_array(x) for x in leaves]
     impls = [None] * len(flat)
     program_key = _program_key(fn, static, flat, treedef, impls)
-    global _worker
     with _lock:
         if program_key in _memory or program_key in _pending:
             return
         future = _pending[program_key] = concurrent.futures.Future()
         _queue.put((future, (fn, static, treedef, impls, flat, program_key)))
-        if _worker is None:  # a daemon: a process never waits at exit for a program unused
-            _worker = threading.Thread(target=_serve, name="smoothcurve-jit", daemon=True)
-            _worker.start()
+        if len(_workers) < min(WORKERS, len(_pending)):  # daemons: a process never waits at
+            # exit for a program unused
+            worker = threading.Thread(target=_serve, name="smoothcurve-jit", daemon=True)
+            worker.start()
+            _workers.append(worker)
 
 
 def _serve():

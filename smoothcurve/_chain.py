@@ -19,7 +19,7 @@ from . import _kinematics as seg_kin
 from ._arm import Arm, proto
 from ._basis import bending_weights
 from ._energy import _normal
-from ._jit import jit
+from ._jit import device_array, jit
 from ._segment import Segment
 from ._validate import check_finite, is_concrete
 
@@ -172,7 +172,7 @@ _length_residual_jit = jit(_length_residual)
 
 def check_Q(arm: Arm, Q):
     """Q must be (M, n_modes + 1), finite, every length > 0; returns it as an array."""
-    Q = jnp.asarray(Q, dtype=float)
+    Q = device_array(Q, np.float64)
     shape = (arm.M, arm.n_modes + 1)
     if Q.shape != shape:
         raise ValueError(
@@ -181,11 +181,12 @@ def check_Q(arm: Arm, Q):
         )
     check_finite("Q", Q)
     if is_concrete(Q):
-        bad = np.flatnonzero(np.asarray(Q[:, -1]) <= 0.0)
+        lengths = np.asarray(Q)[:, -1]
+        bad = np.flatnonzero(lengths <= 0.0)
         if bad.size:
             raise ValueError(
                 f"module {int(bad[0]) + 1}: the length Q[{int(bad[0])}, -1] = L must be > 0, "
-                f"got {float(Q[bad[0], -1])!r}"
+                f"got {float(lengths[bad[0]])!r}"
             )
     return Q
 
@@ -217,7 +218,8 @@ def check_forces(arm: Arm, forces):
 
 def _as_points(arm: Arm, pairs, what: str, width: int | None):
     if pairs is None:
-        return jnp.zeros((0,)), jnp.zeros((0,) if width is None else (0, width))
+        empty = np.zeros((0,) if width is None else (0, width))
+        return device_array(np.zeros((0,))), device_array(empty)
     s, value = pairs
     s = jnp.atleast_1d(check_s(arm, s))
     value = jnp.asarray(value, dtype=float)

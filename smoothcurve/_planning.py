@@ -853,15 +853,17 @@ def plan(
     _check_chunk(chunk)
     key = jax.random.key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
-    if len(devices) == 1:  # what the answer will need compiles in a background thread meanwhile,
-        # in the order it is needed: the refinement right after the starts, the statics last
+    options = _default_options(options, contact, problem)
+    static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
+    if len(devices) == 1:  # what the plan needs compiles in background threads meanwhile, in
+        # the order it is needed: the planner while this thread makes the starts, then the
+        # refinement, the statics last
+        _prefetch_planner(problem, static)
         if model == _adapted.MODEL and contact:
             _adapted.prefetch(problem)
         if verify:
             prefetch_verify(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
-    options = _default_options(options, contact, problem)
-    static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
     if len(devices) == 1:
         starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static)
     else:
@@ -1093,6 +1095,17 @@ def _problem_keys(key, n_problems: int) -> list:
     return [jax.random.fold_in(key, i) for i in range(n_problems)]
 
 
+def _prefetch_planner(problem: PlanningProblem, static: dict) -> None:
+    """Start building the CPU planner program that :func:`_run` will ask for (one block of
+    starts, whatever their number), before the starts exist: only their shape counts."""
+    if jax.default_backend() != "cpu":
+        return
+    M, m = body.n_modules(problem.segment), problem.n_contacts
+    n_z = 2 * M + 3 * m + M * problem.segment.n_modes  # u, f, c, y, alpha: _random_starts
+    block = jax.ShapeDtypeStruct((START_BLOCK, n_z), jnp.float64)
+    _cache.prefetch(_plan_batch_jit, (problem, block), dict(static, chunk=START_CHUNK))
+
+
 def _timed_starts(problems, keys, n_starts, contact):
     """Every problem's starts, and the seconds spent compiling (or loading) and making them."""
     t0 = time.perf_counter()
@@ -1150,7 +1163,7 @@ def _run(fn, fixed, rows, static, block: int = START_BLOCK):
     blocks = [rows]
     if jax.default_backend() == "cpu":
         static = dict(static, chunk=START_CHUNK)  # no effect on the CPU program: share it
-        padded, _ = pad_rows(rows, block)
+        padded, _ = pad_rows(jax.tree.map(np.asarray, rows), block)  # NumPy slices: no programs
         k = jax.tree.leaves(padded)[0].shape[0] // block
         blocks = [
             jax.tree.map(lambda a, i=i: a[i * block : (i + 1) * block], padded) for i in range(k)

@@ -20,6 +20,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
 from ._jit import jit
+from ._validate import array_module
 
 AXIS = "batch"
 _programs: dict = {}  # (fn, static, devices, shapes) -> compiled program, for this process
@@ -55,8 +56,9 @@ def pad_rows(tree, multiple: int):
         return tree, n
 
     def pad(a):
-        a = jnp.asarray(a)
-        return jnp.concatenate([a, jnp.broadcast_to(a[:1], (extra, *a.shape[1:]))])
+        xp = array_module(a)
+        a = xp.asarray(a)
+        return xp.concatenate([a, xp.broadcast_to(a[:1], (extra, *a.shape[1:]))])
 
     return jax.tree.map(pad, tree), n
 

@@ -25,6 +25,13 @@ def is_concrete(x) -> bool:
     )
 
 
+def array_module(*xs):
+    """NumPy for concrete input, else ``jax.numpy``: a check or a conversion of concrete values
+    in NumPy compiles no XLA program (each ``jnp`` operation on concrete arrays compiles one,
+    10-30 ms apiece in a fresh process)."""
+    return np if is_concrete(xs) else jnp
+
+
 def check_finite(name: str, x) -> None:
     """Raise ValueError naming ``name`` if a concrete x holds NaN or infinity."""
     if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):

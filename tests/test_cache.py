@@ -343,3 +343,48 @@ def test_a_process_that_exits_while_a_program_is_prefetched_exits_cleanly():
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "done"
     assert "terminate called" not in out.stderr
+
+
+def test_device_array_is_jnp_asarray_without_a_compiled_program():
+    """Issue 15: ``jnp.asarray`` of a NumPy array or list compiles (and a repeat run loads) a
+    small XLA program per shape; the package's concrete inputs go through ``device_array``,
+    which gives the same array (dtype, weak type, values) and neither traces nor compiles."""
+    import jax.numpy as jnp
+    from jax._src import monitoring
+
+    from smoothcurve._jit import device_array
+
+    events = []
+
+    def listener(event, duration, **kwargs):
+        if event.startswith("/jax/core/compile/"):
+            events.append(event)
+
+    cases = [
+        (1.5, None),
+        (7, None),
+        (True, None),
+        (np.float64(0.25), None),
+        (np.int32(3), None),
+        (np.linspace(0.0, 1.0, 13).reshape(13, 1) + 0.5, None),
+        (np.arange(11, dtype=np.int32), None),
+        ([[1.0, 2.0, 3.0]] * 3, None),
+        ([4, 5, 6, 7, 8, 9, 10], None),
+        ([1, 2, 3, 4, 5], np.float64),
+        (np.ones(17, np.float32), np.float64),
+        (np.ones(19, bool), None),
+    ]
+    monitoring.register_event_duration_secs_listener(listener)
+    try:
+        for x, dtype in cases:
+            got = device_array(x, dtype)
+            assert events == [], (x, events)
+            want = jnp.asarray(x, dtype=dtype)
+            events.clear()
+            assert (got.dtype, got.weak_type, got.shape) == (want.dtype, want.weak_type, want.shape)
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+        same = jnp.arange(3.0)
+        events.clear()
+        assert device_array(same) is same and events == []
+    finally:
+        monitoring.unregister_event_duration_listener(listener)
