@@ -91,8 +91,8 @@ def device_array(x, dtype=None):
     ``jnp.asarray`` of a NumPy array or list compiles a small program for each shape (10-60 ms
     in a fresh process, repeat runs included), ``jax.device_put`` compiles none. A JAX array
     of that dtype is returned as it is; Python scalars keep their weak type as in ``jnp``."""
-    if isinstance(x, core.Tracer):  # inside a trace: what jnp does
-        return jax.numpy.asarray(x, dtype=dtype)
+    if any(isinstance(leaf, core.Tracer) for leaf in jax.tree_util.tree_leaves(x)):
+        return jax.numpy.asarray(x, dtype=dtype)  # inside a trace: what jnp does
     if isinstance(x, jax.Array) and (dtype is None or x.dtype == dtype):
         return x
     if dtype is None and isinstance(x, (bool, int, float, complex)):

@@ -109,7 +109,8 @@ class PlanningProblem:
                     )
         # the tip can be no farther than the longest length the actuators allow
         L0s, k_axial = np.asarray(seg.L0), np.asarray(seg.k_axial)
-        L_max = float(np.sum(L0s + 2.0 * np.asarray(self.force_max) / k_axial))
+        with np.errstate(over="ignore", divide="ignore"):  # a tiny k_axial: no length limit
+            L_max = float(np.sum(L0s + 2.0 * np.asarray(self.force_max) / k_axial))
         reach = float(np.linalg.norm(np.asarray(target)[:2]))
         if reach > L_max:
             raise ValueError(
