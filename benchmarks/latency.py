@@ -150,8 +150,8 @@ def main():
             if case in SHIPPED_CASES:  # the same first run without the package's programs
                 labels = ("first, nothing shipped",)
                 cache = tmp / f"cache-{case}-unshipped"
-                run = first_and_repeat(path, args.starts, cache, runs=labels, shipped=False)
-                rows += [(case, *row) for row in median_rows([run])]
+                unshipped = first_and_repeat(path, args.starts, cache, runs=labels, shipped=False)
+                rows += [(case, *row) for row in median_rows([unshipped])]
             if not args.no_ipopt and case not in ("arm3", "rod"):
                 wall, code, text = run(
                     [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ
