@@ -170,7 +170,7 @@ def _cmd_plan(args) -> int:
         f"where the time went: JAX import and problem {setup_s:.2f} s; programs (planner, "
         f"starts, statics): trace and lower {_cache.seconds['trace']:.2f} s, XLA "
         f"{_cache.seconds['xla']:.2f} s (within compile and verify, summed over the main and "
-        "the background compile thread); solve "
+        "the background compile threads); solve "
         f"{result.solve_s:.2f} s"
         + (f" (contact-adapted refinement {result.refine_s:.2f} s)" if result.refine_s else "")
         + f"; verify {result.verify_s:.2f} s"
