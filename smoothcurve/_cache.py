@@ -51,7 +51,7 @@ MIN_COMPILE_S = 0.03
 _memory: dict = {}  # program key -> compiled program, for this process
 _pending: dict = {}  # program key -> future of a program that prefetch() is building
 _lock = threading.Lock()
-_queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, built one at a time
+_queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, in the order asked
 WORKERS = 2  # background threads that build them, started on first use: the planner in one,
 # the programs of its answer in the other, while the caller makes the starts
 _workers: list = []
