@@ -45,7 +45,7 @@ from ._arm import Arm
 from ._basis import gauss_legendre01, legendre
 from ._energy import _normal
 from ._files import MODELS
-from ._jit import device_array, jit, quick
+from ._jit import jit, quick
 from ._obstacles import gap_of, gaps, normal_of
 from ._validate import is_concrete
 
@@ -383,9 +383,9 @@ def _contact_inputs(contacts):
     """Sorted (modules, c, f [N], obstacle) from (module, sigma, force, obstacle) tuples."""
     contacts = sorted(contacts, key=lambda k: (k[0], k[1]))
     modules = layout([k[0] for k in contacts])
-    c = device_array([k[1] for k in contacts], dtype=np.float64)
-    f = device_array([k[2] for k in contacts], dtype=np.float64)
-    idx = device_array([k[3] for k in contacts], dtype=np.int32)
+    c = np.asarray([k[1] for k in contacts], dtype=np.float64)
+    f = np.asarray([k[2] for k in contacts], dtype=np.float64)
+    idx = np.asarray([k[3] for k in contacts], dtype=np.int32)
     return modules, c, f, idx
 
 
@@ -465,14 +465,14 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     b = problem.segment
     M = body.n_modules(b)
     modules, c, f, idx = _contact_inputs(contacts)
-    fmax = device_array(np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,)))
-    fcmax = device_array(problem.contact_force_max, dtype=np.float64)
+    fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
+    fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
     x0 = start_vector(b, modules, Q_global, forces, c, f, fmax, fcmax)
     free = np.ones(x0.shape[0], bool)
-    weights = device_array(problem.weights.Q, dtype=np.float64)
+    weights = np.asarray(problem.weights.Q, dtype=np.float64)
     for _ in range(2 * M + 1):
         x, res, _ = _run(
-            _solve_kernel, modules, b, x0, device_array(free), problem.obstacles, idx,
+            _solve_kernel, modules, b, x0, free, problem.obstacles, idx,
             problem.target, weights, fmax, fcmax,
         )  # fmt: skip
         x = np.asarray(x)
@@ -483,7 +483,6 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
         free[: 2 * M] &= ~out
         x0 = np.array(x0)
         x0[: 2 * M] = np.where(out, np.clip(u, 0.0, 1.0), x0[: 2 * M])
-        x0 = device_array(x0)
     return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, False)
 
 
@@ -492,11 +491,11 @@ def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
     equilibrium ``Q_global`` with its active ``contacts`` (module, sigma, force [N], obstacle)."""
     M = body.n_modules(b)
     modules, c, f, idx = _contact_inputs(contacts)
-    fmax = device_array(np.ones(M))
-    fcmax = device_array(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=np.float64)
-    x0 = start_vector(b, modules, Q_global, device_array(forces, np.float64), c, f, fmax, fcmax)
-    free = device_array(np.arange(x0.shape[0]) >= 2 * M)
-    zero = device_array(np.zeros(3))
+    fmax = np.ones(M)
+    fcmax = np.asarray(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=np.float64)
+    x0 = start_vector(b, modules, Q_global, np.asarray(forces, np.float64), c, f, fmax, fcmax)
+    free = np.arange(x0.shape[0]) >= 2 * M
+    zero = np.zeros(3)
     x, res, _ = _run(_solve_kernel, modules, b, x0, free, obstacles, idx, zero, zero, fmax, fcmax)
     return _finish(b, modules, x, obstacles, idx, fmax, fcmax, res, True)
 

@@ -14,7 +14,6 @@ import numpy as np
 from . import _adapted
 from . import _body as body
 from . import _chain as chain
-from ._jit import device_array
 from ._kinematics import _backbone_jit, _tip_pose_jit
 
 BACKBONE_POINTS = 201  # per module
@@ -65,8 +64,8 @@ def module_rows(b, q, forces):
     """(Q (M, n + 1), forces (M, 2), module tip poses (M, 3)) as numpy arrays."""
     q, forces = np.asarray(q, dtype=float), np.asarray(forces, dtype=float)
     if not body.is_arm(b):
-        return q[None], forces[None], np.asarray(_tip_pose_jit(b, device_array(q)))[None]
-    _, _, p_tip, theta_tip = chain._frames_jit(b, device_array(q))
+        return q[None], forces[None], np.asarray(_tip_pose_jit(b, q))[None]
+    _, _, p_tip, theta_tip = chain._frames_jit(b, q)
     return q, forces.reshape(b.M, 2), np.column_stack([np.asarray(p_tip), np.asarray(theta_tip)])
 
 

@@ -1100,8 +1100,7 @@ def _prefetch_planner(problem: PlanningProblem, static: dict) -> None:
     starts, whatever their number), before the starts exist: only their shape counts."""
     if jax.default_backend() != "cpu":
         return
-    M, m = body.n_modules(problem.segment), problem.n_contacts
-    n_z = 2 * M + 3 * m + M * problem.segment.n_modes  # u, f, c, y, alpha: _random_starts
+    n_z = _n_forces(problem) + 3 * problem.n_contacts + body.n_alpha(problem.segment)  # _unpack
     block = jax.ShapeDtypeStruct((START_BLOCK, n_z), jnp.float64)
     _cache.prefetch(_plan_batch_jit, (problem, block), dict(static, chunk=START_CHUNK))
 

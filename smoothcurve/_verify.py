@@ -18,7 +18,7 @@ import numpy as np
 from . import _adapted, _cache
 from . import _body as body
 from ._files import one_line
-from ._jit import device_array, jit, quick
+from ._jit import jit, quick
 from ._output import contact_json, locate, module_rows
 from ._statics import (
     TOL,
@@ -218,9 +218,9 @@ def _plan_guess(plan_result, L, EI):
     from .reference import Contact as RodContact
     from .reference import RodSolution
 
-    seg, q = plan_result.problem.segment, device_array(plan_result.q)
+    seg, q = plan_result.problem.segment, np.asarray(plan_result.q)
     starts = np.concatenate([[0.0], np.cumsum(L)[:-1]])
-    s = device_array([k.s for k in plan_result.contacts], np.float64)
+    s = np.asarray([k.s for k in plan_result.contacts], np.float64)
     points, headings, kappa0 = map(np.asarray, _guess_geometry(seg, q, s))
     contacts = [
         RodContact(
@@ -298,9 +298,9 @@ def verify_many(
 
     def run(members, warm):
         rs = [plan_results[i] for i in members]
-        forces = device_array(np.stack([r.forces for r in rs]))
-        alpha0 = device_array(
-            np.stack([np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in rs])
+        forces = np.stack([r.forces for r in rs])
+        alpha0 = np.stack(
+            [np.asarray(body.alpha_of(r.problem.segment, np.asarray(r.q))) for r in rs]
         )
         hints = tuple(np.stack(h) for h in zip(*(_contact_hint(r) for r in rs), strict=True))
         args, static = _many_args([r.problem for r in rs], forces, alpha0, hints, n_check, warm)
@@ -329,7 +329,7 @@ def _many_args(problems, forces, alpha0, hints, n_check, warm):
     """(args, static) of ``_statics_many_jit`` for these problems (one static shape): their
     segments and obstacles stacked, leaf by leaf."""
     flat = [jax.tree.flatten((p.segment, p.obstacles)) for p in problems]
-    leaves = [device_array(np.stack(column)) for column in zip(*(f[0] for f in flat), strict=True)]
+    leaves = [np.stack(column) for column in zip(*(f[0] for f in flat), strict=True)]
     return (leaves, forces, alpha0, hints), dict(treedef=flat[0][1], n_check=n_check, warm=warm)
 
 

@@ -388,3 +388,30 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
         assert device_array(same) is same and events == []
     finally:
         monitoring.unregister_event_duration_listener(listener)
+
+
+def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
+    """``plan`` asks the background for its planner before the starts exist
+    (``_prefetch_planner``, from the problem's shape alone); that must be the very program
+    ``_run`` then asks for, so the planner is built once per shape, not once more beside it."""
+    import jax
+
+    import smoothcurve as sc
+    from smoothcurve import _cache, _planning
+    from smoothcurve._config import example_path
+
+    built = []
+    build = _cache._build
+
+    def counting(fn, *args):
+        built.append(fn.__name__)
+        return build(fn, *args)
+
+    monkeypatch.setattr(_cache, "_build", counting)
+    for name in ("on_the_rod", "three_modules"):
+        problem, _ = sc.load_problem(example_path(name))
+        _cache.clear_programs()
+        built.clear()
+        result = _planning.plan(problem, jax.random.key(0), 16, model="global", verify=False)
+        assert built.count("_plan_batch") == 1, (name, built)
+        assert result.n_starts == 16
