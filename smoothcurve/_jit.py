@@ -37,6 +37,7 @@ import functools
 import jax
 import numpy as np
 from jax._src import core
+from jax._src.interpreters import ad, batching
 
 COMPILER_OPTIONS = {
     "xla_cpu_use_fusion_emitters": False,
@@ -57,6 +58,37 @@ def compiler_options(fun) -> dict:
     return getattr(fun, "compiler_options", COMPILER_OPTIONS)
 
 
+_FORWARDING = (batching.BatchTrace, ad.JVPTrace, ad.LinearizeTrace)
+
+
+def _program_kind(args) -> str:
+    """How a jitted call with ``args`` runs: ``"top"``, a program of its own (which may carry
+    compile options); ``"eval"``, the same, called as at the top level; or ``"nested"``, staged
+    into an enclosing trace.
+
+    ``vmap``, ``jvp`` and the first pass of ``grad`` (``linearize``) hand a call whose
+    arguments are none of their tracers to the trace below them, so where no ``jit`` encloses
+    them such a call is the top-level program (``"eval"``: called as at the top level, it is
+    the very program a plain call compiled, from JAX's in-memory cache; called through the
+    traces, JAX compiles it again). ``vmap`` and ``jvp`` turn a call on their tracers into a
+    batched or differentiated program of its own (``"top"``). Without this, a package function
+    under ``jax.jacfwd`` or ``jax.vmap`` of a user's un-jitted code (the primal solve of
+    :func:`smoothcurve.solve_statics`, say) compiled a second program, without the package's
+    options (about twice the XLA time)."""
+    if core.trace_state_clean():
+        return "top"
+    traced = any(isinstance(leaf, core.Tracer) for leaf in jax.tree_util.tree_leaves(args))
+    forwarding = (batching.BatchTrace, ad.JVPTrace) if traced else _FORWARDING
+    trace = core.trace_ctx.trace
+    while trace is not core.eval_trace:
+        if not isinstance(trace, forwarding):  # jit, export and linearize's tangents stage
+            return "nested"
+        trace = trace.parent_trace
+    if core.trace_ctx.axis_env is not core.top_axis_env:  # a named axis: collectives may use it
+        return "nested"
+    return "top" if traced else "eval"
+
+
 class _Jitted:
     """A jitted function that compiles with its options (:func:`compiler_options`) when it is
     called at the top level. JAX accepts compile options on top-level programs only, so inside
@@ -71,8 +103,11 @@ class _Jitted:
         functools.update_wrapper(self, fun)
 
     def __call__(self, *args, **kwargs):
-        program = self._top if core.trace_state_clean() else self._nested
-        return program(*args, **kwargs)
+        kind = _program_kind((args, kwargs))
+        if kind == "eval":
+            with core.set_current_trace(core.eval_trace):
+                return self._top(*args, **kwargs)
+        return (self._top if kind == "top" else self._nested)(*args, **kwargs)
 
     def __getattr__(self, name):
         return getattr(self._top, name)

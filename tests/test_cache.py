@@ -190,6 +190,93 @@ def test_package_jit_compiles_with_its_options_at_the_top_level_and_plain_inside
     assert COMPILER_OPTIONS["xla_cpu_use_fusion_emitters"] is False
 
 
+def _compiled_names(monkeypatch):
+    """A list that fills with the module name of each program XLA compiles (or reads from a
+    cache) from now on."""
+    from jax._src import compiler
+
+    names, compile_ = [], compiler.compile_or_get_cached
+
+    def spy(backend, computation, *args, **kwargs):
+        names.append(str(computation.operation.attributes["sym_name"]).strip('"'))
+        return compile_(backend, computation, *args, **kwargs)
+
+    monkeypatch.setattr(compiler, "compile_or_get_cached", spy)
+    return names
+
+
+def test_a_package_program_called_under_vmap_or_jacfwd_is_the_top_level_program(monkeypatch):
+    """Under vmap and jacfwd (not jit), a package jit whose arguments are none of their tracers
+    is the program a plain call compiled: no second compile; on their tracers it is one batched
+    (or differentiated) program; under jit it is staged (and JAX takes no options there). The
+    values are those of plain JAX in every case."""
+    import jax
+    import jax.numpy as jnp
+
+    from smoothcurve import _jit
+    from smoothcurve._jit import jit
+
+    def _kind_probe(x, c):
+        return jnp.sin(x) * c + jnp.cos(c * x)
+
+    f = jit(_kind_probe)
+    c, x0 = jnp.asarray(2.0), jnp.asarray(0.3)
+    kinds, kind_of = [], _jit._program_kind
+    monkeypatch.setattr(_jit, "_program_kind", lambda a: kinds.append(kind_of(a)) or kinds[-1])
+    names = _compiled_names(monkeypatch)
+
+    def g(x):
+        return f(x0, c) * x + f(x, c)
+
+    def plain(x, c=2.0):
+        return np.sin(x) * c + np.cos(c * x)
+
+    dg = plain(0.3) + 2.0 * np.cos(1.0) - 2.0 * np.sin(2.0)  # d/dx of g at x = 1
+    xs = np.linspace(0.0, 1.0, 3)
+    f(x0, c)
+    del names[:]
+    # on concrete arguments only: the plain call's program, compiled once above
+    np.testing.assert_allclose(jax.jacfwd(lambda x: f(x0, c) * x)(1.0), plain(0.3), rtol=1e-15)
+    np.testing.assert_allclose(jax.vmap(lambda x: f(x0, c) * x)(xs), plain(0.3) * xs, rtol=1e-15)
+    assert "jit__kind_probe" not in names, names
+    assert kinds == ["top", "eval", "eval"]
+    del kinds[:]
+    np.testing.assert_allclose(jax.jacfwd(g)(1.0), dg, rtol=1e-14)
+    np.testing.assert_allclose(jax.grad(g)(1.0), dg, rtol=1e-14)
+    batched = jax.vmap(g)(jnp.asarray(xs))
+    np.testing.assert_allclose(batched, plain(0.3) * xs + plain(xs), rtol=1e-14)
+    np.testing.assert_allclose(jax.jit(g)(1.0), plain(0.3) + plain(1.0), rtol=1e-14)
+    assert kinds == ["eval", "top"] + ["eval", "nested"] + ["eval", "top"] + ["nested"] * 2
+
+
+def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
+    """``jax.jacfwd`` of an un-jitted function of ``solve_statics`` (a fit's Jacobian) runs the
+    kernel that the plain solve compiled, and its Jacobian matches central differences."""
+    import jax
+    import jax.numpy as jnp
+
+    import smoothcurve as sc
+
+    forces = jnp.asarray([0.164, 51.444])
+
+    def tip(p):  # a free arc under a dead tip load (no obstacle: a small kernel)
+        seg = sc.Segment(EI=jnp.exp(p[0]), d=jnp.exp(p[1]))
+        return sc.solve_statics(seg, forces, loads=([1.0], [[0.0, -1.0]])).tip_pose
+
+    p = jnp.log(jnp.asarray([1.1, 0.045]))
+    names = _compiled_names(monkeypatch)
+    base = tip(p)
+    assert names.count("jit__statics_kernel") == 1
+    J = jax.jacfwd(tip)(p)
+    assert names.count("jit__statics_kernel") == 1, names
+    h = 1e-6
+    fd = np.stack(
+        [(tip(p.at[k].add(h)) - tip(p.at[k].add(-h))) / (2 * h) for k in range(2)], axis=1
+    )
+    assert np.all(np.isfinite(base))
+    np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-8)
+
+
 def test_quick_programs_compile_without_backend_optimisation_and_the_planner_with_it(
     monkeypatch,
 ):
