@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._jit import jit
+from ._jit import jit, quick
 from ._problem import PlanStatus
 from ._statics import _force_unit, _kkt_residual
 
@@ -211,4 +211,4 @@ def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
     return jac, jnp.max(jnp.abs(h(v0, theta0)))
 
 
-_jacobian_jit = jit(_jacobian)
+_jacobian_jit = jit(quick(_jacobian))

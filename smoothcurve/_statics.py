@@ -54,7 +54,7 @@ import numpy as np
 from . import _body as body
 from . import _chain as chain
 from ._energy import _normal, as_loads
-from ._jit import device_array, jit
+from ._jit import device_array, jit, quick
 from ._obstacles import (
     Obstacles,
     check_base_outside,
@@ -655,7 +655,7 @@ def _implicit_tangents(out, leaves, d_leaves, treedef):
     return jax.jvp(outputs, (x, theta), (dx, dtheta))[1]
 
 
-_implicit_tangents_jit = jit(_implicit_tangents, static_argnums=3)
+_implicit_tangents_jit = jit(quick(_implicit_tangents), static_argnums=3)
 
 
 def _traced_inputs(segment, forces, obstacles, loads, q0):
@@ -893,7 +893,7 @@ def _compliance(seg, forces, obs, ls, lf, out):
     return jax.jacfwd(tip)(x[:n]) @ dx[:n]
 
 
-_compliance_jit = jit(_compliance)
+_compliance_jit = jit(quick(_compliance))
 EQUILIBRIUM_MATCH = 1e-6  # L0 (lengths) and rad: how close Q must be to the statics from it
 
 

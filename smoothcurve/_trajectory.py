@@ -50,7 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._jit import jit
+from ._jit import jit, quick
 from ._obstacles import _min_gap_jit
 from ._output import body_json, contact_json, module_rows
 from ._planning import (
@@ -86,7 +86,7 @@ from ._statics import (
     StaticsStatus,
     _arc_modes,
     _check_inputs,
-    _statics_map_jit,
+    _statics_map,
     _to_solution,
     solve_statics,
 )
@@ -700,6 +700,17 @@ def _deviation(seg, q_a, q_b) -> float:
     return float(_deviations(seg, np.asarray(q_a, float)[None], np.asarray(q_b, float)[None])[0])
 
 
+@quick
+def _follow_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
+    """:func:`smoothcurve._statics._statics_map`, compiled as a check that runs once a plan
+    (:func:`smoothcurve._jit.quick`): the map of ``solve_statics_batch`` compiles with XLA's full
+    optimisation for batches that run long."""
+    return _statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check)
+
+
+_follow_map_jit = jit(_follow_map, static_argnums=6)
+
+
 def _follow(seg, forces, obstacles, q_prev, n_check) -> list:
     """The forward statics of each row of ``forces`` [N], started from the matching row of
     ``q_prev``: one compiled ``lax.map`` (the kernel of :func:`solve_statics_batch`)."""
@@ -707,7 +718,7 @@ def _follow(seg, forces, obstacles, q_prev, n_check) -> list:
     alpha0 = jnp.asarray(
         np.stack([np.asarray(body.alpha_of(seg, jnp.asarray(qk))) for qk in q_prev])
     )
-    out = dict(_statics_map_jit(seg, forces, obs, ls, lf, alpha0, n_check))
+    out = dict(_follow_map_jit(seg, forces, obs, ls, lf, alpha0, n_check))
     out["follower"] = False
     return [_to_solution(out, i) for i in range(forces.shape[0])]
 

@@ -286,7 +286,15 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     import jax
     import jax.numpy as jnp
 
-    from smoothcurve import _adapted, _cache, _planning, _verify
+    from smoothcurve import (
+        _adapted,
+        _cache,
+        _planning,
+        _sensitivity,
+        _statics,
+        _trajectory,
+        _verify,
+    )
     from smoothcurve._jit import COMPILER_OPTIONS, QUICK_OPTIONS, compiler_options, jit, quick
 
     assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
@@ -294,6 +302,16 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     for fn in (_planning._random_starts, _adapted._solve_kernel, _adapted._evaluate):
         assert compiler_options(fn) == QUICK_OPTIONS, fn.__name__
     assert _verify._statics_many_jit.compiler_options == QUICK_OPTIONS
+    # straight-line derivatives and checks run once per call: plan_jacobian, the statics'
+    # implicit tangents and compliance, a trajectory's forward statics along its steps
+    for once in (
+        _sensitivity._jacobian_jit,
+        _statics._implicit_tangents_jit,
+        _statics._compliance_jit,
+        _trajectory._follow_map_jit,
+    ):
+        assert once.compiler_options == QUICK_OPTIONS, once.__name__
+    assert _statics._statics_jit.compiler_options == COMPILER_OPTIONS  # users' loops and batches
     assert compiler_options(_planning._plan_batch) == COMPILER_OPTIONS
     assert _planning._plan_batch_jit.compiler_options == COMPILER_OPTIONS
 
