@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,30 +12,36 @@ from smoothcurve import heading, point
 from smoothcurve._energy import _static_residual
 
 
+@functools.partial(jax.jit, static_argnames="iters")
+def _newton(seg, q, scale, forces, cs, cf, ls, lf, iters):
+    """``iters`` Newton steps on the residual with the loads scaled by ``scale``, and the
+    residual at the answer with the full loads. One module-level program per shape (the
+    segment and the loads are arguments, not captured constants), so new values reuse it."""
+
+    def res(q):
+        return _static_residual(seg, q, scale * forces, cs, scale * cf, ls, scale * lf)
+
+    def body(_, q):
+        r = res(q)
+        dq = jnp.linalg.solve(jax.jacfwd(res)(q), r)
+        return q - dq
+
+    q = jax.lax.fori_loop(0, iters, body, q)
+    return q, _static_residual(seg, q, forces, cs, cf, ls, lf)
+
+
 def newton_static(seg, forces, q0, loads=None, contacts=None, steps=1, iters=60, tol=1e-13):
     """Solve equilibrium + length condition by Newton, stepping the loads in 1/steps increments."""
-    cs, cf = contacts if contacts is not None else (jnp.zeros(0), jnp.zeros(0))
-    ls, lf = loads if loads is not None else (jnp.zeros(0), jnp.zeros((0, 2)))
-    ls, lf = jnp.atleast_1d(jnp.asarray(ls, float)), jnp.asarray(lf, float).reshape(-1, 2)
-    cs, cf = jnp.atleast_1d(jnp.asarray(cs, float)), jnp.atleast_1d(jnp.asarray(cf, float))
-    forces = jnp.asarray(forces, float)
-
-    @jax.jit
-    def solve(q, scale):
-        def res(q):
-            return _static_residual(seg, q, scale * forces, cs, scale * cf, ls, scale * lf)
-
-        def body(_, q):
-            r = res(q)
-            dq = jnp.linalg.solve(jax.jacfwd(res)(q), r)
-            return q - dq
-
-        return jax.lax.fori_loop(0, iters, body, q)
-
-    q = jnp.asarray(q0, float)
+    cs, cf = contacts if contacts is not None else (np.zeros(0), np.zeros(0))
+    ls, lf = loads if loads is not None else (np.zeros(0), np.zeros((0, 2)))
+    ls, lf = np.atleast_1d(np.asarray(ls, float)), np.asarray(lf, float).reshape(-1, 2)
+    cs, cf = np.atleast_1d(np.asarray(cs, float)), np.atleast_1d(np.asarray(cf, float))
+    forces = np.asarray(forces, float)
+    q, r = np.asarray(q0, float), None
     for k in range(1, steps + 1):
-        q = solve(q, k / steps)
-    r = _static_residual(seg, q, forces, cs, cf, ls, lf)
+        q, r = _newton(seg, q, k / steps, forces, cs, cf, ls, lf, iters=iters)
+    if r is None:  # no steps: the residual of q0 itself
+        q, r = _newton(seg, q, 1.0, forces, cs, cf, ls, lf, iters=0)
     assert np.max(np.abs(np.asarray(r))) < tol, f"Newton did not converge: |r| = {r}"
     return q
 
@@ -43,8 +51,8 @@ def contact_is_real(problem, q, contact, tol_gap=1e-8, tol_angle=1e-6):
     seg = problem.segment
     p = np.asarray(point(seg, q, contact.sigma))
     phi = float(heading(seg, q, contact.sigma))
-    c = np.asarray(problem.obstacles.centers[contact.obstacle])
-    r = float(problem.obstacles.radii[contact.obstacle])
+    c = np.asarray(problem.obstacles.centers)[contact.obstacle]
+    r = float(np.asarray(problem.obstacles.radii)[contact.obstacle])
     n_out = (p - c) / np.linalg.norm(p - c)
     F = contact.force * np.array([np.sin(phi), -np.cos(phi)])
     cos_angle = np.dot(F, n_out) / np.linalg.norm(F)

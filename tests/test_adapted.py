@@ -6,6 +6,7 @@ model.md §11's values for the built-in example's forces.
 
 from __future__ import annotations
 
+import functools
 import json
 
 import jax
@@ -15,6 +16,8 @@ import pytest
 import smoothcurve as sc
 from smoothcurve import _adapted, _planning
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve._jit import jit as package_jit
+from smoothcurve._jit import quick
 from smoothcurve.cli import main
 
 pytest.importorskip("scipy")
@@ -90,14 +93,24 @@ def test_adding_modes_per_piece_converges_to_the_exact_rod(rod):
     assert errors[1] < errors[0] / 5 and errors[2] < errors[1] / 5, errors
 
 
+@functools.partial(package_jit, static_argnames=("modules",))
+@quick
+def _pieces_of(seg, modules, x, fmax, fcmax):
+    """The piece arm and the pieces' Q of x (:func:`smoothcurve._adapted._shape`), one program
+    instead of one per eager operation."""
+    _, arm, Q, _, _, _ = _adapted._shape(seg, modules, x, fmax, fcmax)
+    return arm, Q
+
+
 def test_the_initial_pieces_reproduce_the_global_curvature():
     """Each piece starts with its share of the global polynomial, which is exact."""
     seg = sc.Segment()
     q = np.array([2.6, 0.8, -0.9, 1.17])
     modules, c = (0,), np.array([0.3])
     x = _adapted.start_vector(seg, modules, q, FORCES, c, np.array([1.0]), np.ones(1), 1.0)
-    forces, arm, Q, s, f, _ = _adapted._shape(seg, modules, x, np.ones(1), 1.0)
-    Q = Q.at[:, -1].set(np.array([0.3, 0.7]) * q[-1])  # the global q's length
+    arm, Q = _pieces_of(seg, modules, x, np.ones(1), 1.0)
+    Q = np.array(Q)
+    Q[:, -1] = np.array([0.3, 0.7]) * q[-1]  # the global q's length
     tip = np.asarray(sc.tip_pose(arm, Q))
     assert np.allclose(tip, np.asarray(sc.tip_pose(seg, q)), atol=1e-12)
 
@@ -125,6 +138,10 @@ def test_the_default_plan_of_the_example_holds_on_the_exact_rod(on_the_rod):
     assert r.summary().count("model: contact-adapted (2 pieces)") == 1
 
 
+# every obstacle's gap at each point (k, 2): one program, not one per eager operation
+_gaps_along = package_jit(quick(jax.vmap(sc._obstacles.gaps, in_axes=(None, 0))))
+
+
 def test_adapted_plan_json_carries_model_pieces_and_backbone(on_the_rod):
     _, r = on_the_rod
     d = json.loads(json.dumps(r.to_dict()))
@@ -136,7 +153,7 @@ def test_adapted_plan_json_carries_model_pieces_and_backbone(on_the_rod):
     assert backbone.shape == (201, 2)
     assert np.allclose(backbone[-1], d["tip_pose"][:2], atol=1e-12)
     obstacles = sc.Obstacles.from_list([(tuple(CENTER), RADIUS)])
-    g = np.asarray(jax.vmap(lambda p: sc._obstacles.gaps(obstacles, p))(backbone))
+    g = np.asarray(_gaps_along(obstacles, backbone))
     assert g.min() > -1e-9
 
 

@@ -8,6 +8,8 @@ import pytest
 
 import smoothcurve as sc
 from smoothcurve import _chain
+from smoothcurve._jit import jit as package_jit
+from smoothcurve._jit import quick
 from smoothcurve.reference import exact_rod
 
 
@@ -98,6 +100,14 @@ def test_one_module_arm_agrees_with_the_segment():
     np.testing.assert_allclose(a.tip_pose, b.tip_pose, atol=1e-12)
 
 
+@package_jit
+@quick
+def _point_jacobian_autodiff(arm, x, s):
+    """dP(s)/dQ by forward-mode autodiff of the chain's point kernel, Q flattened to x:
+    one program per arm shape (not the eager jacfwd's program per operation)."""
+    return jax.jacfwd(lambda x: _chain._point(arm, x.reshape(arm.M, -1), s))(x)
+
+
 @pytest.mark.parametrize("M", [2, 3])
 def test_chain_jacobian_matches_autodiff_finite_differences_and_rigid_body(M):
     rng = np.random.default_rng(10 + M)
@@ -105,9 +115,7 @@ def test_chain_jacobian_matches_autodiff_finite_differences_and_rigid_body(M):
     Q = np.column_stack([rng.uniform(-2, 2, (M, 4)), np.asarray(arm.L0) * 1.05])
     for s in (0.2, M - 0.6, float(M)):
         J = np.asarray(sc.point_jacobian(arm, Q, s))
-        J_ad = jax.jacfwd(lambda x, s=s: _chain._point(arm, x.reshape(M, 5), s))(
-            jnp.asarray(Q.ravel())
-        )
+        J_ad = np.asarray(_point_jacobian_autodiff(arm, jnp.asarray(Q.ravel()), s))
         np.testing.assert_allclose(J, J_ad, atol=1e-13)
         h = 1e-6
         fd = np.column_stack(
@@ -132,7 +140,8 @@ def test_chain_jacobian_matches_autodiff_finite_differences_and_rigid_body(M):
         assert np.all(J[:, (j_s + 1) * 5 :] == 0.0)  # distal modules do not move P
 
 
-@jax.jit
+@package_jit
+@quick
 def _tip_load_shape(arm, F):
     """The model's equilibrium under a dead tip load F [N], actuators off (so L = L0): Newton
     on the bending rows, the load stepped up in 10 increments."""
@@ -147,9 +156,11 @@ def _tip_load_shape(arm, F):
         ).ravel()
 
     def step(a, t):
-        for _ in range(12):
-            a = a - jnp.linalg.solve(jax.jacfwd(res)(a, t), res(a, t))
-        return a, None
+        def newton(_, a):
+            return a - jnp.linalg.solve(jax.jacfwd(res)(a, t), res(a, t))
+
+        # 12 Newton steps as a loop, not unrolled: one step's program instead of twelve
+        return jax.lax.fori_loop(0, 12, newton, a), None
 
     a, _ = jax.lax.scan(step, jnp.zeros(M * n), jnp.linspace(0.1, 1.0, 10))
     Q = jnp.concatenate([a.reshape(M, n), L[:, None]], axis=1)
@@ -180,11 +191,15 @@ def test_arm_statics_in_contact_matches_the_exact_rod():
     equilibrium against the exact rod with piecewise couples."""
     arm = sc.Arm.uniform(sc.Segment(EI=0.8, L0=1 / 3, d=0.04), 3)
     forces = np.array([[0.0, 20.0], [0.0, 10.0], [0.0, 30.0]])
-    free = sc.solve_statics(arm, forces)
-    p = np.asarray(sc.point(arm, free.q, 1.5))
-    th = float(sc.heading(arm, free.q, 1.5))
+    # the free shape: each module its closed-form arc, which is the statics' free solution
+    # (test_unloaded_modules_are_arcs_and_compose); no second statics program to compile
+    L_free, t_free, _ = _arcs(arm, forces)
+    free_q = np.zeros((3, 4))
+    free_q[:, 0], free_q[:, -1] = t_free, L_free
+    p = np.asarray(sc.point(arm, free_q, 1.5))
+    th = float(sc.heading(arm, free_q, 1.5))
     center = p + 0.09 * np.array([-np.sin(th), np.cos(th)])  # 1 cm into the free shape
-    sol = sc.solve_statics(arm, forces, [(center, 0.1)], q0=free.q)
+    sol = sc.solve_statics(arm, forces, [(center, 0.1)], q0=free_q)
     assert sol.status == sc.StaticsStatus.SOLVED and sol.stable
     assert len(sol.contacts) == 1 and 1.0 < sol.contacts[0][0] < 2.0
     L = np.asarray(sol.q)[:, -1]

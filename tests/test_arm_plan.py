@@ -11,6 +11,8 @@ import pytest
 import smoothcurve as sc
 from smoothcurve import _planning
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve._jit import jit as package_jit
+from smoothcurve._jit import quick
 from smoothcurve._scenarios import planted_suite
 from smoothcurve.cli import main
 
@@ -23,17 +25,33 @@ def three():
     return problem
 
 
+# The planner's own starts and formulation, each jitted once per problem type (a Segment or
+# an Arm) with the problem as an argument: run eagerly, every operation compiles on its own.
+# The package's jit compiles them with its options (the starts as the planner does, ``quick``).
+_random_starts = package_jit(_planning._random_starts, static_argnums=(2, 3))
+
+
+@package_jit
+@quick
+def _formulation(z, params):
+    """The residual, equality and inequality rows of each start z (k, n_z)."""
+    return tuple(
+        jax.vmap(lambda zi, fn=fn: fn(zi, params))(z)
+        for fn in (_planning._residual, _planning._equalities, _planning._inequalities)
+    )
+
+
 def test_formulation_of_a_one_module_arm_is_the_segments():
     problem = planted_suite(1, seed=3)[0].problem
     as_arm = _planning.PlanningProblem(
         sc.Arm.from_segments([problem.segment]), problem.target, problem.obstacles
     )
-    z = _planning._random_starts(problem, jax.random.key(1), 4, True)
-    np.testing.assert_array_equal(_planning._random_starts(as_arm, jax.random.key(1), 4, True), z)
+    z = _random_starts(problem, jax.random.key(1), 4, True)
+    np.testing.assert_array_equal(_random_starts(as_arm, jax.random.key(1), 4, True), z)
     params = {"heuristics": 1.0}
-    for fn in (_planning._residual, _planning._equalities, _planning._inequalities):
-        a = jax.vmap(lambda zi, fn=fn: fn(zi, (problem, params)))(z)
-        b = jax.vmap(lambda zi, fn=fn: fn(zi, (as_arm, params)))(z)
+    rows_segment = _formulation(z, (problem, params))
+    rows_arm = _formulation(z, (as_arm, params))
+    for a, b in zip(rows_segment, rows_arm, strict=True):  # residual, equalities, inequalities
         np.testing.assert_allclose(b, a, atol=1e-13)
 
 
@@ -42,7 +60,7 @@ def test_arm_starts_share_the_tip_heading_evenly_and_unevenly_with_the_same_sum(
     problem = _planning.PlanningProblem(
         arm, jnp.array([-0.4, 0.5, 3.0]), [sc.Circle((0.3, 0.4), 0.1)]
     )
-    z = np.asarray(_planning._random_starts(problem, jax.random.key(2), 400, True))
+    z = np.asarray(_random_starts(problem, jax.random.key(2), 400, True))
     _, _, _, _, alpha = _planning._unpack(problem, z.T)
     a1 = alpha.reshape(3, 3, -1)[:, 0, :]  # (module, start): each module's alpha_1
     share = 3.0 / 3  # target heading / M

@@ -1,6 +1,8 @@
 """Contact off: the plan is SOLVED or NOT_REACHED with a backbone that clears every obstacle on
 the dense check, never PENETRATION from an arc that grazes an obstacle between check points."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,6 +14,19 @@ from smoothcurve._planning import check_panels
 
 N_STARTS = 8
 FREE = (sc.PlanStatus.SOLVED, sc.PlanStatus.NOT_REACHED)
+
+# The checks below, each one compiled program (arrays as arguments): the package's functions
+# run eagerly compile every operation they hold as a program of its own.
+_min_gap = jax.jit(min_gap, static_argnums=3)
+_tip_pose = jax.jit(body.tip_pose)
+
+
+@functools.partial(jax.jit, static_argnums=3)
+def _check_and_dense_gaps(seg, q, obstacles, n_panels):
+    """The smallest gap at the solve's check points, and the dense (1001-point) smallest gap."""
+    pts = body.grid_points(seg, q, n_panels)
+    check = jax.vmap(lambda p: gaps(obstacles, p))(pts)
+    return jnp.min(check), min_gap(seg, q, obstacles, 1001)[0]
 
 
 def _segment_case():
@@ -33,10 +48,8 @@ def _segment_case():
 def _check_points_miss(problem, q):
     """Every check point of the solve clears the obstacles at q, while the dense check does not."""
     seg = problem.segment
-    pts = body.grid_points(seg, q, check_panels(problem))
-    check = jax.vmap(lambda p: gaps(problem.obstacles, p))(pts)
-    dense = min_gap(seg, q, problem.obstacles, 1001)[0]
-    return float(jnp.min(check)) > 0.0 and float(dense) < -0.01 * float(body.length_scale(seg))
+    check, dense = _check_and_dense_gaps(seg, q, problem.obstacles, check_panels(problem))
+    return float(check) > 0.0 and float(dense) < -0.01 * float(body.length_scale(seg))
 
 
 def test_contact_free_plan_clears_the_obstacles():
@@ -44,13 +57,13 @@ def test_contact_free_plan_clears_the_obstacles():
     seg = problem.segment
     L0 = float(body.length_scale(seg))
     # the case can fail: the shape that reaches the target is invisible to the check points
-    tip = np.asarray(body.tip_pose(seg, q_target))
+    tip = np.asarray(_tip_pose(seg, q_target))
     np.testing.assert_allclose(tip, np.asarray(problem.target), atol=1e-12)
     assert _check_points_miss(problem, q_target)
     res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False, model="global")
     assert res.status in FREE, res.status
     assert res.contacts == [] and not res.contact_enabled
-    gap = float(min_gap(seg, jnp.asarray(res.q), problem.obstacles, 1001)[0])
+    gap = float(_min_gap(seg, jnp.asarray(res.q), problem.obstacles, 1001)[0])
     assert gap >= -1e-9 * L0
     # no start penetrates either: each converged start is held off by the witness rows
     assert np.all(res.starts["status"] != sc.PlanStatus.PENETRATION)
@@ -77,7 +90,7 @@ def test_when_every_arc_to_the_target_penetrates_the_answer_still_clears():
     res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False, model="global")
     assert all(sc.PlanStatus(int(s)) in FREE for s in res.starts["status"])
     assert res.status == sc.PlanStatus.NOT_REACHED
-    gap = float(min_gap(problem.segment, jnp.asarray(res.q), problem.obstacles, 5001)[0])
+    gap = float(_min_gap(problem.segment, jnp.asarray(res.q), problem.obstacles, 5001)[0])
     assert gap >= -1e-9
     assert res.position_error > 0.1  # honestly not reached: the target needs the post
     assert np.max(res.forces) > 10.0  # and not simply the unpressurised rest shape

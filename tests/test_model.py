@@ -1,5 +1,6 @@
 """The model against closed forms and an independent elastica: arcs, dead loads, bad input."""
 
+import functools
 import itertools
 
 import jax
@@ -7,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import newton_static
+from numpy.polynomial import legendre as npleg
 from scipy.integrate import quad
 
 import smoothcurve as sc
@@ -14,23 +16,36 @@ from smoothcurve._basis import heading_basis, legendre
 from smoothcurve._kinematics import _grid_points, _grid_points_plain
 from smoothcurve.reference import ELASTICA_TABLE, elastica_tip
 
+# jitted (one small program each) rather than eager, where each jnp operation compiles one
+_heading_basis = jax.jit(heading_basis, static_argnums=0)
+_legendre = jax.jit(legendre, static_argnums=0)
+_heading_basis_derivative = jax.jit(jax.jacfwd(heading_basis, argnums=1), static_argnums=0)
+
 
 def test_basis_matches_report_and_orthogonality():
     s = np.linspace(0, 1, 7)
-    b = np.asarray(heading_basis(3, s))
+    b = np.asarray(_heading_basis(3, s))
     np.testing.assert_allclose(b[0], s, atol=1e-15)
     np.testing.assert_allclose(b[1], s**2 - s, atol=1e-15)
     np.testing.assert_allclose(b[2], 2 * s**3 - 3 * s**2 + s, atol=1e-15)
     # b_k(1) = 0 for k >= 2, for any n
-    np.testing.assert_allclose(np.asarray(heading_basis(8, 1.0))[1:], 0.0, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(_heading_basis(8, 1.0))[1:], 0.0, atol=1e-14)
     # orthogonality of the shifted Legendre polynomials: int P~_j P~_k = delta_jk / (2k+1)
     x, w = np.polynomial.legendre.leggauss(20)
     t, w = (x + 1) / 2, w / 2
-    p = np.asarray(legendre(6, t))
+    p = np.asarray(_legendre(6, t))
     np.testing.assert_allclose((p * w) @ p.T, np.diag(1 / (2 * np.arange(6) + 1)), atol=1e-14)
     # b_k is the integral of P~_{k-1}: its derivative by autodiff is P~_{k-1}
-    db = jax.jacfwd(lambda s: heading_basis(6, s))(0.37)
-    np.testing.assert_allclose(db, np.asarray(legendre(6, 0.37)), atol=1e-13)
+    db = _heading_basis_derivative(6, 0.37)
+    np.testing.assert_allclose(db, np.asarray(_legendre(6, 0.37)), atol=1e-13)
+
+
+def _numpy_heading(alpha):
+    """phi(sigma) = sum_k alpha_k b_k(sigma) in NumPy, b_k the integral of P~_{k-1} from 0
+    (numpy's Legendre series, independent of smoothcurve._basis): a cheap scipy callback."""
+    b = [npleg.Legendre.basis(k, domain=[0.0, 1.0]).integ(lbnd=0.0) for k in range(len(alpha))]
+    series = sum((a * bk for a, bk in zip(alpha, b, strict=True)), npleg.Legendre([0.0], [0, 1]))
+    return lambda s: float(series(s))
 
 
 @pytest.mark.parametrize("n_modes", [1, 2, 3, 4, 5, 6])
@@ -43,19 +58,31 @@ def test_quadrature_accuracy_rule(n_modes):
     for alpha in configs:
         L = rng.uniform(0.3, 2.0)
         q = np.append(alpha, L)
+        phi = _numpy_heading(alpha)
         for sigma in (1.0, 0.71, 0.2):
-
-            def phi(s, alpha=alpha):
-                return float(alpha @ np.asarray(heading_basis(n_modes, s)))
-
             kw = dict(epsabs=1e-14, epsrel=1e-13, limit=400)
             ref = L * np.array(
                 [
-                    quad(lambda s: np.cos(phi(s)), 0, sigma, **kw)[0],
-                    quad(lambda s: np.sin(phi(s)), 0, sigma, **kw)[0],
+                    quad(lambda s, phi=phi: np.cos(phi(s)), 0, sigma, **kw)[0],
+                    quad(lambda s, phi=phi: np.sin(phi(s)), 0, sigma, **kw)[0],
                 ]
             )
             np.testing.assert_allclose(sc.point(seg, q, sigma), ref, rtol=0, atol=1e-12 * L)
+
+
+_grid = jax.jit(_grid_points, static_argnums=(0, 2))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 2))
+def _grid_derivatives(seg, q, n_panels):
+    """jacfwd, jacrev and hessian of the summed grid points, each (hand-written rule, plain
+    autodiff through the quadrature), in one compiled call."""
+    out = []
+    for diff in (jax.jacfwd, jax.jacrev, jax.hessian):
+        mine = diff(lambda q: _grid_points(seg, q, n_panels).sum(axis=0))(q)
+        plain = diff(lambda q: _grid_points_plain(seg, q, n_panels).sum(axis=0))(q)
+        out.append((mine, plain))
+    return out
 
 
 @pytest.mark.parametrize("n_modes", [1, 3, 6])
@@ -65,17 +92,14 @@ def test_grid_points_match_the_full_rule(n_modes):
     seg = sc.Segment(n_modes=n_modes)
     corners = [np.array(c) * 2 * np.pi for c in itertools.product([-1, 1], repeat=n_modes)]
     configs = corners[:8] + [rng.uniform(-2 * np.pi, 2 * np.pi, n_modes) for _ in range(30)]
-    grid = jax.jit(_grid_points, static_argnums=(0, 2))
     for n_panels in (1, 7, 20, 1000):
         for alpha in configs:
-            q = jnp.asarray(np.append(alpha, rng.uniform(0.3, 2.0)))
+            q = np.append(alpha, rng.uniform(0.3, 2.0))
             ref = np.asarray(sc.backbone(seg, q, n_panels + 1))  # one full rule a point
-            np.testing.assert_allclose(grid(seg, q, n_panels), ref, rtol=0, atol=1e-12 * q[-1])
+            np.testing.assert_allclose(_grid(seg, q, n_panels), ref, rtol=0, atol=1e-12 * q[-1])
     # its hand-written derivative (from the moments) against autodiff through the quadrature
-    q = jnp.asarray(np.append(configs[-1], 1.3))
-    for diff in (jax.jacfwd, jax.jacrev, jax.hessian):
-        mine = diff(lambda q: _grid_points(seg, q, 7).sum(axis=0))(q)
-        plain = diff(lambda q: _grid_points_plain(seg, q, 7).sum(axis=0))(q)
+    q = np.append(configs[-1], 1.3)
+    for mine, plain in _grid_derivatives(seg, q, 7):
         np.testing.assert_allclose(mine, plain, rtol=1e-12, atol=1e-12)
 
 
@@ -90,7 +114,7 @@ def test_pure_tip_moment_is_exact_arc(t):
     M = t * seg.EI / L
     forces = [0.0, M / seg.d] if M >= 0 else [-M / seg.d, 0.0]
     q0 = [0.1 * np.sign(t), 0.3, -0.2, seg.L0]
-    q = newton_static(seg, forces, q0)
+    q = np.asarray(newton_static(seg, forces, q0))
     np.testing.assert_allclose(q[1:3], 0.0, atol=1e-12)
     np.testing.assert_allclose(q[0], t, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(q[3], L, rtol=1e-13)
@@ -98,7 +122,7 @@ def test_pure_tip_moment_is_exact_arc(t):
     exact = [L * np.sin(t) / t, 2 * L * np.sin(t / 2) ** 2 / t, t]  # cancellation-free
     np.testing.assert_allclose(tip, exact, rtol=0, atol=1e-12)
     # curvature is constant along the arc: M / EI
-    np.testing.assert_allclose(sc.curvature(seg, q, jnp.linspace(0, 1, 5)), M / seg.EI, rtol=1e-12)
+    np.testing.assert_allclose(sc.curvature(seg, q, np.linspace(0, 1, 5)), M / seg.EI, rtol=1e-12)
 
 
 def _dead_load_tip_error(n_modes, alpha):
@@ -141,8 +165,8 @@ def test_dead_tip_load_error_falls_with_modes():
 def test_equilibrium_residual_pieces():
     """Each term of the residual against an independent formula."""
     seg = sc.Segment(EI=1.3, k_axial=200.0, L0=1.0, d=0.04)
-    q = jnp.array([0.8, -0.4, 0.3, 1.05])
-    forces = jnp.array([3.0, 7.0])
+    q = np.array([0.8, -0.4, 0.3, 1.05])  # NumPy: its shifts below compile no programs
+    forces = np.array([3.0, 7.0])
     bare = sc.equilibrium_residual(seg, q, forces)
     expected = -seg.EI / float(q[-1]) * np.array([1, 1 / 3, 1 / 5]) * np.asarray(q[:3])
     expected[0] += seg.d * (7.0 - 3.0)
@@ -155,8 +179,8 @@ def test_equilibrium_residual_pieces():
     h = 1e-6
     J = np.stack(
         [
-            (sc.point(seg, q.at[k].add(h), c) - sc.point(seg, q.at[k].add(-h), c)) / (2 * h)
-            for k in range(3)
+            (sc.point(seg, q + h * e, c) - sc.point(seg, q - h * e, c)) / (2 * h)
+            for e in np.eye(4)[:3]
         ],
         axis=1,
     )
@@ -178,8 +202,8 @@ def test_equilibrium_residual_pieces():
 def test_potential_energy_and_residual_agree():
     """-dV/dalpha is the elastic part of the residual (same physics, two code paths)."""
     seg = sc.Segment(n_modes=5)
-    q = jnp.array([1.1, -0.5, 0.7, 0.2, -0.3, 0.9])
-    dV = jax.grad(lambda q: sc.potential_energy(seg, q))(q)
+    q = np.array([1.1, -0.5, 0.7, 0.2, -0.3, 0.9])
+    dV = jax.jit(jax.grad(lambda q: sc.potential_energy(seg, q)))(q)
     np.testing.assert_allclose(sc.equilibrium_residual(seg, q, [0.0, 0.0]), -dV[:-1], rtol=1e-14)
     V = float(sc.potential_energy(seg, q))
     manual = 1.0 / (2 * 0.9) * np.sum(np.array([1.1, -0.5, 0.7, 0.2, -0.3]) ** 2 / [1, 3, 5, 7, 9])
@@ -188,11 +212,12 @@ def test_potential_energy_and_residual_agree():
 
 def test_backbone_endpoints_and_spacing():
     seg = sc.Segment()
-    q = jnp.array([2.0, 0.5, -0.4, 1.2])
+    q = np.array([2.0, 0.5, -0.4, 1.2])
     pts = sc.backbone(seg, q, 201)
     assert pts.shape == (201, 2) and pts.dtype == jnp.float64
+    pts = np.asarray(pts)
     np.testing.assert_allclose(pts[0], 0.0, atol=1e-15)
-    np.testing.assert_allclose(pts[-1], sc.tip_pose(seg, q)[:2], atol=1e-14)
+    np.testing.assert_allclose(pts[-1], np.asarray(sc.tip_pose(seg, q))[:2], atol=1e-14)
     # equal arc length spacing: chord lengths ~ L/200 (curvature is small on that scale)
     chords = np.linalg.norm(np.diff(np.asarray(pts), axis=0), axis=1)
     np.testing.assert_allclose(chords, 1.2 / 200, rtol=2e-4)
@@ -201,15 +226,16 @@ def test_backbone_endpoints_and_spacing():
 
 def test_eager_jit_vmap_agree_and_shapes():
     seg = sc.Segment(n_modes=4)
-    qs = jnp.asarray(np.random.default_rng(1).uniform(-3, 3, (5, 5))).at[:, -1].set(1.1)
+    qs = np.random.default_rng(1).uniform(-3, 3, (5, 5))
+    qs[:, -1] = 1.1
     eager = np.stack([np.asarray(sc.tip_pose(seg, q)) for q in qs])
     from smoothcurve._kinematics import _point_jacobian, _tip_pose
 
     batched = jax.jit(jax.vmap(lambda q: _tip_pose(seg, q)))(qs)
     np.testing.assert_allclose(batched, eager, rtol=1e-14, atol=1e-15)
-    jac = jax.vmap(lambda q: _point_jacobian(seg, q, 0.3))(qs)
+    jac = jax.jit(jax.vmap(lambda q: _point_jacobian(seg, q, 0.3)))(qs)
     assert jac.shape == (5, 2, 5) and jac.dtype == jnp.float64
-    np.testing.assert_allclose(jac[2], sc.point_jacobian(seg, qs[2], 0.3), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(jac)[2], sc.point_jacobian(seg, qs[2], 0.3), rtol=1e-14)
     assert sc.tip_jacobian(seg, qs[0]).shape == (3, 5)
     # a jitted user function over the public API gives the same values
     np.testing.assert_allclose(jax.jit(lambda q: sc.tip_pose(seg, q))(qs[0]), eager[0], rtol=1e-14)

@@ -25,22 +25,31 @@ def jacobians(solved):
     return {wrt: sc.plan_jacobian(solved, wrt) for wrt in ("target", "obstacles", "segment")}
 
 
+@jax.jit
+def _residuals(seg, center, radius, forces, q, s, f):
+    """The equilibrium, length, gap and tangency residuals and the tip pose of (forces, q) with
+    one contact (s, f) on the circle (center, radius), in one compiled program for every test
+    here (run eagerly, each of their operations compiled a program of its own)."""
+    r = sc.equilibrium_residual(seg, q, forces, contacts=(jnp.atleast_1d(s), jnp.atleast_1d(f)))
+    length = q[-1] - seg.L0 - jnp.sum(forces) / seg.k_axial
+
+    def gap(t):
+        return jnp.linalg.norm(sc.point(seg, q, t) - center) - radius
+
+    return jnp.max(jnp.abs(r)), length, gap(s), jax.grad(gap)(s), sc.tip_pose(seg, q)
+
+
 def _violation(seg, obstacles, target, forces, q, s, f):
     """How far a predicted plan is from an equilibrium on its obstacle whose tip is at
     ``target``: (max |equilibrium, length, gap, tangency residual|, |tip - target|)."""
-    q, forces = jnp.asarray(q), jnp.asarray(forces)
-    r = sc.equilibrium_residual(seg, q, forces, contacts=(jnp.atleast_1d(s), jnp.atleast_1d(f)))
-    length = q[-1] - seg.L0 - jnp.sum(forces) / seg.k_axial
-    c, rad = obstacles.centers[0], obstacles.radii[0]
-
-    def gap(t):
-        return jnp.linalg.norm(sc.point(seg, q, t) - c) - rad
-
-    tangency = jax.grad(gap)(jnp.asarray(s, dtype=float))
-    physics = max(float(jnp.max(jnp.abs(r))), abs(float(length)), abs(float(gap(s))))
+    as_float = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731  (one signature for all)
+    seg = jax.tree.map(as_float, seg)
+    circle = (np.asarray(obstacles.centers)[0], np.asarray(obstacles.radii)[0])
+    args = map(as_float, (*circle, forces, q, s, f))
+    r_max, length, gap, tangency, tip = _residuals(seg, *args)
+    physics = max(float(r_max), abs(float(length)), abs(float(gap)))
     physics = max(physics, abs(float(tangency)))
-    tip = np.asarray(sc.tip_pose(seg, q))
-    return physics, float(np.linalg.norm(tip - np.asarray(target)))
+    return physics, float(np.linalg.norm(np.asarray(tip) - np.asarray(target)))
 
 
 def _predicted(solved, jac, delta):

@@ -275,14 +275,18 @@ def test_plan_batch_rejects_mixed_shapes(example):
 
 def test_reaching_starts_touch_the_obstacle_at_the_target(example):
     """The seeded starts: tip at the target, contact at a gap minimum, forces within bounds."""
-    from smoothcurve._planning import _physical, _random_starts, _reaching_start
+    from smoothcurve._planning import _bounds, _physical, _random_starts, _reaching_start
 
+    # each compiled once (run eagerly, each of their operations compiled a program of its own)
+    starts = jax.jit(_random_starts, static_argnums=(2, 3))
+    moved = jax.jit(jax.vmap(_reaching_start, in_axes=(None, 0)))
+    physical = jax.jit(_physical)
+    bounds = jax.jit(_bounds, static_argnums=1)
     seg = example.segment
-    z0 = _random_starts(example, jax.random.key(3), 32, True)
-    moved = jax.jit(jax.vmap(lambda z: _reaching_start(example, z)))
-    zs, ok = moved(z0)
+    z0 = starts(example, jax.random.key(3), 32, True)
+    zs, ok = moved(example, z0)
     assert 0.3 < float(np.mean(ok)) <= 1.0, "most random starts can be moved"
-    lower, upper = (np.asarray(b) for b in sc._planning._bounds(example, True, 1.0))
+    lower, upper = (np.asarray(b) for b in bounds(example, True, 1.0))
     centre = np.asarray(example.obstacles.centers[0])
     radius = float(example.obstacles.radii[0])
     unclipped = 0
@@ -291,7 +295,7 @@ def test_reaching_starts_touch_the_obstacle_at_the_target(example):
             np.testing.assert_array_equal(z, z_random)  # a failed move keeps the random start
             continue
         assert np.all(z >= lower - 1e-15) and np.all(z <= upper + 1e-15)
-        forces, q, cs, _ = _physical(example, jnp.asarray(z))
+        forces, q, cs, _ = physical(example, jnp.asarray(z))
         tip = np.asarray(sc.tip_pose(seg, q))
         assert tip[2] == float(z_random[-seg.n_modes])  # alpha_1 (the tip heading) is kept
         if not np.all((z[:2] > 0) & (z[:2] < 1)):

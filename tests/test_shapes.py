@@ -9,10 +9,22 @@ import pytest
 
 import smoothcurve as sc
 from smoothcurve._config import ConfigError, parse_problem
-from smoothcurve._obstacles import Obstacles, gaps, min_gap, outward_normal, signed_distance
+from smoothcurve._obstacles import (
+    Obstacles,
+    _min_gap_jit,
+    gaps,
+    outward_normal,
+    signed_distance,
+)
 
 RNG = np.random.default_rng(7)
 POINTS = RNG.uniform(-2.0, 2.0, size=(400, 2))
+
+
+def _sd(shape):
+    """signed_distance(shape, .) as one compiled program (eager, each of its jnp operations
+    would compile one); the shape is concrete, so it is built into the program."""
+    return jax.jit(lambda p: signed_distance(shape, p))
 
 
 def _segment_distance(p, a, b):
@@ -23,10 +35,10 @@ def _segment_distance(p, a, b):
 
 def test_circle_and_halfplane_match_their_formulas():
     c, r = np.array([0.3, -0.2]), 0.45
-    got = np.asarray(signed_distance(sc.Circle(c, r), POINTS))
+    got = np.asarray(_sd(sc.Circle(c, r))(POINTS))
     np.testing.assert_allclose(got, np.linalg.norm(POINTS - c, axis=1) - r, atol=1e-14)
     n = np.array([1.0, 2.0]) / np.sqrt(5.0)
-    got = np.asarray(signed_distance(sc.HalfPlane((0.1, 0.2), (1.0, 2.0)), POINTS))
+    got = np.asarray(_sd(sc.HalfPlane((0.1, 0.2), (1.0, 2.0)))(POINTS))
     np.testing.assert_allclose(got, (POINTS - [0.1, 0.2]) @ n, atol=1e-14)
 
 
@@ -38,19 +50,19 @@ def test_box_signed_distance_is_the_rotated_rectangle_formula():
     local = (POINTS - center) @ np.array([[c, -s], [s, c]])
     q = np.abs(local) - size / 2
     exact = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(np.max(q, axis=1), 0.0)
-    got = np.asarray(signed_distance(box, POINTS))
+    got = np.asarray(_sd(box)(POINTS))
     np.testing.assert_allclose(got, exact - rounding, atol=1e-13)
 
 
 def test_capsule_and_polygon_against_brute_force_distances():
     a, b, r = np.array([-0.5, 0.1]), np.array([0.6, 0.7]), 0.2
-    got = np.asarray(signed_distance(sc.Capsule(a, b, r), POINTS[:40]))
+    got = np.asarray(_sd(sc.Capsule(a, b, r))(POINTS[:40]))
     want = [_segment_distance(p, a, b) - r for p in POINTS[:40]]
     np.testing.assert_allclose(got, want, atol=1e-9)
     verts = np.array([[0.0, 0.0], [1.0, -0.2], [1.3, 0.6], [0.4, 1.1], [-0.3, 0.5]])
     poly = sc.Polygon(verts, rounding=0.03)
     edges = list(zip(verts, np.roll(verts, -1, axis=0), strict=True))
-    for p, g in zip(POINTS[:40], np.asarray(signed_distance(poly, POINTS[:40])), strict=True):
+    for p, g in zip(POINTS[:40], np.asarray(_sd(poly)(POINTS[:40])), strict=True):
         d = min(_segment_distance(p, e0, e1) for e0, e1 in edges)
         e = np.roll(verts, -1, axis=0) - verts
         inside = np.all(e[:, 0] * (p - verts)[:, 1] - e[:, 1] * (p - verts)[:, 0] > 0)
@@ -70,20 +82,14 @@ def test_capsule_and_polygon_against_brute_force_distances():
 )
 def test_the_outward_normal_is_the_unit_gradient(shape):
     pts = POINTS[:60]
-    n = np.asarray(outward_normal(shape, pts))
+    n = np.asarray(jax.jit(lambda p: outward_normal(shape, p))(pts))
+    sd = _sd(shape)  # one program for all five point sets (same shape)
     h = 1e-6
     fd = np.stack(
-        [
-            (
-                np.asarray(signed_distance(shape, pts + h * e))
-                - np.asarray(signed_distance(shape, pts - h * e))
-            )
-            / (2 * h)
-            for e in np.eye(2)
-        ],
+        [(np.asarray(sd(pts + h * e)) - np.asarray(sd(pts - h * e))) / (2 * h) for e in np.eye(2)],
         axis=1,
     )
-    g = np.asarray(signed_distance(shape, pts))
+    g = np.asarray(sd(pts))
     ok = np.abs(g) > 1e-3  # away from the boundary's corners, where g is not differentiable
     np.testing.assert_allclose(n[ok], fd[ok], atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
@@ -188,11 +194,9 @@ radius = 0.05
         written[3]["vertices"], [[1.0, 1.0], [1.2, 1.0], [1.1, 1.2]], atol=1e-12
     )
     again = Obstacles.from_list(written)  # the JSON reads back as the same obstacles
-    p = jnp.asarray(POINTS)
+    fn = jax.jit(jax.vmap(gaps, in_axes=(None, 0)))  # one program for both (same shapes)
     np.testing.assert_allclose(
-        np.asarray(jax.vmap(lambda x: gaps(again, x))(p)),
-        np.asarray(jax.vmap(lambda x: gaps(problem.obstacles, x))(p)),
-        atol=1e-12,
+        np.asarray(fn(again, POINTS)), np.asarray(fn(problem.obstacles, POINTS)), atol=1e-12
     )
 
 
@@ -219,7 +223,7 @@ def test_the_dense_check_finds_a_thin_box_between_samples():
     seg = sc.Segment()
     q = jnp.array([0.0, 0.0, 0.0, 1.0])  # straight along x from 0 to 1
     sliver = Obstacles.from_list([sc.Box((0.50025, 0.0), (2e-4, 0.1))])  # between two samples
-    g, s, k = min_gap(seg, q, sliver, 1001)
+    g, s, k = _min_gap_jit(seg, q, sliver, 1001)  # min_gap compiled, not op by op
     assert float(g) == pytest.approx(-1e-4, abs=1e-9)  # the backbone runs through its middle
     assert float(s) == pytest.approx(0.50025, abs=1e-4)
 
@@ -230,7 +234,7 @@ def test_statics_on_a_box_face_equals_statics_on_its_half_plane():
     Free, the forces bend the segment into an arc of radius 1 m whose heading is 0.5 rad at
     (sin 0.5, 1 - cos 0.5); a face along that tangent, moved 3 cm into the arc, holds it."""
     seg = sc.Segment()
-    forces = jnp.array([0.0, 20.0])
+    forces = np.array([0.0, 20.0])
     m = np.array([-np.sin(0.5), np.cos(0.5)])  # the face's outward normal
     p0 = np.array([np.sin(0.5), 1.0 - np.cos(0.5)]) + 0.03 * m
     on_box = sc.solve_statics(seg, forces, [sc.Box(p0 - 0.1 * m, (0.6, 0.2), angle=0.5)])

@@ -115,6 +115,15 @@ def _kkt_measures(problem: hs.HSProblem, sol: Solution):
     return violation, stationarity, comp, jnp.min(m.ineq)
 
 
+@jax.jit
+def _hs071_kkt_and_objective(batch):
+    """_kkt_measures and the objective of every member of a batch of HS071 solutions, in one
+    compiled program (run eagerly, each of their operations compiled a program of its own)."""
+    p = hs.HS071
+    measures = jax.vmap(lambda s: _kkt_measures(p, s))(batch)
+    return measures, jax.vmap(lambda x: p.fun(x, p.jax_params))(batch.x)
+
+
 def test_hs071_256_starts_one_vmap():
     p = hs.HS071
     x0 = jnp.asarray(p.random_starts(256))
@@ -125,14 +134,13 @@ def test_hs071_256_starts_one_vmap():
     # Measured: 256/256 SUCCESS, 240 of them at the global optimum, the rest at other KKT
     # points (IPOPT from the same starts: 235). The floors leave room for other rounding.
     assert success.mean() >= 0.95, np.bincount(codes, minlength=len(RESULTS))
-    viol, stat, comp, mu_min = (
-        np.asarray(a)[success] for a in jax.vmap(lambda s: _kkt_measures(p, s))(batch)
-    )
+    measures, f = _hs071_kkt_and_objective(batch)
+    viol, stat, comp, mu_min = (np.asarray(a)[success] for a in measures)
     assert np.all(viol <= 1e-8), viol.max()
     assert np.all(stat <= 1.01e-6), stat.max()  # the default stationarity_tol
     assert np.all(comp <= 1e-8), comp.max()
     assert np.all(mu_min >= 0.0)
-    f = np.asarray(jax.vmap(lambda x: p.fun(x, p.jax_params))(batch.x))[success]
+    f = np.asarray(f)[success]
     at_global = f < 17.02
     np.testing.assert_allclose(f[at_global], p.f_star, rtol=1e-6)
     assert at_global.sum() >= 0.6 * success.sum()
@@ -272,11 +280,16 @@ def _hs071_solution(params):
 
 
 def _central_differences(fn, p, h):
+    # the steps and differences in NumPy (the same float64 arithmetic; in eager JAX each of
+    # these operations compiled a program of its own): only fn runs JAX
+    p = np.asarray(p, dtype=float)
     cols = []
     for k in range(p.shape[0]):
-        e = jnp.zeros_like(p).at[k].set(h)
-        cols.append((fn(p + e) - fn(p - e)) / (2 * h))
-    return jnp.stack(cols, axis=-1)
+        e = np.zeros_like(p)
+        e[k] = h
+        plus, minus = (np.asarray(fn(jnp.asarray(p + s * e))) for s in (1.0, -1.0))
+        cols.append((plus - minus) / (2 * h))
+    return np.stack(cols, axis=-1)
 
 
 def test_implicit_gradient_hs071_matches_finite_differences():

@@ -43,7 +43,11 @@ def behind():
 
 @pytest.fixture(scope="module")
 def free():
-    tip = sc.tip_pose(SEG, sc.solve_statics(SEG, FREE_FORCES).q)
+    # among FAR (far from the arc: the same equilibrium), so that it shares the one-obstacle
+    # statics program of every other statics here instead of compiling one without obstacles
+    sol = sc.solve_statics(SEG, FREE_FORCES, FAR)
+    assert sol.status == sc.StaticsStatus.SOLVED and sol.contacts == []
+    tip = sc.tip_pose(SEG, sol.q)
     problem = sc.PlanningProblem(SEG, np.asarray(tip), FAR)
     return problem, sc.plan_trajectory(problem, 1, STARTS, STEPS, max_force_step=RATE)
 

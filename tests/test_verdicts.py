@@ -22,6 +22,9 @@ from smoothcurve._planning import _assess
 N_STARTS = 16  # shares the compile of tests/test_planning.py (same problem shape)
 Stats = namedtuple("Stats", "objective outer_steps")
 SolLike = namedtuple("SolLike", "x stats result")
+# compiled once for the file (a jax.jit made per call would be a new program each time)
+_assess_jit = jax.jit(_assess, static_argnums=2)
+_min_gap_jit = jax.jit(min_gap, static_argnums=3)
 
 
 def _candidate(problem, forces, q, sigma, force):
@@ -37,8 +40,16 @@ def _candidate(problem, forces, q, sigma, force):
         ]
     )
     sol = SolLike(jnp.asarray(z), Stats(jnp.asarray(0.0), jnp.asarray(0)), jnp.asarray(0))
-    out = jax.jit(_assess, static_argnums=2)(problem, sol, sc.Tolerances())
+    out = _assess_jit(problem, sol, sc.Tolerances())
     return sc.PlanStatus(int(out["status"])), out
+
+
+@pytest.fixture(scope="module")
+def example_plan():
+    """The built-in example planned with N_STARTS starts from key 0 (verified): several tests
+    below judge this one plan, which they each computed identically."""
+    problem, _ = load_problem(example_path("behind_obstacle"))
+    return problem, sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
 
 
 @pytest.fixture(scope="module")
@@ -79,11 +90,10 @@ def test_a_lambda_only_check_would_accept_the_floating_force(floating):
     assert abs(lam) < 1e-12 and abs(gap * lam) < 1e-8  # repulsion and complementarity "hold"
 
 
-def test_a_force_off_the_normal_is_judged_invalid():
+def test_a_force_off_the_normal_is_judged_invalid(example_plan):
     """A real contact, with the force's arc moved along the backbone: the gap there is still
     small, but the backbone is no longer tangent, so the force is off the obstacle's normal."""
-    problem, _ = load_problem(example_path("behind_obstacle"))
-    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
+    problem, res = example_plan
     (k,) = res.contacts
     good, _ = _candidate(problem, res.forces, res.q, k.sigma, k.force)
     assert good == sc.PlanStatus.SOLVED
@@ -122,12 +132,11 @@ def _perturbed_plan(res, factor=1.02):
     return sc._planning._summarise_as(dataclasses.replace(res, starts=starts), res.best)
 
 
-def test_a_plan_that_fails_verification_is_not_solved(monkeypatch, tmp_path, capsys):
+def test_a_plan_that_fails_verification_is_not_solved(example_plan, monkeypatch, tmp_path, capsys):
     from smoothcurve import _planning
     from smoothcurve.cli import main
 
-    problem, _ = load_problem(example_path("behind_obstacle"))
-    good = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
+    _, good = example_plan
     assert good.status == sc.PlanStatus.SOLVED and good.verification.holds
     bad = _planning._verified([_perturbed_plan(good)], sc.Tolerances())[0]
     assert bad.status == sc.PlanStatus.VERIFICATION_FAILED
@@ -204,19 +213,16 @@ def test_exact_check_finds_penetration_between_samples():
     fine = np.asarray(sc.backbone(seg, q, 200_001))
     truth = (np.linalg.norm(fine - centre, axis=1) - radius).min()
     assert truth < -0.9 * depth
-    g, s, k = jax.jit(min_gap, static_argnums=3)(seg, q, obs, 1001)
+    g, s, k = _min_gap_jit(seg, q, obs, 1001)
     assert abs(float(g) - truth) < 1e-10 and abs(float(s) - s_mid) < 1e-4 and int(k) == 0
 
 
-def test_exact_check_on_the_example_plan_matches_fine_sampling():
-    problem, _ = load_problem(example_path("behind_obstacle"))
-    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
+def test_exact_check_on_the_example_plan_matches_fine_sampling(example_plan):
+    problem, res = example_plan
     fine = np.asarray(sc.backbone(problem.segment, res.q, 200_001))
     c, r = np.asarray(problem.obstacles.centers[0]), float(problem.obstacles.radii[0])
     truth = (np.linalg.norm(fine - c, axis=1) - r).min()
-    g, _, _ = jax.jit(min_gap, static_argnums=3)(
-        problem.segment, jnp.asarray(res.q), problem.obstacles, 1001
-    )
+    g, _, _ = _min_gap_jit(problem.segment, jnp.asarray(res.q), problem.obstacles, 1001)
     assert abs(float(g) - truth) < 1e-10
     assert float(g) >= -1e-9 * float(problem.segment.L0)
 
@@ -236,9 +242,15 @@ def _scaled_example(a, b):
     )
 
 
+@pytest.fixture(scope="module")
+def unscaled_plan():
+    """The reference of both scalings below (each computed it identically)."""
+    return sc.plan(_scaled_example(1.0, 1.0), jax.random.key(0), N_STARTS, model="global")
+
+
 @pytest.mark.parametrize("a, b", [(1e-3, 1e-4), (10.0, 1e3)])
-def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(a, b):
-    reference = sc.plan(_scaled_example(1.0, 1.0), jax.random.key(0), N_STARTS, model="global")
+def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(unscaled_plan, a, b):
+    reference = unscaled_plan
     problem = _scaled_example(a, b)
     res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
     assert res.status == sc.PlanStatus.SOLVED and res.verification.holds
@@ -265,14 +277,13 @@ def test_scaled_examples_are_solved_and_a_2_percent_change_is_rejected(a, b):
     np.testing.assert_allclose(sol.contacts[0][1] / b, ref.contacts[0][1], rtol=1e-5)
 
 
-def test_plan_reports_its_forces_on_the_exact_rod():
+def test_plan_reports_its_forces_on_the_exact_rod(example_plan):
     """The example's plan on the exact elastic rod (issue 19's measurement): the n = 3 model
     misses by about 27 mm there, and the rod's contact sits near the planned one. The rod is
     checked independently in tests/test_exact_rod.py; here, that the plan carries its numbers."""
     from smoothcurve.reference import exact_rod
 
-    problem, _ = load_problem(example_path("behind_obstacle"))
-    res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
+    problem, res = example_plan
     rod = res.verification.exact_rod
     assert rod is not None and rod["converged"]
     n1, n2 = res.forces
