@@ -48,12 +48,14 @@ def test_sincos_matches_libm():
     np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=2e-15)
     np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=2e-15)
     # Where the reduction cannot hold, it says so.
-    s, c = an._sincos(np.array([1e20, -1e300]))
+    s, c = jax.jit(an._sincos)(np.array([1e20, -1e300]))
     assert np.all(np.isnan(s)) and np.all(np.isnan(c))
-    # Its custom JVP is (cos, -sin).
-    x = jnp.array(0.7)
-    assert jax.grad(lambda x: an._sincos(x)[0])(x) == pytest.approx(np.cos(0.7), abs=2.3e-16)
-    assert jax.grad(lambda x: an._sincos(x)[1])(x) == pytest.approx(-np.sin(0.7), abs=2.3e-16)
+    # Its custom JVP is (cos, -sin) (jitted: one program each, not one per operation).
+    x = np.float64(0.7)
+    ds = jax.jit(jax.grad(lambda x: an._sincos(x)[0]))(x)
+    dc = jax.jit(jax.grad(lambda x: an._sincos(x)[1]))(x)
+    assert ds == pytest.approx(np.cos(0.7), abs=2.3e-16)
+    assert dc == pytest.approx(-np.sin(0.7), abs=2.3e-16)
 
 
 # --- analytic vs autodiff --------------------------------------------------------------------
@@ -104,7 +106,7 @@ def _grid(seg, qs, sigmas):
 @pytest.mark.parametrize("n_modes", [1, 2, 3, 4, 5, 6])
 def test_analytic_matches_autodiff(n_modes):
     seg = sc.Segment(n_modes=n_modes, **SEG_PARAMS)
-    points, configs = _grid(seg, jnp.asarray(random_q(n_modes, 6, n_modes)), jnp.asarray(SIGMAS))
+    points, configs = _grid(seg, random_q(n_modes, 6, n_modes), SIGMAS)
     for name, (analytic, autodiff) in {**points, **configs}.items():
         analytic = np.broadcast_to(analytic, np.shape(autodiff))
         np.testing.assert_allclose(analytic, autodiff, rtol=0, atol=1e-10, err_msg=name)
@@ -230,7 +232,7 @@ def test_hessian_is_symmetric_and_matches_jax_hessian():
         seg = sc.Segment(n_modes=n_modes, **SEG_PARAMS)
         qs = random_q(n_modes, 3, 100 + n_modes)
         ref = jax.jit(jax.vmap(jax.hessian(lambda q, seg=seg: -sc.potential_energy(seg, q))))(qs)
-        for q, expected in zip(qs, ref, strict=True):
+        for q, expected in zip(qs, np.asarray(ref), strict=True):
             h = np.asarray(an.lagrangian_hessian(seg, q))
             np.testing.assert_array_equal(h, h.T)
             np.testing.assert_allclose(h, expected, rtol=1e-13, atol=1e-10)
@@ -241,6 +243,7 @@ def test_vmap_and_jit_agree_with_single_calls():
     qs = random_q(4, 5, 3)
     batch = jax.jit(jax.vmap(an._tip_pose_and_jacobian, in_axes=(None, 0)))(seg, qs)
     last = jax.jit(jax.vmap(an._tip_pose_and_jacobian, in_axes=(None, 1), out_axes=-1))(seg, qs.T)
+    batch, last = jax.tree.map(np.asarray, (batch, last))  # NumPy: its slices compile nothing
     traced = jax.jit(lambda q: an.tip_pose_and_jacobian(seg, q))
     for i, q in enumerate(qs):
         pose, jac = an.tip_pose_and_jacobian(seg, q)

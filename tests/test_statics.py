@@ -3,7 +3,6 @@
 import sys
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -55,7 +54,8 @@ def test_free_arc_is_exact():
     # no obstacles, no loads: exact arcs; one jit(vmap) call over forces also checks batching
     seg = sc.Segment()
     forces = np.array([[10.0, 30.0], [0.0, 10.0], [20.0, 0.0]])
-    for f, sol in zip(forces, solve_statics_batch(seg, forces), strict=True):
+    batch = solve_statics_batch(seg, forces)
+    for f, sol in zip(forces, batch, strict=True):
         L = seg.L0 + f.sum() / seg.k_axial
         t = seg.d * (f[1] - f[0]) * L / seg.EI
         assert sol.status == StaticsStatus.SOLVED and sol.stable and sol.contacts == []
@@ -64,7 +64,7 @@ def test_free_arc_is_exact():
         np.testing.assert_allclose(sol.tip_pose, tip, atol=1e-10)
         assert sol.residuals["equilibrium"] < 1e-10
     vmapped = solve_statics_batch(seg, forces, vectorize=True)
-    for a, b in zip(vmapped, solve_statics_batch(seg, forces), strict=True):
+    for a, b in zip(vmapped, batch, strict=True):
         np.testing.assert_allclose(a.q, b.q, atol=1e-12)
 
 
@@ -224,7 +224,7 @@ def test_statics_command_writes_json(tmp_path):
     data = json.loads(out.read_text())
     assert {"status", "segment", "forces", "q", "contacts", "tip_pose", "stable"} <= set(data)
     assert data["status"] == "solved" and len(data["contacts"]) == 1
-    assert jnp.isfinite(jnp.asarray(data["q"])).all()
+    assert np.isfinite(np.asarray(data["q"])).all()
 
 
 def test_batch_takes_one_guess_for_all_or_one_per_member(press):

@@ -4,7 +4,6 @@ finite differences of re-solved statics, check_grads, vmap, and the tip complian
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -23,21 +22,17 @@ FAR = Obstacles(jnp.array([[2.0, -2.0]]), jnp.array([0.3]))  # never touched
 
 
 def _outputs(sol):
-    """The differentiable outputs compared: the tip pose, q and the contact force (in NumPy for
-    a concrete solution, where each eager jnp operation would compile a small program)."""
-    xp = jnp if isinstance(sol.q, jax.core.Tracer) else np
-    return xp.concatenate([sol.tip_pose, xp.ravel(sol.q), sol.contact_force])
+    """The differentiable outputs compared: the tip pose, q and the contact force."""
+    return jnp.concatenate([sol.tip_pose, jnp.ravel(sol.q), sol.contact_force])
 
 
 def _central(fn, x, h):
-    """Central differences of fn at x (NumPy), step h, or h[i] for coordinate i."""
     x = np.asarray(x, dtype=float)
-    h = np.broadcast_to(np.asarray(h, dtype=float), x.shape)
     cols = []
     for i in range(x.size):
         e = np.zeros_like(x)
-        e.flat[i] = h.flat[i]
-        cols.append((np.asarray(fn(x + e)) - np.asarray(fn(x - e))) / (2 * h.flat[i]))
+        e.flat[i] = h
+        cols.append((np.asarray(fn(x + e)) - np.asarray(fn(x - e))) / (2 * h))
     return np.stack(cols, axis=-1)
 
 
@@ -58,27 +53,6 @@ def _resolve(forces=FORCES, obstacles=OBSTACLE, seg=SEG, loads=None, q0=None):
     return sc.solve_statics(seg, forces, obstacles, loads=loads, q0=q0)
 
 
-# theta = [N_a1, N_a2, cx, cy, r, EI, k_axial, L0, d]: the forces, the circle and the module
-FORCE_COLS, OBSTACLE_COLS, MODULE_COLS = slice(0, 2), slice(2, 5), slice(5, 9)
-
-
-def _out_of_theta(theta, q0):
-    seg = sc.Segment(EI=theta[5], k_axial=theta[6], L0=theta[7], d=theta[8])
-    obs = Obstacles(theta[None, 2:4], theta[4:5])
-    return _outputs(_resolve(forces=theta[:2], obstacles=obs, seg=seg, q0=q0))
-
-
-def _jacobians(forces, obstacle, q0):
-    """jacfwd and jacrev of the outputs with respect to all of theta at once: the force, the
-    obstacle and the module-parameter tests each check their columns, and share one forward
-    and one reverse derivative program (a Jacobian per group compiled one set per group)."""
-    theta = np.concatenate(
-        [forces, np.ravel(obstacle.centers), obstacle.radii, [SEG.EI, SEG.k_axial, SEG.L0, SEG.d]]
-    )
-    out = functools.partial(_out_of_theta, q0=q0)
-    return np.asarray(jax.jacfwd(out)(theta)), np.asarray(jax.jacrev(out)(theta))
-
-
 @pytest.mark.parametrize("contact", [True, False])
 def test_force_jacobians_match_finite_differences(contact, leaning):
     forces, obs = (FORCES, OBSTACLE) if contact else (FREE_FORCES, FAR)
@@ -88,10 +62,11 @@ def test_force_jacobians_match_finite_differences(contact, leaning):
         sol = _resolve(forces=F, obstacles=obs, q0=q0)
         return _outputs(sol)
 
-    fd = _central(out, forces, 1e-5)
-    fwd, rev = _jacobians(forces, obs, q0)
-    _close(fwd[:, FORCE_COLS], fd)
-    _close(rev[:, FORCE_COLS], fd)
+    fd = _central(lambda F: out(jnp.asarray(F)), forces, 1e-5)
+    fwd = np.asarray(jax.jacfwd(out)(forces))
+    rev = np.asarray(jax.jacrev(out)(forces))
+    _close(fwd, fd)
+    _close(rev, fd)
     assert np.max(np.abs(fd)) > 1e-3  # the outputs do move
 
 
@@ -100,11 +75,10 @@ def test_obstacle_jacobians_match_finite_differences(leaning):
         obs = Obstacles(p[None, :2], p[2:])
         return _outputs(_resolve(obstacles=obs, q0=leaning.q))
 
-    p0 = np.array([0.223671, 0.223591, 0.179477])
-    fd = _central(out, p0, 1e-6)
-    fwd, rev = _jacobians(FORCES, OBSTACLE, leaning.q)
-    _close(fwd[:, OBSTACLE_COLS], fd)
-    _close(rev[:, OBSTACLE_COLS], fd)
+    p0 = jnp.array([0.223671, 0.223591, 0.179477])
+    fd = _central(lambda p: out(jnp.asarray(p)), p0, 1e-6)
+    _close(np.asarray(jax.jacfwd(out)(p0)), fd)
+    _close(np.asarray(jax.jacrev(out)(p0)), fd)
 
 
 def test_jacobians_for_a_box_match_finite_differences_in_both_modes():
@@ -118,8 +92,8 @@ def test_jacobians_for_a_box_match_finite_differences_in_both_modes():
         obs = dataclasses.replace(box, centers=p[None, :2], radii=p[2:])
         return _outputs(_resolve(obstacles=obs, q0=sol.q))
 
-    p0 = np.array([0.45, 0.3, 0.01])
-    fd = _central(out, p0, 1e-6)
+    p0 = jnp.array([0.45, 0.3, 0.01])
+    fd = _central(lambda p: out(jnp.asarray(p)), p0, 1e-6)
     _close(np.asarray(jax.jacfwd(out)(p0)), fd)
     _close(np.asarray(jax.jacrev(out)(p0)), fd)
     assert np.max(np.abs(fd)) > 1e-2  # the box moves the shape
@@ -133,11 +107,11 @@ def test_module_parameter_jacobians_match_finite_differences(contact, leaning):
         seg = sc.Segment(EI=v[0], k_axial=v[1], L0=v[2], d=v[3])
         return _outputs(_resolve(forces=forces, obstacles=obs, seg=seg, q0=leaning.q))
 
-    v0 = np.array([1.0, 300.0, 1.0, 0.05])
-    fd = _central(out, v0, 1e-6 * v0)  # a step relative to each parameter
-    fwd, rev = _jacobians(forces, obs, leaning.q)
-    _close(fwd[:, MODULE_COLS], fd)
-    _close(rev[:, MODULE_COLS], fd)
+    v0 = jnp.array([1.0, 300.0, 1.0, 0.05])
+    fd = np.stack([_central(lambda v: out(jnp.asarray(v)), v0, 1e-6 * float(x))[:, i]
+                   for i, x in enumerate(np.asarray(v0))], axis=1)  # fmt: skip
+    _close(np.asarray(jax.jacfwd(out)(v0)), fd)
+    _close(np.asarray(jax.jacrev(out)(v0)), fd)
 
 
 def test_load_gradient_matches_finite_differences(leaning):
@@ -161,7 +135,7 @@ def test_vmap_of_gradients_equals_a_loop(leaning):
     def heading(F):
         return _resolve(forces=F, q0=leaning.q).tip_pose[2]
 
-    batch = np.asarray(FORCES) + np.array([[0.0, 0.0], [0.1, -0.2], [0.0, 0.3]])
+    batch = FORCES + jnp.array([[0.0, 0.0], [0.1, -0.2], [0.0, 0.3]])
     looped = np.stack([np.asarray(jax.grad(heading)(f)) for f in batch])
     mapped = np.asarray(jax.vmap(jax.grad(heading))(batch))
     np.testing.assert_allclose(mapped, looped, rtol=0, atol=1e-10)
@@ -185,9 +159,8 @@ def test_traced_stiffness_gradient_of_a_free_arc_is_the_closed_form():
     def heading(EI):
         return sc.solve_statics(sc.Segment(EI=EI), F).tip_pose[2]
 
-    f1, f2 = np.asarray(F)
-    L = 1.0 + (f1 + f2) / 300.0
-    t = 0.05 * (f2 - f1) * L / 2.0
+    L = 1.0 + float(F.sum()) / 300.0
+    t = 0.05 * float(F[1] - F[0]) * L / 2.0
     assert abs(float(heading(2.0)) - t) < 1e-10
     assert abs(float(jax.grad(heading)(2.0)) + t / 2.0) < 1e-9
 
