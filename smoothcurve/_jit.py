@@ -90,11 +90,11 @@ def _program_kind(args) -> str:
 
 
 class _Jitted:
-    """A jitted function that compiles with its options (:func:`compiler_options`) when it is
-    called at the top level. JAX accepts compile options on top-level programs only, so inside
-    another trace (a jit, vmap or grad that calls it) it is the plain ``jax.jit`` of the same
-    function, which the outer program inlines. ``lower``, ``trace`` and the rest are the
-    top-level program's."""
+    """A jitted function that compiles with its options (:func:`compiler_options`) wherever
+    it runs as a program of its own (:func:`_program_kind`). JAX accepts compile options on
+    top-level programs only, so where an enclosing trace stages it (a jit, or the tangents of
+    a grad) it is the plain ``jax.jit`` of the same function, which the outer program inlines.
+    ``lower``, ``trace`` and the rest are the top-level program's."""
 
     def __init__(self, fun, kwargs):
         self.compiler_options = compiler_options(fun)

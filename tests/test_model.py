@@ -233,7 +233,7 @@ def test_eager_jit_vmap_agree_and_shapes():
 
     batched = jax.jit(jax.vmap(lambda q: _tip_pose(seg, q)))(qs)
     np.testing.assert_allclose(batched, eager, rtol=1e-14, atol=1e-15)
-    jac = jax.jit(jax.vmap(lambda q: _point_jacobian(seg, q, 0.3)))(qs)
+    jac = jax.vmap(lambda q: _point_jacobian(seg, q, 0.3))(qs)
     assert jac.shape == (5, 2, 5) and jac.dtype == jnp.float64
     np.testing.assert_allclose(np.asarray(jac)[2], sc.point_jacobian(seg, qs[2], 0.3), rtol=1e-14)
     assert sc.tip_jacobian(seg, qs[0]).shape == (3, 5)

@@ -16,7 +16,7 @@ from helpers import contact_is_real, newton_static
 
 import smoothcurve as sc
 from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._obstacles import min_gap
+from smoothcurve._obstacles import _min_gap_jit
 from smoothcurve._planning import _assess
 
 N_STARTS = 16  # shares the compile of tests/test_planning.py (same problem shape)
@@ -24,7 +24,6 @@ Stats = namedtuple("Stats", "objective outer_steps")
 SolLike = namedtuple("SolLike", "x stats result")
 # compiled once for the file (a jax.jit made per call would be a new program each time)
 _assess_jit = jax.jit(_assess, static_argnums=2)
-_min_gap_jit = jax.jit(min_gap, static_argnums=3)
 
 
 def _candidate(problem, forces, q, sigma, force):
