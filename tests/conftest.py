@@ -1,4 +1,5 @@
 import os
+import shutil
 import tempfile
 
 import jax
@@ -12,7 +13,11 @@ jax.config.update("jax_enable_x64", True)
 # workers never read and write one folder at once. Two CI runs that shared one folder between
 # the workers (one without the cache's file lock, one with it) each lost a worker to an XLA abort
 # while it deserialized a cache entry.
-os.environ.setdefault("SMOOTHCURVE_CACHE_DIR", tempfile.mkdtemp(prefix="smoothcurve-test-cache-"))
+# The folder this run made (the controller's, under xdist), removed when the run ends.
+_made = None
+if "SMOOTHCURVE_CACHE_DIR" not in os.environ:
+    _made = tempfile.mkdtemp(prefix="smoothcurve-test-cache-")
+    os.environ["SMOOTHCURVE_CACHE_DIR"] = _made
 if os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ["SMOOTHCURVE_CACHE_DIR"] = os.path.join(
         os.environ["SMOOTHCURVE_CACHE_DIR"], os.environ["PYTEST_XDIST_WORKER"]
@@ -22,6 +27,12 @@ from helpers import mappings  # noqa: E402
 import smoothcurve  # noqa: E402
 
 smoothcurve.enable_compilation_cache()
+
+
+def pytest_unconfigure(config):
+    """Remove the cache folder this run made (hundreds of MB of XLA programs)."""
+    if _made is not None:
+        shutil.rmtree(_made, ignore_errors=True)
 
 
 def pytest_collection_modifyitems(items):
