@@ -20,17 +20,26 @@ an example, with an empty cache, traces nothing either; a package whose source d
 the one they were built from (an edited checkout) never finds them, and
 ``SMOOTHCURVE_NO_SHIPPED=1`` ignores them.
 
-(``jax.experimental.serialize_executable`` would skip XLA's cache too, but an executable that
-XLA loaded from its own cache serializes without its kernels, so it is not used.)
+A third layer sits above these: ``programs/*.exe``, the compiled machine code of each such
+program (``jax.experimental.serialize_executable``), for this machine's CPU, written when the
+program was compiled in this process. A repeat run loads it and so skips even the lowering
+of the stored program (0.4-0.7 s of Python a program, which the planner, the refinement and
+the verification's statics each paid on the main and the background threads). An executable
+that XLA loaded from its own cache serializes without its kernels, so a program compiled
+from XLA's cache (a cache folder from before this layer) is not written; it stays on the
+exported layer. A corrupt or unreadable file is rebuilt from the layers below.
 """
 
 from __future__ import annotations
 
 import atexit
 import concurrent.futures
+import functools
 import gc
 import hashlib
 import os
+import pickle
+import platform
 import queue
 import tempfile
 import threading
@@ -39,6 +48,8 @@ from pathlib import Path
 
 import jax
 import jaxlib
+from jax._src.lax import linalg as lax_linalg
+from jax.experimental import serialize_executable
 
 from ._jit import compiler_options, device_array
 
@@ -56,7 +67,8 @@ WORKERS = 2  # background threads that build them, started on first use: the pla
 # the programs of its answer in the other, while the caller makes the starts
 _workers: list = []
 # counts, for tests and the CLI: "loaded" from the cache folder, "shipped" from the package
-stats = {"traced": 0, "loaded": 0, "shipped": 0, "rebuilt": 0}
+# "executables" their compiled machine code from the cache folder (no lowering)
+stats = {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0}
 SHIPPED = Path(__file__).parent / "_programs"  # the built-in examples' programs (docstring)
 # seconds spent building programs in this process, for the CLI's account of a run: "trace" is
 # tracing and lowering (or loading a stored program instead), "xla" the XLA compile (or
@@ -158,7 +170,8 @@ def _signature(program_key) -> str:
     return hashlib.sha256(repr(parts).encode()).hexdigest()
 
 
-def _load(path: Path):
+def _read(path: Path) -> bytes:
+    """The body of a file that :func:`_write` wrote, its checksum checked."""
     blob = path.read_bytes()
     head = len(_MAGIC) + 64
     if not blob.startswith(_MAGIC) or len(blob) <= head:
@@ -166,11 +179,10 @@ def _load(path: Path):
     digest, body = blob[len(_MAGIC) : head].decode(), blob[head:]
     if hashlib.sha256(body).hexdigest() != digest:
         raise ValueError("checksum mismatch")
-    return jax.export.deserialize(bytearray(body))
+    return body
 
 
-def _store(path: Path, exported) -> None:
-    body = bytes(exported.serialize())
+def _write(path: Path, body: bytes) -> None:
     blob = _MAGIC + hashlib.sha256(body).hexdigest().encode() + body
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
@@ -181,6 +193,58 @@ def _store(path: Path, exported) -> None:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _load(path: Path):
+    return jax.export.deserialize(bytearray(_read(path)))
+
+
+def _store(path: Path, exported) -> None:
+    _write(path, bytes(exported.serialize()))
+
+
+@functools.cache
+def _machine() -> str:
+    """A short name of this machine's CPU (architecture and, on Linux, its feature flags): a
+    compiled executable runs only on the CPU it was compiled for."""
+    flags = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        pass
+    return hashlib.sha256(f"{platform.machine()} {flags}".encode()).hexdigest()[:16]
+
+
+def _load_executable(path: Path):
+    """A compiled program from :func:`_store_executable`'s file."""
+    payload, in_tree, out_tree = pickle.loads(_read(path))
+    executable = serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
+    if jax.default_backend() == "cpu":  # LAPACK's entry points, which lowering sets up
+        lax_linalg.initialize_lapack()
+    return executable
+
+
+def _store_executable(path: Path, executable) -> None:
+    try:
+        _write(path, pickle.dumps(serialize_executable.serialize(executable)))
+    except Exception:  # a program that cannot be serialized, or a read-only or full disk
+        pass
+
+
+class _Hits(threading.local):
+    count = 0  # this thread's hits of XLA's persistent cache
+
+
+_hits = _Hits()
+
+
+def _count_hits(event: str, **_) -> None:
+    if event == "/jax/compilation_cache/cache_hits":
+        _hits.count += 1
+
+
+jax.monitoring.register_event_listener(_count_hits)
 
 
 def _rewrap(leaves, impls):
@@ -326,9 +390,21 @@ def _shipped(name: str):
 
 def _build(fn, static, treedef, impls, flat, program_key):
     t0 = time.perf_counter()
-    program = _flat_program(fn, static, treedef, impls)
     folder = _folder()
-    name = f"{_signature(program_key)}.bin"
+    signature = _signature(program_key)
+    machine_code = None if folder is None else folder / f"{signature}-{_machine()}.exe"
+    if machine_code is not None and machine_code.exists():
+        try:
+            executable = _load_executable(machine_code)
+        except Exception:  # corrupt, truncated or from an incompatible build: rebuild it
+            stats["rebuilt"] += 1
+            machine_code.unlink(missing_ok=True)  # (rewritten below, unless XLA's cache has it)
+        else:
+            stats["executables"] += 1
+            seconds["xla"] += time.perf_counter() - t0
+            return executable
+    program = _flat_program(fn, static, treedef, impls)
+    name = f"{signature}.bin"
     exported = _shipped(name)
     if exported is None and folder is None:  # no cache: the plain trace, lower and compile
         stats["traced"] += 1
@@ -353,7 +429,10 @@ def _build(fn, static, treedef, impls, flat, program_key):
                 pass
         lowered = (program if exported is None else jax.jit(exported.call)).lower(*flat)
     t1 = time.perf_counter()
+    hits = _hits.count
     executable = lowered.compile(compiler_options=compiler_options(fn))
+    if machine_code is not None and _hits.count == hits:  # compiled here, not XLA's cache
+        _store_executable(machine_code, executable)
     seconds["trace"] += t1 - t0
     seconds["xla"] += time.perf_counter() - t1
     return executable

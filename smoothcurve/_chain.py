@@ -32,6 +32,7 @@ def _rotate(theta, v):
     return jnp.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
 
+@jax.jit
 def _frames(arm: Arm, Q):
     """Every module's base and tip pose: (p_base (M, 2), theta_base (M,), p_tip (M, 2),
     theta_tip (M,)) in m and rad, the composition of the modules' local tips."""
@@ -44,12 +45,14 @@ def _frames(arm: Arm, Q):
     return p_tip - step, theta_base, p_tip, theta_tip
 
 
+@jax.jit
 def _point(arm: Arm, Q, s, frames=None):
     p_base, theta_base, _, _ = _frames(arm, Q) if frames is None else frames
     j, sigma = arm.locate(s)
     return p_base[j] + _rotate(theta_base[j], seg_kin._point(proto(arm), Q[j], sigma))
 
 
+@jax.jit
 def _heading(arm: Arm, Q, s, frames=None):
     theta_base = (_frames(arm, Q) if frames is None else frames)[1]
     j, sigma = arm.locate(s)
@@ -82,12 +85,14 @@ def _grid_points(arm: Arm, Q, n_panels: int):
     return jnp.concatenate([jnp.zeros((1, 2), pts.dtype), pts.reshape(-1, 2)])
 
 
+@jax.jit
 def _tip_jacobians(arm: Arm, Q):
     """Every module's local tip Jacobian dP_loc(q_j, 1)/dq_j, (M, 2, n + 1), closed form."""
     seg = proto(arm)
     return jax.vmap(lambda q: seg_kin._point_jacobian_closed(seg, q, 1.0))(Q)
 
 
+@jax.jit
 def _point_jacobian(arm: Arm, Q, s, frames=None, tip_jacobians=None):
     """dP(s)/dQ (2, M, n + 1) by the chain rule of model.md §8 (closed form, no nested AD).
 
@@ -125,6 +130,7 @@ def _actuation(arm: Arm, forces):
     return forces[:, 0] + forces[:, 1], arm.d * (forces[:, 1] - forces[:, 0])
 
 
+@jax.jit
 def _equilibrium_residual(arm: Arm, Q, forces, contact_s, contact_force, load_s, load):
     """Bending rows of every module, (M, n) [N m]:
     -dV/dalpha_j + M_a,j e_1 + sum_i (dP_i/dalpha_j)^T F_i over the contacts and loads i."""

@@ -19,8 +19,15 @@ from ._trig import _sincos
 from ._validate import check_q, check_sigma
 
 # --- kernels (one configuration, no checks) -------------------------------------------------
+# _point and _heading (and _sincos, the arm's frames and points, an obstacle's signed distance)
+# are jax.jit functions: the statics and the planner call them dozens of times, under vmap,
+# jvp and grad, and JAX traces a jitted function (and each transformation of it) once per
+# shape instead of at every call. XLA inlines them, so the compiled program is the same.
+# Measured (2-core EPYC, one process): tracing the example's statics kernel 6.0 -> 3.6 s, the
+# three-module planner 6.6 -> 2.9 s; their XLA compile unchanged within the noise.
 
 
+@jax.jit
 def _heading(seg: Segment, q, sigma):
     return _phase(q[:-1], heading_basis(seg.n_modes, sigma))
 
@@ -63,6 +70,7 @@ def _curvature(seg: Segment, q, sigma):
     return jnp.tensordot(q[:-1], legendre(seg.n_modes, sigma), axes=1) / q[-1]
 
 
+@jax.jit
 def _point(seg: Segment, q, sigma):
     """P(sigma) = L * integral_0^sigma [cos phi, sin phi], by Gauss–Legendre on [0, sigma]."""
     t, w = gauss_legendre01(seg.n_nodes)

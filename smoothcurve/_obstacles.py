@@ -319,6 +319,7 @@ def _pick(x, i):
     return jnp.sum(jnp.where(jnp.arange(x.shape[0]) == i, x, 0.0))
 
 
+@jax.jit
 def _signed_distance(center, radius, vertices, normal, kind, p):
     """g(p) [m] of one obstacle row (see the module doc): exact, and smooth wherever the
     nearest feature is unique (on an edge it is the edge line's distance, with no square root

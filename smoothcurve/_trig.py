@@ -73,3 +73,6 @@ def _sincos_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
     s, c = _sincos(x)
     return (s, c), (c * dx, -s * dx)
+
+
+_sincos = jax.jit(_sincos)  # traced once per shape (see smoothcurve._kinematics)

@@ -162,8 +162,9 @@ def _cmd_plan(args) -> int:
     result = plan(problem, jax.random.key(seed), starts, contact=contact, model=model)
     _checkpoint()
     _progress(
-        f"programs: {_cache.stats['loaded']} loaded from the cache, {_cache.stats['shipped']} "
-        f"from the package, {_cache.stats['traced']} traced and compiled"
+        f"programs: {_cache.stats['executables']} compiled and {_cache.stats['loaded']} exported "
+        f"loaded from the cache, {_cache.stats['shipped']} from the package, "
+        f"{_cache.stats['traced']} traced and compiled"
     )
     print(result.summary())
     print(

@@ -36,14 +36,31 @@ def _run(cache_dir):
     return result["stats"], np.asarray(result["z"])
 
 
+def _stats(**counts):
+    return {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0, **counts}
+
+
 def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     plain, z_plain = _run("none")
-    assert plain == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 0}
+    assert plain == _stats(traced=1)
     first, z_traced = _run(tmp_path)
     np.testing.assert_array_equal(z_traced, z_plain)  # the exported program = the traced one
-    assert first == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 0}
+    assert first == _stats(traced=1)
     files = list((tmp_path / "programs").glob("*.bin"))
     assert len(files) == 1
+    # its machine code, compiled in this process (not from XLA's cache), is kept beside it
+    [machine_code] = (tmp_path / "programs").glob("*.exe")
+    assert machine_code.name.startswith(files[0].stem)
+    repeat, z_compiled = _run(tmp_path)
+    assert repeat == _stats(executables=1)  # neither traced nor lowered
+    np.testing.assert_array_equal(z_compiled, z_traced)
+    blob = bytearray(machine_code.read_bytes())
+    blob[len(blob) // 2] ^= 0xFF
+    machine_code.write_bytes(bytes(blob))
+    corrupt, z_exported = _run(tmp_path)  # a corrupt executable: the exported program instead
+    assert corrupt == _stats(loaded=1, rebuilt=1)
+    np.testing.assert_array_equal(z_exported, z_traced)
+    machine_code.unlink(missing_ok=True)  # from here on the layers below, without executables
     # JAX's entries were read and written under its file lock, so processes sharing the folder
     # never read one half-written (an abort inside XLA, seen with pytest's workers)
     assert (tmp_path / ".lockfile").exists()
@@ -51,21 +68,27 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
 
     second, z_loaded = _run(tmp_path)
     # no tracing in a fresh process
-    assert second == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
+    assert second == _stats(loaded=1)
     np.testing.assert_array_equal(z_loaded, z_traced)
 
     blob = bytearray(files[0].read_bytes())
     blob[len(blob) // 2] ^= 0xFF  # one flipped byte: the checksum no longer matches
     files[0].write_bytes(bytes(blob))
+    for exe in (tmp_path / "programs").glob("*.exe"):
+        exe.unlink()
     third, z_rebuilt = _run(tmp_path)
-    assert third == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 1}
+    assert third == _stats(traced=1, rebuilt=1)
     np.testing.assert_array_equal(z_rebuilt, z_traced)
 
     files[0].write_bytes(b"not a program")  # truncated or foreign: rebuilt as well
+    for exe in (tmp_path / "programs").glob("*.exe"):
+        exe.unlink()
     fourth, _ = _run(tmp_path)
-    assert fourth == {"traced": 1, "loaded": 0, "shipped": 0, "rebuilt": 1}
+    assert fourth == _stats(traced=1, rebuilt=1)
+    for exe in (tmp_path / "programs").glob("*.exe"):
+        exe.unlink()
     fifth, z_again = _run(tmp_path)  # and the rebuilt file is good again
-    assert fifth == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
+    assert fifth == _stats(loaded=1)
     np.testing.assert_array_equal(z_again, z_traced)
 
 
@@ -367,22 +390,31 @@ def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_ov
     flat, treedef, impls = _cache._flat_inputs((x,))
     name = _cache._signature(_cache._program_key(_offset_square, static, flat, treedef, impls))
 
-    def run():
+    def run(machine_code=False):
+        """The counts of one build; without ``machine_code`` the compiled executable the cache
+        folder may hold (looked up before every exported program) is removed first."""
+        if not machine_code:
+            for exe in _cache._folder().glob(f"{name}-*.exe"):
+                exe.unlink()
         _cache.clear_programs()
         before = dict(_cache.stats)
         out = _cache.compiled(_offset_square, (x,), static)(x)
         np.testing.assert_array_equal(np.asarray(out), expected)
         return {k: v - before[k] for k, v in _cache.stats.items()}
 
+    def counts(**n):
+        return {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0, **n}
+
     first = run()
     assert first["traced"] + first["loaded"] == 1 and first["shipped"] == 0
     shutil.copyfile(_cache._folder() / f"{name}.bin", shipped / f"{name}.bin")
-    assert run() == {"traced": 0, "loaded": 0, "shipped": 1, "rebuilt": 0}
+    assert run() == counts(shipped=1)
+    assert run(machine_code=True) in (counts(executables=1), counts(shipped=1))
     monkeypatch.setenv("SMOOTHCURVE_NO_SHIPPED", "1")
-    assert run() == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
+    assert run() == counts(loaded=1)
     monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED")
     (shipped / f"{name}.bin").write_bytes(b"not a program")
-    assert run() == {"traced": 0, "loaded": 1, "shipped": 0, "rebuilt": 0}
+    assert run() == counts(loaded=1)
 
 
 def test_shipped_programs_are_built_from_this_source():
@@ -416,9 +448,21 @@ def test_a_first_plan_of_the_example_with_an_empty_cache_traces_nothing(tmp_path
     )
     assert out.returncode == 0, out.stdout + out.stderr
     n = len(json.loads((_cache.SHIPPED / "MANIFEST.json").read_text())["examples"]["on_the_rod"])
-    line = f"programs: 0 loaded from the cache, {n} from the package, 0 traced and compiled"
-    assert line in out.stderr, out.stderr
-    assert json.loads((tmp_path / "plan.json").read_text())["status"] == "solved"
+    line = "programs: 0 compiled and 0 exported loaded from the cache, {} from the package, {}"
+    assert line.format(n, "0 traced and compiled") in out.stderr, out.stderr
+    first = json.loads((tmp_path / "plan.json").read_text())
+    assert first["status"] == "solved"
+    # and a repeat run loads each program's machine code, compiled by the first for this CPU:
+    # nothing is lowered, and the plan is the same to the bit
+    again = subprocess.run(
+        [*cmd, "--json", str(tmp_path / "again.json")], capture_output=True, text=True, env=env
+    )
+    assert again.returncode == 0, again.stdout + again.stderr
+    line = f"programs: {n} compiled and 0 exported loaded from the cache, 0 from the package, 0"
+    assert line in again.stderr, again.stderr
+    repeat = json.loads((tmp_path / "again.json").read_text())
+    assert repeat.pop("timing") and first.pop("timing")
+    assert repeat == first
 
 
 EXIT_DURING_PREFETCH = """
