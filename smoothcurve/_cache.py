@@ -55,6 +55,7 @@ from ._jit import compiler_options, device_array
 
 _MAGIC = b"smoothcurve-program-1\n"
 CACHE_MAX_BYTES = 4 * 2**30  # JAX's cache evicts its least recently used entries beyond this
+PROGRAMS_MAX_BYTES = 2**30  # and programs/ its least recently used executables beyond this
 # XLA programs that compile in at least this long [s] are stored: the verification's and the
 # output's small programs too (a repeat `smoothcurve plan --example`: 6-7.5 s at 0.03, 8-8.5 s
 # at 0.1, 10 s at 0.5), but not the tiny ones of single eager operations
@@ -219,7 +220,10 @@ def _machine() -> str:
 def _load_executable(path: Path):
     """A compiled program from :func:`_store_executable`'s file."""
     payload, in_tree, out_tree = pickle.loads(_read(path))
-    executable = serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
+    device = jax.local_devices()[:1]  # the device a program of its own runs on
+    executable = serialize_executable.deserialize_and_load(
+        payload, in_tree, out_tree, execution_devices=device
+    )
     if jax.default_backend() == "cpu":  # LAPACK's entry points, which lowering sets up
         lax_linalg.initialize_lapack()
     return executable
@@ -228,7 +232,34 @@ def _load_executable(path: Path):
 def _store_executable(path: Path, executable) -> None:
     try:
         _write(path, pickle.dumps(serialize_executable.serialize(executable)))
+        _evict(path.parent, PROGRAMS_MAX_BYTES)
     except Exception:  # a program that cannot be serialized, or a read-only or full disk
+        pass
+
+
+def _evict(folder: Path, max_bytes: int) -> None:
+    """Remove the least recently used executables (by modification time, which a load
+    renews) until those of ``folder`` take at most ``max_bytes``: a sweep over many problem
+    shapes (0.3-3 MB each) does not fill the disk."""
+    entries = []
+    for exe in folder.glob("*.exe"):
+        try:
+            info = exe.stat()
+        except OSError:  # removed meanwhile by another process
+            continue
+        entries.append((info.st_mtime_ns, info.st_size, exe))
+    total = sum(size for _, size, _ in entries)
+    for _, size, exe in sorted(entries):
+        if total <= max_bytes:
+            break
+        exe.unlink(missing_ok=True)
+        total -= size
+
+
+def _touch(path: Path) -> None:
+    try:
+        os.utime(path)  # recently used: evicted last
+    except OSError:
         pass
 
 
@@ -392,7 +423,9 @@ def _build(fn, static, treedef, impls, flat, program_key):
     t0 = time.perf_counter()
     folder = _folder()
     signature = _signature(program_key)
-    machine_code = None if folder is None else folder / f"{signature}-{_machine()}.exe"
+    machine_code = None  # one process only: under jax.distributed the programs span processes
+    if folder is not None and jax.process_count() == 1:
+        machine_code = folder / f"{signature}-{_machine()}.exe"
     if machine_code is not None and machine_code.exists():
         try:
             executable = _load_executable(machine_code)
@@ -400,6 +433,7 @@ def _build(fn, static, treedef, impls, flat, program_key):
             stats["rebuilt"] += 1
             machine_code.unlink(missing_ok=True)  # (rewritten below, unless XLA's cache has it)
         else:
+            _touch(machine_code)
             stats["executables"] += 1
             seconds["xla"] += time.perf_counter() - t0
             return executable

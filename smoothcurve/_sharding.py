@@ -17,7 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._jit import jit
 from ._validate import array_module
@@ -92,7 +92,16 @@ def run_sharded(fn, replicated, rows, static: dict, devices):
     shapes = tuple((np.shape(x), str(jnp.asarray(x).dtype)) for x in rep_leaves + row_leaves)
     key = (fn.__name__, repr(sorted(static.items())), tuple(map(str, devices)), shapes)
     key += (str(rep_tree), str(row_tree))
-    args = ([jnp.asarray(x) for x in rep_leaves], row_leaves)
+    # placed on the mesh: a leaf already committed to one device (a scalar computed there)
+    # would otherwise clash with the mesh ("incompatible devices")
+    rep_sharding, row_sharding = (
+        NamedSharding(mesh, PartitionSpec()),
+        NamedSharding(mesh, PartitionSpec(AXIS)),
+    )
+    args = (
+        [jax.device_put(x, rep_sharding) for x in rep_leaves],
+        [jax.device_put(x, row_sharding) for x in row_leaves],
+    )
     t0 = time.perf_counter()
     program = _programs.get(key)
     if program is None:

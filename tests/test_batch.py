@@ -245,7 +245,12 @@ SHARDED = textwrap.dedent(
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
     import jax, numpy as np
     import smoothcurve as sc
+    from smoothcurve._config import example_path
     assert len(jax.local_devices()) == 4
+    # the cache on, as in the CLI: its compiled starts come back committed to one device, which
+    # the sharded planner once refused ("incompatible devices")
+    sc.enable_compilation_cache(sys.argv[1])
+    example, _ = sc.load_problem(example_path("on_the_rod"))
     seg = sc.Segment(EI=1.0, k_axial=300.0, L0=1.0, d=0.05, n_modes=2)
     none = sc.Obstacles.from_list([])
     def arc(f):  # the free module's exact tip pose with N_a2 = f [N]
@@ -263,19 +268,24 @@ SHARDED = textwrap.dedent(
         glob = dict(devices=devices, model="global")
         out[f"batch{devices}"] = rows(sc.plan_batch(problems, key, 3, **glob))
         out[f"plan{devices}"] = rows([sc.plan(problems[1], key, 5, **glob)])
+        out[f"example{devices}"] = rows([sc.plan(example, key, 4, verify=False, **glob)])
     print(json.dumps(out))
     """
 )
 
 
-def test_sharded_plans_equal_the_one_device_plans():
+def test_sharded_plans_equal_the_one_device_plans(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     done = subprocess.run(
-        [sys.executable, "-c", SHARDED], capture_output=True, text=True, env=env, timeout=900
+        [sys.executable, "-c", SHARDED, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     out = json.loads(done.stdout.strip().splitlines()[-1])
-    for name in ("batch", "plan"):
+    for name in ("batch", "plan", "example"):
         one, four = out[f"{name}1"], out[f"{name}4"]
         assert len(one) == len(four)
         for a, b in zip(one, four, strict=True):

@@ -564,3 +564,20 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
         result = _planning.plan(problem, jax.random.key(0), 16, model="global", verify=False)
         assert built.count("_plan_batch") == 1, (name, built)
         assert result.n_starts == 16
+
+
+def test_the_least_recently_used_executables_are_evicted_beyond_the_cap(tmp_path):
+    """programs/ keeps at most PROGRAMS_MAX_BYTES of machine code: the oldest go first, a load
+    renews one, and the exported programs (.bin) are not touched."""
+    from smoothcurve import _cache
+
+    for i, name in enumerate(["a", "b", "c", "d"]):
+        exe = tmp_path / f"{name}-cpu.exe"
+        exe.write_bytes(b"x" * 100)
+        os.utime(exe, ns=(10**18 + i * 10**9, 10**18 + i * 10**9))  # a oldest, d newest
+    (tmp_path / "a.bin").write_bytes(b"y" * 1000)
+    _cache._touch(tmp_path / "a-cpu.exe")  # used just now
+    _cache._evict(tmp_path, 250)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-cpu.exe", "a.bin", "d-cpu.exe"]
+    _cache._evict(tmp_path, 1000)  # under the cap: nothing goes
+    assert len(list(tmp_path.glob("*.exe"))) == 2
