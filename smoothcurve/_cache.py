@@ -263,17 +263,6 @@ def _touch(path: Path) -> None:
         pass
 
 
-_writers: list = []  # threads writing executables
-
-
-def wait_for_writes() -> None:
-    """Wait until the executables being written to the cache folder are on disk."""
-    with _lock:
-        writers = list(_writers)
-    for writer in writers:
-        writer.join()
-
-
 class _Hits(threading.local):
     count = 0  # this thread's hits of XLA's persistent cache
 
@@ -477,14 +466,7 @@ def _build(fn, static, treedef, impls, flat, program_key):
     hits = _hits.count
     executable = lowered.compile(compiler_options=compiler_options(fn))
     if machine_code is not None and _hits.count == hits:  # compiled here, not XLA's cache
-        # written beside the caller's work (0.03-0.25 s a program); the interpreter waits for
-        # the writer at exit (not a daemon), and the file appears whole or not at all
-        writer = threading.Thread(
-            target=_store_executable, args=(machine_code, executable), daemon=False
-        )
-        writer.start()
-        with _lock:
-            _writers[:] = [w for w in _writers if w.is_alive()] + [writer]
+        _store_executable(machine_code, executable)
     seconds["trace"] += t1 - t0
     seconds["xla"] += time.perf_counter() - t1
     return executable

@@ -393,7 +393,6 @@ def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_ov
     def run(machine_code=False):
         """The counts of one build; without ``machine_code`` the compiled executable the cache
         folder may hold (looked up before every exported program) is removed first."""
-        _cache.wait_for_writes()  # the previous build's executable, written in the background
         if not machine_code:
             for exe in _cache._folder().glob(f"{name}-*.exe"):
                 exe.unlink()
