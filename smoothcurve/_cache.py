@@ -26,8 +26,9 @@ program was compiled in this process. A repeat run loads it and so skips even th
 of the stored program (0.4-0.7 s of Python a program, which the planner, the refinement and
 the verification's statics each paid on the main and the background threads). An executable
 that XLA loaded from its own cache serializes without its kernels, so a program compiled
-from XLA's cache (a cache folder from before this layer) is not written; it stays on the
-exported layer. A corrupt or unreadable file is rebuilt from the layers below.
+from XLA's cache (a cache folder from before this layer, or an executable evicted since) is
+not written; it stays on the exported layer. A corrupt or unreadable file is rebuilt from
+the layers below.
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ _queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, in the ord
 WORKERS = 2  # background threads that build them, started on first use: the planner in one,
 # the programs of its answer in the other, while the caller makes the starts
 _workers: list = []
-# counts, for tests and the CLI: "loaded" from the cache folder, "shipped" from the package
-# "executables" their compiled machine code from the cache folder (no lowering)
+# counts, for tests and the CLI: programs "loaded" (exported) and "executables" (their machine
+# code, nothing lowered) from the cache folder, "shipped" from the package
 stats = {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0}
 SHIPPED = Path(__file__).parent / "_programs"  # the built-in examples' programs (docstring)
 # seconds spent building programs in this process, for the CLI's account of a run: "trace" is
