@@ -32,7 +32,6 @@ Lengths in m, forces in N, moments in N m.
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -93,10 +92,13 @@ def layout(modules) -> tuple:
 
 
 def _structure(n_modules: int, modules: tuple):
-    """(owner (P,), ends (K,)): each piece's module, and the piece that ends at each break."""
+    """The layout's arrays (owner (P,), ends (K,)), int32: each piece's module, and the piece
+    that ends at each break. The kernels take them as arrays, not as a static layout, so that
+    one compiled program serves every layout of K breaks on M modules (an arm's plan is then
+    compiled before its contacts are known: :func:`prefetch`)."""
     counts = np.bincount(np.asarray(modules, dtype=int), minlength=n_modules) + 1
-    owner = np.repeat(np.arange(n_modules), counts)
-    ends = np.asarray([m + i for i, m in enumerate(modules)], dtype=int)
+    owner = np.repeat(np.arange(n_modules, dtype=np.int32), counts)
+    ends = np.asarray([m + i for i, m in enumerate(modules)], dtype=np.int32)
     return owner, ends
 
 
@@ -120,14 +122,14 @@ def piece_modes(b) -> int:
     return b.n_modes + PIECE_EXTRA_MODES
 
 
-def _sizes(b, modules):
-    M, K, n = body.n_modules(b), len(modules), piece_modes(b)
+def _sizes(b, lay):
+    M, K, n = body.n_modules(b), lay[1].shape[0], piece_modes(b)
     P = M + K
     return M, K, n, P
 
 
-def _unpack(b, modules, x):
-    M, K, n, P = _sizes(b, modules)
+def _unpack(b, lay, x):
+    M, K, n, P = _sizes(b, lay)
     i = 0
     out = []
     for size in (2 * M, K, K, P * n, K):
@@ -142,11 +144,11 @@ def _scales(b, fmax, fcmax):
     return L0, body.moment_scale(b), jnp.asarray(fmax), jnp.asarray(fcmax)
 
 
-def _shape(b, modules, x, fmax, fcmax):
+def _shape(b, lay, x, fmax, fcmax):
     """(forces (M, 2) [N], piece arm, Q of the pieces, contact s in the piece arm, force [N])."""
-    M, K, n, P = _sizes(b, modules)
-    owner, ends = _structure(M, modules)
-    u, c, f, alpha, _ = _unpack(b, modules, x)
+    M, K, n, P = _sizes(b, lay)
+    owner, ends = lay
+    u, c, f, alpha, _ = _unpack(b, lay, x)
     forces = u.reshape(M, 2) * jnp.reshape(jnp.asarray(fmax), (-1, 1))
     L = jnp.atleast_1d(body.lengths(b, forces if body.is_arm(b) else forces[0]))
     lo = jnp.zeros(P).at[ends + 1].set(c)
@@ -163,12 +165,12 @@ def _continuity(n: int, Q, ends):
     return left - right
 
 
-def _equalities(x, b, modules, obstacles, obstacle_idx, fmax, fcmax):
-    M, K, n, P = _sizes(b, modules)
-    owner, ends = _structure(M, modules)
+def _equalities(x, b, lay, obstacles, obstacle_idx, fmax, fcmax):
+    M, K, n, P = _sizes(b, lay)
+    owner, ends = lay
     L0, m_unit, _, _ = _scales(b, fmax, fcmax)
-    forces, arm, Q, s, f_N, _ = _shape(b, modules, x, fmax, fcmax)
-    mu = _unpack(b, modules, x)[4] * m_unit * L0 * L0
+    forces, arm, Q, s, f_N, _ = _shape(b, lay, x, fmax, fcmax)
+    mu = _unpack(b, lay, x)[4] * m_unit * L0 * L0
     empty = jnp.zeros((0,))
     r = chain._equilibrium_residual(arm, Q, forces[owner], s, f_N, empty, jnp.zeros((0, 2)))
     alpha_of = lambda a: _continuity(n, jnp.concatenate([a, Q[:, -1:]], axis=1), ends)  # noqa: E731
@@ -186,9 +188,9 @@ def _equalities(x, b, modules, obstacles, obstacle_idx, fmax, fcmax):
     return jnp.concatenate([r.ravel() / m_unit, _continuity(n, Q, ends) * L0, g / L0, tangency])
 
 
-def _objective(x, b, modules, target, weights, fmax, fcmax):
+def _objective(x, b, lay, target, weights, fmax, fcmax):
     L0 = body.length_scale(b)
-    _, arm, Q, _, _, _ = _shape(b, modules, x, fmax, fcmax)
+    _, arm, Q, _, _, _ = _shape(b, lay, x, fmax, fcmax)
     tip = chain._tip_pose(arm, Q)
     d = tip - target
     e = jnp.stack([d[0] / L0, d[1] / L0, jnp.arctan2(jnp.sin(d[2]), jnp.cos(d[2]))])
@@ -196,17 +198,17 @@ def _objective(x, b, modules, target, weights, fmax, fcmax):
 
 
 @quick
-def _solve_kernel(b, x0, free, obstacles, obstacle_idx, target, weights, fmax, fcmax, *, modules):
+def _solve_kernel(b, lay, x0, free, obstacles, obstacle_idx, target, weights, fmax, fcmax):
     """Gauss–Newton SQP from x0 with the entries where ``free`` is False held fixed.
 
     Each step solves [J^T J + D, A^T; A, 0] [dx; nu] = [-J^T e - D (x - x0); -h], with J the
     objective's Jacobian, A the equalities', D the proximal weight on forces and contacts.
     Returns (x, max |h|, |e|^2).
     """
-    M, K, n, P = _sizes(b, modules)
-    args = (b, modules, obstacles, obstacle_idx, fmax, fcmax)
+    M, K, n, P = _sizes(b, lay)
+    args = (b, lay, obstacles, obstacle_idx, fmax, fcmax)
     h_fn = lambda x: _equalities(x, *args)  # noqa: E731
-    e_fn = lambda x: _objective(x, b, modules, target, weights, fmax, fcmax)  # noqa: E731
+    e_fn = lambda x: _objective(x, b, lay, target, weights, fmax, fcmax)  # noqa: E731
     nx = x0.shape[0]
     prox = jnp.zeros(nx).at[: 2 * M + 2 * K].set(PROXIMAL)
     prox = jnp.where(free, prox, 1.0)
@@ -238,11 +240,13 @@ def _solve_kernel(b, x0, free, obstacles, obstacle_idx, target, weights, fmax, f
     return x, jnp.max(jnp.abs(h)), jnp.sum(e**2)
 
 
-def _run(fn, modules, *args):
-    """``fn(*args, modules=modules)`` compiled once per layout and shape, kept in memory and in
-    the package's compile cache (:func:`smoothcurve._cache.compiled`), so that a repeat run in
-    a fresh process neither traces nor compiles it again."""
-    return _cache.compiled(fn, args, {"modules": modules})(*args)
+def _run(fn, modules, b, *args):
+    """``fn(b, layout arrays, *args)`` for the layout ``modules``, compiled once per shape (every
+    layout of as many breaks shares it: :func:`_structure`), kept in memory and in the
+    package's compile cache (:func:`smoothcurve._cache.compiled`), so that a repeat run in a
+    fresh process neither traces nor compiles it again."""
+    args = (b, _structure(body.n_modules(b), modules), *args)
+    return _cache.compiled(fn, args, {})(*args)
 
 
 # --- from the global model ------------------------------------------------------------------
@@ -280,19 +284,19 @@ def global_modes(pieces_alpha, lo, hi, owner, n_modules: int, n: int):
     return out
 
 
-@functools.partial(jit, static_argnames=("modules",))
-def start_vector(b, modules, Q_global, forces, c, f_N, fmax, fcmax):
+@jit
+def start_vector(b, lay, Q_global, forces, c, f_N, fmax, fcmax):
     """x from a shape of the global model: its forces and contacts, each piece its share of the
-    global curvature, mu = 0."""
+    global curvature, mu = 0 (``lay``: :func:`_structure`'s arrays)."""
     M = body.n_modules(b)
-    owner, ends = _structure(M, modules)
+    owner, ends = lay
     P = owner.shape[0]
     Qg = jnp.atleast_2d(jnp.asarray(Q_global))
     lo = jnp.zeros(P).at[ends + 1].set(c)
     hi = jnp.ones(P).at[ends].set(c)
     alpha = _projected_modes(piece_modes(b), Qg[owner, :-1], lo, hi)
     u = (jnp.reshape(forces, (M, 2)) / jnp.reshape(jnp.asarray(fmax), (-1, 1))).ravel()
-    return jnp.concatenate([u, c, f_N / fcmax, alpha.ravel(), jnp.zeros(len(modules))])
+    return jnp.concatenate([u, c, f_N / fcmax, alpha.ravel(), jnp.zeros(ends.shape[0])])
 
 
 def break_pose(b, pieces: Pieces, module: int, sigma: float):
@@ -390,10 +394,10 @@ def _contact_inputs(contacts):
 
 
 @quick
-def _evaluate(b, x, obstacles, idx, fmax, fcmax, *, modules, n_dense=1001):
+def _evaluate(b, lay, x, obstacles, idx, fmax, fcmax, n_dense=1001):
     """Forces, the pieces' Q and arcs, the tip, each contact's repulsion F . n_out [N] and the
     smallest gap [m] on n_dense points per piece, for one x (one program)."""
-    forces, arm, Q, s, f_N, (lo, hi) = _shape(b, modules, x, fmax, fcmax)
+    forces, arm, Q, s, f_N, (lo, hi) = _shape(b, lay, x, fmax, fcmax)
     frames = chain._frames(arm, Q)
 
     def repulsion(si, fi, k):
@@ -411,13 +415,13 @@ def _evaluate(b, x, obstacles, idx, fmax, fcmax, *, modules, n_dense=1001):
 
 def _finish(b, modules, x, obstacles, idx, fmax, fcmax, residual, in_bounds) -> Refined:
     M = body.n_modules(b)
-    owner, _ = _structure(M, modules)
+    lay = _structure(M, modules)
     forces, Q, lo, hi, tip, rep, g = (
         np.asarray(v) for v in _run(_evaluate, modules, b, x, obstacles, idx, fmax, fcmax)
     )
     x = np.asarray(x)
-    c = _unpack(b, modules, x)[1]
-    pcs = Pieces(module=owner, sigma=np.stack([lo, hi], axis=1), alpha=Q[:, :-1], length=Q[:, -1])
+    c = _unpack(b, lay, x)[1]
+    pcs = Pieces(module=lay[0], sigma=np.stack([lo, hi], axis=1), alpha=Q[:, :-1], length=Q[:, -1])
     return Refined(
         forces=forces.reshape(M, 2),
         pieces=pcs,
@@ -435,24 +439,22 @@ def _finish(b, modules, x, obstacles, idx, fmax, fcmax, residual, in_bounds) -> 
 
 def prefetch(problem) -> None:
     """Start compiling, in the background (:func:`smoothcurve._cache.prefetch`), the kernels
-    that refine and check a plan of ``problem`` whose every contact point is active: for a
-    segment the layout is then known before the plan (an arm's contacts may lie in any
-    module, so nothing is guessed for it)."""
+    that refine and check a plan of ``problem`` whose every contact point is active (the
+    kernels take the layout as arrays, so in whichever modules the contacts then lie)."""
     b = problem.segment
-    if body.is_arm(b) or b.follower_force or not problem.obstacles.count:
+    if b.follower_force or not problem.obstacles.count:
         return
-    modules = layout([0] * problem.n_contacts)
-    M, K, n, P = _sizes(b, modules)
+    lay = _structure(body.n_modules(b), layout([0] * problem.n_contacts))
+    M, K, n, P = _sizes(b, lay)
     f64 = jnp.float64
     x = jax.ShapeDtypeStruct((2 * M + 3 * K + P * n,), f64)
     idx = jax.ShapeDtypeStruct((K,), jnp.int32)
     fmax, fcmax = jax.ShapeDtypeStruct((M,), f64), jax.ShapeDtypeStruct((), f64)
     pose = jax.ShapeDtypeStruct((3,), f64)
     free = jax.ShapeDtypeStruct(x.shape, jnp.bool_)
-    static = {"modules": modules}
-    kernel = (b, x, free, problem.obstacles, idx, pose, pose, fmax, fcmax)
-    _cache.prefetch(_solve_kernel, kernel, static)
-    _cache.prefetch(_evaluate, (b, x, problem.obstacles, idx, fmax, fcmax), static)
+    kernel = (b, lay, x, free, problem.obstacles, idx, pose, pose, fmax, fcmax)
+    _cache.prefetch(_solve_kernel, kernel, {})
+    _cache.prefetch(_evaluate, (b, lay, x, problem.obstacles, idx, fmax, fcmax), {})
 
 
 def refine_plan(problem, Q_global, forces, contacts) -> Refined:
@@ -467,7 +469,7 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     modules, c, f, idx = _contact_inputs(contacts)
     fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
     fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
-    x0 = start_vector(b, modules, Q_global, forces, c, f, fmax, fcmax)
+    x0 = start_vector(b, _structure(M, modules), Q_global, forces, c, f, fmax, fcmax)
     free = np.ones(x0.shape[0], bool)
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
     for _ in range(2 * M + 1):
@@ -493,7 +495,8 @@ def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
     modules, c, f, idx = _contact_inputs(contacts)
     fmax = np.ones(M)
     fcmax = np.asarray(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=np.float64)
-    x0 = start_vector(b, modules, Q_global, np.asarray(forces, np.float64), c, f, fmax, fcmax)
+    lay = _structure(M, modules)
+    x0 = start_vector(b, lay, Q_global, np.asarray(forces, np.float64), c, f, fmax, fcmax)
     free = np.arange(x0.shape[0]) >= 2 * M
     zero = np.zeros(3)
     x, res, _ = _run(_solve_kernel, modules, b, x0, free, obstacles, idx, zero, zero, fmax, fcmax)

@@ -6,7 +6,6 @@ model.md §11's values for the built-in example's forces.
 
 from __future__ import annotations
 
-import functools
 import json
 
 import jax
@@ -93,12 +92,12 @@ def test_adding_modes_per_piece_converges_to_the_exact_rod(rod):
     assert errors[1] < errors[0] / 5 and errors[2] < errors[1] / 5, errors
 
 
-@functools.partial(package_jit, static_argnames=("modules",))
+@package_jit
 @quick
-def _pieces_of(seg, modules, x, fmax, fcmax):
+def _pieces_of(seg, lay, x, fmax, fcmax):
     """The piece arm and the pieces' Q of x (:func:`smoothcurve._adapted._shape`), one program
     instead of one per eager operation."""
-    _, arm, Q, _, _, _ = _adapted._shape(seg, modules, x, fmax, fcmax)
+    _, arm, Q, _, _, _ = _adapted._shape(seg, lay, x, fmax, fcmax)
     return arm, Q
 
 
@@ -106,9 +105,9 @@ def test_the_initial_pieces_reproduce_the_global_curvature():
     """Each piece starts with its share of the global polynomial, which is exact."""
     seg = sc.Segment()
     q = np.array([2.6, 0.8, -0.9, 1.17])
-    modules, c = (0,), np.array([0.3])
-    x = _adapted.start_vector(seg, modules, q, FORCES, c, np.array([1.0]), np.ones(1), 1.0)
-    arm, Q = _pieces_of(seg, modules, x, np.ones(1), 1.0)
+    lay, c = _adapted._structure(1, (0,)), np.array([0.3])
+    x = _adapted.start_vector(seg, lay, q, FORCES, c, np.array([1.0]), np.ones(1), 1.0)
+    arm, Q = _pieces_of(seg, lay, x, np.ones(1), 1.0)
     Q = np.array(Q)
     Q[:, -1] = np.array([0.3, 0.7]) * q[-1]  # the global q's length
     tip = np.asarray(sc.tip_pose(arm, Q))
