@@ -708,6 +708,12 @@ class Solved(NamedTuple):
     result: jax.Array
 
 
+for _tuple in (SolveStats, Solved):  # outputs of a program that jax.export writes
+    jax.export.register_namedtuple_serialization(
+        _tuple, serialized_name=f"smoothcurve.{_tuple.__name__}"
+    )
+
+
 def _solved(problem: PlanningProblem, z, contact: bool, options: SolverOptions) -> Solved:
     """The planner's solve step: :func:`_solve_one` from the reaching start z."""
     sol = _solve_one(problem, z, contact, options)
