@@ -760,6 +760,7 @@ def _judged(problem: PlanningProblem, sol: Solved, contact: bool, tol: Tolerance
     )
 
 
+SPLIT = False
 STEPS = ("reach", "solve", "judge")  # a start's way through the planner, one step after another
 
 
@@ -940,7 +941,7 @@ def plan(
             prefetch_verify(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     if len(devices) == 1:
-        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static, stepped=True)
+        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static, stepped=SPLIT)
     else:
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -1145,7 +1146,7 @@ def plan_batch(
     options = _default_options(options, contact, problems[0])
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
     if len(devices) == 1:
-        out, compile_s, solve_s = _run(_plan_rows_jit, (), (leaves, z0s), static, stepped=True)
+        out, compile_s, solve_s = _run(_plan_rows_jit, (), (leaves, z0s), static, stepped=SPLIT)
     else:
         out, compile_s, solve_s = run_sharded(_plan_rows, (), (leaves, z0s), static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -1177,7 +1178,10 @@ def _prefetch_planner(problem: PlanningProblem, static: dict) -> None:
         return
     n_z = _n_forces(problem) + 3 * problem.n_contacts + body.n_alpha(problem.segment)  # _unpack
     block = jax.ShapeDtypeStruct((START_BLOCK, n_z), jnp.float64)
-    _prefetch_steps(_plan_batch_jit, (problem,), block, dict(static, chunk=START_CHUNK))
+    if SPLIT:
+        _prefetch_steps(_plan_batch_jit, (problem,), block, dict(static, chunk=START_CHUNK))
+    else:
+        _cache.prefetch(_plan_batch_jit, (problem, block), dict(static, chunk=START_CHUNK))
 
 
 def _prefetch_steps(fn, fixed, block, static: dict) -> None:
