@@ -38,7 +38,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -691,45 +690,9 @@ def _chunked_vmap(fn, xs, chunk: int):
     return jax.tree.map(lambda a: a.reshape(k * chunk, *a.shape[2:])[:n], out)
 
 
-class SolveStats(NamedTuple):
-    """What the judge reads of a solve's statistics (:class:`smoothcurve._solver.Stats`)."""
-
-    objective: jax.Array
-    outer_steps: jax.Array
-
-
-class Solved(NamedTuple):
-    """What :func:`_assess` reads of a :class:`smoothcurve._solver.Solution`: the planner's
-    solve step hands this, not the whole solution, to its judge step (shapes known before any
-    solve, so that the judge's program can be compiled beside the solve's)."""
-
-    x: jax.Array
-    stats: SolveStats
-    result: jax.Array
-
-
-for _tuple in (SolveStats, Solved):  # outputs of a program that jax.export writes
-    jax.export.register_namedtuple_serialization(
-        _tuple, serialized_name=f"smoothcurve.{_tuple.__name__}"
-    )
-
-
-def _solved(problem: PlanningProblem, z, contact: bool, options: SolverOptions) -> Solved:
-    """The planner's solve step: :func:`_solve_one` from the reaching start z."""
-    sol = _solve_one(problem, z, contact, options)
-    stats = SolveStats(sol.stats.objective, sol.stats.outer_steps.astype(jnp.int32))
-    return Solved(sol.x, stats, sol.result.astype(jnp.int32))
-
-
-def _solved_shapes(z) -> Solved:
-    """The shapes of :func:`_solved` over the rows of z (an array or a ShapeDtypeStruct)."""
-    rows = z.shape[:-1]
-    real, count = jax.ShapeDtypeStruct(rows, z.dtype), jax.ShapeDtypeStruct(rows, jnp.int32)
-    return Solved(jax.ShapeDtypeStruct(z.shape, z.dtype), SolveStats(real, count), count)
-
-
-def _judged(problem: PlanningProblem, sol: Solved, contact: bool, tol: Tolerances):
-    """The planner's judge step: one solved start assessed (:func:`_assess`).
+def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, options, reach=True):
+    """One random start ``z0`` moved onto a reaching shape (:func:`_reached`; not with
+    ``reach=False``, for benchmarks), solved and assessed (:func:`_assess`).
 
     With contact off, the equilibrium of any forces is known exactly: each module an arc
     (main-text model). A start whose solve ends off an equilibrium, or penetrating, is replaced
@@ -738,12 +701,14 @@ def _judged(problem: PlanningProblem, sol: Solved, contact: bool, tol: Tolerance
     answer is a true contact-free equilibrium: SOLVED or NOT_REACHED (unless even the
     unpressurised rest shape penetrates).
     """
+    z0 = _reached(problem, z0, contact) if reach else z0
+    sol = _solve_one(problem, z0, contact, options)
     out = _assess(problem, sol, tol)
     if contact or problem.obstacles.count == 0 or problem.segment.follower_force:
         return out
     forces, _, _, _ = _physical(problem, sol.x)
     forces = jnp.clip(forces, 0.0, _force_max(problem))  # as _assess reads them
-    arc = _assess(problem, sol._replace(x=_arcs_z(problem, sol.x, forces)), tol)
+    arc = _assess(problem, dataclasses.replace(sol, x=_arcs_z(problem, sol.x, forces)), tol)
 
     def free(status):
         return (status == PlanStatus.SOLVED) | (status == PlanStatus.NOT_REACHED)
@@ -758,26 +723,6 @@ def _judged(problem: PlanningProblem, sol: Solved, contact: bool, tol: Tolerance
         lambda: out,
         lambda: _shrunk_arcs(problem, sol, forces, tol),
     )
-
-
-SPLIT = False
-STEPS = ("reach", "solve", "judge")  # a start's way through the planner, one step after another
-
-
-def _answer(problem: PlanningProblem, x, contact: bool, tol: Tolerances, options, reach=True,
-            steps=STEPS):  # fmt: skip
-    """A random start ``x`` taken through ``steps`` (all of them: its answer): moved onto a
-    reaching shape (``"reach"``, :func:`_reached`; not with ``reach=False``, for benchmarks),
-    solved (``"solve"``, :func:`_solved`) and judged (``"judge"``, :func:`_judged`). Each step
-    takes what the one before returned."""
-    for step in steps:
-        if step == "reach":
-            x = _reached(problem, x, contact) if reach else x
-        elif step == "solve":
-            x = _solved(problem, x, contact, options)
-        else:
-            x = _judged(problem, x, contact, tol)
-    return x
 
 
 def _arcs_z(problem: PlanningProblem, x, forces):
@@ -812,7 +757,7 @@ def _shrunk_arcs(problem: PlanningProblem, sol, forces, tol: Tolerances):
         return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
 
     t, _ = jax.lax.fori_loop(0, SHRINK_BISECTIONS, step, (jnp.asarray(0.0), jnp.asarray(1.0)))
-    return _assess(problem, sol._replace(x=arcs(t)), tol)
+    return _assess(problem, dataclasses.replace(sol, x=arcs(t)), tol)
 
 
 def _plan_batch(
@@ -823,24 +768,20 @@ def _plan_batch(
     options: SolverOptions,
     chunk: int = START_CHUNK,
     reach: bool = True,
-    steps: tuple = STEPS,
 ):
-    """The starts ``z0s`` (rows) taken through the planner's ``steps`` (:func:`_answer`)."""
-
     def one(z0):
-        return _answer(problem, z0, contact, tol, options, reach, steps)
+        return _answer(problem, z0, contact, tol, options, reach)
 
     return _chunked_vmap(one, z0s, chunk)
 
 
-_STATIC = ("contact", "tol", "options", "chunk", "steps")
+_STATIC = ("contact", "tol", "options", "chunk")
 _plan_batch_jit = jit(_plan_batch, static_argnames=(*_STATIC, "reach"))
 
 
-def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK, steps=STEPS):
+def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
     """Plan rows of (problem, start): ``rows = (leaves, z0s)``, every leaf of a problem
-    stacked along the rows (one row per problem x start), at most ``chunk`` rows at a time;
-    the z0s taken through ``steps`` (:func:`_answer`).
+    stacked along the rows (one row per problem x start), at most ``chunk`` rows at a time.
 
     The problems travel as stacked leaves: a PlanningProblem of batched arrays is only valid
     inside the trace (its fields are validated as scalars when concrete).
@@ -849,29 +790,12 @@ def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK, steps=ST
 
     def one(row):
         problem = jax.tree.unflatten(treedef, row[0])
-        return _answer(problem, row[1], contact, tol, options, steps=steps)
+        return _answer(problem, row[1], contact, tol, options)
 
     return _chunked_vmap(one, (leaves, z0s), chunk)
 
 
 _plan_rows_jit = jit(_plan_rows, static_argnames=("treedef", *_STATIC))
-
-
-def _starts_of(rows):
-    """The starts' part of the rows of :func:`_plan_batch` (the rows) or :func:`_plan_rows`
-    (``(leaves, starts)``)."""
-    return rows[1] if isinstance(rows, tuple) else rows
-
-
-def _with_starts(rows, x):
-    """``rows`` with their starts' part replaced by x (:func:`_starts_of`)."""
-    return (rows[0], x) if isinstance(rows, tuple) else x
-
-
-def _step_rows(rows) -> list:
-    """The rows that each of the planner's :data:`STEPS` takes, as shapes where they differ
-    from ``rows`` (the reaching starts have the starts' shape)."""
-    return [rows, rows, _with_starts(rows, _solved_shapes(_starts_of(rows)))]
 
 
 def plan(
@@ -941,7 +865,7 @@ def plan(
             prefetch_verify(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     if len(devices) == 1:
-        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static, stepped=SPLIT)
+        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static)
     else:
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -1146,7 +1070,7 @@ def plan_batch(
     options = _default_options(options, contact, problems[0])
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
     if len(devices) == 1:
-        out, compile_s, solve_s = _run(_plan_rows_jit, (), (leaves, z0s), static, stepped=SPLIT)
+        out, compile_s, solve_s = _run(_plan_rows_jit, (), (leaves, z0s), static)
     else:
         out, compile_s, solve_s = run_sharded(_plan_rows, (), (leaves, z0s), static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -1178,18 +1102,7 @@ def _prefetch_planner(problem: PlanningProblem, static: dict) -> None:
         return
     n_z = _n_forces(problem) + 3 * problem.n_contacts + body.n_alpha(problem.segment)  # _unpack
     block = jax.ShapeDtypeStruct((START_BLOCK, n_z), jnp.float64)
-    if SPLIT:
-        _prefetch_steps(_plan_batch_jit, (problem,), block, dict(static, chunk=START_CHUNK))
-    else:
-        _cache.prefetch(_plan_batch_jit, (problem, block), dict(static, chunk=START_CHUNK))
-
-
-def _prefetch_steps(fn, fixed, block, static: dict) -> None:
-    """Start building the CPU program of each of the planner's steps for a block of rows (the
-    solve, the longest to compile, first)."""
-    step_rows = dict(zip(STEPS, _step_rows(block), strict=True))
-    for step in ("solve", "reach", "judge"):
-        _cache.prefetch(fn, (*fixed, step_rows[step]), dict(static, steps=(step,)))
+    _cache.prefetch(_plan_batch_jit, (problem, block), dict(static, chunk=START_CHUNK))
 
 
 def _timed_starts(problems, keys, n_starts, contact):
@@ -1232,7 +1145,7 @@ def _check_chunk(chunk):
 START_BLOCK = 16  # starts a compiled program takes at once on the CPU (see _run)
 
 
-def _run(fn, fixed, rows, static, block: int = START_BLOCK, stepped: bool = False):
+def _run(fn, fixed, rows, static, block: int = START_BLOCK):
     """Compile the jitted ``fn(*fixed, rows, **static)`` once (kept in memory and, with the
     cache enabled, on disk: :func:`smoothcurve._cache.compiled`) and run it over ``rows`` (a
     pytree whose leaves share a leading axis: the starts).
@@ -1243,21 +1156,10 @@ def _run(fn, fixed, rows, static, block: int = START_BLOCK, stepped: bool = Fals
     starts run one after another anyway there (:func:`_chunked_vmap`), so the blocks cost
     nothing but the padding. Elsewhere all rows go in one call.
 
-    ``stepped`` (the planner's ``fn``, which takes ``steps``): on the CPU each of the planner's
-    :data:`STEPS` is a program of its own, run on every block in turn, each on what the one
-    before returned. The three compile at once (:func:`_prefetch_steps`; XLA's compile of one
-    program keeps the two cores of a small machine only partly busy) and the solve's, the
-    largest, alone is smaller than the whole. Measured on the built-in examples (2-core AMD
-    EPYC, each in a fresh process, two compile threads, the verification's statics beside them,
-    ad hoc): the whole planner 8.6 s against the solve 5.8 s (its other two and the statics
-    in the other thread meanwhile) for ``on_the_rod``, 14.4 s against 11.3 s for
-    ``three_modules``.
-
     Returns (the per-row arrays as numpy, compile seconds, run seconds).
     """
     n = jax.tree.leaves(rows)[0].shape[0]
     blocks = [rows]
-    stages = [static]
     if jax.default_backend() == "cpu":
         static = dict(static, chunk=START_CHUNK)  # no effect on the CPU program: share it
         padded, _ = pad_rows(jax.tree.map(np.asarray, rows), block)  # NumPy slices: no programs
@@ -1265,19 +1167,12 @@ def _run(fn, fixed, rows, static, block: int = START_BLOCK, stepped: bool = Fals
         blocks = [
             jax.tree.map(lambda a, i=i: a[i * block : (i + 1) * block], padded) for i in range(k)
         ]
-        stages = [static]
-        if stepped:
-            _prefetch_steps(fn, fixed, blocks[0], static)
-            stages = [dict(static, steps=(step,)) for step in STEPS]
-    compile_s = solve_s = 0.0
-    inputs = blocks
-    for stage in stages:
-        t0 = time.perf_counter()
-        program = _cache.compiled(fn, (*fixed, inputs[0]), stage)
-        t1 = time.perf_counter()
-        outs = jax.block_until_ready([program(*fixed, b) for b in inputs])
-        compile_s, solve_s = compile_s + t1 - t0, solve_s + time.perf_counter() - t1
-        inputs = [_with_starts(b, out) for b, out in zip(blocks, outs, strict=True)]
+    t0 = time.perf_counter()
+    program = _cache.compiled(fn, (*fixed, blocks[0]), static)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    outs = [jax.block_until_ready(program(*fixed, b)) for b in blocks]
+    solve_s = time.perf_counter() - t0
     keys = outs[0].keys()
     return (
         {k: np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in keys},

@@ -542,7 +542,10 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
 def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
     """``plan`` asks the background for its planner before the starts exist
     (``_prefetch_planner``, from the problem's shape alone); that must be the very program
-    ``_run`` then asks for, so the planner is built once per shape, not once more beside it."""
+    ``_run`` then asks for, so the planner is built once per shape, not once more beside it.
+    So must the refinement's kernels, which the background builds for the contacts' number
+    alone (``_adapted.prefetch``): the arm's contact lies in its last module, not where the
+    prefetched layout puts it."""
     import jax
 
     import smoothcurve as sc
@@ -561,9 +564,11 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
         problem, _ = sc.load_problem(example_path(name))
         _cache.clear_programs()
         built.clear()
-        result = _planning.plan(problem, jax.random.key(0), 16, model="global", verify=False)
+        result = _planning.plan(problem, jax.random.key(0), 16, verify=False)
         assert built.count("_plan_batch") == 1, (name, built)
-        assert result.n_starts == 16
+        assert built.count("_solve_kernel") == built.count("_evaluate") == 1, (name, built)
+        assert result.n_starts == 16 and result.model == "contact-adapted"
+        assert [k.module for k in result.contacts] == ([0] if name == "on_the_rod" else [2])
 
 
 def test_the_least_recently_used_executables_are_evicted_beyond_the_cap(tmp_path):
