@@ -240,12 +240,11 @@ def _solve_kernel(b, lay, x0, free, obstacles, obstacle_idx, target, weights, fm
     return x, jnp.max(jnp.abs(h)), jnp.sum(e**2)
 
 
-def _run(fn, modules, b, *args):
-    """``fn(b, layout arrays, *args)`` for the layout ``modules``, compiled once per shape (every
-    layout of as many breaks shares it: :func:`_structure`), kept in memory and in the
+def _run(fn, *args):
+    """``fn(*args)`` compiled once per shape (``args`` = (body, the layout's arrays, ...): every
+    layout of as many breaks shares it, :func:`_structure`), kept in memory and in the
     package's compile cache (:func:`smoothcurve._cache.compiled`), so that a repeat run in a
     fresh process neither traces nor compiles it again."""
-    args = (b, _structure(body.n_modules(b), modules), *args)
     return _cache.compiled(fn, args, {})(*args)
 
 
@@ -417,7 +416,7 @@ def _finish(b, modules, x, obstacles, idx, fmax, fcmax, residual, in_bounds) -> 
     M = body.n_modules(b)
     lay = _structure(M, modules)
     forces, Q, lo, hi, tip, rep, g = (
-        np.asarray(v) for v in _run(_evaluate, modules, b, x, obstacles, idx, fmax, fcmax)
+        np.asarray(v) for v in _run(_evaluate, b, lay, x, obstacles, idx, fmax, fcmax)
     )
     x = np.asarray(x)
     c = _unpack(b, lay, x)[1]
@@ -469,12 +468,13 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     modules, c, f, idx = _contact_inputs(contacts)
     fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
     fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
-    x0 = start_vector(b, _structure(M, modules), Q_global, forces, c, f, fmax, fcmax)
+    lay = _structure(M, modules)
+    x0 = start_vector(b, lay, Q_global, forces, c, f, fmax, fcmax)
     free = np.ones(x0.shape[0], bool)
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
     for _ in range(2 * M + 1):
         x, res, _ = _run(
-            _solve_kernel, modules, b, x0, free, problem.obstacles, idx,
+            _solve_kernel, b, lay, x0, free, problem.obstacles, idx,
             problem.target, weights, fmax, fcmax,
         )  # fmt: skip
         x = np.asarray(x)
@@ -499,7 +499,7 @@ def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
     x0 = start_vector(b, lay, Q_global, np.asarray(forces, np.float64), c, f, fmax, fcmax)
     free = np.arange(x0.shape[0]) >= 2 * M
     zero = np.zeros(3)
-    x, res, _ = _run(_solve_kernel, modules, b, x0, free, obstacles, idx, zero, zero, fmax, fcmax)
+    x, res, _ = _run(_solve_kernel, b, lay, x0, free, obstacles, idx, zero, zero, fmax, fcmax)
     return _finish(b, modules, x, obstacles, idx, fmax, fcmax, res, True)
 
 
