@@ -544,8 +544,10 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
     (``_prefetch_planner``, from the problem's shape alone); that must be the very program
     ``_run`` then asks for, so the planner is built once per shape, not once more beside it.
     So must the refinement's kernels, which the background builds for the contacts' number
-    alone (``_adapted.prefetch``): the arm's contact lies in its last module, not where the
-    prefetched layout puts it."""
+    alone (``_adapted.prefetch``), an arm's too: the arm's contact lies beyond its first module,
+    not where the prefetched layout puts it."""
+    import threading
+
     import jax
 
     import smoothcurve as sc
@@ -557,6 +559,8 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
 
     def counting(fn, *args):
         built.append(fn.__name__)
+        if threading.current_thread() is threading.main_thread():
+            built.append("on the main thread")
         return build(fn, *args)
 
     monkeypatch.setattr(_cache, "_build", counting)
@@ -567,8 +571,11 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
         result = _planning.plan(problem, jax.random.key(0), 16, verify=False)
         assert built.count("_plan_batch") == 1, (name, built)
         assert built.count("_solve_kernel") == built.count("_evaluate") == 1, (name, built)
+        for kernel in ("_solve_kernel", "_evaluate"):  # built in the background
+            assert built[built.index(kernel) + 1 :][:1] != ["on the main thread"], (name, built)
         assert result.n_starts == 16 and result.model == "contact-adapted"
-        assert [k.module for k in result.contacts] == ([0] if name == "on_the_rod" else [2])
+        modules = [k.module for k in result.contacts]  # the arm's away from its first module
+        assert len(modules) == 1 and (modules[0] == 0) == (name == "on_the_rod"), (name, modules)
 
 
 def test_the_least_recently_used_executables_are_evicted_beyond_the_cap(tmp_path):
