@@ -1040,7 +1040,8 @@ def plan_batch(
     result says that it was not verified. Problems x starts run in chunks of about ``chunk``
     starts (see :func:`plan`). ``model`` as in :func:`plan`: the contact-adapted model (the
     default) refines each problem's answer as :func:`plan` does, one problem after another
-    (every problem shares the compiled kernels of one contact layout), without the exact-rod
+    (every problem with as many contacts shares the compiled kernels, in whichever modules they
+    lie), without the exact-rod
     check.
     """
     problems = list(problems)
