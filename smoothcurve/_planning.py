@@ -1041,8 +1041,7 @@ def plan_batch(
     starts (see :func:`plan`). ``model`` as in :func:`plan`: the contact-adapted model (the
     default) refines each problem's answer as :func:`plan` does, one problem after another
     (every problem with as many contacts shares the compiled kernels, in whichever modules they
-    lie), without the exact-rod
-    check.
+    lie), without the exact-rod check.
     """
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
