@@ -19,7 +19,9 @@ split of the run nearest the median. IPOPT: a fresh process that imports JAX and
 same starts and runs IPOPT (``benchmarks/planning.py``'s CasADi model, both stages) from 16 of them
 one after another, as a user without smoothcurve's planner would. ``--against REV`` also runs the
 same first and repeat runs of every case with the package of git revision REV (a temporary
-worktree), in the same session, for a before/after on the same machine state. Writes
+worktree), in the same session, each run of REV right after the checkout's of the same case, so
+that the machine's drift during a session falls on both alike (until 2026-12-23 all of REV's
+runs came after all of the checkout's, and a drift of about 15% showed as a difference). Writes
 ``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``; another ``--cases``
 list writes ``latency_<cases>.md``)."""
 
@@ -137,37 +139,10 @@ def main():
     ap.add_argument("--no-ipopt", action="store_true")
     ap.add_argument("--against", metavar="REV", help="also time the example with revision REV")
     args = ap.parse_args()
-    rows = []
+    rows, against_rows = [], []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for case in args.cases.split(","):
-            path = problem_file(case, tmp)
-            runs = [
-                first_and_repeat(path, args.starts, tmp / f"cache-{case}-{r}")
-                for r in range(args.runs)
-            ]
-            rows += [(case, *row) for row in median_rows(runs)]
-            if case in SHIPPED_CASES:  # the same first run without the package's programs
-                labels = ("first, nothing shipped",)
-                cache = tmp / f"cache-{case}-unshipped"
-                unshipped = first_and_repeat(path, args.starts, cache, runs=labels, shipped=False)
-                rows += [(case, *row) for row in median_rows([unshipped])]
-            if not args.no_ipopt and case not in ("arm3", "rod"):
-                wall, code, text = run(
-                    [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)], os.environ
-                )
-                line = re.search(r"IPOPT: .*", text)
-                rows.append(
-                    (
-                        case,
-                        f"IPOPT, {IPOPT_STARTS} starts",
-                        f"{wall:.1f}",
-                        code,
-                        "",
-                        line.group(0) if line else text.strip().splitlines()[-1],
-                    )
-                )
-                print(rows[-1], flush=True)
+        tree = None
         if args.against:
             tree = tmp / "against"
             subprocess.run(
@@ -175,16 +150,48 @@ def main():
                 cwd=ROOT,
                 check=True,
             )
-            try:
-                for case in args.cases.split(","):
-                    example = problem_file(case, tree, tree / "smoothcurve" / "examples")
-                    runs = [
-                        first_and_repeat(example, args.starts, tmp / f"against-{case}-{r}", tree)
-                        for r in range(args.runs)
-                    ]
-                    rows += [(f"{case}, against {args.against}", *row) for row in median_rows(runs)]
-            finally:
+        try:
+            for case in args.cases.split(","):
+                path = problem_file(case, tmp)
+                runs, against = [], []
+                for r in range(args.runs):  # the two revisions in turn: drift hits both alike
+                    runs.append(first_and_repeat(path, args.starts, tmp / f"cache-{case}-{r}"))
+                    if tree is not None:
+                        example = problem_file(case, tree, tree / "smoothcurve" / "examples")
+                        cache = tmp / f"against-{case}-{r}"
+                        against.append(first_and_repeat(example, args.starts, cache, tree))
+                rows += [(case, *row) for row in median_rows(runs)]
+                if against:
+                    label = f"{case}, against {args.against}"
+                    against_rows += [(label, *row) for row in median_rows(against)]
+                if case in SHIPPED_CASES:  # the same first run without the package's programs
+                    labels = ("first, nothing shipped",)
+                    cache = tmp / f"cache-{case}-unshipped"
+                    unshipped = first_and_repeat(
+                        path, args.starts, cache, runs=labels, shipped=False
+                    )
+                    rows += [(case, *row) for row in median_rows([unshipped])]
+                if not args.no_ipopt and case not in ("arm3", "rod"):
+                    wall, code, text = run(
+                        [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)],
+                        os.environ,
+                    )
+                    line = re.search(r"IPOPT: .*", text)
+                    rows.append(
+                        (
+                            case,
+                            f"IPOPT, {IPOPT_STARTS} starts",
+                            f"{wall:.1f}",
+                            code,
+                            "",
+                            line.group(0) if line else text.strip().splitlines()[-1],
+                        )
+                    )
+                    print(rows[-1], flush=True)
+        finally:
+            if tree is not None:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
+        rows += against_rows
         env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp / "cache-n3"))
         wall, code, _ = run(CLI + ["plan", "--example", "--json", "/nonexistent/x.json"], env)
         rows.append(("", "bad output path (refused)", f"{wall:.1f}", code, "", ""))
