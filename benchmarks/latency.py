@@ -153,11 +153,12 @@ def main():
         try:
             for case in args.cases.split(","):
                 path = problem_file(case, tmp)
+                if tree is not None:
+                    example = problem_file(case, tree, tree / "smoothcurve" / "examples")
                 runs, against = [], []
                 for r in range(args.runs):  # the two revisions in turn: drift hits both alike
                     runs.append(first_and_repeat(path, args.starts, tmp / f"cache-{case}-{r}"))
                     if tree is not None:
-                        example = problem_file(case, tree, tree / "smoothcurve" / "examples")
                         cache = tmp / f"against-{case}-{r}"
                         against.append(first_and_repeat(example, args.starts, cache, tree))
                 rows += [(case, *row) for row in median_rows(runs)]

@@ -558,9 +558,7 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
     build = _cache._build
 
     def counting(fn, *args):
-        built.append(fn.__name__)
-        if threading.current_thread() is threading.main_thread():
-            built.append("on the main thread")
+        built.append((fn.__name__, threading.current_thread() is threading.main_thread()))
         return build(fn, *args)
 
     monkeypatch.setattr(_cache, "_build", counting)
@@ -569,10 +567,11 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
         _cache.clear_programs()
         built.clear()
         result = _planning.plan(problem, jax.random.key(0), 16, verify=False)
-        assert built.count("_plan_batch") == 1, (name, built)
-        assert built.count("_solve_kernel") == built.count("_evaluate") == 1, (name, built)
-        for kernel in ("_solve_kernel", "_evaluate"):  # built in the background
-            assert built[built.index(kernel) + 1 :][:1] != ["on the main thread"], (name, built)
+        names = [fn for fn, _ in built]
+        assert names.count("_plan_batch") == 1, (name, built)
+        kernels = [main for fn, main in built if fn in ("_solve_kernel", "_evaluate")]
+        assert names.count("_solve_kernel") == names.count("_evaluate") == 1, (name, built)
+        assert kernels == [False, False], (name, built)  # each built once, in the background
         assert result.n_starts == 16 and result.model == "contact-adapted"
         modules = [k.module for k in result.contacts]  # the arm's away from its first module
         assert len(modules) == 1 and (modules[0] == 0) == (name == "on_the_rod"), (name, modules)
