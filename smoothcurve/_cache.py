@@ -38,6 +38,8 @@ import concurrent.futures
 import functools
 import gc
 import hashlib
+import json
+import lzma
 import os
 import pickle
 import platform
@@ -69,8 +71,16 @@ WORKERS = 2  # background threads that build them, started on first use: the pla
 # the programs of its answer in the other, while the caller makes the starts
 _workers: list = []
 # counts, for tests and the CLI: programs "loaded" (exported) and "executables" (their machine
-# code, nothing lowered) from the cache folder, "shipped" from the package
-stats = {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0}
+# code, nothing lowered) from the cache folder, "shipped" (exported) and "shipped_code" (machine
+# code) from the package
+stats = {
+    "traced": 0,
+    "loaded": 0,
+    "executables": 0,
+    "shipped": 0,
+    "shipped_code": 0,
+    "rebuilt": 0,
+}
 SHIPPED = Path(__file__).parent / "_programs"  # the built-in examples' programs (docstring)
 # seconds spent building programs in this process, for the CLI's account of a run: "trace" is
 # tracing and lowering (or loading a stored program instead), "xla" the XLA compile (or
@@ -174,7 +184,11 @@ def _signature(program_key) -> str:
 
 def _read(path: Path) -> bytes:
     """The body of a file that :func:`_write` wrote, its checksum checked."""
-    blob = path.read_bytes()
+    return _unwrap(path.read_bytes())
+
+
+def _unwrap(blob: bytes) -> bytes:
+    """The body of a blob that :func:`_write` wrote, its checksum checked."""
     head = len(_MAGIC) + 64
     if not blob.startswith(_MAGIC) or len(blob) <= head:
         raise ValueError("not a smoothcurve program")
@@ -206,21 +220,54 @@ def _store(path: Path, exported) -> None:
 
 
 @functools.cache
+def _cpu_flags() -> tuple[str, ...]:
+    """This machine's CPU feature flags (Linux's ``/proc/cpuinfo``), sorted; empty elsewhere."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            line = next((line for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        line = ""
+    return tuple(sorted(set(line.partition(":")[2].split())))
+
+
+@functools.cache
 def _machine() -> str:
     """A short name of this machine's CPU (architecture and, on Linux, its feature flags): a
     compiled executable runs only on the CPU it was compiled for."""
-    flags = ""
+    return hashlib.sha256(f"{platform.machine()} {_cpu_flags()}".encode()).hexdigest()[:16]
+
+
+def machine_info() -> dict:
+    """The CPU that this process compiles for, as the shipped programs' manifest records it."""
+    return {"architecture": platform.machine(), "cpu_flags": list(_cpu_flags())}
+
+
+@functools.cache
+def _runs_shipped_code() -> bool:
+    """Whether the package's shipped machine code may run here: it was compiled on a machine of
+    this architecture whose every CPU feature flag this one has too (so it uses no instruction
+    this CPU lacks), by the same jax and jaxlib (their versions are in each program's name)."""
     try:
-        with open("/proc/cpuinfo") as f:
-            flags = next((line for line in f if line.startswith(("flags", "Features"))), "")
-    except OSError:
-        pass
-    return hashlib.sha256(f"{platform.machine()} {flags}".encode()).hexdigest()[:16]
+        built_on = json.loads((SHIPPED / "MANIFEST.json").read_text())["machine"]
+        flags = set(built_on["cpu_flags"])
+    except Exception:  # absent, unreadable or from before machine code was shipped
+        return False
+    here = machine_info()
+    return (
+        bool(flags)
+        and built_on["architecture"] == here["architecture"]
+        and (flags <= set(here["cpu_flags"]))
+    )
 
 
 def _load_executable(path: Path):
     """A compiled program from :func:`_store_executable`'s file."""
-    payload, in_tree, out_tree = pickle.loads(_read(path))
+    return _executable_from(_read(path))
+
+
+def _executable_from(body: bytes):
+    """A compiled program from the body of :func:`_store_executable`'s file."""
+    payload, in_tree, out_tree = pickle.loads(body)
     device = jax.local_devices()[:1]  # the device a program of its own runs on
     executable = serialize_executable.deserialize_and_load(
         payload, in_tree, out_tree, execution_devices=device
@@ -406,6 +453,22 @@ def _result_or_none(future):
         return None
 
 
+def _shipped_code(signature: str):
+    """The package's own machine code of the program of that signature, or None (absent, not
+    for this CPU, turned off by ``SMOOTHCURVE_NO_SHIPPED`` or ``SMOOTHCURVE_NO_SHIPPED_CODE``,
+    or unreadable: then the caller builds it as usual)."""
+    path = SHIPPED / f"{signature}.exe.xz"
+    off = os.environ.get("SMOOTHCURVE_NO_SHIPPED") or os.environ.get("SMOOTHCURVE_NO_SHIPPED_CODE")
+    if off or not path.exists() or not _runs_shipped_code():
+        return None
+    try:
+        executable = _executable_from(_unwrap(lzma.decompress(path.read_bytes())))
+    except Exception:
+        return None
+    stats["shipped_code"] += 1
+    return executable
+
+
 def _shipped(name: str):
     """The package's own exported program of that file name, or None (absent, turned off by
     ``SMOOTHCURVE_NO_SHIPPED``, or unreadable: then the caller builds it as usual)."""
@@ -438,6 +501,9 @@ def _build(fn, static, treedef, impls, flat, program_key):
             stats["executables"] += 1
             seconds["xla"] += time.perf_counter() - t0
             return executable
+    if jax.process_count() == 1 and (executable := _shipped_code(signature)) is not None:
+        seconds["xla"] += time.perf_counter() - t0
+        return executable
     program = _flat_program(fn, static, treedef, impls)
     name = f"{signature}.bin"
     exported = _shipped(name)

@@ -163,7 +163,8 @@ def _cmd_plan(args) -> int:
     _checkpoint()
     _progress(
         f"programs: {_cache.stats['executables']} compiled and {_cache.stats['loaded']} exported "
-        f"loaded from the cache, {_cache.stats['shipped']} from the package, "
+        f"loaded from the cache, {_cache.stats['shipped_code']} compiled and "
+        f"{_cache.stats['shipped']} exported from the package, "
         f"{_cache.stats['traced']} traced and compiled"
     )
     print(result.summary())

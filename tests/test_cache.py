@@ -37,7 +37,8 @@ def _run(cache_dir):
 
 
 def _stats(**counts):
-    return {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0, **counts}
+    zero = ("traced", "loaded", "executables", "shipped", "shipped_code", "rebuilt")
+    return {**dict.fromkeys(zero, 0), **counts}
 
 
 def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
@@ -402,9 +403,7 @@ def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_ov
         np.testing.assert_array_equal(np.asarray(out), expected)
         return {k: v - before[k] for k, v in _cache.stats.items()}
 
-    def counts(**n):
-        return {"traced": 0, "loaded": 0, "executables": 0, "shipped": 0, "rebuilt": 0, **n}
-
+    counts = _stats
     first = run()
     assert first["traced"] + first["loaded"] == 1 and first["shipped"] == 0
     shutil.copyfile(_cache._folder() / f"{name}.bin", shipped / f"{name}.bin")
@@ -415,6 +414,68 @@ def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_ov
     monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED")
     (shipped / f"{name}.bin").write_bytes(b"not a program")
     assert run() == counts(loaded=1)
+
+
+def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_for(
+    tmp_path, monkeypatch
+):
+    """The package's machine code (``<signature>.exe.xz``) is loaded before any exported
+    program, but only where this CPU has every feature flag of the machine that compiled it
+    (the manifest's), and never when unreadable or turned off; the others are passed over."""
+    import lzma
+
+    import jax.numpy as jnp
+    import pytest
+
+    from smoothcurve import _cache
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    monkeypatch.setattr(_cache, "SHIPPED", shipped)
+    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED", raising=False)
+    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED_CODE", raising=False)
+    x, static = jnp.arange(5.0), {"shift": -0.5}
+    expected = np.asarray((x - 0.5) ** 2)
+    flat, treedef, impls = _cache._flat_inputs((x,))
+    name = _cache._signature(_cache._program_key(_offset_square, static, flat, treedef, impls))
+
+    def run(manifest_flags=None):
+        """The counts of one build, the cache folder's executables removed first."""
+        for exe in _cache._folder().glob(f"{name}-*.exe"):
+            exe.unlink()
+        if manifest_flags is not None:
+            machine = {**_cache.machine_info(), "cpu_flags": manifest_flags}
+            (shipped / "MANIFEST.json").write_text(json.dumps({"machine": machine}))
+        _cache._runs_shipped_code.cache_clear()
+        _cache.clear_programs()
+        before = dict(_cache.stats)
+        out = _cache.compiled(_offset_square, (x,), static)(x)
+        np.testing.assert_array_equal(np.asarray(out), expected)
+        return {k: v - before[k] for k, v in _cache.stats.items()}
+
+    try:
+        assert run()["shipped_code"] == 0  # compiles here, and writes this machine's code
+        exes = list(_cache._folder().glob(f"{name}-*.exe"))
+        if not exes:  # a cache folder kept from an earlier run (SMOOTHCURVE_CACHE_DIR set)
+            pytest.skip("XLA's cache supplied the program: no machine code was written")
+        (exe,) = exes
+        code = exe.read_bytes()
+        (shipped / f"{name}.exe.xz").write_bytes(lzma.compress(code))
+        here = list(_cache.machine_info()["cpu_flags"])
+        if here:  # Linux: a machine with these flags compiled it, one with more may run it
+            assert run(manifest_flags=here[1:]) == _stats(shipped_code=1)
+            assert run(manifest_flags=[*here, "not-a-cpu-flag"])["shipped_code"] == 0
+        assert run(manifest_flags=[])["shipped_code"] == 0  # flags unknown: never trusted
+        if here:
+            run(manifest_flags=here)
+            monkeypatch.setenv("SMOOTHCURVE_NO_SHIPPED_CODE", "1")
+            assert run()["shipped_code"] == 0
+            monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED_CODE")
+            assert run() == _stats(shipped_code=1)
+            (shipped / f"{name}.exe.xz").write_bytes(lzma.compress(code[:-100]))  # truncated
+            assert run()["shipped_code"] == 0
+    finally:
+        _cache._runs_shipped_code.cache_clear()
 
 
 def test_shipped_programs_are_built_from_this_source():
@@ -431,37 +492,55 @@ def test_shipped_programs_are_built_from_this_source():
         pytest.skip(f"built with jax {info['jax']}, this is {now['jax']}: they are not used")
     assert info["source"] == now["source"], "stale: run python -m smoothcurve._shipped"
     assert sorted(info["examples"]) == sorted(_shipped.EXAMPLES)
-    for files in info["examples"].values():
+    assert sorted(info["machine_code"]) == sorted(_shipped.EXAMPLES)
+    assert info["machine"]["architecture"] and info["machine"]["cpu_flags"]
+    for name, files in info["examples"].items():
         assert files and all((_cache.SHIPPED / f).is_file() for f in files)
+        code = info["machine_code"][name]  # each exported program's code, and nothing else
+        assert sorted(f.removesuffix(".exe.xz") for f in code) == [f[:-4] for f in files]
+        assert all((_cache.SHIPPED / f).is_file() for f in code)
 
 
 def test_a_first_plan_of_the_example_with_an_empty_cache_traces_nothing(tmp_path):
     """Issue 15: the default example's programs come with the package, so a first run loads
-    every one of them (the CLI says how many it loaded, and from where) and traces none."""
+    every one of them (the CLI says how many it loaded, and from where) and traces none: their
+    machine code where this CPU may run it, else their exported programs, which it compiles.
+    The shipped machine code plans exactly what this machine's own compile of them plans."""
     from smoothcurve import _cache
 
     env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))
     env.pop("SMOOTHCURVE_NO_SHIPPED", None)
+    env.pop("SMOOTHCURVE_NO_SHIPPED_CODE", None)
     cmd = [sys.executable, "-m", "smoothcurve.cli", "plan", "--example"]
-    out = subprocess.run(
-        [*cmd, "--json", str(tmp_path / "plan.json")], capture_output=True, text=True, env=env
-    )
-    assert out.returncode == 0, out.stdout + out.stderr
+
+    def plan(name, **more_env):
+        out = subprocess.run(
+            [*cmd, "--json", str(tmp_path / name)],
+            capture_output=True,
+            text=True,
+            env={**env, **more_env},
+        )
+        assert out.returncode == 0, out.stdout + out.stderr
+        result = json.loads((tmp_path / name).read_text())
+        assert result.pop("timing")
+        return out.stderr, result
+
     n = len(json.loads((_cache.SHIPPED / "MANIFEST.json").read_text())["examples"]["on_the_rod"])
-    line = "programs: 0 compiled and 0 exported loaded from the cache, {} from the package, {}"
-    assert line.format(n, "0 traced and compiled") in out.stderr, out.stderr
-    first = json.loads((tmp_path / "plan.json").read_text())
+    code = n if _cache._runs_shipped_code() else 0
+    log, first = plan("plan.json")
+    line = "programs: 0 compiled and 0 exported loaded from the cache, {} compiled and {} exported"
+    assert line.format(code, n - code) + " from the package, 0 traced and compiled" in log, log
     assert first["status"] == "solved"
-    # and a repeat run loads each program's machine code, compiled by the first for this CPU:
-    # nothing is lowered, and the plan is the same to the bit
-    again = subprocess.run(
-        [*cmd, "--json", str(tmp_path / "again.json")], capture_output=True, text=True, env=env
-    )
-    assert again.returncode == 0, again.stdout + again.stderr
-    line = f"programs: {n} compiled and 0 exported loaded from the cache, 0 from the package, 0"
-    assert line in again.stderr, again.stderr
-    repeat = json.loads((tmp_path / "again.json").read_text())
-    assert repeat.pop("timing") and first.pop("timing")
+    # the shipped exported programs, compiled here, plan the same to the bit
+    log, compiled_here = plan("compiled.json", SMOOTHCURVE_NO_SHIPPED_CODE="1")
+    if code:
+        assert f"0 compiled and {n} exported from the package, 0 traced" in log, log
+    assert compiled_here == first
+    # and a repeat run loads each program's machine code, compiled here by a run before it for
+    # this CPU: nothing is lowered, and the plan is the same to the bit
+    log, repeat = plan("again.json")
+    line = f"programs: {n} compiled and 0 exported loaded from the cache, 0 compiled and 0"
+    assert line in log, log
     assert repeat == first
 
 
