@@ -8,9 +8,12 @@ Cases: ``rod``, the default example ``on_the_rod`` (planned with the default, co
 model, issue 19); the report's example ``behind_obstacle`` (the global model) at n_modes 3 (as
 shipped), 6 and 12 (the same file with ``n_modes`` changed); the three-module example
 ``three_modules``. The package ships the exported programs of ``rod`` and ``arm3``
-(``smoothcurve/_shipped.py``), so their first run traces nothing, and ``n3`` shares the rod's
-planner and statics; each of the three also gets a first run with those ignored
-(``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"), the one to compare n_modes 6 and 12 with.
+(``smoothcurve/_shipped.py``) and, for a CPU with the build machine's features, their machine
+code, so their first run traces nothing and may compile nothing, and ``n3`` shares the rod's
+planner and statics; each of the three also gets a first run with the machine code ignored
+(``SMOOTHCURVE_NO_SHIPPED_CODE=1``, "shipped code ignored": what a user on another CPU waits
+for) and one with everything shipped ignored (``SMOOTHCURVE_NO_SHIPPED=1``, "nothing shipped"),
+the one to compare n_modes 6 and 12 with.
 Each run is a fresh process with its own ``SMOOTHCURVE_CACHE_DIR`` per case (a new temporary folder,
 so the first run compiles everything); the split comes from the CLI's own "where the time went"
 line. Timings on shared cores vary by 10-30% from run to run, so each first and repeat run is made
@@ -44,6 +47,10 @@ EXAMPLES = ROOT / "smoothcurve" / "examples"
 IPOPT_STARTS = 16
 CASES = "rod,n3,n6,n12,arm3"  # the default; other case lists write latency_<cases>.md
 SHIPPED_CASES = ("rod", "n3", "arm3")  # whose programs come with the package (_shipped.py)
+IGNORED = (  # first runs of those with part of what the package ships passed over
+    ("first, shipped code ignored", "SMOOTHCURVE_NO_SHIPPED_CODE"),
+    ("first, nothing shipped", "SMOOTHCURVE_NO_SHIPPED"),
+)
 
 
 def run(cmd, env, cwd=None) -> tuple[float, int, str]:
@@ -52,15 +59,18 @@ def run(cmd, env, cwd=None) -> tuple[float, int, str]:
     return time.perf_counter() - t0, out.returncode, out.stdout + out.stderr
 
 
-def first_and_repeat(path, starts, cache, source=None, runs=("first", "repeat"), shipped=True):
+def first_and_repeat(path, starts, cache, source=None, runs=("first", "repeat"), ignore=None):
     """Rows (run, wall, exit code, status, split) of a first and a repeat CLI run of ``path``
     with the cache folder ``cache``; ``source``: a checkout whose package is run instead;
-    ``shipped=False``: the package's shipped programs ignored (``SMOOTHCURVE_NO_SHIPPED``)."""
+    ``ignore``: the variable that makes the package pass over what it ships
+    (``SMOOTHCURVE_NO_SHIPPED``: all of it; ``SMOOTHCURVE_NO_SHIPPED_CODE``: its machine code,
+    so that the shipped exported programs are compiled here, as on a CPU they were not built
+    for)."""
     env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(cache))
     if source is not None:
         env["PYTHONPATH"] = str(source)
-    if not shipped:
-        env["SMOOTHCURVE_NO_SHIPPED"] = "1"
+    if ignore is not None:
+        env[ignore] = "1"
     rows = []
     for label in runs:
         wall, code, text = run(CLI + ["plan", str(path), "--starts", str(starts)], env, source)
@@ -166,12 +176,12 @@ def main():
                     label = f"{case}, against {args.against}"
                     against_rows += [(label, *row) for row in median_rows(against)]
                 if case in SHIPPED_CASES:  # the same first run without the package's programs
-                    labels = ("first, nothing shipped",)
-                    cache = tmp / f"cache-{case}-unshipped"
-                    unshipped = first_and_repeat(
-                        path, args.starts, cache, runs=labels, shipped=False
-                    )
-                    rows += [(case, *row) for row in median_rows([unshipped])]
+                    for label, ignore in IGNORED:
+                        cache = tmp / f"cache-{case}-{ignore}"
+                        once = first_and_repeat(
+                            path, args.starts, cache, runs=(label,), ignore=ignore
+                        )
+                        rows += [(case, *row) for row in median_rows([once])]
                 if not args.no_ipopt and case not in ("arm3", "rod"):
                     wall, code, text = run(
                         [sys.executable, "-c", IPOPT_SCRIPT, str(path), str(IPOPT_STARTS)],
