@@ -44,7 +44,7 @@ from ._arm import Arm
 from ._basis import gauss_legendre01, legendre
 from ._energy import _normal
 from ._files import MODELS
-from ._jit import jit, quick
+from ._jit import quick
 from ._obstacles import gap_of, gaps, normal_of
 from ._validate import is_concrete
 
@@ -283,7 +283,7 @@ def global_modes(pieces_alpha, lo, hi, owner, n_modules: int, n: int):
     return out
 
 
-@jit
+@quick
 def start_vector(b, lay, Q_global, forces, c, f_N, fmax, fcmax):
     """x from a shape of the global model: its forces and contacts, each piece its share of the
     global curvature, mu = 0 (``lay``: :func:`_structure`'s arrays)."""
@@ -469,7 +469,7 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
     fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
     lay = _structure(M, modules)
-    x0 = start_vector(b, lay, Q_global, forces, c, f, fmax, fcmax)
+    x0 = _cache.call(start_vector, b, lay, Q_global, forces, c, f, fmax, fcmax)
     free = np.ones(x0.shape[0], bool)
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
     for _ in range(2 * M + 1):
@@ -496,7 +496,8 @@ def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
     fmax = np.ones(M)
     fcmax = np.asarray(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=np.float64)
     lay = _structure(M, modules)
-    x0 = start_vector(b, lay, Q_global, np.asarray(forces, np.float64), c, f, fmax, fcmax)
+    F = np.asarray(forces, np.float64)
+    x0 = _cache.call(start_vector, b, lay, Q_global, F, c, f, fmax, fcmax)
     free = np.arange(x0.shape[0]) >= 2 * M
     zero = np.zeros(3)
     x, res, _ = _run(_solve_kernel, b, lay, x0, free, obstacles, idx, zero, zero, fmax, fcmax)

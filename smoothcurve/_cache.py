@@ -70,6 +70,11 @@ _queue: queue.SimpleQueue = queue.SimpleQueue()  # prefetch()'s jobs, in the ord
 WORKERS = 2  # background threads that build them, started on first use: the planner in one,
 # the programs of its answer in the other, while the caller makes the starts
 _workers: list = []
+# prefetch()'s jobs that load machine code instead (local or shipped), in the order asked, on
+# background threads of their own, so that a load never waits behind a compile
+_load_queue: queue.SimpleQueue = queue.SimpleQueue()
+_loaders: list = []
+_LAPACK = ("set up LAPACK",)  # the key in _pending of that job (see prefetch)
 # counts, for tests and the CLI: programs "loaded" (exported) and "executables" (their machine
 # code, nothing lowered) from the cache folder, "shipped" (exported) and "shipped_code" (machine
 # code) from the package
@@ -266,13 +271,16 @@ def _load_executable(path: Path):
 
 
 def _executable_from(body: bytes):
-    """A compiled program from the body of :func:`_store_executable`'s file."""
+    """A compiled program from the body of :func:`_store_executable`'s file. Where the program
+    calls LAPACK (its custom calls are named ``lapack_*``), LAPACK's entry points are set up
+    too, as lowering would have: that imports SciPy's LAPACK (0.2-0.4 s, once a process),
+    which a program without LAPACK, such as the starts, does not wait for."""
     payload, in_tree, out_tree = pickle.loads(body)
     device = jax.local_devices()[:1]  # the device a program of its own runs on
     executable = serialize_executable.deserialize_and_load(
         payload, in_tree, out_tree, execution_devices=device
     )
-    if jax.default_backend() == "cpu":  # LAPACK's entry points, which lowering sets up
+    if jax.default_backend() == "cpu" and b"lapack_" in payload:
         lax_linalg.initialize_lapack()
     return executable
 
@@ -374,6 +382,14 @@ def compiled(fn, args, static: dict):
     return call
 
 
+def call(fn, *args, **static):
+    """``fn(*args, **static)``, run by :func:`compiled`'s program: for the small programs that
+    a plan runs once (its checks and its output), which a plain jit traces again in every
+    process and compiles in every first one, while this loads them (and the package ships them
+    for its examples)."""
+    return compiled(fn, args, static)(*args)
+
+
 def clear_programs() -> None:
     """Free the compiled programs this process holds: the package's (planners, verification,
     sharded batches) and JAX's own caches. The disk cache stays, so a later plan loads its
@@ -408,24 +424,32 @@ def prefetch(fn, args, static: dict) -> None:
     flat = [x if isinstance(x, jax.ShapeDtypeStruct) else device_array(x) for x in leaves]
     impls = [None] * len(flat)
     program_key = _program_key(fn, static, flat, treedef, impls)
+    loads = _machine_code_of(program_key) is not None
+    jobs, workers = (_load_queue, _loaders) if loads else (_queue, _workers)
     with _lock:
         if program_key in _memory or program_key in _pending:
             return
+        if loads and _LAPACK not in _pending and jax.default_backend() == "cpu":
+            # set up LAPACK on one loader while the other loads the first program (which
+            # sets it up after its load otherwise)
+            _pending[_LAPACK] = concurrent.futures.Future()
+            jobs.put((_pending[_LAPACK], None))
         future = _pending[program_key] = concurrent.futures.Future()
-        _queue.put((future, (fn, static, treedef, impls, flat, program_key)))
-        if len(_workers) < min(WORKERS, len(_pending)):  # daemons: a process never waits at
+        jobs.put((future, (fn, static, treedef, impls, flat, program_key)))
+        if len(workers) < min(WORKERS, len(_pending)):  # daemons: a process never waits at
             # exit for a program unused
-            worker = threading.Thread(target=_serve, name="smoothcurve-jit", daemon=True)
+            worker = threading.Thread(target=_serve, args=(jobs,), name="smoothcurve-jit")
+            worker.daemon = True
             worker.start()
-            _workers.append(worker)
+            workers.append(worker)
 
 
-def _serve():
+def _serve(jobs):
     while True:
-        future, job = _queue.get()
+        future, job = jobs.get()
         if future.set_running_or_notify_cancel():
             try:
-                future.set_result(_build(*job))
+                future.set_result(lax_linalg.initialize_lapack() if job is None else _build(*job))
             except BaseException as err:  # handed to the caller, who builds it again
                 future.set_exception(err)
 
@@ -453,20 +477,32 @@ def _result_or_none(future):
         return None
 
 
-def _shipped_code(signature: str):
-    """The package's own machine code of the program of that signature, or None (absent, not
-    for this CPU, turned off by ``SMOOTHCURVE_NO_SHIPPED`` or ``SMOOTHCURVE_NO_SHIPPED_CODE``,
-    or unreadable: then the caller builds it as usual)."""
+def _local_code(signature: str) -> Path | None:
+    """The cache folder's file of this machine's code of the program of that signature (it may
+    not exist), or None: no cache, or several processes (under ``jax.distributed`` the programs
+    span them)."""
+    folder = _folder()
+    if folder is None or jax.process_count() != 1:
+        return None
+    return folder / f"{signature}-{_machine()}.exe"
+
+
+def _shipped_code(signature: str) -> Path | None:
+    """The package's own file of the machine code of the program of that signature, or None
+    (absent, not for this CPU, several processes, or turned off by ``SMOOTHCURVE_NO_SHIPPED``
+    or ``SMOOTHCURVE_NO_SHIPPED_CODE``)."""
     path = SHIPPED / f"{signature}.exe.xz"
     off = os.environ.get("SMOOTHCURVE_NO_SHIPPED") or os.environ.get("SMOOTHCURVE_NO_SHIPPED_CODE")
-    if off or not path.exists() or not _runs_shipped_code():
+    if off or jax.process_count() != 1 or not _runs_shipped_code() or not path.exists():
         return None
-    try:
-        executable = _executable_from(_unwrap(lzma.decompress(path.read_bytes())))
-    except Exception:
-        return None
-    stats["shipped_code"] += 1
-    return executable
+    return path
+
+
+def _machine_code_of(program_key) -> Path | None:
+    """The file that :func:`_build` will load the program's machine code from, if any."""
+    signature = _signature(program_key)
+    local = _local_code(signature)
+    return local if local is not None and local.exists() else _shipped_code(signature)
 
 
 def _shipped(name: str):
@@ -487,9 +523,7 @@ def _build(fn, static, treedef, impls, flat, program_key):
     t0 = time.perf_counter()
     folder = _folder()
     signature = _signature(program_key)
-    machine_code = None  # one process only: under jax.distributed the programs span processes
-    if folder is not None and jax.process_count() == 1:
-        machine_code = folder / f"{signature}-{_machine()}.exe"
+    machine_code = _local_code(signature)
     if machine_code is not None and machine_code.exists():
         try:
             executable = _load_executable(machine_code)
@@ -501,9 +535,15 @@ def _build(fn, static, treedef, impls, flat, program_key):
             stats["executables"] += 1
             seconds["xla"] += time.perf_counter() - t0
             return executable
-    if jax.process_count() == 1 and (executable := _shipped_code(signature)) is not None:
-        seconds["xla"] += time.perf_counter() - t0
-        return executable
+    if (shipped_code := _shipped_code(signature)) is not None:
+        try:
+            executable = _executable_from(_unwrap(lzma.decompress(shipped_code.read_bytes())))
+        except Exception:  # unreadable: passed over, never trusted
+            pass
+        else:
+            stats["shipped_code"] += 1
+            seconds["xla"] += time.perf_counter() - t0
+            return executable
     program = _flat_program(fn, static, treedef, impls)
     name = f"{signature}.bin"
     exported = _shipped(name)

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
+from . import _cache
 from ._jit import device_array, jit
 from ._validate import check_finite, is_concrete
 
@@ -434,7 +435,7 @@ def check_base_outside(obstacles: Obstacles) -> None:
     """Refuse an obstacle that contains (or touches) the base of the arm (the origin)."""
     if obstacles.count == 0 or not is_concrete(obstacles):
         return
-    for i, g in enumerate(np.asarray(_gaps_jit(obstacles, np.zeros(2)))):
+    for i, g in enumerate(np.asarray(_cache.call(gaps, obstacles, np.zeros(2)))):
         if g <= 0:
             raise ValueError(
                 f"obstacle {i} ({obstacles.kind(i)}) contains the base of the arm at the origin "

@@ -11,10 +11,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from . import _adapted
+from . import _adapted, _cache
 from . import _body as body
 from . import _chain as chain
-from ._kinematics import _backbone_jit, _tip_pose_jit
+from ._kinematics import _backbone_jit, _tip_pose
 
 BACKBONE_POINTS = 201  # per module
 
@@ -64,8 +64,8 @@ def module_rows(b, q, forces):
     """(Q (M, n + 1), forces (M, 2), module tip poses (M, 3)) as numpy arrays."""
     q, forces = np.asarray(q, dtype=float), np.asarray(forces, dtype=float)
     if not body.is_arm(b):
-        return q[None], forces[None], np.asarray(_tip_pose_jit(b, q))[None]
-    _, _, p_tip, theta_tip = chain._frames_jit(b, q)
+        return q[None], forces[None], np.asarray(_cache.call(_tip_pose, b, q))[None]
+    _, _, p_tip, theta_tip = _cache.call(chain._frames, b, q)
     return q, forces.reshape(b.M, 2), np.column_stack([np.asarray(p_tip), np.asarray(theta_tip)])
 
 

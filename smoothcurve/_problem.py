@@ -10,8 +10,9 @@ import jax
 import numpy as np
 
 from . import _body as body
+from . import _cache
 from ._jit import device_array
-from ._obstacles import Obstacles, _gaps_jit, check_base_outside, check_resolvable
+from ._obstacles import Obstacles, check_base_outside, check_resolvable, gaps
 from ._tolerances import Tolerances
 from ._validate import check_finite, is_concrete
 
@@ -100,7 +101,7 @@ class PlanningProblem:
         check_resolvable(self.obstacles, L0)
         if self.obstacles.count:
             tip = np.asarray(target)[:2]
-            inside = np.asarray(_gaps_jit(self.obstacles, tip))
+            inside = np.asarray(_cache.call(gaps, self.obstacles, tip))
             for i, g in enumerate(inside):
                 if g < -Tolerances().penetration * L0:  # on the surface is fine
                     raise ValueError(

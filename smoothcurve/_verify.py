@@ -221,7 +221,7 @@ def _plan_guess(plan_result, L, EI):
     seg, q = plan_result.problem.segment, np.asarray(plan_result.q)
     starts = np.concatenate([[0.0], np.cumsum(L)[:-1]])
     s = np.asarray([k.s for k in plan_result.contacts], np.float64)
-    points, headings, kappa0 = map(np.asarray, _guess_geometry(seg, q, s))
+    points, headings, kappa0 = map(np.asarray, _cache.call(_guess_geometry, seg, q, s))
     contacts = [
         RodContact(
             starts[k.module] + k.sigma * L[k.module], abs(k.force), k.obstacle, points[i],
@@ -238,7 +238,7 @@ def _plan_guess(plan_result, L, EI):
     )  # fmt: skip
 
 
-@jit
+@quick
 def _guess_geometry(seg, q, s):
     """Points [m] and headings [rad] at the arm coordinates ``s``, and the base curvature
     [1/m]: one small program, not one per operation."""

@@ -136,8 +136,10 @@ def _cmd_plan(args) -> int:
         raise UsageError(f"--starts must be >= 1, got {args.starts}")
     _preflight_outputs(args)
     t0 = time.perf_counter()
-    from ._config import load_problem  # JAX from here on
+    from . import _cache  # JAX from here on
+    from ._config import load_problem
 
+    cache = _cache.enable_compilation_cache()  # before the problem: its checks use it
     area = _calibrated_area(args.calibration)
     problem, settings = load_problem(path, area=area)
     setup_s = time.perf_counter() - t0
@@ -148,11 +150,9 @@ def _cmd_plan(args) -> int:
 
     import jax
 
-    from . import _cache
     from ._body import n_modules
     from ._planning import plan
 
-    cache = _cache.enable_compilation_cache()
     contact = not args.no_contact
     _progress(
         f"planning {path}: {starts} starts, seed {seed}, contact "
@@ -265,7 +265,10 @@ def _cmd_trajectory(args) -> int:
             raise UsageError(f"--{option} must be >= 1, got {value}")
     _preflight_outputs(args)
     t0 = time.perf_counter()
-    from ._config import load_problem, trajectory_settings  # JAX from here on
+    from . import _cache  # JAX from here on
+    from ._config import load_problem, trajectory_settings
+
+    cache = _cache.enable_compilation_cache()  # before the problem: its checks use it
 
     area = _calibrated_area(args.calibration)
     tau = _calibrated_tau(args.calibration)
@@ -279,11 +282,9 @@ def _cmd_trajectory(args) -> int:
 
     import jax
 
-    from . import _cache
     from ._body import n_modules
     from ._trajectory import plan_trajectory
 
-    cache = _cache.enable_compilation_cache()
     rate = traj["max_force_step"]
     _progress(
         f"trajectory {args.problem}: {steps} steps, {starts} starts, seed {seed}, rate "

@@ -20,8 +20,10 @@ from smoothcurve._planning import _timed_starts
 if sys.argv[1] != "none":  # "none": no cache, the plain trace, lower and compile
     sc.enable_compilation_cache(sys.argv[1])
 problem, _ = sc.load_problem(example_path("behind_obstacle"))
+before = dict(_cache.stats)  # (the problem's checks run programs of their own)
 (z,), _, _ = _timed_starts([problem], [jax.random.key(3)], 8, True)
-print(json.dumps({"stats": _cache.stats, "z": np.asarray(z).tolist()}))
+stats = {k: v - before[k] for k, v in _cache.stats.items()}
+print(json.dumps({"stats": stats, "z": np.asarray(z).tolist()}))
 """
 
 
