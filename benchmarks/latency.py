@@ -26,7 +26,10 @@ worktree), in the same session, each run of REV right after the checkout's of th
 that the machine's drift during a session falls on both alike (until 2026-12-23 all of REV's
 runs came after all of the checkout's, and a drift of about 15% showed as a difference). Writes
 ``benchmarks/results/latency.md`` (``latency_against.md`` with ``--against``; another ``--cases``
-list writes ``latency_<cases>.md``)."""
+list writes ``latency_<cases>.md``). The package is byte-compiled first (``compileall``, as
+``pip install`` leaves it) and the runs write bytecode as a user's Python does, whatever
+``PYTHONDONTWRITEBYTECODE`` says: set, as on this project's machines, every run compiled the
+package's source again (0.2 s of each, measured on 2026-12-23)."""
 
 from __future__ import annotations
 
@@ -54,6 +57,7 @@ IGNORED = (  # first runs of those with part of what the package ships passed ov
 
 
 def run(cmd, env, cwd=None) -> tuple[float, int, str]:
+    env = {k: v for k, v in env.items() if k != "PYTHONDONTWRITEBYTECODE"}  # as a user's Python
     t0 = time.perf_counter()
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd or ROOT)
     return time.perf_counter() - t0, out.returncode, out.stdout + out.stderr
@@ -160,6 +164,10 @@ def main():
                 cwd=ROOT,
                 check=True,
             )
+        compile_all = [sys.executable, "-m", "compileall", "-q", "smoothcurve"]
+        for source in (ROOT, tree):  # byte-compiled, as pip install leaves a package
+            if source is not None:
+                subprocess.run(compile_all, cwd=source)
         try:
             for case in args.cases.split(","):
                 path = problem_file(case, tmp)

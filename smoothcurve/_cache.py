@@ -438,7 +438,8 @@ def prefetch(fn, args, static: dict) -> None:
         jobs.put((future, (fn, static, treedef, impls, flat, program_key)))
         if len(workers) < min(WORKERS, len(_pending)):  # daemons: a process never waits at
             # exit for a program unused
-            worker = threading.Thread(target=_serve, args=(jobs,), name="smoothcurve-jit")
+            name = "smoothcurve-load" if loads else "smoothcurve-jit"
+            worker = threading.Thread(target=_serve, args=(jobs,), name=name)
             worker.daemon = True
             worker.start()
             workers.append(worker)

@@ -480,6 +480,57 @@ def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_fo
         _cache._runs_shipped_code.cache_clear()
 
 
+def test_prefetched_machine_code_is_loaded_on_threads_of_its_own_not_behind_compiles(
+    monkeypatch,
+):
+    """A prefetched program whose machine code is on disk goes to the loading threads (one of
+    which first sets up LAPACK), so it never waits in the queue behind programs that compile;
+    those go to the compiling threads."""
+    import threading
+
+    import jax
+    import jax.numpy as jnp
+    import pytest
+
+    from smoothcurve import _cache
+
+    x, static = jnp.arange(6.0), {"shift": 1.5}
+    flat, treedef, impls = _cache._flat_inputs((x,))
+    key = _cache._program_key(_offset_square, static, flat, treedef, impls)
+    _cache.compiled(_offset_square, (x,), static)  # compiled here: its machine code is written
+    if _cache._machine_code_of(key) is None:
+        pytest.skip("XLA's cache supplied the program: no machine code was written")
+    _cache.clear_programs()
+    built = []
+    build = _cache._build
+
+    def recorded(fn, *args):
+        built.append((fn.__name__, threading.current_thread().name))
+        return build(fn, *args)
+
+    monkeypatch.setattr(_cache, "_build", recorded)
+    for n in (70, 71):  # two programs that compile, asked first
+        _cache.prefetch(_slow_to_compile, (jax.ShapeDtypeStruct((n,), jnp.float64),), {})
+    _cache.prefetch(_offset_square, (x,), static)
+    out = _cache.compiled(_offset_square, (x,), static)(x)
+    np.testing.assert_array_equal(np.asarray(out), np.asarray((x + 1.5) ** 2))
+    for n in (70, 71):
+        _cache.compiled(_slow_to_compile, (jnp.zeros(n),), {})
+    assert sorted(built) == [
+        ("_offset_square", "smoothcurve-load"),
+        ("_slow_to_compile", "smoothcurve-jit"),
+        ("_slow_to_compile", "smoothcurve-jit"),
+    ]
+
+
+def _slow_to_compile(x):  # about a second of XLA on 2 cores
+    import jax.numpy as jnp
+
+    for i in range(50):
+        x = jnp.sin(x * (1.0 + 1e-3 * i)) + jnp.roll(x, 1) * 1e-3
+    return x
+
+
 def test_shipped_programs_are_built_from_this_source():
     """The programs in ``smoothcurve/_programs/`` are named by the package's source hash: after
     an edit none is found, and a first ``plan --example`` traces again. Rebuild them with
@@ -552,6 +603,8 @@ import jax, jax.numpy as jnp
 from smoothcurve import _cache
 
 def _slow_to_compile(x):  # about a second of XLA on 2 cores
+    import jax.numpy as jnp
+
     for i in range(50):
         x = jnp.sin(x * (1.0 + 1e-3 * i)) + jnp.roll(x, 1) * 1e-3
     return x
