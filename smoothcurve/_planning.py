@@ -35,8 +35,10 @@ Lagrangian (Levenberg–Marquardt inner solves) with different traced weights an
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
+import os
 import time
 
 import jax
@@ -1145,16 +1147,37 @@ def _check_chunk(chunk):
 START_BLOCK = 16  # starts a compiled program takes at once on the CPU (see _run)
 
 
+def _cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _each_block(run, blocks: list) -> list:
+    """``[run(b) for b in blocks]``, the blocks on as many threads as there are cores: XLA runs
+    one compiled program on several threads at once, each block of starts on one core (64
+    starts of the three-module arm, 4 blocks on 2 cores: 0.41-0.46 s against 0.86-1.27 s one
+    after another; the same results to the bit)."""
+    workers = min(len(blocks), _cores())
+    if workers < 2:
+        return [run(b) for b in blocks]
+    with concurrent.futures.ThreadPoolExecutor(workers, "smoothcurve-run") as pool:
+        return list(pool.map(run, blocks))
+
+
 def _run(fn, fixed, rows, static, block: int = START_BLOCK):
     """Compile the jitted ``fn(*fixed, rows, **static)`` once (kept in memory and, with the
     cache enabled, on disk: :func:`smoothcurve._cache.compiled`) and run it over ``rows`` (a
     pytree whose leaves share a leading axis: the starts).
 
-    On the CPU the program takes ``block`` rows and is called block after block (the
-    last block padded with copies of the first row), so every start count, and every
-    ``chunk``, shares one compiled program: 16 and 64 starts no longer compile twice. The
-    starts run one after another anyway there (:func:`_chunked_vmap`), so the blocks cost
-    nothing but the padding. Elsewhere all rows go in one call.
+    On the CPU the program takes ``block`` rows and is called once a block (the last block
+    padded with copies of the first row), so every start count, and every ``chunk``, shares
+    one compiled program: 16 and 64 starts no longer compile twice. The starts of a block run
+    one after another there (:func:`_chunked_vmap`), and the blocks on as many threads as
+    there are cores (:func:`_each_block`), so the blocks cost nothing but the padding.
+    Elsewhere all rows go in one call.
 
     Returns (the per-row arrays as numpy, compile seconds, run seconds).
     """
@@ -1171,7 +1194,7 @@ def _run(fn, fixed, rows, static, block: int = START_BLOCK):
     program = _cache.compiled(fn, (*fixed, blocks[0]), static)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    outs = [jax.block_until_ready(program(*fixed, b)) for b in blocks]
+    outs = _each_block(lambda b: jax.block_until_ready(program(*fixed, b)), blocks)
     solve_s = time.perf_counter() - t0
     keys = outs[0].keys()
     return (
