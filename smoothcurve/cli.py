@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import signal
 import sys
@@ -697,16 +698,22 @@ def main(argv=None) -> int:
 def entry() -> None:
     """The ``smoothcurve`` console script: :func:`main`, then exit with its code.
 
-    After an interrupt the process leaves at once (``os._exit``): JAX may still hold compiler
-    threads, and a normal interpreter shutdown beside them can crash. Outputs are atomic and
-    their temporary files are already removed, so nothing is lost by skipping the shutdown.
+    The process leaves without the interpreter's shutdown (``os._exit``), once its output is
+    flushed. After an interrupt it leaves at once: JAX may still hold compiler threads, and a
+    normal interpreter shutdown beside them can crash. After a finished command the programs
+    that background threads are still building are settled first, as at a normal exit
+    (:func:`smoothcurve._cache._settle_at_exit`): the shutdown itself, tearing down JAX's and
+    XLA's objects, took 0.5 s of a 3.3 s repeat ``plan --example`` (measured 2026-12-23).
+    Outputs are atomic and their temporary files are already removed, so nothing is lost by
+    skipping it.
     """
     code = main()
-    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    sys.exit(code)
+    if code not in (EXIT_INTERRUPTED, EXIT_TERMINATED) and "smoothcurve._cache" in sys.modules:
+        sys.modules["smoothcurve._cache"]._settle_at_exit()
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":
