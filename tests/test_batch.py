@@ -336,3 +336,33 @@ def test_batch_cli_refuses_bad_arguments(tmp_path, capsys):
     assert main([*argv, "--host", "2"]) == 2
     assert "--host must be in 0 .. 1" in capsys.readouterr().err
     assert main(["batch", str(problems), "--out", str(tmp_path / "no" / "r.jsonl")]) == 2
+
+
+def test_blocks_of_starts_run_on_several_threads_and_keep_their_order(monkeypatch):
+    """The CPU planner's blocks of starts run on as many threads as there are cores
+    (``_planning._each_block``); each answer stays in its block's place, and a plan of many
+    blocks is the same to the bit as one made block after block."""
+    import threading
+
+    from smoothcurve import _planning
+
+    monkeypatch.setattr(_planning, "_cores", lambda: 3)
+    seen = []
+
+    def run(block):
+        seen.append(threading.current_thread().name)
+        time.sleep(0.01 * (7 - block))  # overlapping, the later ones done first
+        return block * 2
+
+    assert _planning._each_block(run, list(range(7))) == [2 * i for i in range(7)]
+    assert len(set(seen)) == 3 and all(name.startswith("smoothcurve-run") for name in seen)
+    problem = sc.PlanningProblem(sc.Segment(**SEGMENT), np.array([0.3, 0.8, 2.2]), [])
+    threaded = sc.plan(problem, 0, 40, verify=False)  # 3 blocks of 16
+    monkeypatch.setattr(_planning, "_cores", lambda: 1)
+    one_by_one = sc.plan(problem, 0, 40, verify=False)
+    assert threaded.status == one_by_one.status
+    np.testing.assert_array_equal(threaded.q, one_by_one.q)
+    np.testing.assert_array_equal(threaded.forces, one_by_one.forces)
+    assert threaded.starts.keys() == one_by_one.starts.keys()
+    for key, value in threaded.starts.items():
+        np.testing.assert_array_equal(value, one_by_one.starts[key], err_msg=key)
