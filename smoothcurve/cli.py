@@ -11,8 +11,8 @@ leaves no partial file. No traceback reaches the user; set SMOOTHCURVE_DEBUG=1 t
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
-import logging
 import os
 import signal
 import sys
@@ -700,17 +700,17 @@ def entry() -> None:
 
     The process leaves without the interpreter's shutdown (``os._exit``), once its output is
     flushed. After an interrupt it leaves at once: JAX may still hold compiler threads, and a
-    normal interpreter shutdown beside them can crash. After a finished command the programs
-    that background threads are still building are settled first, as at a normal exit
-    (:func:`smoothcurve._cache._settle_at_exit`): the shutdown itself, tearing down JAX's and
-    XLA's objects, took 0.5 s of a 3.3 s repeat ``plan --example`` (measured 2026-12-23).
-    Outputs are atomic and their temporary files are already removed, so nothing is lost by
-    skipping it.
+    normal interpreter shutdown beside them can crash. After a finished command the exit
+    handlers run first, as at a normal exit (``atexit``: the settling of the programs that
+    background threads are still building, :func:`smoothcurve._cache._settle_at_exit`, and
+    JAX's shutdown of ``jax.distributed``, which the other processes of a batch wait for); only
+    the teardown of the interpreter's objects is skipped, which took 0.5 s of a 3.3 s repeat
+    ``plan --example`` (JAX's and XLA's, measured 2026-12-23). Outputs are atomic and their
+    temporary files are already removed, so nothing is lost by skipping it.
     """
     code = main()
-    if code not in (EXIT_INTERRUPTED, EXIT_TERMINATED) and "smoothcurve._cache" in sys.modules:
-        sys.modules["smoothcurve._cache"]._settle_at_exit()
-    logging.shutdown()
+    if code not in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        atexit._run_exitfuncs()  # what sys.exit would run first (logging's flush among them)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
