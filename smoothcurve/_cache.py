@@ -9,9 +9,9 @@ Two layers share one folder (:func:`enable_compilation_cache`):
   ``jax.export``. A hit skips tracing and lowering, which the XLA cache cannot (issue 15: 10 s
   of a 16 s repeat run), and XLA's cache then supplies the executable. Each file is named by a
   hash of everything that shapes the program (the package's version and source, the JAX and
-  jaxlib versions, the backend and device, x64, the function, its static arguments and the
-  shapes and dtypes of its inputs), so a stale file is never looked up; a file whose checksum
-  or deserialization fails is rebuilt.
+  jaxlib versions, the backend and device, x64, ``XLA_FLAGS``, the function, its static
+  arguments and the shapes and dtypes of its inputs), so a stale file is never looked up; a
+  file whose checksum or deserialization fails is rebuilt.
 
 A third source comes with the package: ``_programs/``, the exported programs of the built-in
 examples (``smoothcurve plan --example`` and ``--example three_modules``), built by ``python -m
@@ -182,6 +182,7 @@ def _signature(program_key) -> str:
         device.platform,
         getattr(device, "device_kind", ""),
         jax.config.jax_enable_x64,
+        os.environ.get("XLA_FLAGS", ""),  # flags that change XLA's code change the program
         repr(program_key),
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()

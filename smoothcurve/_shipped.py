@@ -55,6 +55,7 @@ def build(folder: Path | None = None) -> dict:
         for name in EXAMPLES:
             cache = Path(tmp) / name
             env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(cache), SMOOTHCURVE_NO_SHIPPED="1")
+            env.pop("XLA_FLAGS", None)  # built for XLA's defaults: programs are named by flags
             cmd = [sys.executable, "-c", "from smoothcurve.cli import entry; entry()"]
             done = subprocess.run([*cmd, "plan", "--example", name], env=env)
             if done.returncode not in (0, 1):  # 1: planned but not solved, still built

@@ -726,3 +726,17 @@ def test_the_least_recently_used_executables_are_evicted_beyond_the_cap(tmp_path
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-cpu.exe", "a.bin", "d-cpu.exe"]
     _cache._evict(tmp_path, 1000)  # under the cap: nothing goes
     assert len(list(tmp_path.glob("*.exe"))) == 2
+
+
+def test_a_program_is_named_by_the_xla_flags_too(monkeypatch):
+    """Flags that change XLA's code (``XLA_FLAGS``) change a program's name, so a program
+    compiled (or shipped) under other flags is never loaded in their place."""
+    from smoothcurve import _cache
+
+    key = ("_offset_square", "[('shift', 0.25)]", "PyTreeDef((*,))", (((4,), "float64"),))
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    plain = _cache._signature(key)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_enable_fast_math=true")
+    assert _cache._signature(key) != plain
+    monkeypatch.delenv("XLA_FLAGS")
+    assert _cache._signature(key) == plain
