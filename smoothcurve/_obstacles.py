@@ -366,10 +366,6 @@ def gaps(obstacles: Obstacles, p):
     return jax.vmap(_signed_distance, in_axes=(0, 0, 0, 0, 0, None))(*_rows(obstacles), p)
 
 
-# for checks on concrete values (one program instead of one per eager operation)
-_gaps_jit = jit(gaps)
-
-
 def _row(obstacles: Obstacles, k):
     return tuple(a[k] for a in _rows(obstacles))
 
