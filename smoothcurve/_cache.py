@@ -28,7 +28,8 @@ the verification's statics each paid on the main and the background threads). An
 that XLA loaded from its own cache serializes without its kernels, so a program compiled
 from XLA's cache (a cache folder from before this layer, or an executable evicted since) is
 not written; it stays on the exported layer. A corrupt or unreadable file is rebuilt from
-the layers below.
+the layers below. The package's shipped machine code (``_programs/*.exe.xz``, LZMA) is
+copied there, plain, when it is first loaded, so a repeat run skips its decompression.
 """
 
 from __future__ import annotations
@@ -288,9 +289,17 @@ def _executable_from(body: bytes):
 
 def _store_executable(path: Path, executable) -> None:
     try:
-        _write(path, pickle.dumps(serialize_executable.serialize(executable)))
+        _store_body(path, pickle.dumps(serialize_executable.serialize(executable)))
+    except Exception:  # a program that cannot be serialized
+        pass
+
+
+def _store_body(path: Path, body: bytes) -> None:
+    """Write the body of an executable's file (:func:`_executable_from` reads it)."""
+    try:
+        _write(path, body)
         _evict(path.parent, PROGRAMS_MAX_BYTES)
-    except Exception:  # a program that cannot be serialized, or a read-only or full disk
+    except Exception:  # a read-only or full disk
         pass
 
 
@@ -539,11 +548,14 @@ def _build(fn, static, treedef, impls, flat, program_key):
             return executable
     if (shipped_code := _shipped_code(signature)) is not None:
         try:
-            executable = _executable_from(_unwrap(lzma.decompress(shipped_code.read_bytes())))
+            body = _unwrap(lzma.decompress(shipped_code.read_bytes()))
+            executable = _executable_from(body)
         except Exception:  # unreadable: passed over, never trusted
             pass
         else:
             stats["shipped_code"] += 1
+            if machine_code is not None:  # a plain copy: later runs skip the decompression
+                _store_body(machine_code, body)
             seconds["xla"] += time.perf_counter() - t0
             return executable
     program = _flat_program(fn, static, treedef, impls)

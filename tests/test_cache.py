@@ -51,9 +51,10 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     assert first == _stats(traced=1)
     files = list((tmp_path / "programs").glob("*.bin"))
     assert len(files) == 1
-    # its machine code, compiled in this process (not from XLA's cache), is kept beside it
-    [machine_code] = (tmp_path / "programs").glob("*.exe")
-    assert machine_code.name.startswith(files[0].stem)
+    # its machine code, compiled in this process (not from XLA's cache), is kept beside it (as
+    # are plain copies of the shipped machine code of the problem's checks, which it loaded)
+    exes = list((tmp_path / "programs").glob("*.exe"))
+    [machine_code] = [exe for exe in exes if exe.name.startswith(files[0].stem)]
     repeat, z_compiled = _run(tmp_path)
     assert repeat == _stats(executables=1)  # neither traced nor lowered
     np.testing.assert_array_equal(z_compiled, z_traced)
@@ -466,6 +467,14 @@ def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_fo
         here = list(_cache.machine_info()["cpu_flags"])
         if here:  # Linux: a machine with these flags compiled it, one with more may run it
             assert run(manifest_flags=here[1:]) == _stats(shipped_code=1)
+            # copied to the cache folder, plain: the next build loads it from there
+            assert exe.read_bytes() == code
+            _cache.clear_programs()
+            before = dict(_cache.stats)
+            np.testing.assert_array_equal(
+                _cache.compiled(_offset_square, (x,), static)(x), expected
+            )
+            assert {k: v - before[k] for k, v in _cache.stats.items()} == _stats(executables=1)
             assert run(manifest_flags=[*here, "not-a-cpu-flag"])["shipped_code"] == 0
         assert run(manifest_flags=[])["shipped_code"] == 0  # flags unknown: never trusted
         if here:
@@ -584,17 +593,22 @@ def test_a_first_plan_of_the_example_with_an_empty_cache_traces_nothing(tmp_path
     line = "programs: 0 compiled and 0 exported loaded from the cache, {} compiled and {} exported"
     assert line.format(code, n - code) + " from the package, 0 traced and compiled" in log, log
     assert first["status"] == "solved"
-    # the shipped exported programs, compiled here, plan the same to the bit
-    log, compiled_here = plan("compiled.json", SMOOTHCURVE_NO_SHIPPED_CODE="1")
-    if code:
-        assert f"0 compiled and {n} exported from the package, 0 traced" in log, log
-    assert compiled_here == first
-    # and a repeat run loads each program's machine code, compiled here by a run before it for
-    # this CPU: nothing is lowered, and the plan is the same to the bit
+    # a repeat run loads each program's machine code from the cache: the shipped code, copied
+    # there plain by the first run, or what the first run compiled here for this CPU; nothing
+    # is lowered, and the plan is the same to the bit
     log, repeat = plan("again.json")
     line = f"programs: {n} compiled and 0 exported loaded from the cache, 0 compiled and 0"
     assert line in log, log
     assert repeat == first
+    # the shipped exported programs, compiled here (in a cache of their own), plan the same
+    log, compiled_here = plan(
+        "compiled.json",
+        SMOOTHCURVE_NO_SHIPPED_CODE="1",
+        SMOOTHCURVE_CACHE_DIR=str(tmp_path / "compiled-here"),
+    )
+    if code:
+        assert f"0 compiled and {n} exported from the package, 0 traced" in log, log
+    assert compiled_here == first
 
 
 EXIT_DURING_PREFETCH = """
