@@ -1,0 +1,140 @@
+"""Where the test suite's time goes (issue 15's CI goal): each test's wall time, and the JAX
+compile events inside the pytest processes (XLA compile, tracing, lowering to MLIR, time the
+persistent cache saved), by test file and by compiled function.
+
+    python benchmarks/suite_profile.py [PYTEST ARGS ...]
+
+Runs ``python -m pytest`` (the project's settings: two xdist workers) with a small plugin that
+records ``jax.monitoring``'s duration events per test into one JSON-lines file per worker, then
+writes ``benchmarks/results/suite_profile.md``. Only the pytest processes are seen: the time of
+the subprocesses that tests start (the CLI, the notebooks' kernels) counts in their tests' wall
+time but is not split. A test's wall time includes its share of its file's module fixtures.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _machine import machine, write_result  # noqa: E402
+
+PLUGIN = """
+import json, os, time
+import jax.monitoring
+import pytest
+
+_current = ["collect"]
+_log = open(os.path.join(os.environ["SUITE_PROFILE_DIR"],
+                         os.environ.get("PYTEST_XDIST_WORKER", "main") + ".jsonl"), "a")
+
+
+def _listen(event, duration, **kwargs):
+    _log.write(json.dumps([_current[0], event, duration, str(kwargs.get("fun_name", ""))]) + "\\n")
+
+
+jax.monitoring.register_event_duration_secs_listener(_listen)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _current[0] = item.nodeid
+    t = time.perf_counter()
+    yield
+    _log.write(json.dumps([item.nodeid, "TEST", time.perf_counter() - t, ""]) + "\\n")
+    _log.flush()
+"""
+
+EVENTS = {
+    "xla": "/jax/core/compile/backend_compile_duration",
+    "trace": "/jax/core/compile/jaxpr_trace_duration",
+    "mlir": "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "saved": "/jax/compilation_cache/compile_time_saved_sec",
+}
+
+
+def _records(folder: Path):
+    for path in sorted(folder.glob("*.jsonl")):
+        for line in path.read_text().splitlines():
+            yield json.loads(line)
+
+
+def _table(header, rows):
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    return lines + ["| " + " | ".join(map(str, row)) + " |" for row in rows]
+
+
+def main(argv):
+    with tempfile.TemporaryDirectory(prefix="suite-profile-") as tmp:
+        tmp = Path(tmp)
+        (tmp / "suite_profile_plugin.py").write_text(PLUGIN)
+        env = dict(os.environ, SUITE_PROFILE_DIR=str(tmp))
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(tmp), env.get("PYTHONPATH")]))
+        command = [sys.executable, "-m", "pytest", "-p", "suite_profile_plugin", "-q", *argv]
+        t0 = time.perf_counter()
+        done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        summary = (done.stdout.strip().splitlines() or ["(no output)"])[-1]
+        records = list(_records(tmp))
+
+    totals = collections.Counter()
+    by_file = collections.defaultdict(collections.Counter)
+    by_fun, fun_count = collections.Counter(), collections.Counter()
+    kinds = {event: kind for kind, event in EVENTS.items()}
+    for test, event, seconds, fun in records:
+        kind = "test" if event == "TEST" else kinds.get(event)
+        if kind is None:
+            continue
+        totals[kind] += seconds
+        by_file[test.split("::")[0]][kind] += seconds
+        if kind == "xla":
+            by_fun[fun] += seconds
+            fun_count[fun] += 1
+
+    def row(name, c):
+        rest = c["test"] - c["xla"] - c["trace"] - c["mlir"]
+        return [name] + [f"{c[k]:.0f}" for k in ("test", "xla", "trace", "mlir")] + [f"{rest:.0f}"]
+
+    shown = " ".join(["python benchmarks/suite_profile.py", *argv])
+    lines = [
+        "# Where the test suite's time goes",
+        "",
+        f"Machine: {machine()}. Command: `{shown}` (pytest with the project's settings).",
+        "",
+        f"pytest: {summary}; wall {wall:.0f} s. Seconds below are summed over both workers; "
+        "'other' is a test's wall time outside the compile events of its own process: running, "
+        "and the subprocesses it starts (the CLI, the notebooks' kernels).",
+        "",
+        *_table(
+            ["", "tests' wall [s]", "XLA compile [s]", "tracing [s]", "to MLIR [s]", "other [s]"],
+            [row("all", totals)]
+            + [
+                row(f"`{name}`", c)
+                for name, c in sorted(by_file.items(), key=lambda item: -item[1]["test"])
+            ],
+        ),
+        "",
+        f"The persistent compilation cache saved {totals['saved']:.0f} s (JAX's estimate).",
+        "",
+        "XLA compile by compiled function (the 15 largest; `jit(call)` is the package's cached "
+        "programs: planners, refinement, verification):",
+        "",
+        *_table(
+            ["function", "compiles", "XLA compile [s]"],
+            [[f"`{f}`", fun_count[f], f"{s:.0f}"] for f, s in by_fun.most_common(15)],
+        ),
+        "",
+    ]
+    write_result("suite_profile.md", lines)
+    return done.returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
