@@ -4,11 +4,12 @@ persistent cache saved), by test file and by compiled function.
 
     python benchmarks/suite_profile.py [PYTEST ARGS ...]
 
-Runs ``python -m pytest`` (the project's settings: two xdist workers) with a small plugin that
-records ``jax.monitoring``'s duration events per test into one JSON-lines file per worker, then
-writes ``benchmarks/results/suite_profile.md``. Only the pytest processes are seen: the time of
-the subprocesses that tests start (the CLI, the notebooks' kernels) counts in their tests' wall
-time but is not split. A test's wall time includes its share of its file's module fixtures.
+Runs ``python -m pytest -p no:benchmark`` (the project's settings: two xdist workers) with a
+small plugin that records ``jax.monitoring``'s duration events per test into one JSON-lines file
+per worker, then writes ``benchmarks/results/suite_profile.md``. Only the pytest processes are
+seen: the time of the subprocesses that tests start (the CLI, the notebooks' kernels) counts in
+their tests' wall time but is not split. A test's wall time includes the module fixtures it
+set up.
 """
 
 from __future__ import annotations
@@ -77,12 +78,16 @@ def main(argv):
         (tmp / "suite_profile_plugin.py").write_text(PLUGIN)
         env = dict(os.environ, SUITE_PROFILE_DIR=str(tmp))
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(tmp), env.get("PYTHONPATH")]))
-        command = [sys.executable, "-m", "pytest", "-p", "suite_profile_plugin", "-q", *argv]
+        # (pytest-benchmark, where installed, refuses to run beside xdist)
+        command = [sys.executable, "-m", "pytest", "-p", "suite_profile_plugin", "-p"]
+        command += ["no:benchmark", "-q", *argv]
         t0 = time.perf_counter()
         done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         summary = (done.stdout.strip().splitlines() or ["(no output)"])[-1]
         records = list(_records(tmp))
+    if not any(event == "TEST" for _, event, _, _ in records):
+        sys.exit(f"pytest ran no test:\n{done.stdout[-3000:]}{done.stderr[-3000:]}")
 
     totals = collections.Counter()
     by_file = collections.defaultdict(collections.Counter)
@@ -110,7 +115,9 @@ def main(argv):
         "",
         f"pytest: {summary}; wall {wall:.0f} s. Seconds below are summed over both workers; "
         "'other' is a test's wall time outside the compile events of its own process: running, "
-        "and the subprocesses it starts (the CLI, the notebooks' kernels).",
+        "and the subprocesses it starts (the CLI, the notebooks' kernels). Compiles on the "
+        "package's background threads count for the test that is running when they end, and may "
+        "overlap one another, so 'other' can be negative.",
         "",
         *_table(
             ["", "tests' wall [s]", "XLA compile [s]", "tracing [s]", "to MLIR [s]", "other [s]"],
