@@ -442,9 +442,9 @@ def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_fo
     flat, treedef, impls = _cache._flat_inputs((x,))
     name = _cache._signature(_cache._program_key(_offset_square, static, flat, treedef, impls))
 
-    def run(manifest_flags=None):
-        """The counts of one build, the cache folder's executables removed first."""
-        for exe in _cache._folder().glob(f"{name}-*.exe"):
+    def run(manifest_flags=None, fresh=True):
+        """The counts of one build, the cache folder's executables removed first (``fresh``)."""
+        for exe in _cache._folder().glob(f"{name}-*.exe") if fresh else ():
             exe.unlink()
         if manifest_flags is not None:
             machine = {**_cache.machine_info(), "cpu_flags": manifest_flags}
@@ -469,12 +469,7 @@ def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_fo
             assert run(manifest_flags=here[1:]) == _stats(shipped_code=1)
             # copied to the cache folder, plain: the next build loads it from there
             assert exe.read_bytes() == code
-            _cache.clear_programs()
-            before = dict(_cache.stats)
-            np.testing.assert_array_equal(
-                _cache.compiled(_offset_square, (x,), static)(x), expected
-            )
-            assert {k: v - before[k] for k, v in _cache.stats.items()} == _stats(executables=1)
+            assert run(fresh=False) == _stats(executables=1)
             assert run(manifest_flags=[*here, "not-a-cpu-flag"])["shipped_code"] == 0
         assert run(manifest_flags=[])["shipped_code"] == 0  # flags unknown: never trusted
         if here:
