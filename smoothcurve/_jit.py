@@ -133,3 +133,23 @@ def device_array(x, dtype=None):
     if dtype is None and isinstance(x, (bool, int, float, complex)):
         return jax.device_put(x)
     return jax.device_put(np.asarray(x, dtype=dtype))
+
+
+def prng_key(seed):
+    """``jax.random.key(seed)`` for an integer seed, without a compiled program: in a fresh
+    process ``jax.random.key`` compiles two small programs (0.13-0.15 s of a repeat ``plan
+    --example``, most of it setting up MLIR, which a run that loads its programs needs for
+    nothing else). With x64 and the default ``threefry2x32`` the key's data is the seed's 64
+    bits as two uint32 words (high, low), exactly as ``jax.random.key`` makes them; anything
+    else (a key, a traced seed, x64 off, another PRNG) goes to ``jax.random.key``."""
+    plain = isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))
+    if (
+        plain
+        and -(2**63) <= int(seed) < 2**63
+        and jax.config.jax_enable_x64
+        and jax.config.jax_default_prng_impl == "threefry2x32"
+    ):
+        bits = int(seed) & 0xFFFFFFFFFFFFFFFF
+        data = np.array([bits >> 32, bits & 0xFFFFFFFF], dtype=np.uint32)
+        return jax.random.wrap_key_data(jax.device_put(data), impl="threefry2x32")
+    return jax.random.key(seed)

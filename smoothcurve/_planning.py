@@ -49,7 +49,7 @@ from . import _adapted, _cache
 from . import _body as body
 from ._energy import _normal
 from ._files import MODELS, model_for
-from ._jit import jit, quick
+from ._jit import jit, prng_key, quick
 from ._obstacles import (
     gap_of,
     gaps,
@@ -853,7 +853,7 @@ def plan(
     devices = resolve_devices(devices)
     _check_n_starts(n_starts)
     _check_chunk(chunk)
-    key = jax.random.key(key) if isinstance(key, int) else key
+    key = prng_key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     options = _default_options(options, contact, problem)
     static = dict(contact=contact, tol=tolerances, options=options, chunk=chunk)
@@ -1092,8 +1092,8 @@ def _problem_keys(key, n_problems: int) -> list:
     if isinstance(key, (list, tuple)):
         if len(key) != n_problems:
             raise ValueError(f"key: {len(key)} keys for {n_problems} problems (one per problem)")
-        return [jax.random.key(k) if isinstance(k, int) else k for k in key]
-    key = jax.random.key(key) if isinstance(key, int) else key
+        return [prng_key(k) if isinstance(k, int) else k for k in key]
+    key = prng_key(key) if isinstance(key, int) else key
     return [jax.random.fold_in(key, i) for i in range(n_problems)]
 
 

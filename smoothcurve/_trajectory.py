@@ -50,7 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _body as body
-from ._jit import jit, quick
+from ._jit import jit, prng_key, quick
 from ._obstacles import _min_gap_jit
 from ._output import body_json, contact_json, module_rows
 from ._planning import (
@@ -912,7 +912,7 @@ def plan_trajectory(
     if options is not None and not isinstance(options, SolverOptions):
         raise TypeError(f"options must be a SolverOptions, got {type(options).__name__}")
     seg = problem.segment
-    key = jax.random.key(key) if isinstance(key, int) else key
+    key = prng_key(key) if isinstance(key, int) else key
     f_start, q_start, c_start = _start_state(problem, start, n_check)
     contact = problem.obstacles.count > 0
     static = dict(contact=contact, tol=tolerances, options=options or TRAJECTORY_OPTIONS,

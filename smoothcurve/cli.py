@@ -149,9 +149,8 @@ def _cmd_plan(args) -> int:
     if starts < 1:
         raise UsageError(f"--starts must be >= 1, got {starts}")
 
-    import jax
-
     from ._body import n_modules
+    from ._jit import prng_key
     from ._planning import plan
 
     contact = not args.no_contact
@@ -160,7 +159,7 @@ def _cmd_plan(args) -> int:
         f"{'on' if contact else 'off'} (first run compiles; cache in {cache})"
     )
     model = args.model if args.model is not None else settings["model"]
-    result = plan(problem, jax.random.key(seed), starts, contact=contact, model=model)
+    result = plan(problem, prng_key(seed), starts, contact=contact, model=model)
     _checkpoint()
     _progress(
         f"programs: {_cache.stats['executables']} compiled and {_cache.stats['loaded']} exported "
@@ -281,9 +280,8 @@ def _cmd_trajectory(args) -> int:
     seed = args.seed if args.seed is not None else settings["seed"]
     dwell_s = traj["dwell"] * tau if tau is not None else 1.0
 
-    import jax
-
     from ._body import n_modules
+    from ._jit import prng_key
     from ._trajectory import plan_trajectory
 
     rate = traj["max_force_step"]
@@ -292,7 +290,7 @@ def _cmd_trajectory(args) -> int:
         + ("unlimited" if rate is None else f"{rate:g} N per actuator a step")
         + f", {dwell_s:g} s a step (first run compiles; cache in {cache})"
     )
-    result = plan_trajectory(problem, jax.random.key(seed), starts, steps, max_force_step=rate)
+    result = plan_trajectory(problem, prng_key(seed), starts, steps, max_force_step=rate)
     _checkpoint()
     print(result.summary())
     print(

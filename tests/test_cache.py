@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from helpers import mappings
 
 SCRIPT = """
@@ -680,6 +681,46 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
         assert device_array(same) is same and events == []
     finally:
         monitoring.unregister_event_duration_listener(listener)
+
+
+def test_prng_key_is_jax_random_key_without_a_compiled_program():
+    """Issue 15: ``jax.random.key(seed)`` compiles two small programs in a fresh process (and
+    sets up MLIR for them); the package's keys of integer seeds come from ``prng_key``, which
+    gives the same key (impl and data, so the same draws) and neither traces nor compiles."""
+    import jax
+    from jax._src import monitoring
+
+    from smoothcurve._jit import prng_key
+
+    events = []
+
+    def listener(event, duration, **kwargs):
+        if event.startswith("/jax/core/compile/"):
+            events.append(event)
+
+    seeds = [0, 1, 7, 2**31, 2**32 + 3, 2**40 + 12345, 2**63 - 1, -1, -5, -(2**63), np.int64(9)]
+    monitoring.register_event_duration_secs_listener(listener)
+    try:
+        for seed in seeds:
+            events.clear()
+            got = prng_key(seed)
+            assert events == [], (seed, events)
+            want = jax.random.key(seed)
+            assert jax.random.key_impl(got) == jax.random.key_impl(want)
+            assert got.shape == want.shape == ()
+            np.testing.assert_array_equal(jax.random.key_data(got), jax.random.key_data(want))
+    finally:
+        monitoring.unregister_event_duration_listener(listener)
+    np.testing.assert_array_equal(
+        jax.random.uniform(prng_key(3), (4,)), jax.random.uniform(jax.random.key(3), (4,))
+    )
+    key = jax.random.key(5)  # anything but an integer seed is jax.random.key's
+    np.testing.assert_array_equal(
+        jax.random.key_data(prng_key(np.uint64(2**64 - 1))),
+        jax.random.key_data(jax.random.key(np.uint64(2**64 - 1))),
+    )
+    with pytest.raises(TypeError):
+        prng_key(key)
 
 
 def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
-from jaxtyping import Array, Float, Int
+
+if TYPE_CHECKING:  # annotations only: importing jaxtyping costs a CLI run 45 ms
+    from jaxtyping import Array, Float, Int
 
 
 class SolveStatus(enum.IntEnum):
