@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import atexit
 import concurrent.futures
+import dataclasses
 import functools
 import gc
 import hashlib
@@ -52,7 +53,11 @@ from pathlib import Path
 
 import jax
 import jaxlib
+from jax._src.export._export import _module_to_bytecode
+from jax._src.interpreters import mlir
 from jax._src.lax import linalg as lax_linalg
+from jax._src.lib import _jax
+from jax._src.lib.mlir import passmanager
 from jax.experimental import serialize_executable
 
 from ._jit import compiler_options, device_array
@@ -220,6 +225,25 @@ def _write(path: Path, body: bytes) -> None:
 
 def _load(path: Path):
     return jax.export.deserialize(bytearray(_read(path)))
+
+
+def _without_locations(exported):
+    """``exported`` with its program's source locations stripped (MLIR's ``strip-debuginfo``),
+    or ``exported`` itself where that fails.
+
+    Every operation of a lowered program carries a location: the name stack of the JAX
+    functions it came from and its source line. XLA keeps them as each instruction's metadata,
+    and the optimized HLO travels inside the compiled executable, so a repeat run parses all
+    of it when it loads the machine code. The computation is the same; profiles and dumps of
+    these programs lose the operations' names."""
+    try:
+        with mlir.make_ir_context():
+            module = _jax.mlir.deserialize_portable_artifact(exported.mlir_module_serialized)
+            passmanager.PassManager.parse("builtin.module(strip-debuginfo)").run(module.operation)
+            body = _module_to_bytecode(module)
+    except Exception:  # an MLIR without the pass, or a changed private API: keep them
+        return exported
+    return dataclasses.replace(exported, mlir_module_serialized=body)
 
 
 def _store(path: Path, exported) -> None:
@@ -575,8 +599,10 @@ def _build(fn, static, treedef, impls, flat, program_key):
         if exported is None:
             stats["traced"] += 1
             try:
-                exported = jax.export.export(program)(
-                    *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
+                exported = _without_locations(
+                    jax.export.export(program)(
+                        *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
+                    )
                 )
                 _store(path, exported)
             except Exception:  # a program jax.export cannot write, or a read-only or full

@@ -683,6 +683,33 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
         monitoring.unregister_event_duration_listener(listener)
 
 
+def _located(x, n):  # a program of its own for test_stored_programs_carry_no_source_locations
+    import jax.numpy as jnp
+
+    return jnp.cumsum(jnp.sin(x) * n) + jnp.linalg.solve(jnp.eye(x.size) + jnp.outer(x, x), x)
+
+
+def test_stored_programs_carry_no_source_locations():
+    """The exported programs in the cache folder (and so the HLO inside their machine code)
+    keep no source locations: no name stack, no file or line, only ``loc(unknown)``. Their
+    results are the plain jit's of the same function, to the bit."""
+    import jax
+    import jax.numpy as jnp
+
+    from smoothcurve import _cache
+
+    x = jnp.linspace(0.1, 0.9, 7)
+    got = _cache.call(_located, x, n=3)
+    signature = _cache._signature(
+        _cache._program_key(_located, {"n": 3}, *_cache._flat_inputs((x,)))
+    )
+    stored = _cache._load(_cache._folder() / f"{signature}.bin")
+    text = stored.mlir_module()
+    assert "stablehlo.sine" in text and "loc(unknown)" in text
+    assert 'loc("' not in text and "test_cache.py" not in text and "_located" not in text
+    np.testing.assert_array_equal(got, jax.jit(_located, static_argnums=1)(x, 3))
+
+
 def test_prng_key_is_jax_random_key_without_a_compiled_program():
     """Issue 15: ``jax.random.key(seed)`` compiles two small programs in a fresh process (and
     sets up MLIR for them); the package's keys of integer seeds come from ``prng_key``, which
