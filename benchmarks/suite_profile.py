@@ -28,20 +28,32 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _machine import machine, write_result  # noqa: E402
 
 PLUGIN = """
-import json, os, time
+import json, os, threading, time
 import jax.monitoring
 import pytest
+from jax._src import compiler
 
 _current = ["collect"]
 _log = open(os.path.join(os.environ["SUITE_PROFILE_DIR"],
                          os.environ.get("PYTEST_XDIST_WORKER", "main") + ".jsonl"), "a")
+_key = threading.local()  # the persistent-cache key of the compile this thread is in
+_miss = compiler.log_persistent_cache_miss
+
+
+def _log_miss(module_name, cache_key):
+    _key.value = cache_key
+    return _miss(module_name, cache_key)
+
+
+compiler.log_persistent_cache_miss = _log_miss
 
 
 def _listen(event, duration, **kwargs):
-    _log.write(json.dumps([_current[0], event, duration, str(kwargs.get("fun_name", ""))]) + "\\n")
-
-
-jax.monitoring.register_event_duration_secs_listener(_listen)
+    key = getattr(_key, "value", None) if event.endswith("backend_compile_duration") else None
+    record = [_current[0], event, duration, str(kwargs.get("fun_name", "")), key]
+    _log.write(json.dumps(record) + "\\n")
+    if key is not None:
+        _key.value = None
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -49,7 +61,7 @@ def pytest_runtest_protocol(item, nextitem):
     _current[0] = item.nodeid
     t = time.perf_counter()
     yield
-    _log.write(json.dumps([item.nodeid, "TEST", time.perf_counter() - t, ""]) + "\\n")
+    _log.write(json.dumps([item.nodeid, "TEST", time.perf_counter() - t, "", None]) + "\\n")
     _log.flush()
 """
 
@@ -62,9 +74,26 @@ EVENTS = {
 
 
 def _records(folder: Path):
+    """(worker, test, event, seconds, function, persistent-cache key or None) per event."""
     for path in sorted(folder.glob("*.jsonl")):
         for line in path.read_text().splitlines():
-            yield json.loads(line)
+            yield (path.stem, *json.loads(line))
+
+
+def _shared(records) -> tuple[int, float]:
+    """XLA compiles of a program (by its persistent-cache key) that another worker compiled
+    too, and their seconds beyond each key's cheapest compile: what one cache folder shared by
+    the workers could save at most."""
+    compiles = collections.defaultdict(list)
+    for worker, _, _, seconds, _, key in records:
+        if key is not None:
+            compiles[key].append((worker, seconds))
+    count, seconds = 0, 0.0
+    for done in compiles.values():
+        if len({worker for worker, _ in done}) > 1:
+            times = sorted(s for _, s in done)
+            count, seconds = count + len(times) - 1, seconds + sum(times[1:])
+    return count, seconds
 
 
 def _table(header, rows):
@@ -86,14 +115,14 @@ def main(argv):
         wall = time.perf_counter() - t0
         summary = (done.stdout.strip().splitlines() or ["(no output)"])[-1]
         records = list(_records(tmp))
-    if not any(event == "TEST" for _, event, _, _ in records):
+    if not any(event == "TEST" for _, _, event, _, _, _ in records):
         sys.exit(f"pytest ran no test:\n{done.stdout[-3000:]}{done.stderr[-3000:]}")
 
     totals = collections.Counter()
     by_file = collections.defaultdict(collections.Counter)
     by_fun, fun_count = collections.Counter(), collections.Counter()
     kinds = {event: kind for kind, event in EVENTS.items()}
-    for test, event, seconds, fun in records:
+    for _, test, event, seconds, fun, _ in records:
         kind = "test" if event == "TEST" else kinds.get(event)
         if kind is None:
             continue
@@ -107,6 +136,7 @@ def main(argv):
         rest = c["test"] - c["xla"] - c["trace"] - c["mlir"]
         return [name] + [f"{c[k]:.0f}" for k in ("test", "xla", "trace", "mlir")] + [f"{rest:.0f}"]
 
+    shared = _shared(records)
     shown = " ".join(["python benchmarks/suite_profile.py", *argv])
     lines = [
         "# Where the test suite's time goes",
@@ -128,7 +158,10 @@ def main(argv):
             ],
         ),
         "",
-        f"The persistent compilation cache saved {totals['saved']:.0f} s (JAX's estimate).",
+        f"The persistent compilation cache saved {totals['saved']:.0f} s (JAX's estimate). "
+        f"Each worker has a cache folder of its own; {shared[0]} XLA compiles ({shared[1]:.0f} s) "
+        "were of a program that the other worker compiled too (the same persistent-cache key): "
+        "what one folder shared by the workers could save at most.",
         "",
         "XLA compile by compiled function (the 15 largest; `jit(call)` is the package's cached "
         "programs: planners, refinement, verification):",
