@@ -56,6 +56,9 @@ def _listen(event, duration, **kwargs):
         _key.value = None
 
 
+jax.monitoring.register_event_duration_secs_listener(_listen)
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     _current[0] = item.nodeid
