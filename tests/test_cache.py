@@ -1,6 +1,7 @@
 """The cache of compiled programs (issue 15): a repeat process loads instead of tracing, a corrupt
 file is rebuilt, and the loaded program gives the traced program's results bit for bit."""
 
+import contextlib
 import json
 import os
 import subprocess
@@ -638,20 +639,31 @@ def test_a_process_that_exits_while_a_program_is_prefetched_exits_cleanly():
     assert "terminate called" not in out.stderr
 
 
-def test_device_array_is_jnp_asarray_without_a_compiled_program():
-    """Issue 15: ``jnp.asarray`` of a NumPy array or list compiles (and a repeat run loads) a
-    small XLA program per shape; the package's concrete inputs go through ``device_array``,
-    which gives the same array (dtype, weak type, values) and neither traces nor compiles."""
-    import jax.numpy as jnp
+@contextlib.contextmanager
+def _compile_events():
+    """The JAX trace, lowering and compile events of the block, as a list it fills."""
     from jax._src import monitoring
-
-    from smoothcurve._jit import device_array
 
     events = []
 
     def listener(event, duration, **kwargs):
         if event.startswith("/jax/core/compile/"):
             events.append(event)
+
+    monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield events
+    finally:
+        monitoring.unregister_event_duration_listener(listener)
+
+
+def test_device_array_is_jnp_asarray_without_a_compiled_program():
+    """Issue 15: ``jnp.asarray`` of a NumPy array or list compiles (and a repeat run loads) a
+    small XLA program per shape; the package's concrete inputs go through ``device_array``,
+    which gives the same array (dtype, weak type, values) and neither traces nor compiles."""
+    import jax.numpy as jnp
+
+    from smoothcurve._jit import device_array
 
     cases = [
         (1.5, None),
@@ -667,8 +679,7 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
         (np.ones(17, np.float32), np.float64),
         (np.ones(19, bool), None),
     ]
-    monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with _compile_events() as events:
         for x, dtype in cases:
             got = device_array(x, dtype)
             assert events == [], (x, events)
@@ -679,8 +690,6 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
         same = jnp.arange(3.0)
         events.clear()
         assert device_array(same) is same and events == []
-    finally:
-        monitoring.unregister_event_duration_listener(listener)
 
 
 def _located(x, n):  # a program of its own for test_stored_programs_carry_no_source_locations
@@ -715,19 +724,11 @@ def test_prng_key_is_jax_random_key_without_a_compiled_program():
     sets up MLIR for them); the package's keys of integer seeds come from ``prng_key``, which
     gives the same key (impl and data, so the same draws) and neither traces nor compiles."""
     import jax
-    from jax._src import monitoring
 
     from smoothcurve._jit import prng_key
 
-    events = []
-
-    def listener(event, duration, **kwargs):
-        if event.startswith("/jax/core/compile/"):
-            events.append(event)
-
     seeds = [0, 1, 7, 2**31, 2**32 + 3, 2**40 + 12345, 2**63 - 1, -1, -5, -(2**63), np.int64(9)]
-    monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with _compile_events() as events:
         for seed in seeds:
             events.clear()
             got = prng_key(seed)
@@ -736,18 +737,16 @@ def test_prng_key_is_jax_random_key_without_a_compiled_program():
             assert jax.random.key_impl(got) == jax.random.key_impl(want)
             assert got.shape == want.shape == ()
             np.testing.assert_array_equal(jax.random.key_data(got), jax.random.key_data(want))
-    finally:
-        monitoring.unregister_event_duration_listener(listener)
     np.testing.assert_array_equal(
         jax.random.uniform(prng_key(3), (4,)), jax.random.uniform(jax.random.key(3), (4,))
     )
-    key = jax.random.key(5)  # anything but an integer seed is jax.random.key's
+    # anything but an int64-range integer seed is jax.random.key's
     np.testing.assert_array_equal(
         jax.random.key_data(prng_key(np.uint64(2**64 - 1))),
         jax.random.key_data(jax.random.key(np.uint64(2**64 - 1))),
     )
     with pytest.raises(TypeError):
-        prng_key(key)
+        prng_key(jax.random.key(5))
 
 
 def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
