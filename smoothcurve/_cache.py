@@ -261,11 +261,42 @@ def _cpu_flags() -> tuple[str, ...]:
     return tuple(sorted(set(line.partition(":")[2].split())))
 
 
+# Flags of /proc/cpuinfo that name no instruction a compiler emits in a user program: the
+# hypervisor, timers, topology, interrupt controllers, paging and protection modes of the kernel,
+# and the mitigations of speculative execution. Hosts of one CPU model differ in these (the
+# hypervisor and microcode decide them), and their code runs the same, so the comparison of
+# machines leaves them out. Every other flag counts: one unknown to this list is kept, so a new
+# instruction set is never assumed present.
+_NOT_INSTRUCTIONS = frozenset(
+    """
+    acpi amd_ppin amd_ssbd amd_stibp aperfmperf apic arat arch_capabilities arch_perfmon
+    avic bts cmp_legacy constant_tsc cpb cpuid cpuid_fault cr8_legacy de decodeassists ds_cpl
+    dtes64 dtherm epb ept ept_ad est extapic extd_apicid flexpriority flush_l1d flushbyasid
+    fxsr_opt hw_pstate ht hwp hwp_act_window hwp_epp hwp_notify hwp_pkg_req hypervisor ibpb
+    ibrs ibrs_enhanced ibs ida intel_ppin intel_pt invpcid_single irperf lbrv mca md_clear mce
+    misalignsse msr mtrr nodeid_msr nonstop_tsc nopl npt nrip_save nx osvw overflow_recov
+    pae pat pausefilter pbe pcid pdcm pdpe1gb perfctr_core perfctr_llc perfctr_nb pfthreshold
+    pge pln proc_feedback pse pse36 pti pts rapl rep_good skinit smap smep
+    split_lock_detect ss ssbd stibp succor svm svm_lock tce tm tm2 topoext tpr_shadow
+    tsc_adjust tsc_deadline_timer tsc_known_freq tsc_reliable tsc_scale umip v_spec_ctrl
+    v_vmsave_vmload vgif virt_ssbd vme vmcb_clean vmmcall vmx vnmi vpid wdt x2apic xtopology
+    xtpr
+    """.split()
+)
+
+
+def _instruction_flags(flags) -> frozenset:
+    """The flags among ``flags`` that may name instructions in compiled code (all but
+    :data:`_NOT_INSTRUCTIONS`)."""
+    return frozenset(flags) - _NOT_INSTRUCTIONS
+
+
 @functools.cache
 def _machine() -> str:
-    """A short name of this machine's CPU (architecture and, on Linux, its feature flags): a
-    compiled executable runs only on the CPU it was compiled for."""
-    return hashlib.sha256(f"{platform.machine()} {_cpu_flags()}".encode()).hexdigest()[:16]
+    """A short name of this machine's CPU (architecture and, on Linux, the flags of its
+    instruction sets): a compiled executable runs only on a CPU with the instructions it uses."""
+    flags = sorted(_instruction_flags(_cpu_flags()))
+    return hashlib.sha256(f"{platform.machine()} {tuple(flags)}".encode()).hexdigest()[:16]
 
 
 def machine_info() -> dict:
@@ -276,8 +307,10 @@ def machine_info() -> dict:
 @functools.cache
 def _runs_shipped_code() -> bool:
     """Whether the package's shipped machine code may run here: it was compiled on a machine of
-    this architecture whose every CPU feature flag this one has too (so it uses no instruction
-    this CPU lacks), by the same jax and jaxlib (their versions are in each program's name)."""
+    this architecture whose every instruction-set flag this one has too (so it uses no
+    instruction this CPU lacks; flags of the hypervisor, timers and mitigations, which differ
+    between hosts of one CPU model, do not count), by the same jax and jaxlib (their versions
+    are in each program's name)."""
     try:
         built_on = json.loads((SHIPPED / "MANIFEST.json").read_text())["machine"]
         flags = set(built_on["cpu_flags"])
@@ -287,7 +320,7 @@ def _runs_shipped_code() -> bool:
     return (
         bool(flags)
         and built_on["architecture"] == here["architecture"]
-        and (flags <= set(here["cpu_flags"]))
+        and _instruction_flags(flags) <= set(here["cpu_flags"])
     )
 
 

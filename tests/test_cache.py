@@ -421,12 +421,13 @@ def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_ov
     assert run() == counts(loaded=1)
 
 
-def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_for(
+def test_shipped_machine_code_runs_only_on_a_cpu_with_every_instruction_set_it_was_built_for(
     tmp_path, monkeypatch
 ):
     """The package's machine code (``<signature>.exe.xz``) is loaded before any exported
-    program, but only where this CPU has every feature flag of the machine that compiled it
-    (the manifest's), and never when unreadable or turned off; the others are passed over."""
+    program, but only where this CPU has every instruction-set flag of the machine that
+    compiled it (the manifest's; flags that name no instruction do not count), and never when
+    unreadable or turned off; the others are passed over."""
     import lzma
 
     import jax.numpy as jnp
@@ -473,6 +474,12 @@ def test_shipped_machine_code_runs_only_on_a_cpu_with_every_flag_it_was_built_fo
             assert exe.read_bytes() == code
             assert run(fresh=False) == _stats(executables=1)
             assert run(manifest_flags=[*here, "not-a-cpu-flag"])["shipped_code"] == 0
+            # a host that differs only in a flag naming no instruction (the hypervisor's, a
+            # timer's, a mitigation's) runs it; a missing instruction set does not
+            other = sorted(_cache._NOT_INSTRUCTIONS - set(here))[0]
+            assert run(manifest_flags=[*here, other]) == _stats(shipped_code=1)
+            isa = sorted({"avx512f", "avx2", "sse2"} - set(here)) or ["not-a-cpu-flag"]
+            assert run(manifest_flags=[*here, isa[0]])["shipped_code"] == 0
         assert run(manifest_flags=[])["shipped_code"] == 0  # flags unknown: never trusted
         if here:
             run(manifest_flags=here)
