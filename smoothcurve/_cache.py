@@ -266,7 +266,8 @@ def _cpu_flags() -> tuple[str, ...]:
 # and the mitigations of speculative execution. Hosts of one CPU model differ in these (the
 # hypervisor and microcode decide them), and their code runs the same, so the comparison of
 # machines leaves them out. Every other flag counts: one unknown to this list is kept, so a new
-# instruction set is never assumed present.
+# instruction set is never assumed present (and misalignsse, a mode that compiled SSE code may
+# rely on, counts too).
 _NOT_INSTRUCTIONS = frozenset(
     """
     acpi amd_ppin amd_ssbd amd_stibp aperfmperf apic arat arch_capabilities arch_perfmon
@@ -274,7 +275,7 @@ _NOT_INSTRUCTIONS = frozenset(
     dtes64 dtherm epb ept ept_ad est extapic extd_apicid flexpriority flush_l1d flushbyasid
     fxsr_opt hw_pstate ht hwp hwp_act_window hwp_epp hwp_notify hwp_pkg_req hypervisor ibpb
     ibrs ibrs_enhanced ibs ida intel_ppin intel_pt invpcid_single irperf lbrv mca md_clear mce
-    misalignsse msr mtrr nodeid_msr nonstop_tsc nopl npt nrip_save nx osvw overflow_recov
+    msr mtrr nodeid_msr nonstop_tsc nopl npt nrip_save nx osvw overflow_recov
     pae pat pausefilter pbe pcid pdcm pdpe1gb perfctr_core perfctr_llc perfctr_nb pfthreshold
     pge pln proc_feedback pse pse36 pti pts rapl rep_good skinit smap smep
     split_lock_detect ss ssbd stibp succor svm svm_lock tce tm tm2 topoext tpr_shadow
