@@ -555,7 +555,7 @@ def _root(rod: _Rod, lam, mf0, contacts, method):
         from scipy.optimize import least_squares, root
 
         sol = root(fun, z0, method="hybr", options={"xtol": 1e-14, "maxfev": 100 * (z0.size + 1)})
-        r = np.max(np.abs(fun(sol.x)))
+        r = np.max(np.abs(sol.fun))  # MINPACK's residual at sol.x: no shot again
         if np.isfinite(r) and r < best_r:
             best_z, best_r = sol.x, r
         if best_r > _RES_TOL:
@@ -568,7 +568,7 @@ def _root(rod: _Rod, lam, mf0, contacts, method):
                 gtol=1e-15,
                 max_nfev=10 * (z0.size + 1),
             )
-            r = np.max(np.abs(fun(ls.x)))
+            r = np.max(np.abs(ls.fun))
             if np.isfinite(r) and r < best_r:
                 best_z, best_r = ls.x, r
     mf0, contacts = _unpack(rod, best_z, spec)
