@@ -2,8 +2,15 @@ import os
 import shutil
 import tempfile
 
-import jax
-import pytest
+# JAX adds the cache folder's path to every program's persistent-cache key (it names a folder
+# for XLA's GPU caches in each compile's options, on the CPU too), so two folders never share a
+# key. Without those GPU caches (this suite runs on the CPU) a program has one key in every
+# worker's folder, and `benchmarks/suite_profile.py` can tell which ones both workers compiled.
+# Set before JAX is imported, so the CLI and notebook processes that tests start inherit it.
+os.environ.setdefault("JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES", "none")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -35,10 +42,38 @@ def pytest_unconfigure(config):
         shutil.rmtree(_made, ignore_errors=True)
 
 
+# Files that compile the same large programs run on one xdist worker (``--dist loadgroup``): the
+# later ones load from that worker's cache folder what the first compiled. Every other file is a
+# group of its own. These share statics kernels (an arm leaning on a circle, a box, the
+# contact-adapted pieces) that a run with one group per file compiled in both workers, 4-49 s
+# each: about 140 s of the suite's 1220 s of XLA compiles (a pytest plugin that logged each
+# compile with its persistent-cache key, 2026-12-24).
+SHARED_WORKER = {
+    "test_adapted.py": "arms-and-pieces",
+    "test_arm.py": "arms-and-pieces",
+    "test_arm_plan.py": "arms-and-pieces",
+    "test_trajectory.py": "arms-and-pieces",
+    "test_statics.py": "arms-and-pieces",
+    "test_cache.py": "arms-and-pieces",
+    "test_shapes.py": "boxes",
+    "test_two_contacts.py": "boxes",
+    "test_statics_grad.py": "boxes",
+}
+
+
 def pytest_collection_modifyitems(items):
-    """Run the notebooks first: they are one file (one xdist worker under ``--dist loadfile``)
-    and the longest, so starting them first keeps them off the end of the run."""
-    items.sort(key=lambda item: "test_notebooks.py" not in item.nodeid)
+    """Run the notebooks first, then the groups of :data:`SHARED_WORKER`, then the other files
+    (each in collection order): xdist hands a group to one worker, in the order its first test
+    comes, so the longest units start first and the short files fill in at the end."""
+    for item in items:
+        file = item.path.name
+        item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(file, file)))
+    items.sort(
+        key=lambda item: (
+            item.path.name != "test_notebooks.py",
+            item.path.name not in SHARED_WORKER,
+        )
+    )
 
 
 @pytest.fixture(autouse=True, scope="module")
