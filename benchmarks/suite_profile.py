@@ -10,6 +10,11 @@ per worker, then writes ``benchmarks/results/suite_profile.md``. Only the pytest
 seen: the time of the subprocesses that tests start (the CLI, the notebooks' kernels) counts in
 their tests' wall time but is not split. A test's wall time includes the module fixtures it
 set up.
+
+The compiles that both workers made are found by their persistent-cache keys. Those are
+comparable between the workers' folders only because ``tests/conftest.py`` turns off XLA's GPU
+caches (``JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES=none``): with them on, JAX puts the cache
+folder's path into every key, on the CPU too, and no two folders ever share one.
 """
 
 from __future__ import annotations
