@@ -46,8 +46,9 @@ def pytest_unconfigure(config):
 # later ones load from that worker's cache folder what the first compiled. Every other file is a
 # group of its own. These share statics kernels (an arm leaning on a circle, a box, the
 # contact-adapted pieces) that a run with one group per file compiled in both workers, 4-49 s
-# each: about 140 s of the suite's 1220 s of XLA compiles (a pytest plugin that logged each
-# compile with its persistent-cache key, 2026-12-24).
+# each: about 140 s of the suite's 1220 s of XLA compiles in one run (a pytest plugin that logged
+# each compile with its persistent-cache key, 2026-12-24), 38 s in another. How much depends on
+# which worker each file happens to land on; the groups bound it (29 s, all small programs).
 SHARED_WORKER = {
     "test_adapted.py": "arms-and-pieces",
     "test_arm.py": "arms-and-pieces",
