@@ -265,9 +265,15 @@ def _cpu_flags() -> tuple[str, ...]:
 # hypervisor, timers, topology, interrupt controllers, paging and protection modes of the kernel,
 # and the mitigations of speculative execution. Hosts of one CPU model differ in these (the
 # hypervisor and microcode decide them), and their code runs the same, so the comparison of
-# machines leaves them out. Every other flag counts: one unknown to this list is kept, so a new
-# instruction set is never assumed present (and misalignsse, a mode that compiled SSE code may
-# rely on, counts too).
+# machines leaves them out. So are instructions that a compiler emits only where the source
+# names them (an intrinsic): random numbers (rdrand, rdseed), time stamps and processor ids
+# (rdtscp, rdpid), cache-line flushes (clflush, clflushopt, clwb, clzero), the OS's state saving
+# (the xsave family, xgetbv1), fsgsbase and monitorx; instructions that only the kernel may run
+# (wbnoinvd, invpcid, xsaves); and erms and fsrm, which only make the old rep movsb fast. XLA's
+# code names none of them, and hosts differ in them too: Linux hides rdseed on AMD Zen 5 (an
+# erratum), and hypervisors hide wbnoinvd and rdtscp. Every other flag counts: one unknown to
+# this list is kept, so a new instruction set is never assumed present (and misalignsse, a mode
+# that compiled SSE code may rely on, counts too).
 _NOT_INSTRUCTIONS = frozenset(
     """
     acpi amd_ppin amd_ssbd amd_stibp aperfmperf apic arat arch_capabilities arch_perfmon
@@ -282,6 +288,8 @@ _NOT_INSTRUCTIONS = frozenset(
     tsc_adjust tsc_deadline_timer tsc_known_freq tsc_reliable tsc_scale umip v_spec_ctrl
     v_vmsave_vmload vgif virt_ssbd vme vmcb_clean vmmcall vmx vnmi vpid wdt x2apic xtopology
     xtpr
+    clflush clflushopt clwb clzero erms fsgsbase fsrm invpcid monitor mwaitx rdpid rdrand rdseed
+    rdtscp wbnoinvd xgetbv1 xsave xsavec xsaveerptr xsaveopt xsaves
     """.split()
 )
 

@@ -295,9 +295,9 @@ def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
     p = jnp.log(jnp.asarray([1.1, 0.045]))
     names = _compiled_names(monkeypatch)
     base = tip(p)
-    assert names.count("jit__statics_kernel") == 1
+    assert names.count("jit__statics_one") == 1
     J = jax.jacfwd(tip)(p)
-    assert names.count("jit__statics_kernel") == 1, names
+    assert names.count("jit__statics_one") == 1, names
     h = 1e-6
     fd = np.stack(
         [(tip(p.at[k].add(h)) - tip(p.at[k].add(-h))) / (2 * h) for k in range(2)], axis=1
@@ -309,9 +309,9 @@ def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
 def test_quick_programs_compile_without_backend_optimisation_and_the_planner_with_it(
     monkeypatch,
 ):
-    """The programs that run for milliseconds (starts, refinement, verification) compile with
-    XLA's backend optimisation off, through the cache and at the top level, to the same values;
-    the planner keeps it."""
+    """The programs that run for milliseconds (starts, refinement, verification, one forward
+    statics solve) compile with XLA's backend optimisation off, through the cache and at the top
+    level, to the same values; the planner and the statics batches keep it."""
     import jax
     import jax.numpy as jnp
 
@@ -340,7 +340,10 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
         _trajectory._follow_map_jit,
     ):
         assert once.compiler_options == QUICK_OPTIONS, once.__name__
-    assert _statics._statics_jit.compiler_options == COMPILER_OPTIONS  # users' loops and batches
+    # one forward statics solve too (a one-off call waits for its compile); batches keep it
+    assert _statics._statics_jit.compiler_options == QUICK_OPTIONS
+    for batch in (_statics._statics_batch_jit, _statics._statics_map_jit):
+        assert batch.compiler_options == COMPILER_OPTIONS
     assert compiler_options(_planning._plan_batch) == COMPILER_OPTIONS
     assert _planning._plan_batch_jit.compiler_options == COMPILER_OPTIONS
 
@@ -478,6 +481,11 @@ def test_shipped_machine_code_runs_only_on_a_cpu_with_every_instruction_set_it_w
             # timer's, a mitigation's) runs it; a missing instruction set does not
             other = sorted(_cache._NOT_INSTRUCTIONS - set(here))[0]
             assert run(manifest_flags=[*here, other]) == _stats(shipped_code=1)
+            # nor one that lacks instructions only an intrinsic or the kernel uses: an AMD
+            # Zen 5 host whose Linux hides rdseed, a guest without wbnoinvd
+            hidden = sorted({"rdseed", "wbnoinvd"} - set(here))
+            if hidden:
+                assert run(manifest_flags=[*here, *hidden]) == _stats(shipped_code=1)
             isa = sorted({"avx512f", "avx2", "sse2"} - set(here)) or ["not-a-cpu-flag"]
             assert run(manifest_flags=[*here, isa[0]])["shipped_code"] == 0
         assert run(manifest_flags=[])["shipped_code"] == 0  # flags unknown: never trusted
