@@ -115,7 +115,11 @@ def _umask():
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_solve_exits_cleanly_and_writes_nothing(tmp_path, sig, code):
     out = tmp_path / "plan.json"
-    env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))  # a cold cache
+    # a cold cache and no shipped programs, so the signal lands in the trace and compile (with
+    # the shipped machine code a run may be past its compile within the second it waits)
+    env = dict(
+        os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"), SMOOTHCURVE_NO_SHIPPED="1"
+    )
     proc = subprocess.Popen(
         [sys.executable, "-m", "smoothcurve.cli", "plan", "--example", "--starts", "8"]
         + ["--json", str(out)],
