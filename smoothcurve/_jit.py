@@ -18,9 +18,7 @@ the augmented Lagrangian then took another outer step than the package's own pro
 ended 3e-7 away.
 
 Programs that run for milliseconds once per plan (its random starts, the contact-adapted
-refinement and its check, and the verification's forward statics), and one forward statics solve
-(:func:`smoothcurve.solve_statics`; its batches keep the full optimisation), are marked
-:func:`quick`:
+refinement and its check, and the verification's forward statics) are marked :func:`quick`:
 they also compile with ``xla_backend_optimization_level = 0``, XLA's backend optimisation off.
 Measured on a first ``smoothcurve plan --example`` without shipped programs (same session, one
 run each): XLA of the starts 0.94 -> 0.32 s, of the refinement 4.5 -> 2.8 s, of the

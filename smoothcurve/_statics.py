@@ -498,22 +498,12 @@ def _contact_newton(seg, forces, obstacles, load_sigma, load, alpha0, active, s0
     return out
 
 
-def _statics_one(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
-    """One forward statics solve (:func:`solve_statics`): the kernel as a program of its own.
-
-    It is a :func:`quick` program: one solve runs for milliseconds, and a one-off call waits
-    for its compile. Measured (``benchmarks/statics_compile.py``: 2-core AMD EPYC, jax 0.10.2,
-    a fresh process each, no cache; XLA compile, then one solve, full against quick): a segment
-    under a dead tip load 2.09 -> 1.36 s, 1.6 -> 2.4 ms; a segment beside a circle 6.00 ->
-    4.02 s, 1.7 -> 4.0 ms; three modules beside a circle 13.7 -> 8.9 s, 4.1 -> 8.6 ms. So a
-    process that solves fewer than about 900 times is faster this way; a sweep goes to
-    :func:`solve_statics_batch`, which keeps XLA's full optimisation. A wrapper, so that the
-    mark stays off the kernel that the batches ``vmap`` and ``lax.map`` (``vmap`` copies a
-    function's attributes)."""
-    return _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check)
-
-
-_statics_jit = jit(quick(_statics_one), static_argnums=6)
+# XLA's full optimisation, not the quick options of the planner's small programs: they cut the
+# compile by a third to a half, but a solve in contact takes about three times as long (a
+# segment leaning on a peg: XLA 4.2 -> 2.5 s, a solve from its equilibrium 7.5 -> 21 ms,
+# from the arc 34 -> 99 ms; benchmarks/statics_compile.py), and users call it in loops (a fit,
+# a ramp): notebook 06's fit of 480 solves took 12 s longer (ad hoc, 2026-12-24).
+_statics_jit = jit(_statics_kernel, static_argnums=6)
 _statics_batch_jit = jit(
     jax.vmap(_statics_kernel, in_axes=(None, 0, None, None, None, 0, None)), static_argnums=6
 )
@@ -855,11 +845,6 @@ def solve_statics(
     only when concrete, so a traced call is never refused for its values; the answer's
     ``status_code`` then says whether it solved. The follower model among obstacles is not
     traceable.
-
-    Compile: one solve is compiled with XLA's backend optimisation off (about a third less
-    compile; a solve of a few milliseconds takes about twice as long, see ``_statics_one``).
-    For a sweep of many forces, :func:`solve_statics_batch` compiles once with the full
-    optimisation.
     """
     traced = not is_concrete((segment, forces, loads, q0)) or (
         isinstance(obstacles, Obstacles) and not is_concrete(obstacles)

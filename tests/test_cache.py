@@ -295,9 +295,9 @@ def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
     p = jnp.log(jnp.asarray([1.1, 0.045]))
     names = _compiled_names(monkeypatch)
     base = tip(p)
-    assert names.count("jit__statics_one") == 1
+    assert names.count("jit__statics_kernel") == 1
     J = jax.jacfwd(tip)(p)
-    assert names.count("jit__statics_one") == 1, names
+    assert names.count("jit__statics_kernel") == 1, names
     h = 1e-6
     fd = np.stack(
         [(tip(p.at[k].add(h)) - tip(p.at[k].add(-h))) / (2 * h) for k in range(2)], axis=1
@@ -309,9 +309,9 @@ def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
 def test_quick_programs_compile_without_backend_optimisation_and_the_planner_with_it(
     monkeypatch,
 ):
-    """The programs that run for milliseconds (starts, refinement, verification, one forward
-    statics solve) compile with XLA's backend optimisation off, through the cache and at the top
-    level, to the same values; the planner and the statics batches keep it."""
+    """The programs that run for milliseconds (starts, refinement, verification) compile with
+    XLA's backend optimisation off, through the cache and at the top level, to the same values;
+    the planner and the forward statics keep it."""
     import jax
     import jax.numpy as jnp
 
@@ -340,10 +340,10 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
         _trajectory._follow_map_jit,
     ):
         assert once.compiler_options == QUICK_OPTIONS, once.__name__
-    # one forward statics solve too (a one-off call waits for its compile); batches keep it
-    assert _statics._statics_jit.compiler_options == QUICK_OPTIONS
-    for batch in (_statics._statics_batch_jit, _statics._statics_map_jit):
-        assert batch.compiler_options == COMPILER_OPTIONS
+    # a forward statics solve keeps the full optimisation: in contact a solve runs about three
+    # times as long without it (benchmarks/statics_compile.py), and users call it in loops
+    for fn in (_statics._statics_jit, _statics._statics_batch_jit, _statics._statics_map_jit):
+        assert fn.compiler_options == COMPILER_OPTIONS, fn.__name__
     assert compiler_options(_planning._plan_batch) == COMPILER_OPTIONS
     assert _planning._plan_batch_jit.compiler_options == COMPILER_OPTIONS
 
