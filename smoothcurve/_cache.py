@@ -268,7 +268,7 @@ def _cpu_flags() -> tuple[str, ...]:
 # machines leaves them out. So are instructions that a compiler emits only where the source
 # names them (an intrinsic): random numbers (rdrand, rdseed), time stamps and processor ids
 # (rdtscp, rdpid), cache-line flushes (clflush, clflushopt, clwb, clzero), the OS's state saving
-# (the xsave family, xgetbv1), fsgsbase and monitorx; instructions that only the kernel may run
+# (the xsave family, xgetbv1), fsgsbase, monitor and mwaitx; instructions only the kernel may run
 # (wbnoinvd, invpcid, xsaves); and erms and fsrm, which only make the old rep movsb fast. XLA's
 # code names none of them, and hosts differ in them too: Linux hides rdseed on AMD Zen 5 (an
 # erratum), and hypervisors hide wbnoinvd and rdtscp. Every other flag counts: one unknown to
