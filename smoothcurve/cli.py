@@ -1,5 +1,5 @@
-"""The command line: ``smoothcurve plan``, ``trajectory``, ``statics``, ``calibrate``, ``batch``
-and ``merge``.
+"""The command line: ``smoothcurve plan``, ``trajectory``, ``statics``, ``calibrate``, ``batch``,
+``merge`` and ``warmup``.
 
 Every command checks its inputs (files readable and decodable, the problem itself) and its
 outputs (writable paths in existing folders) before it compiles anything; a failure exits with
@@ -162,9 +162,7 @@ def _cmd_plan(args) -> int:
     result = plan(problem, prng_key(seed), starts, contact=contact, model=model)
     _checkpoint()
     _progress(
-        f"programs: {_cache.stats['executables']} compiled and {_cache.stats['loaded']} exported "
-        f"loaded from the cache, {_cache.stats['shipped_code']} compiled and "
-        f"{_cache.stats['shipped']} exported from the package, "
+        f"programs: {_cache.stats['loaded']} loaded from the cache, "
         f"{_cache.stats['traced']} traced and compiled"
     )
     print(result.summary())
@@ -467,6 +465,48 @@ def _cmd_batch(args) -> int:
     return EXIT_SOLVED
 
 
+def _cmd_warmup(args) -> int:
+    from ._files import example_path, read_text
+
+    for name in args.example or ():
+        if name not in EXAMPLES:
+            raise UsageError(f"--example: unknown example {name!r} (choose from {EXAMPLES})")
+    if args.starts is not None and args.starts < 1:
+        raise UsageError(f"--starts must be >= 1, got {args.starts}")
+    paths = [example_path(name) for name in args.example or ()] + list(args.problems)
+    if not paths:
+        paths = [example_path()]
+    for path in paths:
+        read_text(path, "problem file (TOML)")  # readable, before JAX loads
+    from . import _cache  # JAX from here on
+    from ._config import load_problem
+    from ._jit import prng_key
+    from ._planning import plan
+
+    cache = _cache.enable_compilation_cache()
+    _progress(f"warming up {len(paths)} problem(s) into {cache}")
+
+    def report(name: str, seconds: float, how: str) -> None:
+        _progress(f"  {name}: {how} and compiled in {seconds:.1f} s")
+
+    _cache.reporters.append(report)
+    try:
+        for path in paths:
+            t0 = time.perf_counter()
+            problem, settings = load_problem(path)
+            starts = args.starts if args.starts is not None else settings["starts"]
+            _progress(f"{path}: {starts} starts, model {settings['model'] or 'default'}")
+            result = plan(problem, prng_key(settings["seed"]), starts, model=settings["model"])
+            _checkpoint()
+            _progress(
+                f"{path}: ready in {time.perf_counter() - t0:.1f} s "
+                f"(the plan itself: {result.status.name.lower()})"
+            )
+    finally:
+        _cache.reporters.remove(report)
+    return EXIT_SOLVED
+
+
 def _cmd_merge(args) -> int:
     from .distributed import merge
 
@@ -619,6 +659,26 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("parts", nargs="+", metavar="PART.jsonl", help="the hosts' results files")
     m.add_argument("--out", required=True, metavar="RESULTS.jsonl", help="merged results")
     m.set_defaults(func=_cmd_merge)
+    w = sub.add_parser(
+        "warmup",
+        help="compile and store the programs that plans of these problems need",
+        description="Plan each problem once with its file's settings, so that the compilation "
+        "cache (~/.cache/smoothcurve, or $SMOOTHCURVE_CACHE_DIR) holds every program its "
+        "`smoothcurve plan` needs; a later first run then compiles nothing. Without arguments: "
+        "the default example.",
+        epilog="exit codes: 0 warmed up, 2 bad input, 130/143 interrupted",
+    )
+    w.add_argument("problems", nargs="*", metavar="PROBLEM.toml", help="problem files (TOML)")
+    w.add_argument(
+        "--example",
+        action="append",
+        nargs="?",
+        const=EXAMPLES[0],
+        metavar="NAME",
+        help=f"a built-in example (repeatable): {', '.join(EXAMPLES)}",
+    )
+    w.add_argument("--starts", type=int, help="starts, if not the file's (default: the file's)")
+    w.set_defaults(func=_cmd_warmup)
     return parser
 
 

@@ -62,10 +62,30 @@ SHARED_WORKER = {
 }
 
 
-def pytest_collection_modifyitems(items):
-    """Run the notebooks first, then the groups of :data:`SHARED_WORKER`, then the other files
-    (each in collection order): xdist hands a group to one worker, in the order its first test
-    comes, so the longest units start first and the short files fill in at the end."""
+def pytest_addoption(parser):
+    parser.addoption(
+        "--slow",
+        action="store_true",
+        help="also run the slow tier (tests marked slow, the notebooks among them)",
+    )
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "slow: a long test, run only with --slow (the default tier stays fast)"
+    )
+
+
+def pytest_collection_modifyitems(config, items):
+    """Leave out the slow tier unless ``--slow`` is given; then run the notebooks first, then
+    the groups of :data:`SHARED_WORKER`, then the other files (each in collection order): xdist
+    hands a group to one worker, in the order its first test comes, so the longest units start
+    first and the short files fill in at the end."""
+    if not config.getoption("--slow"):
+        slow = [item for item in items if item.get_closest_marker("slow")]
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            items[:] = [item for item in items if not item.get_closest_marker("slow")]
     for item in items:
         file = item.path.name
         item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(file, file)))

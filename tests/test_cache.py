@@ -41,8 +41,7 @@ def _run(cache_dir):
 
 
 def _stats(**counts):
-    zero = ("traced", "loaded", "executables", "shipped", "shipped_code", "rebuilt")
-    return {**dict.fromkeys(zero, 0), **counts}
+    return {**dict.fromkeys(("traced", "loaded", "rebuilt"), 0), **counts}
 
 
 def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
@@ -52,50 +51,71 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     np.testing.assert_array_equal(z_traced, z_plain)  # the exported program = the traced one
     assert first == _stats(traced=1)
     files = list((tmp_path / "programs").glob("*.bin"))
-    assert len(files) == 1
-    # its machine code, compiled in this process (not from XLA's cache), is kept beside it (as
-    # are plain copies of the shipped machine code of the problem's checks, which it loaded)
-    exes = list((tmp_path / "programs").glob("*.exe"))
-    [machine_code] = [exe for exe in exes if exe.name.startswith(files[0].stem)]
-    repeat, z_compiled = _run(tmp_path)
-    assert repeat == _stats(executables=1)  # neither traced nor lowered
-    np.testing.assert_array_equal(z_compiled, z_traced)
-    blob = bytearray(machine_code.read_bytes())
-    blob[len(blob) // 2] ^= 0xFF
-    machine_code.write_bytes(bytes(blob))
-    corrupt, z_exported = _run(tmp_path)  # a corrupt executable: the exported program instead
-    assert corrupt == _stats(loaded=1, rebuilt=1)
-    np.testing.assert_array_equal(z_exported, z_traced)
-    machine_code.unlink(missing_ok=True)  # from here on the layers below, without executables
+    assert len(files) == 2  # the starts, and the problem's check of its target (a gap)
     # JAX's entries were read and written under its file lock, so processes sharing the folder
     # never read one half-written (an abort inside XLA, seen with pytest's workers)
     assert (tmp_path / ".lockfile").exists()
     assert list(tmp_path.glob("*-atime"))
 
     second, z_loaded = _run(tmp_path)
-    # no tracing in a fresh process
-    assert second == _stats(loaded=1)
+    assert second == _stats(loaded=1)  # no tracing in a fresh process
     np.testing.assert_array_equal(z_loaded, z_traced)
 
-    blob = bytearray(files[0].read_bytes())
-    blob[len(blob) // 2] ^= 0xFF  # one flipped byte: the checksum no longer matches
-    files[0].write_bytes(bytes(blob))
-    for exe in (tmp_path / "programs").glob("*.exe"):
-        exe.unlink()
+    for file in files:
+        blob = bytearray(file.read_bytes())
+        blob[len(blob) // 2] ^= 0xFF  # one flipped byte: the checksum no longer matches
+        file.write_bytes(bytes(blob))
     third, z_rebuilt = _run(tmp_path)
     assert third == _stats(traced=1, rebuilt=1)
     np.testing.assert_array_equal(z_rebuilt, z_traced)
 
-    files[0].write_bytes(b"not a program")  # truncated or foreign: rebuilt as well
-    for exe in (tmp_path / "programs").glob("*.exe"):
-        exe.unlink()
+    for file in files:
+        file.write_bytes(b"not a program")  # truncated or foreign: rebuilt as well
     fourth, _ = _run(tmp_path)
     assert fourth == _stats(traced=1, rebuilt=1)
-    for exe in (tmp_path / "programs").glob("*.exe"):
-        exe.unlink()
     fifth, z_again = _run(tmp_path)  # and the rebuilt file is good again
     assert fifth == _stats(loaded=1)
     np.testing.assert_array_equal(z_again, z_traced)
+
+
+def test_warmup_stores_the_programs_a_first_plan_then_loads(tmp_path):
+    """``smoothcurve warmup`` plans the example once into the cache; a later first ``plan`` of
+    it, in a fresh process, traces no program and plans the same, to the bit."""
+    env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))
+    cli = [sys.executable, "-m", "smoothcurve.cli"]
+    args = ["--example", "behind_obstacle", "--starts", "4"]
+    warm = subprocess.run([*cli, "warmup", *args], capture_output=True, text=True, env=env)
+    assert warm.returncode == 0, warm.stderr
+    assert "_plan_batch: traced and compiled" in warm.stderr, warm.stderr
+    stored = list((tmp_path / "cache" / "programs").glob("*.bin"))
+    assert stored
+
+    def plan(name):
+        out = subprocess.run(
+            [*cli, "plan", *args, "--model", "global", "--json", str(tmp_path / name)],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
+        assert out.returncode in (0, 1), out.stderr
+        result = json.loads((tmp_path / name).read_text())
+        result.pop("timing")
+        return out.stderr, result
+
+    log, first = plan("first.json")
+    assert f"programs: {len(stored)} loaded from the cache, 0 traced" in log, log
+    _, again = plan("again.json")
+    assert again == first
+
+
+def test_warmup_refuses_bad_input_before_it_compiles(tmp_path, capsys):
+    from smoothcurve.cli import main
+
+    assert main(["warmup", "--example", "nope"]) == 2
+    assert "unknown example 'nope'" in capsys.readouterr().err
+    assert main(["warmup", str(tmp_path / "missing.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["warmup", "--starts", "0"]) == 2
 
 
 LAZY = """
@@ -375,262 +395,12 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     np.testing.assert_allclose(top(x), expected, rtol=1e-14, atol=1e-15)
 
 
-def _offset_square(x, *, shift):
-    return (x + shift) ** 2
-
-
-def test_a_shipped_program_is_loaded_first_and_a_bad_or_refused_one_is_passed_over(
-    tmp_path, monkeypatch
-):
-    """The package's own programs (``_programs/``) are looked up before the cache folder; an
-    unreadable one, or any with ``SMOOTHCURVE_NO_SHIPPED`` set, is passed over, never trusted."""
-    import shutil
-
-    import jax.numpy as jnp
-
-    from smoothcurve import _cache
-
-    shipped = tmp_path / "shipped"
-    shipped.mkdir()
-    monkeypatch.setattr(_cache, "SHIPPED", shipped)
-    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED", raising=False)
-    x, static = jnp.arange(4.0), {"shift": 0.25}
-    expected = np.asarray((x + 0.25) ** 2)
-    flat, treedef, impls = _cache._flat_inputs((x,))
-    name = _cache._signature(_cache._program_key(_offset_square, static, flat, treedef, impls))
-
-    def run(machine_code=False):
-        """The counts of one build; without ``machine_code`` the compiled executable the cache
-        folder may hold (looked up before every exported program) is removed first."""
-        if not machine_code:
-            for exe in _cache._folder().glob(f"{name}-*.exe"):
-                exe.unlink()
-        _cache.clear_programs()
-        before = dict(_cache.stats)
-        out = _cache.compiled(_offset_square, (x,), static)(x)
-        np.testing.assert_array_equal(np.asarray(out), expected)
-        return {k: v - before[k] for k, v in _cache.stats.items()}
-
-    counts = _stats
-    first = run()
-    assert first["traced"] + first["loaded"] == 1 and first["shipped"] == 0
-    shutil.copyfile(_cache._folder() / f"{name}.bin", shipped / f"{name}.bin")
-    assert run() == counts(shipped=1)
-    assert run(machine_code=True) in (counts(executables=1), counts(shipped=1))
-    monkeypatch.setenv("SMOOTHCURVE_NO_SHIPPED", "1")
-    assert run() == counts(loaded=1)
-    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED")
-    (shipped / f"{name}.bin").write_bytes(b"not a program")
-    assert run() == counts(loaded=1)
-
-
-def test_shipped_machine_code_runs_only_on_a_cpu_with_every_instruction_set_it_was_built_for(
-    tmp_path, monkeypatch
-):
-    """The package's machine code (``<signature>.exe.xz``) is loaded before any exported
-    program, but only where this CPU has every instruction-set flag of the machine that
-    compiled it (the manifest's; flags that name no instruction do not count), and never when
-    unreadable or turned off; the others are passed over."""
-    import lzma
-
-    import jax.numpy as jnp
-    import pytest
-
-    from smoothcurve import _cache
-
-    shipped = tmp_path / "shipped"
-    shipped.mkdir()
-    monkeypatch.setattr(_cache, "SHIPPED", shipped)
-    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED", raising=False)
-    monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED_CODE", raising=False)
-    x, static = jnp.arange(5.0), {"shift": -0.5}
-    expected = np.asarray((x - 0.5) ** 2)
-    flat, treedef, impls = _cache._flat_inputs((x,))
-    name = _cache._signature(_cache._program_key(_offset_square, static, flat, treedef, impls))
-
-    def run(manifest_flags=None, fresh=True):
-        """The counts of one build, the cache folder's executables removed first (``fresh``)."""
-        for exe in _cache._folder().glob(f"{name}-*.exe") if fresh else ():
-            exe.unlink()
-        if manifest_flags is not None:
-            machine = {**_cache.machine_info(), "cpu_flags": manifest_flags}
-            (shipped / "MANIFEST.json").write_text(json.dumps({"machine": machine}))
-        _cache._runs_shipped_code.cache_clear()
-        _cache.clear_programs()
-        before = dict(_cache.stats)
-        out = _cache.compiled(_offset_square, (x,), static)(x)
-        np.testing.assert_array_equal(np.asarray(out), expected)
-        return {k: v - before[k] for k, v in _cache.stats.items()}
-
-    try:
-        assert run()["shipped_code"] == 0  # compiles here, and writes this machine's code
-        exes = list(_cache._folder().glob(f"{name}-*.exe"))
-        if not exes:  # a cache folder kept from an earlier run (SMOOTHCURVE_CACHE_DIR set)
-            pytest.skip("XLA's cache supplied the program: no machine code was written")
-        (exe,) = exes
-        code = exe.read_bytes()
-        (shipped / f"{name}.exe.xz").write_bytes(lzma.compress(code))
-        here = list(_cache.machine_info()["cpu_flags"])
-        if here:  # Linux: a machine with these flags compiled it, one with more may run it
-            assert run(manifest_flags=here[1:]) == _stats(shipped_code=1)
-            # copied to the cache folder, plain: the next build loads it from there
-            assert exe.read_bytes() == code
-            assert run(fresh=False) == _stats(executables=1)
-            assert run(manifest_flags=[*here, "not-a-cpu-flag"])["shipped_code"] == 0
-            # a host that differs only in a flag naming no instruction (the hypervisor's, a
-            # timer's, a mitigation's) runs it; a missing instruction set does not
-            other = sorted(_cache._NOT_INSTRUCTIONS - set(here))[0]
-            assert run(manifest_flags=[*here, other]) == _stats(shipped_code=1)
-            # nor one that lacks instructions only an intrinsic or the kernel uses: an AMD
-            # Zen 5 host whose Linux hides rdseed, a guest without wbnoinvd
-            hidden = sorted({"rdseed", "wbnoinvd"} - set(here))
-            if hidden:
-                assert run(manifest_flags=[*here, *hidden]) == _stats(shipped_code=1)
-            isa = sorted({"avx512f", "avx2", "sse2"} - set(here)) or ["not-a-cpu-flag"]
-            assert run(manifest_flags=[*here, isa[0]])["shipped_code"] == 0
-        assert run(manifest_flags=[])["shipped_code"] == 0  # flags unknown: never trusted
-        if here:
-            run(manifest_flags=here)
-            monkeypatch.setenv("SMOOTHCURVE_NO_SHIPPED_CODE", "1")
-            assert run()["shipped_code"] == 0
-            monkeypatch.delenv("SMOOTHCURVE_NO_SHIPPED_CODE")
-            assert run() == _stats(shipped_code=1)
-            (shipped / f"{name}.exe.xz").write_bytes(lzma.compress(code[:-100]))  # truncated
-            assert run()["shipped_code"] == 0
-    finally:
-        _cache._runs_shipped_code.cache_clear()
-
-
-def test_prefetched_machine_code_is_loaded_on_threads_of_its_own_not_behind_compiles(
-    monkeypatch,
-):
-    """A prefetched program whose machine code is on disk goes to the loading threads (one of
-    which first sets up LAPACK), so it never waits in the queue behind programs that compile;
-    those go to the compiling threads."""
-    import threading
-
-    import jax
-    import jax.numpy as jnp
-    import pytest
-
-    from smoothcurve import _cache
-
-    x, static = jnp.arange(6.0), {"shift": 1.5}
-    flat, treedef, impls = _cache._flat_inputs((x,))
-    key = _cache._program_key(_offset_square, static, flat, treedef, impls)
-    _cache.compiled(_offset_square, (x,), static)  # compiled here: its machine code is written
-    if _cache._machine_code_of(key) is None:
-        pytest.skip("XLA's cache supplied the program: no machine code was written")
-    _cache.clear_programs()
-    built = []
-    build = _cache._build
-
-    def recorded(fn, *args):
-        built.append((fn.__name__, threading.current_thread().name))
-        return build(fn, *args)
-
-    monkeypatch.setattr(_cache, "_build", recorded)
-    for n in (70, 71):  # two programs that compile, asked first
-        _cache.prefetch(_slow_to_compile, (jax.ShapeDtypeStruct((n,), jnp.float64),), {})
-    _cache.prefetch(_offset_square, (x,), static)
-    out = _cache.compiled(_offset_square, (x,), static)(x)
-    np.testing.assert_array_equal(np.asarray(out), np.asarray((x + 1.5) ** 2))
-    for n in (70, 71):
-        _cache.compiled(_slow_to_compile, (jnp.zeros(n),), {})
-    assert sorted(built) == [
-        ("_offset_square", "smoothcurve-load"),
-        ("_slow_to_compile", "smoothcurve-jit"),
-        ("_slow_to_compile", "smoothcurve-jit"),
-    ]
-
-
-def _slow_to_compile(x):  # about a second of XLA on 2 cores
-    import jax.numpy as jnp
-
-    for i in range(50):
-        x = jnp.sin(x * (1.0 + 1e-3 * i)) + jnp.roll(x, 1) * 1e-3
-    return x
-
-
-def test_shipped_programs_are_built_from_this_source():
-    """The programs in ``smoothcurve/_programs/`` are named by the package's source hash: after
-    an edit none is found, and a first ``plan --example`` traces again. Rebuild them with
-    ``python -m smoothcurve._shipped``."""
-    import pytest
-
-    from smoothcurve import _cache, _shipped
-
-    info = json.loads((_cache.SHIPPED / "MANIFEST.json").read_text())
-    now = _shipped.manifest()
-    if (info["jax"], info["jaxlib"]) != (now["jax"], now["jaxlib"]):
-        pytest.skip(f"built with jax {info['jax']}, this is {now['jax']}: they are not used")
-    assert info["source"] == now["source"], "stale: run python -m smoothcurve._shipped"
-    assert sorted(info["examples"]) == sorted(_shipped.EXAMPLES)
-    assert sorted(info["machine_code"]) == sorted(_shipped.EXAMPLES)
-    assert info["machine"]["architecture"] and info["machine"]["cpu_flags"]
-    for name, files in info["examples"].items():
-        assert files and all((_cache.SHIPPED / f).is_file() for f in files)
-        code = info["machine_code"][name]  # each exported program's code, and nothing else
-        assert sorted(f.removesuffix(".exe.xz") for f in code) == [f[:-4] for f in files]
-        assert all((_cache.SHIPPED / f).is_file() for f in code)
-
-
-def test_a_first_plan_of_the_example_with_an_empty_cache_traces_nothing(tmp_path):
-    """Issue 15: the default example's programs come with the package, so a first run loads
-    every one of them (the CLI says how many it loaded, and from where) and traces none: their
-    machine code where this CPU may run it, else their exported programs, which it compiles.
-    The shipped machine code plans exactly what this machine's own compile of them plans."""
-    from smoothcurve import _cache
-
-    env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))
-    env.pop("SMOOTHCURVE_NO_SHIPPED", None)
-    env.pop("SMOOTHCURVE_NO_SHIPPED_CODE", None)
-    cmd = [sys.executable, "-m", "smoothcurve.cli", "plan", "--example"]
-
-    def plan(name, **more_env):
-        out = subprocess.run(
-            [*cmd, "--json", str(tmp_path / name)],
-            capture_output=True,
-            text=True,
-            env={**env, **more_env},
-        )
-        assert out.returncode == 0, out.stdout + out.stderr
-        result = json.loads((tmp_path / name).read_text())
-        assert result.pop("timing")
-        return out.stderr, result
-
-    n = len(json.loads((_cache.SHIPPED / "MANIFEST.json").read_text())["examples"]["on_the_rod"])
-    code = n if _cache._runs_shipped_code() else 0
-    log, first = plan("plan.json")
-    line = "programs: 0 compiled and 0 exported loaded from the cache, {} compiled and {} exported"
-    assert line.format(code, n - code) + " from the package, 0 traced and compiled" in log, log
-    assert first["status"] == "solved"
-    # a repeat run loads each program's machine code from the cache: the shipped code, copied
-    # there plain by the first run, or what the first run compiled here for this CPU; nothing
-    # is lowered, and the plan is the same to the bit
-    log, repeat = plan("again.json")
-    line = f"programs: {n} compiled and 0 exported loaded from the cache, 0 compiled and 0"
-    assert line in log, log
-    assert repeat == first
-    # the shipped exported programs, compiled here (in a cache of their own), plan the same
-    log, compiled_here = plan(
-        "compiled.json",
-        SMOOTHCURVE_NO_SHIPPED_CODE="1",
-        SMOOTHCURVE_CACHE_DIR=str(tmp_path / "compiled-here"),
-    )
-    if code:
-        assert f"0 compiled and {n} exported from the package, 0 traced" in log, log
-    assert compiled_here == first
-
-
 EXIT_DURING_PREFETCH = """
 import time
 import jax, jax.numpy as jnp
 from smoothcurve import _cache
 
 def _slow_to_compile(x):  # about a second of XLA on 2 cores
-    import jax.numpy as jnp
-
     for i in range(50):
         x = jnp.sin(x * (1.0 + 1e-3 * i)) + jnp.roll(x, 1) * 1e-3
     return x
@@ -707,33 +477,6 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
         assert device_array(same) is same and events == []
 
 
-def _located(x, n):  # a program of its own for test_stored_programs_carry_no_source_locations
-    import jax.numpy as jnp
-
-    return jnp.cumsum(jnp.sin(x) * n) + jnp.linalg.solve(jnp.eye(x.size) + jnp.outer(x, x), x)
-
-
-def test_stored_programs_carry_no_source_locations():
-    """The exported programs in the cache folder (and so the HLO inside their machine code)
-    keep no source locations: no name stack, no file or line, only ``loc(unknown)``. Their
-    results are the plain jit's of the same function, to the bit."""
-    import jax
-    import jax.numpy as jnp
-
-    from smoothcurve import _cache
-
-    x = jnp.linspace(0.1, 0.9, 7)
-    got = _cache.call(_located, x, n=3)
-    signature = _cache._signature(
-        _cache._program_key(_located, {"n": 3}, *_cache._flat_inputs((x,)))
-    )
-    stored = _cache._load(_cache._folder() / f"{signature}.bin")
-    text = stored.mlir_module()
-    assert "stablehlo.sine" in text and "loc(unknown)" in text
-    assert 'loc("' not in text and "test_cache.py" not in text and "_located" not in text
-    np.testing.assert_array_equal(got, jax.jit(_located, static_argnums=1)(x, 3))
-
-
 def test_prng_key_is_jax_random_key_without_a_compiled_program():
     """Issue 15: ``jax.random.key(seed)`` compiles two small programs in a fresh process (and
     sets up MLIR for them); the package's keys of integer seeds come from ``prng_key``, which
@@ -800,23 +543,6 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
         assert result.n_starts == 16 and result.model == "contact-adapted"
         modules = [k.module for k in result.contacts]  # the arm's away from its first module
         assert len(modules) == 1 and (modules[0] == 0) == (name == "on_the_rod"), (name, modules)
-
-
-def test_the_least_recently_used_executables_are_evicted_beyond_the_cap(tmp_path):
-    """programs/ keeps at most PROGRAMS_MAX_BYTES of machine code: the oldest go first, a load
-    renews one, and the exported programs (.bin) are not touched."""
-    from smoothcurve import _cache
-
-    for i, name in enumerate(["a", "b", "c", "d"]):
-        exe = tmp_path / f"{name}-cpu.exe"
-        exe.write_bytes(b"x" * 100)
-        os.utime(exe, ns=(10**18 + i * 10**9, 10**18 + i * 10**9))  # a oldest, d newest
-    (tmp_path / "a.bin").write_bytes(b"y" * 1000)
-    _cache._touch(tmp_path / "a-cpu.exe")  # used just now
-    _cache._evict(tmp_path, 250)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-cpu.exe", "a.bin", "d-cpu.exe"]
-    _cache._evict(tmp_path, 1000)  # under the cap: nothing goes
-    assert len(list(tmp_path.glob("*.exe"))) == 2
 
 
 def test_a_program_is_named_by_the_xla_flags_too(monkeypatch):
