@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import functools
 
 import jax
@@ -67,3 +69,36 @@ def mappings() -> int:
             return sum(1 for _ in maps)
     except OSError:
         return 0
+
+
+@contextlib.contextmanager
+def programs_built():
+    """What the block compiles, as a dict it fills: ``"xla"``, the name of each program XLA
+    compiles (JAX's backend-compile events, every program of the process, the package's own and
+    any other), and ``"package"``, the name of each program :mod:`smoothcurve._cache` builds or
+    loads. A behavioural check of "no compile", where a wall-clock bound would be a benchmark.
+
+    Programs that an earlier test asked :func:`smoothcurve._cache.prefetch` for (a plan that
+    was not solved leaves its verification's statics building) are waited for first: their
+    compile, on a background thread, is not the block's."""
+    from jax._src import dispatch, monitoring
+
+    from smoothcurve import _cache
+
+    concurrent.futures.wait(list(_cache._pending.values()))
+    built = {"xla": [], "package": []}
+
+    def on_compile(event, duration, **kwargs):
+        if event == dispatch.BACKEND_COMPILE_EVENT:
+            built["xla"].append(kwargs.get("fun_name"))
+
+    def on_build(name, seconds, how):
+        built["package"].append(name)
+
+    monitoring.register_event_duration_secs_listener(on_compile)
+    _cache.reporters.append(on_build)
+    try:
+        yield built
+    finally:
+        _cache.reporters.remove(on_build)
+        monitoring.unregister_event_duration_listener(on_compile)

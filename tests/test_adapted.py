@@ -24,8 +24,8 @@ from smoothcurve.reference import exact_rod  # noqa: E402
 
 FORCES = np.array([0.164, 51.444])  # model.md §11: the example's planted forces [N]
 CENTER, RADIUS = np.array([0.223671, 0.223591]), 0.179477
-# the exact rod under these forces, as tests/test_exact_rod.py finds it (model.md §11 rounds
-# these and its base moment contradicts its own geometry: see that file's strict xfail)
+# the exact rod under these forces, as tests/test_exact_rod.py finds it (model.md §11, as
+# corrected 2026-12-25, prints the same to 7 digits)
 ROD_TIP = np.array([0.2838626, 0.7578494, 2.7000979])  # [m, m, rad]
 ROD_CONTACT = (0.2779008, 5.958296)  # s/L and force [N]
 
@@ -58,12 +58,13 @@ def test_adapted_statics_lands_on_the_exact_rod_where_the_global_model_misses(ro
     glob = np.linalg.norm(np.asarray(sol.tip_pose)[:2] - rod.tip_pose[:2])
     adapted = np.linalg.norm(ref.tip_pose[:2] - rod.tip_pose[:2])
     assert glob > 2e-2 * L0  # the global model: 25 mm off on this rod (model.md §11)
-    assert adapted < 5e-5 * L0
+    assert adapted < 1e-6 * L0  # measured 8.8e-8 m (README: about 1e-7 m)
     assert ref.residual < 1e-12
-    # the contact: same arc and force as the rod's (|F| along the outward normal)
+    # the contact: same arc and force as the rod's (|F| along the outward normal); measured
+    # 2.1e-7 in s/L and 8.5e-7 relative in the force
     L = ref.pieces.length.sum()
-    assert ref.contact_sigma[0] == pytest.approx(rod.contacts[0].s / L, abs=1e-4)
-    assert abs(ref.contact_force[0]) == pytest.approx(rod.contacts[0].force, rel=1e-3)
+    assert ref.contact_sigma[0] == pytest.approx(rod.contacts[0].s / L, abs=1e-5)
+    assert abs(ref.contact_force[0]) == pytest.approx(rod.contacts[0].force, rel=1e-5)
     assert ref.repulsion_ok and ref.min_gap > -1e-9
 
 
@@ -129,11 +130,13 @@ def test_the_default_plan_of_the_example_holds_on_the_exact_rod(on_the_rod):
     assert r.status == sc.PlanStatus.SOLVED and r.model == "contact-adapted"
     assert r.verification.holds
     rod = r.verification.exact_rod
-    assert rod["converged"] and rod["tip_deviation_m"] <= 1e-3 * 1.0
-    assert rod["plan_difference_m"] < 5e-5  # the adapted model is the rod to ~1e-5 L0
+    # measured (keys 0-2 alike): the plan's forces land 5.1e-8 m from the target on the rod
+    # (README: 5e-8 L0), the rod's tip 8.8e-8 m from the plan's, the forces 2.3e-6 N off
+    assert rod["converged"] and rod["tip_deviation_m"] <= 1e-6 * 1.0
+    assert rod["plan_difference_m"] < 1e-6
     f = np.asarray(r.forces)
     assert np.all(f >= 0.0) and np.all(f <= problem.force_max)
-    assert np.allclose(f, FORCES, atol=0.05)  # the forces the target was planted with
+    np.testing.assert_allclose(f, FORCES, rtol=0, atol=1e-4)  # the planted forces
     assert r.summary().count("model: contact-adapted (2 pieces)") == 1
 
 
@@ -216,20 +219,37 @@ def test_follower_force_is_refused_by_the_adapted_model():
     assert load_problem(example_path("behind_obstacle"))[1]["model"] == "global"
 
 
+# a second target on the same obstacle: the adapted equilibrium of other forces (a contact at
+# s/L 0.274 with 5.24 N, the tip (0.339, 0.777) m, heading 2.553 rad)
+OTHER_FORCES = np.array([2.0, 50.0])
+
+
 def test_plan_batch_refines_each_problem(on_the_rod):
+    """Two different problems in one batch: each result is its own problem's plan (its own
+    target reached, its own planted forces found), not the other's."""
     problem, single = on_the_rod
+    _, other = sc.solve_statics_adapted(problem.segment, OTHER_FORCES, problem.obstacles)
+    assert len(other.contacts) == 1
     shifted = problem.__class__(
         segment=problem.segment,
-        target=problem.target,
+        target=np.asarray(other.tip_pose),
         obstacles=problem.obstacles,
         force_max=problem.force_max,
         contact_force_max=problem.contact_force_max,
     )
+    assert np.linalg.norm(np.asarray(shifted.target)[:2] - np.asarray(problem.target)[:2]) > 0.05
     batch = sc.plan_batch([problem, shifted], [0, 0], 16, model="contact-adapted")
-    for r in batch:
+    planted = [FORCES, OTHER_FORCES]
+    for r, own, forces in zip(batch, [problem, shifted], planted, strict=True):
+        assert r.problem is own
         assert r.status == sc.PlanStatus.SOLVED and r.model == "contact-adapted"
         assert r.verification.holds and r.verification.exact_rod is None
-        assert np.allclose(r.forces, single.forces, atol=1e-6)
+        # measured (keys 0 and 1): forces within 2.3e-6 N, tips within 3.8e-8 m of their own
+        np.testing.assert_allclose(r.forces, forces, rtol=0, atol=1e-4)
+        assert np.linalg.norm(np.asarray(r.tip_pose)[:2] - np.asarray(own.target)[:2]) < 1e-6
+    np.testing.assert_allclose(batch[0].forces, single.forces, rtol=0, atol=1e-6)
+    (k,) = batch[1].contacts
+    assert k.sigma == pytest.approx(other.contacts[0][0], abs=1e-6)  # measured 1e-9
 
 
 @pytest.mark.parametrize("obstacles", [[], [((3.0, 3.0), 0.2)]], ids=["none", "far"])

@@ -85,7 +85,8 @@ def test_batch_plans_every_line_once_and_solves_reachable_arcs(reference):
     for r in records:
         assert r["status"] == "solved", r["message"]
         i = int(r["id"][3:])
-        np.testing.assert_allclose(r["tip_pose"], _arc_target(FORCES[i]), atol=2e-3)
+        # measured 1.2e-7 to 5.4e-7 (growing with the force), seeds 0-3 alike
+        np.testing.assert_allclose(r["tip_pose"], _arc_target(FORCES[i]), rtol=0, atol=1e-5)
         assert r["line"] == i + 1
 
 
@@ -123,16 +124,24 @@ def test_a_killed_batch_process_resumes(problems_file, reference, tmp_path):
     command += ["--out", str(out), "--starts", str(STARTS), "--chunk", "1"]
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 300
+    killed = False
     while proc.poll() is None and time.monotonic() < deadline:
         if out.exists() and out.read_bytes().count(b"\n") >= 1:
             proc.send_signal(signal.SIGKILL)
+            killed = True
             break
         time.sleep(0.005)
     proc.wait()
+    # the kill landed: the process died of it, mid-batch (after its first line it takes about
+    # 70 ms a line, so the 5 ms poll stops it with most of the file to do)
+    assert killed, "the batch ended (or timed out) before its first line was seen"
+    assert proc.returncode == -signal.SIGKILL
+    whole = out.read_bytes().count(b"\n")
+    assert 1 <= whole < len(FORCES)  # its output is incomplete before the resume
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     skipped = int(done.stdout.split(" already done and skipped")[0].split()[-1])
-    assert skipped >= 1  # the killed run's whole lines were kept, a torn one cut off
+    assert skipped == whole  # the killed run's whole lines were kept, a torn one cut off
     records = _records(out)
     assert sorted(r["id"] for r in records) == sorted(f"arc{i}" for i in range(len(FORCES)))
     expected = _by_id(reference[1])

@@ -9,6 +9,7 @@ import time
 import jax
 import numpy as np
 import pytest
+from helpers import programs_built
 
 import smoothcurve as sc
 from smoothcurve._config import example_path, load_problem
@@ -17,6 +18,14 @@ from smoothcurve._planning import _chunked_vmap
 from smoothcurve.cli import main
 
 N_STARTS = 16  # the example's compile is shared with tests/test_planning.py
+
+
+def _refused_before_any_compile(built):
+    """Nothing was compiled but the input checks of the problem file (the obstacles' gap at
+    the base and at the target: ``gaps``, built by smoothcurve._cache): no planner, no statics.
+    (A behavioural check; how fast a refusal is belongs in the benchmarks.)"""
+    assert set(built["package"]) <= {"gaps"}, built
+    assert len(built["xla"]) <= len(built["package"]), built
 
 
 def _one_line_error(capsys, *needles):
@@ -54,22 +63,22 @@ def _one_line_error(capsys, *needles):
     ],
 )
 def test_bad_arguments_exit_2_at_once_with_one_line(argv, needle, capsys):
-    t0 = time.perf_counter()
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse's own errors exit directly
-        code = exc.code
+    with programs_built() as built:
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse's own errors exit directly
+            code = exc.code
     assert code == 2
-    assert time.perf_counter() - t0 < 3.0  # refused before any compile
+    _refused_before_any_compile(built)
     _one_line_error(capsys, needle)
 
 
 def test_unreadable_problem_file_is_named(tmp_path, capsys):
     bad = tmp_path / "latin1.toml"
     bad.write_bytes(b"\xff\xfe[segment]\nEI = 1.0\n")
-    t0 = time.perf_counter()
-    assert main(["plan", str(bad), "--json", str(tmp_path / "out.json")]) == 2
-    assert time.perf_counter() - t0 < 3.0
+    with programs_built() as built:
+        assert main(["plan", str(bad), "--json", str(tmp_path / "out.json")]) == 2
+    _refused_before_any_compile(built)
     _one_line_error(capsys, str(bad))
     assert not (tmp_path / "out.json").exists()
     folder = tmp_path / "adir.toml"
@@ -86,9 +95,9 @@ def test_target_inside_an_obstacle_is_refused_up_front(tmp_path, capsys):
     )
     path = tmp_path / "inside.toml"
     path.write_text(text)
-    t0 = time.perf_counter()
-    assert main(["plan", str(path)]) == 2
-    assert time.perf_counter() - t0 < 3.0
+    with programs_built() as built:
+        assert main(["plan", str(path)]) == 2
+    _refused_before_any_compile(built)
     _one_line_error(capsys, "inside obstacle 0")
 
 

@@ -18,8 +18,9 @@ EX_L = 1.1720267  # m
 EX_EI = 1.0  # N m^2
 EX_MA = 0.05 * (51.444 - 0.164)  # N m (= 2.564)
 EX_OBS = [((0.223671, 0.223591), 0.179477)]
-# the spec's exact-rod values: base moment, s_c / L, force, tip x, tip y, tip heading
-EX_SPEC = (0.7360625, 0.277982, 5.902542, 0.283688, 0.757838, 2.700342)
+# the spec's exact-rod values (as corrected 2026-12-25): base moment [N m], s_c / L, force [N],
+# tip x [m], tip y [m], tip heading [rad]
+EX_SPEC = (0.7405924, 0.2779008, 5.958296, 0.2838626, 0.7578494, 2.7000978)
 
 
 def _arc(length, kappa, theta0=0.0):
@@ -205,46 +206,27 @@ def test_example_is_an_equilibrium_with_one_contact(example):
     np.testing.assert_allclose(sol.tip_pose[:2], tip, atol=1e-10)
 
 
-def test_example_near_the_spec_values(example):
-    """model.md §11's numbers, to the agreement they allow (see the strict xfail below)."""
+def test_example_matches_spec_to_its_printed_digits(example):
+    """model.md §11's corrected values, to about their printed digits (7 significant)."""
     m0, sigma, force, x, y, h = EX_SPEC
-    c = example.contacts[0]
-    assert example.base_moment == pytest.approx(m0, rel=1e-2)
-    assert c.s / EX_L == pytest.approx(sigma, abs=2e-4)
-    assert c.force == pytest.approx(force, rel=2e-2)
-    np.testing.assert_allclose(example.tip_pose, [x, y, h], atol=5e-4)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "model.md §11's base moment and force contradict its own geometry: with its contact "
-        "(s/L 0.277982, tangent, heading 2.700342 - M_a L (1 - 0.277982) at the contact) "
-        "the moment balance M_a + p_c x F about the clamp gives 0.75742 N m, not 0.7360625. "
-        "The exact rod gives 0.7405924 N m, s/L 0.2779008, 5.958296 N, tip (0.2838626, "
-        "0.7578494) m, heading 2.7000979 rad"
-    ),
-)
-def test_example_matches_spec_to_six_digits(example):
-    m0, sigma, force, x, y, h = EX_SPEC
-    c = example.contacts[0]
+    (c,) = example.contacts
     got = [example.base_moment, c.s / EX_L, c.force, *example.tip_pose]
-    np.testing.assert_allclose(got, [m0, sigma, force, x, y, h], rtol=2e-6, atol=1e-6)
+    np.testing.assert_allclose(got, [m0, sigma, force, x, y, h], rtol=5e-7, atol=0)
 
 
-def test_spec_values_fail_their_own_moment_balance():
-    """Why the test above fails: model.md §11's numbers alone, no solver (closed forms)."""
+def test_spec_values_pass_their_own_moment_balance():
+    """model.md §11's numbers alone, no solver (closed forms): its contact (tangent, an arc of
+    curvature M_a / EI beyond it) reaches its tip, and its base moment is M_a + p_c x F. The
+    first version of §11 failed the balance by 0.021 N m."""
     m0, sigma, force, x, y, h = EX_SPEC
     s_c = sigma * EX_L
     theta_c = h - EX_MA / EX_EI * (EX_L - s_c)  # an arc beyond the contact
     (cx, cy), r = EX_OBS[0]
     normal = np.array([math.sin(theta_c), -math.cos(theta_c)])  # tangent, obstacle on the left
     p_c = np.array([cx, cy]) + r * normal
-    # the spec's geometry is consistent: the arc from its contact reaches its tip
     np.testing.assert_allclose(p_c + _arc(EX_L - s_c, EX_MA / EX_EI, theta_c), [x, y], atol=1e-6)
-    # but its base moment is not the moment of its force
     balance = EX_MA + _cross(p_c, force * normal)
-    assert abs(balance - m0) > 0.02
+    assert balance == pytest.approx(m0, abs=1e-6)
 
 
 # ---- 4. complementarity ---------------------------------------------------------------------

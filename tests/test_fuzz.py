@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import copy
 import datetime
+import errno
 import json
 import math
 import os
+import pathlib
 import re
 import tomllib
 
@@ -801,18 +803,27 @@ def test_a_path_with_odd_characters_is_named_on_one_line(tmp_path):
         assert repr(str(tmp_path / name))[1:-1] in str(err.value)
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root reads anything")
-def test_unreadable_file_names_the_file(tmp_path):
+def test_unreadable_file_names_the_file(tmp_path, monkeypatch):
+    """The read itself refused (EACCES). A read that raises it, not chmod 0: CI runs as root,
+    which reads any file whatever its mode, so a chmod would never reach this path there."""
     path = tmp_path / "problem.toml"
     path.write_text("[segment]\n")
-    path.chmod(0)
-    try:
-        with pytest.raises(ConfigError) as err:
-            load_problem(path)
-    finally:
-        path.chmod(0o600)
-    _assert_one_line(str(err.value))
-    assert str(path) in str(err.value)
+    real = pathlib.Path.read_bytes
+    refused = []
+
+    def read_bytes(self):
+        if self == path:
+            refused.append(self)
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(self))
+        return real(self)
+
+    monkeypatch.setattr(pathlib.Path, "read_bytes", read_bytes)
+    with pytest.raises(ConfigError) as err:
+        load_problem(path)
+    assert refused == [path]  # the loader's read was the one refused
+    msg = str(err.value)
+    _assert_one_line(msg)
+    assert msg.startswith(f"{path}: ") and "permission denied" in msg, msg
 
 
 # --- the command line: a bad file is one line on stderr and exit code 2, before any compile ---

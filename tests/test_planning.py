@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import contact_is_real
+from helpers import contact_is_real, programs_built
 
 import smoothcurve as sc
 from smoothcurve._cache import _memory as _compiled
@@ -60,7 +60,8 @@ def _independent_check(problem, result):
 def test_example_is_solved_with_contact(example, example_plan):
     res = example_plan
     assert res.status == sc.PlanStatus.SOLVED
-    assert 1 <= res.n_solved <= N_STARTS
+    # starts solved of 16, keys 0-5: 14, 14, 15, 16, 16, 15 (this is key 0)
+    assert 12 <= res.n_solved <= N_STARTS
     assert len(res.contacts) >= 1
     _independent_check(example, res)
     # every start the planner calls solved passes the same independent check
@@ -100,9 +101,10 @@ def test_same_key_same_result_and_no_recompile(example, example_plan):
     size = len(_compiled)
     other = planted_suite(1, seed=5)[0].problem
     assert other.key == example.key
-    res = sc.plan(other, jax.random.key(1), N_STARTS, model="global")
-    assert len(_compiled) == size  # the same compiled batch served a new problem
-    assert res.compile_s < 1.0
+    with programs_built() as built:
+        res = sc.plan(other, jax.random.key(1), N_STARTS, model="global")
+    assert len(_compiled) == size  # the same compiled batch served a new problem...
+    assert built == {"xla": [], "package": []}  # ...and nothing at all was compiled or loaded
     assert res.status == sc.PlanStatus.SOLVED
     _independent_check(other, res)
 

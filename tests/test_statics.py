@@ -227,6 +227,40 @@ def test_statics_command_writes_json(tmp_path):
     assert np.isfinite(np.asarray(data["q"])).all()
 
 
+def test_statics_command_in_contact_lands_on_the_exact_rod(tmp_path, capsys):
+    """The statics command with the default (contact-adapted) model, in contact: the README's
+    `smoothcurve statics smoothcurve/examples/on_the_rod.toml --forces 0.164 51.444`, against
+    the exact rod of model.md §11 (smoothcurve.reference.exact_rod). Measured: the tip 8.8e-8
+    m and 1.3e-7 rad off the rod's (README: about 1e-7 m), the contact 2.1e-7 in s/L and 8.5e-7
+    relative in the force."""
+    import json
+
+    pytest.importorskip("scipy")
+    from smoothcurve._config import example_path
+    from smoothcurve.cli import main
+    from smoothcurve.reference import exact_rod
+
+    forces = np.array([0.164, 51.444])
+    out = tmp_path / "eq.json"
+    argv = ["statics", str(example_path("on_the_rod")), "--forces", "0.164", "51.444"]
+    assert main([*argv, "--json", str(out)]) == 0
+    capsys.readouterr()
+    data = json.loads(out.read_text())
+    assert data["status"] == "solved" and data["model"] == "contact-adapted"
+    L = 1.0 + forces.sum() / 300.0
+    (obstacle,) = data["obstacles"]
+    rod = exact_rod(L, 1.0, 0.05 * (forces[1] - forces[0]),
+                    obstacles=[(tuple(obstacle["center"]), obstacle["radius"])])  # fmt: skip
+    assert rod.converged and len(rod.contacts) == 1
+    tip = np.asarray(data["tip_pose"])
+    assert np.hypot(*(tip[:2] - rod.tip_pose[:2])) < 1e-6 * L
+    assert abs(tip[2] - rod.tip_pose[2]) < 2e-6
+    (contact,) = data["contacts"]
+    assert contact["obstacle"] == 0 == rod.contacts[0].obstacle
+    assert contact["sigma"] == pytest.approx(rod.contacts[0].s / L, abs=5e-6)
+    assert abs(contact["force"]) == pytest.approx(rod.contacts[0].force, rel=1e-5)
+
+
 def test_batch_takes_one_guess_for_all_or_one_per_member(press):
     """q0 of solve_statics_batch: a single shape is the guess of every member, a stack of shapes
     one guess each; either way each member equals solve_statics from the same guess."""

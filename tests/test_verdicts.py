@@ -26,8 +26,9 @@ SolLike = namedtuple("SolLike", "x stats result")
 _assess_jit = jax.jit(_assess, static_argnums=2)
 
 
-def _candidate(problem, forces, q, sigma, force):
-    """The planner's verdict on a given (forces [N], q, one contact (sigma, f [N]))."""
+def _candidate(problem, forces, q, sigma, force, tolerances=None, assess=None):
+    """The planner's verdict on a given (forces [N], q, one contact (sigma, f [N])), judged with
+    ``tolerances`` (default: ``Tolerances()``) by ``assess`` (default: the planner's own)."""
     n = problem.segment.n_modes
     z = np.concatenate(
         [
@@ -39,7 +40,8 @@ def _candidate(problem, forces, q, sigma, force):
         ]
     )
     sol = SolLike(jnp.asarray(z), Stats(jnp.asarray(0.0), jnp.asarray(0)), jnp.asarray(0))
-    out = _assess_jit(problem, sol, sc.Tolerances())
+    tol = sc.Tolerances() if tolerances is None else tolerances
+    out = (_assess_jit if assess is None else assess)(problem, sol, tol)
     return sc.PlanStatus(int(out["status"])), out
 
 
@@ -76,17 +78,136 @@ def test_a_force_with_no_contact_is_judged_invalid(floating):
     assert status == sc.PlanStatus.CONTACT_INVALID
 
 
-def test_a_lambda_only_check_would_accept_the_floating_force(floating):
-    """The mutation the previous test must catch: the old checks used only lambda = F . n_out,
-    which is 0 here (the force is normal to the backbone, n_out along its tangent)."""
-    problem, forces, q = floating
+def _lambda_only_judge(problem, q, c, f_N, tol):
+    """The old contact check, which the previous test must catch: repulsion lambda = F . n_out
+    >= 0 and complementarity |gap lambda| small, with no gap, angle or local-minimum rule."""
+    from smoothcurve import _body
+    from smoothcurve._obstacles import nearest
+
     seg = problem.segment
-    p = np.asarray(sc.point(seg, q, 0.5))
-    phi = float(sc.heading(seg, q, 0.5))
-    n_out = (p - np.asarray(problem.obstacles.centers[0])) / 2.0
-    lam = 3.0 * np.dot([np.sin(phi), -np.cos(phi)], n_out)
-    gap = 1.5
-    assert abs(lam) < 1e-12 and abs(gap * lam) < 1e-8  # repulsion and complementarity "hold"
+    active = jnp.abs(f_N) > tol.contact_force * problem.contact_force_max
+
+    def one(ci, fi):
+        g, n_out, j = nearest(problem.obstacles, _body.point(seg, q, ci))
+        phi = _body.heading(seg, q, ci)
+        lam = fi * jnp.dot(jnp.array([jnp.sin(phi), -jnp.cos(phi)]), n_out)
+        ok = (lam >= -1e-12) & (jnp.abs(g * lam) <= 1e-8 * _body.length_scale(seg))
+        return ok, g, jnp.zeros(()), j
+
+    ok, g, angle, j = jax.vmap(one)(c, f_N)
+    return active, ok | ~active, g, angle, j
+
+
+def test_a_lambda_only_check_would_accept_the_floating_force(floating, monkeypatch):
+    """The mutation the previous test must catch, run: with the planner's contact judge
+    replaced by a lambda-only one, the same candidate is SOLVED (lambda = 0 here: the force is
+    normal to the backbone, n_out along its tangent), so the previous test fails on it."""
+    from smoothcurve import _planning
+
+    problem, forces, q = floating
+    real, _ = _candidate(problem, forces, q, 0.5, 3.0)
+    assert real == sc.PlanStatus.CONTACT_INVALID
+    monkeypatch.setattr(_planning, "_judge_contacts", _lambda_only_judge)
+    # a new function, so that no cached trace of the real judge is reused
+    mutated = jax.jit(lambda p, s, t: _planning._assess(p, s, t), static_argnums=2)
+    status, out = _candidate(problem, forces, q, 0.5, 3.0, assess=mutated)
+    assert abs(float(out["contact_gap"][0]) - 1.5) < 1e-9  # the same floating force...
+    assert status == sc.PlanStatus.SOLVED  # ...accepted by the lambda-only check
+
+
+# --- one test per contact-verdict rule (issue 44) -------------------------------------------
+# Each candidate below is a perfect model equilibrium at its own target (the tip of q) with no
+# penetration, and fails exactly one rule of _planning._judge_contacts: the verdict must be
+# CONTACT_INVALID itself, not merely "not solved". Without its rule, each is SOLVED (checked
+# by mutating _judge_contacts in a copy of the package, issue 44).
+
+
+def _tangent(phi):
+    return np.array([np.cos(phi), np.sin(phi)])
+
+
+def _backbone_normal(phi):
+    """The direction of a contact force f > 0 at heading phi (model.md §4)."""
+    return np.array([np.sin(phi), -np.cos(phi)])
+
+
+@pytest.fixture(scope="module")
+def tip_contact():
+    """Forces 10/30 N and a 3 N contact force at the tip (sigma = 1), in equilibrium."""
+    seg = sc.Segment()
+    forces = np.array([10.0, 30.0])
+    L = 1.0 + forces.sum() / 300.0
+    q = newton_static(seg, forces, [0.05 * 20 * L, 0, 0, L], contacts=([1.0], [3.0]))
+    return seg, forces, q
+
+
+def _one_circle(seg, q, centre, radius):
+    return sc.PlanningProblem(seg, np.asarray(sc.tip_pose(seg, q)), [(tuple(centre), radius)])
+
+
+def _perfect_but_for_the_contact(out):
+    assert float(out["equilibrium_residual"]) < 1e-12 and float(out["position_error"]) < 1e-12
+    assert bool(out["contact_active"][0])
+
+
+def test_a_force_off_the_obstacles_normal_is_contact_invalid(tip_contact):
+    """Angle rule: a circle just ahead of the tip, along its tangent. The tip touches it (gap 0)
+    at a local minimum of the gap (the backbone runs away from it behind the tip; ahead, the
+    sides are clipped to the tip), but the force is normal to the backbone: 90 deg to n_out."""
+    seg, forces, q = tip_contact
+    p, phi = np.asarray(sc.point(seg, q, 1.0)), float(sc.heading(seg, q, 1.0))
+    radius = 0.1
+    problem = _one_circle(seg, q, p + radius * _tangent(phi), radius)
+    status, out = _candidate(problem, forces, q, 1.0, 3.0)
+    _perfect_but_for_the_contact(out)
+    assert abs(float(out["contact_gap"][0])) < 1e-12 and float(out["min_gap"]) > -1e-12
+    assert abs(float(out["contact_angle"][0]) - np.pi / 2) < 1e-9
+    assert status == sc.PlanStatus.CONTACT_INVALID
+
+
+def test_a_force_just_off_its_obstacle_is_contact_invalid(floating):
+    """Gap rule: a circle (r = 0.1 m, less than the backbone's radius of curvature there, so
+    the gap has a local minimum) on the side the 3 N force pushes away from, tangent to the
+    backbone at the force's arc but 1e-6 L0 off it: n_out is along the force (angle 0), and
+    1e-6 L0 is 100 times the gap tolerance."""
+    problem0, forces, q = floating
+    seg = problem0.segment
+    p, phi = np.asarray(sc.point(seg, q, 0.5)), float(sc.heading(seg, q, 0.5))
+    radius, gap = 0.1, 1e-6 * float(seg.L0)
+    # n_out = (p - centre) / |p - centre| must be sign(f) * normal for the force to push along it
+    problem = _one_circle(seg, q, p - (radius + gap) * np.sign(3.0) * _backbone_normal(phi), radius)
+    status, out = _candidate(problem, forces, q, 0.5, 3.0)
+    _perfect_but_for_the_contact(out)
+    assert abs(float(out["contact_gap"][0]) - gap) < 1e-12
+    assert float(out["contact_angle"][0]) < 1e-9
+    assert float(out["min_gap"]) > 0.99 * gap  # nowhere closer: no penetration
+    assert status == sc.PlanStatus.CONTACT_INVALID
+
+
+def test_a_contact_at_a_local_maximum_of_the_gap_is_contact_invalid(tip_contact):
+    """Local-minimum rule: a circle on the force's far side, tangent to the backbone at the tip
+    (gap 0, n_out along the force), whose radius exceeds the backbone's radius of curvature
+    there: the backbone curves into it, so the gap is a local maximum at the contact.
+
+    Such a contact has the obstacle's surface just inside the backbone next to it: it
+    necessarily penetrates nearby (here about 6e-4 L0, over the last ~10% of the arc), and the
+    default penetration check (1e-9 L0, run before the contact rules) would call it
+    PENETRATION first. With the penetration tolerance loosened past that depth, only the
+    local-minimum rule can catch it."""
+    seg, forces, q = tip_contact
+    p, phi = np.asarray(sc.point(seg, q, 1.0)), float(sc.heading(seg, q, 1.0))
+    kappa = float(jax.grad(lambda s: sc.heading(seg, q, s))(1.0)) / float(q[-1])
+    assert kappa > 0.5  # the tip bends towards the circle's side
+    radius = 1.0 / (kappa - 0.2)  # 0.2 / m less curved than the backbone at the tip
+    problem = _one_circle(seg, q, p - radius * np.sign(3.0) * _backbone_normal(phi), radius)
+    loose = sc.Tolerances(penetration=2e-3)
+    status, out = _candidate(problem, forces, q, 1.0, 3.0, tolerances=loose)
+    _perfect_but_for_the_contact(out)
+    assert abs(float(out["contact_gap"][0])) < 1e-12 and float(out["contact_angle"][0]) < 1e-9
+    assert -1e-3 < float(out["min_gap"]) < -1e-4  # the penetration the loose tolerance allows
+    assert status == sc.PlanStatus.CONTACT_INVALID
+    # with the default tolerances the penetration check answers first
+    assert _candidate(problem, forces, q, 1.0, 3.0)[0] == sc.PlanStatus.PENETRATION
 
 
 def test_a_force_off_the_normal_is_judged_invalid(example_plan):
@@ -103,25 +224,24 @@ def test_a_force_off_the_normal_is_judged_invalid(example_plan):
 
 
 def test_floating_force_target_is_never_solved(floating):
+    """The target needs the fake 3 N force: no start may be solved, and each must say why
+    (NOT_REACHED: a true contact-free equilibrium, its force released, short of the target)."""
     problem, _, _ = floating
+    seg = problem.segment
     res = sc.plan(problem, jax.random.key(0), N_STARTS, model="global")
-    for i in np.flatnonzero(res.starts["status"] == sc.PlanStatus.SOLVED):
-        q = res.starts["q"][i]
-        for s, f, o, a in zip(
-            res.starts["contact_sigma"][i],
-            res.starts["contact_force"][i],
-            res.starts["contact_obstacle"][i],
-            res.starts["contact_active"][i],
-            strict=True,
-        ):
-            if a:
-                assert contact_is_real(problem, q, sc._planning.Contact(s, f, o))
-    if res.status == sc.PlanStatus.SOLVED:
-        assert res.verification.holds
-        assert all(contact_is_real(problem, res.q, k) for k in res.contacts)
-    else:
-        assert res.status == sc.PlanStatus.NOT_REACHED
-        assert res.position_error > 1e-3
+    assert res.status == sc.PlanStatus.NOT_REACHED and res.position_error > 1e-2
+    status = res.starts["status"]
+    np.testing.assert_array_equal(status, np.full(N_STARTS, int(sc.PlanStatus.NOT_REACHED)))
+    # each start's answer, checked independently of the planner's bookkeeping (all 16 run)
+    assert not np.any(res.starts["contact_active"])  # no force left floating
+    np.testing.assert_array_equal(res.starts["contact_force"], 0.0)
+    target = np.asarray(problem.target)
+    for q, forces in zip(res.starts["q"], res.starts["forces"], strict=True):
+        r = sc.equilibrium_residual(seg, jnp.asarray(q), jnp.asarray(forces))
+        assert np.max(np.abs(np.asarray(r))) < 1e-8 * float(seg.EI / seg.L0)
+        np.testing.assert_allclose(q[1:3], 0.0, atol=1e-8)  # contact-free: an arc
+        tip = np.asarray(sc.tip_pose(seg, jnp.asarray(q)))
+        assert np.hypot(*(tip[:2] - target[:2])) > 1e-2 * float(seg.L0)  # it measured 0.044
 
 
 def _perturbed_plan(res, factor=1.02):
