@@ -85,6 +85,7 @@ def test_curvature_is_continuous_at_the_break_and_an_arc_beyond_it():
     assert ell.sum() == pytest.approx(1.0 + FORCES.sum() / 300.0, rel=1e-13)
 
 
+@pytest.mark.slow
 def test_adding_modes_per_piece_converges_to_the_exact_rod(rod):
     errors = []
     for n in (1, 2, 3):  # the body's n_modes; each piece has n + PIECE_EXTRA_MODES

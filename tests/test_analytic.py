@@ -103,6 +103,7 @@ def _grid(seg, qs, sigmas):
     return points, jax.vmap(per_q)(qs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_modes", [1, 2, 3, 4, 5, 6])
 def test_analytic_matches_autodiff(n_modes):
     seg = sc.Segment(n_modes=n_modes, **SEG_PARAMS)
@@ -276,6 +277,7 @@ FOLLOWER_SEG = sc.Segment(follower_force=True, **SEG_PARAMS)
 @pytest.mark.parametrize(
     "seg", [sc.Segment(n_modes=1, **SEG_PARAMS), FOLLOWER_SEG, sc.Segment(n_modes=6, **SEG_PARAMS)]
 )
+@pytest.mark.slow
 def test_analytic_and_autodiff_match_finite_differences(seg):
     qs = random_q(seg.n_modes, 2, 10 + seg.n_modes)  # two random, straight, the corner
     for q, sigma in zip(qs, (0.63, 1.0, 0.5, 0.13), strict=True):

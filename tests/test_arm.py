@@ -186,6 +186,7 @@ def test_dead_tip_load_error_falls_from_one_to_three_modules():
     assert errors[2] < errors[1] < errors[0]
 
 
+@pytest.mark.slow
 def test_arm_statics_in_contact_matches_the_exact_rod():
     """A three-module arm pressed against a circle at its middle module: the model's contact
     equilibrium against the exact rod with piecewise couples."""

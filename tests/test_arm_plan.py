@@ -98,6 +98,7 @@ def _check_plan(result):
     assert result.verification is not None and result.verification.holds
 
 
+@pytest.mark.slow
 def test_planted_three_module_scenarios_are_solved_and_hold():
     arm = sc.Arm.uniform(sc.Segment(L0=1 / 3, k_axial=900.0), 3)
     suite = planted_suite(3, seed=0, segment=arm)  # benchmarks/planning_suite.py --modules 3
@@ -137,6 +138,7 @@ def test_three_module_example_from_the_command_line(tmp_path, capsys, three):
     assert plot.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_statics_of_an_arm_from_the_command_line(tmp_path, capsys):
     out = tmp_path / "statics.json"
     forces = ["0", "20", "0", "10", "0", "30"]

@@ -214,6 +214,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_two_processes_joined_by_jax_distributed_plan_their_shares(problems_file, reference):
     out = problems_file.with_name("distributed.jsonl")
     env = {**os.environ, "SMOOTHCURVE_COORDINATOR": f"localhost:{_free_port()}"}
@@ -283,6 +284,7 @@ SHARDED = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sharded_plans_equal_the_one_device_plans(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     done = subprocess.run(

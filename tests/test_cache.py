@@ -78,6 +78,7 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
     np.testing.assert_array_equal(z_again, z_traced)
 
 
+@pytest.mark.slow
 def test_warmup_stores_the_programs_a_first_plan_then_loads(tmp_path):
     """``smoothcurve warmup`` plans the example once into the cache; a later first ``plan`` of
     it, in a fresh process, traces no program and plans the same, to the bit."""
@@ -298,6 +299,7 @@ def test_a_package_program_called_under_vmap_or_jacfwd_is_the_top_level_program(
     assert kinds == ["eval", "top"] + ["eval", "nested"] + ["eval", "top"] + ["nested"] * 2
 
 
+@pytest.mark.slow
 def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
     """``jax.jacfwd`` of an un-jitted function of ``solve_statics`` (a fit's Jacobian) runs the
     kernel that the plain solve compiled, and its Jacobian matches central differences."""

@@ -6,6 +6,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import smoothcurve as sc
 from smoothcurve import _body as body
@@ -51,6 +52,7 @@ def _check_points_miss(problem, q):
     return float(check) > 0.0 and float(dense) < -0.01 * float(body.length_scale(seg))
 
 
+@pytest.mark.slow
 def test_contact_free_plan_clears_the_obstacles():
     problem, q_target = _segment_case()
     seg = problem.segment
@@ -73,6 +75,7 @@ def test_contact_free_plan_clears_the_obstacles():
     assert np.max(np.abs(np.asarray(r))) <= 1e-8 * float(body.moment_scale(seg))
 
 
+@pytest.mark.slow
 def test_when_every_arc_to_the_target_penetrates_the_answer_still_clears():
     """A planted two-post scene (the two-post suite's scenario 0): the target needs a strong
     clockwise bend, and every arc that bends so far sweeps through the small post beside the

@@ -85,6 +85,7 @@ def _grid_derivatives(seg, q, n_panels):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_modes", [1, 3, 6])
 def test_grid_points_match_the_full_rule(n_modes):
     """Composite panels + cumulative sum (check points, dense check) agree with point()."""
@@ -153,6 +154,7 @@ def test_dead_tip_load_three_modes_error_levels(alpha, level):
         assert abs((1 - tip[0]) - dx) < 3e-5 and abs(-tip[1] - dy) < 3e-5
 
 
+@pytest.mark.slow
 def test_dead_tip_load_error_falls_with_modes():
     errors = [_dead_load_tip_error(n, 10.0)[0] for n in (1, 2, 3, 4, 5, 6)]
     assert all(b < a for a, b in zip(errors, errors[1:], strict=False)), errors

@@ -11,6 +11,8 @@ import smoothcurve as sc
 from smoothcurve._config import example_path, load_problem
 from smoothcurve._obstacles import Obstacles
 
+pytestmark = pytest.mark.slow  # the whole file is in the slow tier
+
 
 @pytest.fixture(scope="module")
 def solved():

@@ -77,6 +77,7 @@ def test_example_is_solved_with_contact(example, example_plan):
     assert v.position_difference < 1e-6 and v.stable and v.holds and v.reason == ""
 
 
+@pytest.mark.slow
 def test_example_needs_contact(example):
     # no contact-free arc comes near the target (the scenario is planted that way)...
     assert arc_pose_distance(example.segment, float(example.force_max), example.target) > 0.05
@@ -247,6 +248,7 @@ def test_free_space_target_is_an_arc():
     np.testing.assert_allclose(res.forces[1] - res.forces[0], forces[1] - forces[0], rtol=1e-2)
 
 
+@pytest.mark.slow
 def test_plan_batch_matches_plan_one_at_a_time(example):
     """One nested-vmap call over problems gives each problem the result of its own plan()."""
     problems = [example] + [s.problem for s in planted_suite(2, seed=5)]
@@ -275,6 +277,7 @@ def test_plan_batch_rejects_mixed_shapes(example):
         sc.plan_batch([example], 0, 0, model="global")
 
 
+@pytest.mark.slow
 def test_reaching_starts_touch_the_obstacle_at_the_target(example):
     """The seeded starts: tip at the target, contact at a gap minimum, forces within bounds."""
     from smoothcurve._planning import _bounds, _physical, _random_starts, _reaching_start

@@ -21,6 +21,8 @@ from smoothcurve._config import load_problem
 from smoothcurve._files import example_path
 from smoothcurve._scenarios import planted_suite
 
+pytestmark = pytest.mark.slow  # the whole file is in the slow tier
+
 N_STARTS = 64
 N_PLANTED = 4  # planted targets per n_modes (the first of the 20-scenario suite, seed 0)
 

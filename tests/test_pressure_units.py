@@ -54,6 +54,7 @@ def test_pressure_bound_becomes_a_force_bound():
         parse_problem(_config(pressure_max=40.0, units="bar"), area=area)
 
 
+@pytest.mark.slow
 def test_cli_plan_and_statics_report_pressures(calibration, tmp_path, capsys):
     cal, area = calibration
     text = (

@@ -228,6 +228,7 @@ def test_the_dense_check_finds_a_thin_box_between_samples():
     assert float(s) == pytest.approx(0.50025, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_statics_on_a_box_face_equals_statics_on_its_half_plane():
     """A contact on the flat face of a box is the same contact as on the face's line.
 

@@ -71,6 +71,7 @@ def test_free_arc_is_exact():
 @pytest.mark.parametrize(
     "n_modes, alpha, expected", [(3, 1.0, 8e-7), (3, 10.0, 1e-3), (6, 10.0, None)]
 )
+@pytest.mark.slow
 def test_dead_tip_load_against_elastica(n_modes, alpha, expected):
     seg = sc.Segment(EI=1.0, L0=1.0, k_axial=1e12, n_modes=n_modes)
     loads = ([1.0], [[0.0, -alpha]])
@@ -85,6 +86,7 @@ def test_dead_tip_load_against_elastica(n_modes, alpha, expected):
         assert expected / 3 < err < expected * 3
 
 
+@pytest.mark.slow
 def test_planted_contact_is_recovered(planted):
     problem = planted.problem
     for shift in (0.05, -0.05):
@@ -142,6 +144,7 @@ def test_buckled_equilibrium_is_flagged_unstable():
     assert not sol.stable and "eigenvalue" in sol.reason
 
 
+@pytest.mark.slow
 def test_follower_force():
     seg = sc.Segment(EI=5.0, d=0.2, follower_force=True)
     forces = [0.0, 15.0]
@@ -261,6 +264,7 @@ def test_statics_command_in_contact_lands_on_the_exact_rod(tmp_path, capsys):
     assert abs(contact["force"]) == pytest.approx(rod.contacts[0].force, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_batch_takes_one_guess_for_all_or_one_per_member(press):
     """q0 of solve_statics_batch: a single shape is the guess of every member, a stack of shapes
     one guess each; either way each member equals solve_statics from the same guess."""

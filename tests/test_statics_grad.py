@@ -53,6 +53,7 @@ def _resolve(forces=FORCES, obstacles=OBSTACLE, seg=SEG, loads=None, q0=None):
     return sc.solve_statics(seg, forces, obstacles, loads=loads, q0=q0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("contact", [True, False])
 def test_force_jacobians_match_finite_differences(contact, leaning):
     forces, obs = (FORCES, OBSTACLE) if contact else (FREE_FORCES, FAR)
@@ -70,6 +71,7 @@ def test_force_jacobians_match_finite_differences(contact, leaning):
     assert np.max(np.abs(fd)) > 1e-3  # the outputs do move
 
 
+@pytest.mark.slow
 def test_obstacle_jacobians_match_finite_differences(leaning):
     def out(p):  # p = [cx, cy, r]
         obs = Obstacles(p[None, :2], p[2:])
@@ -81,6 +83,7 @@ def test_obstacle_jacobians_match_finite_differences(leaning):
     _close(np.asarray(jax.jacrev(out)(p0)), fd)
 
 
+@pytest.mark.slow
 def test_jacobians_for_a_box_match_finite_differences_in_both_modes():
     """The polygon kernel (a box's face) in forward and reverse mode: its largest edge-line
     distance is picked by index, since jnp.max's derivative rule gave NaN in reverse mode."""
@@ -99,6 +102,7 @@ def test_jacobians_for_a_box_match_finite_differences_in_both_modes():
     assert np.max(np.abs(fd)) > 1e-2  # the box moves the shape
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("contact", [True, False])
 def test_module_parameter_jacobians_match_finite_differences(contact, leaning):
     forces, obs = (FORCES, OBSTACLE) if contact else (FREE_FORCES, FAR)
@@ -131,6 +135,7 @@ def test_check_grads_both_modes(leaning):
     check_grads(tip, (FORCES,), order=1, modes=["fwd", "rev"], eps=1e-4, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_vmap_of_gradients_equals_a_loop(leaning):
     def heading(F):
         return _resolve(forces=F, q0=leaning.q).tip_pose[2]
@@ -141,6 +146,7 @@ def test_vmap_of_gradients_equals_a_loop(leaning):
     np.testing.assert_allclose(mapped, looped, rtol=0, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_jit_returns_the_solution_and_traced_values_are_not_refused(leaning):
     sol = jax.jit(lambda F: _resolve(forces=F, q0=leaning.q))(FORCES)
     assert int(sol.status_code) == 0
@@ -226,6 +232,7 @@ def test_compliance_in_contact_matches_finite_differences_and_is_stiffer(leaning
     np.testing.assert_allclose(C, C.T, rtol=0, atol=1e-9 * np.abs(C).max())
 
 
+@pytest.mark.slow
 def test_compliance_of_an_arm_matches_finite_differences_of_tip_forces():
     arm = sc.Arm.uniform(sc.Segment(L0=1.0 / 3, k_axial=900.0), 3)
     forces = np.array([[0.0, 10.0], [5.0, 0.0], [0.0, 20.0]])

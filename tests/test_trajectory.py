@@ -52,6 +52,7 @@ def free():
     return problem, sc.plan_trajectory(problem, 1, STARTS, STEPS, max_force_step=RATE)
 
 
+@pytest.mark.slow
 def test_free_space_is_executable_and_ends_at_the_shape_plan(free):
     problem, result = free
     assert result.status == sc.TrajectoryStatus.SOLVED, result.message
@@ -73,6 +74,7 @@ def ramp(behind):
     return naive_ramp(problem, result.plan, STEPS)
 
 
+@pytest.mark.slow
 def test_behind_obstacle_naive_ramp_fails(behind, ramp):
     _, result = behind
     final = result.plan.forces
@@ -240,6 +242,7 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, argv_extra, toml_extra, needle)
     assert needle in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_pressures_and_dwell_with_a_calibration(tmp_path, behind, capsys):
     from pathlib import Path
 
@@ -266,6 +269,7 @@ def test_cli_pressures_and_dwell_with_a_calibration(tmp_path, behind, capsys):
     assert np.all(np.abs(np.diff(rows[:, 2:4], axis=0)) <= RATE * (1 + 1e-6))
 
 
+@pytest.mark.slow
 def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
     """The reachable suite's targets: the test's own statics loop follows the witness step by
     step (rate, stability, landing on its shapes), the last shape's tip is the target, it
@@ -370,6 +374,7 @@ def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(free)
     assert d["starts"]["status"].count("not_run") == 2 * STARTS - early.n_run
 
 
+@pytest.mark.slow
 def test_a_preview_plan_of_one_block_is_kept_only_when_its_ramp_is_executable(free, behind):
     """Beyond one block of starts on the CPU, a plan of START_BLOCK starts comes first, with the
     straight ramp to its cheapest shape. In free space that ramp is executable and the full plan

@@ -13,6 +13,7 @@ from smoothcurve._scenarios import planted_suite
 @pytest.mark.parametrize(
     "kinds", [("wall",), ("box",), ("circle", "circle"), ("wall", "circle")], ids="-".join
 )
+@pytest.mark.slow
 def test_planted_scenarios_of_every_kind_are_held_by_the_statics(kinds):
     """Each planted equilibrium, its forces applied among its obstacles from its own shape, is
     held stably with one contact per obstacle at the planted arc and force."""
@@ -32,6 +33,7 @@ def test_planted_scenarios_of_every_kind_are_held_by_the_statics(kinds):
         np.testing.assert_allclose([c[1] for c in got], s.contact_force, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_the_wall_and_post_example_is_planned_with_two_contacts():
     problem, settings = load_problem("smoothcurve/examples/wall_and_post.toml")
     assert problem.n_contacts == 2
