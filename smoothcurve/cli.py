@@ -663,7 +663,7 @@ def build_parser() -> argparse.ArgumentParser:
         "warmup",
         help="compile and store the programs that plans of these problems need",
         description="Plan each problem once with its file's settings, so that the compilation "
-        "cache (~/.cache/smoothcurve, or $SMOOTHCURVE_CACHE_DIR) holds every program its "
+        "cache (~/.cache/smoothcurve/jax, or $SMOOTHCURVE_CACHE_DIR) holds every program its "
         "`smoothcurve plan` needs; a later first run then compiles nothing. Without arguments: "
         "the default example.",
         epilog="exit codes: 0 warmed up, 2 bad input, 130/143 interrupted",
