@@ -52,6 +52,7 @@ def test_the_reference_rod_is_the_one_of_test_exact_rod(rod):
     assert rod.contacts[0].force == pytest.approx(ROD_CONTACT[1], rel=1e-5)
 
 
+@pytest.mark.slow
 def test_adapted_statics_lands_on_the_exact_rod_where_the_global_model_misses(rod):
     seg, sol, ref = _adapted_statics(3)
     L0 = 1.0
@@ -187,6 +188,7 @@ def test_model_key_and_flag_are_checked(tmp_path):
         main(["plan", "--example", "--model", "spline"])
 
 
+@pytest.mark.slow
 def test_an_arm_plan_holds_on_the_exact_rod():
     """Three modules: more forces than pose coordinates, so the adapted model reaches a target
     planted in the global model exactly, and the exact rod confirms it."""

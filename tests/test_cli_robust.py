@@ -163,6 +163,7 @@ def test_chunked_vmap_matches_vmap():
             np.testing.assert_array_equal(np.asarray(part[k]), np.asarray(full[k]))
 
 
+@pytest.mark.slow
 def test_chunked_plan_matches_unchunked():
     problem, _ = load_problem(example_path("behind_obstacle"))
     key = jax.random.key(0)

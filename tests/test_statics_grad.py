@@ -118,6 +118,7 @@ def test_module_parameter_jacobians_match_finite_differences(contact, leaning):
     _close(np.asarray(jax.jacrev(out)(v0)), fd)
 
 
+@pytest.mark.slow
 def test_load_gradient_matches_finite_differences(leaning):
     def tip_x(P):  # a dead load P [N] at sigma = 0.8, straight down
         sol = _resolve(loads=(jnp.array([0.8]), jnp.array([[0.0, -P]])), q0=leaning.q)

@@ -304,6 +304,7 @@ def planted_behind():
     return planted_trajectories(1, seed=0, **kw)[0]
 
 
+@pytest.mark.slow
 def test_a_planted_behind_scene_is_missed_by_the_ramp_and_planned(planted_behind):
     """The "behind" suite: the witness extends, then bends into a circle beside the straight
     arm's line; the test's own statics follows it to the target, the straight ramp of the same
