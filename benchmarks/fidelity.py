@@ -29,10 +29,10 @@ from _machine import machine, write_result
 from planning_suite import load_or_build, rod_planted
 
 import smoothcurve as sc
-from smoothcurve import _adapted
-from smoothcurve._config import example_path
-from smoothcurve._results import Contact
-from smoothcurve._verify import exact_rod_check
+from smoothcurve.contact import adapted as _adapted
+from smoothcurve.io.config import example_path
+from smoothcurve.planning.result import Contact
+from smoothcurve.planning.verify import exact_rod_check
 from smoothcurve.reference import exact_rod
 
 HERE = Path(__file__).parent
@@ -164,7 +164,7 @@ def main():
     # the statics of the example's forces against the exact rod (model.md §11)
     example = sc.load_problem(example_path("behind_obstacle"))[0]
     forces = np.array([0.164, 51.444])
-    sol, ref = _adapted.solve_statics_adapted(example.segment, forces, example.obstacles)
+    sol, ref = sc.solve_statics_adapted(example.segment, forces, example.obstacles)
     L = 1.0 + forces.sum() / 300.0
     centre, radius = np.asarray(example.obstacles.centers[0]), float(example.obstacles.radii[0])
     rod = exact_rod(L, 1.0, 0.05 * (forces[1] - forces[0]), obstacles=[(centre, radius)])
@@ -188,7 +188,7 @@ def main():
             if model == "global":
                 tip = np.asarray(sc.solve_statics(seg_n, forces, example.obstacles).tip_pose)
             else:
-                tip = _adapted.solve_statics_adapted(seg_n, forces, example.obstacles)[1].tip_pose
+                tip = sc.solve_statics_adapted(seg_n, forces, example.obstacles)[1].tip_pose
             times.append(time.perf_counter() - t0)
         modes = f"{n}" if model == "global" else f"{n} + {_adapted.PIECE_EXTRA_MODES} a piece"
         lines.append(

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import smoothcurve as sc  # noqa: E402
-from smoothcurve._config import example_path  # noqa: E402
+from smoothcurve.io.config import example_path  # noqa: E402
 from smoothcurve.plotting import plot_comparison, plot_plan, plot_starts  # noqa: E402
 
 OUT = Path(__file__).parent / "results"

@@ -6,7 +6,7 @@ Every method computes, for each random q = [alpha_1..alpha_3, L] in the batch (f
 = 3, the default 20 Gauss nodes), the tip pose (3,) and the tip Jacobian (3, 4):
 
   (a) autodiff: jit(vmap) of smoothcurve's tip_pose kernel and jax.jacfwd of it;
-  (b) analytic: jit(vmap) of smoothcurve.analytic.tip_pose_and_jacobian, one shared sin/cos
+  (b) analytic: jit(vmap) of smoothcurve.model.analytic.tip_pose_and_jacobian, one shared sin/cos
       per node;
   (c) NumPy: the same quadrature, vectorised over the batch;
   (d) floor: jnp.sin and jnp.cos of the batch x nodes headings alone (summed over the nodes,
@@ -34,8 +34,8 @@ import numpy as np
 from _machine import cpu_model
 
 import smoothcurve as sc
-from smoothcurve import analytic
-from smoothcurve._kinematics import _tip_jacobian, _tip_pose
+from smoothcurve.model import analytic
+from smoothcurve.model.kinematics import _tip_jacobian, _tip_pose
 
 N_MODES = 3
 CHUNK = 8192
@@ -49,7 +49,7 @@ NOTES = """
 Notes:
 - (d) is XLA's own float64 sin and cos. The fused kernel does not use them: it evaluates sin
   and cos together from one shared range reduction and fdlibm's polynomials, in plain
-  arithmetic that XLA vectorises and fuses (within 2 ulp of libm; `smoothcurve._trig._sincos`).
+  arithmetic that XLA vectorises and fuses (within 2 ulp of libm; `smoothcurve._core.trig._sincos`).
   (d') times that shared sin/cos alone on the same headings; it is why (b) can beat (d).
 - (e) bounds every method from below: at 1e6 the 120 MB of results land in fresh pages.
 - "chunked" maps the same vmapped kernel over slices of 8192 configurations, so the

@@ -115,7 +115,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import smoothcurve as sc
 from planning import CasadiModel, judge
-from smoothcurve._planning import _initial_guesses, PlanStatus
+from smoothcurve.planning.plan import _initial_guesses, PlanStatus
 problem, _ = sc.load_problem(sys.argv[1])
 z0s = _initial_guesses(problem, jax.random.key(0), int(sys.argv[2]), True)
 model = CasadiModel(problem)

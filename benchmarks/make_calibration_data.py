@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from smoothcurve._segment import Segment
 from smoothcurve.actuators import Actuator, Module, psi_to_pa, relaxation_force
+from smoothcurve.model.segment import Segment
 
 TRUE = {
     "area": 3e-4,

@@ -20,7 +20,7 @@ CHILD = """
 import json, resource, sys, time
 import jax
 import smoothcurve as sc
-from smoothcurve._config import example_path, load_problem
+from smoothcurve.io.config import example_path, load_problem
 n, chunk = int(sys.argv[1]), int(sys.argv[2])
 problem, _ = load_problem(example_path("behind_obstacle"))
 t0 = time.perf_counter()

@@ -29,7 +29,7 @@ SCENES = {
 
 CHILD = """
 import json, time, jax, numpy as np, smoothcurve as sc
-from smoothcurve._config import example_path
+from smoothcurve.io.config import example_path
 problem, _ = sc.load_problem(example_path("behind_obstacle"))
 circle = sc.Circle(problem.obstacles.centers[0], problem.obstacles.radii[0])
 scenes = {{name: sc.PlanningProblem(problem.segment, problem.target, [circle, *extra])

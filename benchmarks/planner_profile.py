@@ -24,7 +24,7 @@ from _machine import machine, write_result
 from planning_suite import load_or_build
 
 import smoothcurve as sc
-from smoothcurve._planning import (
+from smoothcurve.planning.plan import (
     PLAN_OPTIONS,
     Tolerances,
     _bounds,

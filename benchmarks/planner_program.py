@@ -25,8 +25,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np
 import smoothcurve as sc
-from smoothcurve import _planning as P
-from smoothcurve._config import example_path
+from smoothcurve.planning import plan as P
+from smoothcurve.io.config import example_path
 variant, n = sys.argv[1], int(sys.argv[2])
 if variant == "vmap":
     P._chunked_vmap = lambda fn, xs, chunk: jax.vmap(fn)(xs)

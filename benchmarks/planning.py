@@ -5,7 +5,7 @@ suite, for one segment or an arm of M modules.
         [--methods smoothcurve,slsqp,slsqp-fd,ipopt] [--fd-starts 16,64,256]
         [--max-seconds-per-scenario 120] [--modules 1]
 
-Every method solves the same formulation of ``smoothcurve._planning`` (least-squares objective
+Every method solves the same formulation of ``smoothcurve.planning.plan`` (least-squares objective
 |r(z)|^2 from ``_residual``, ``_equalities`` = 0, ``_inequalities`` <= 0, ``_bounds``), from the
 same initial guesses (``_initial_guesses`` with ``jax.random.key(i)`` for scenario i, as
 ``benchmarks/planning_suite.py`` passes to ``plan``), in the same two stages (``_STAGES``:
@@ -44,9 +44,9 @@ from planning_suite import load_or_build
 from scipy.optimize import Bounds, minimize
 
 import smoothcurve as sc
-from smoothcurve import _body as body
-from smoothcurve._basis import bending_weights, gauss_legendre01, heading_basis
-from smoothcurve._planning import (
+from smoothcurve.model import body
+from smoothcurve.model.basis import bending_weights, gauss_legendre01, heading_basis
+from smoothcurve.planning.plan import (
     _STAGES,
     PlanStatus,
     Tolerances,

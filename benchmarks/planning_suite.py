@@ -32,8 +32,8 @@ import numpy as np
 from _machine import machine, write_result
 
 import smoothcurve as sc
-from smoothcurve import _adapted
-from smoothcurve._scenarios import planted_suite
+from smoothcurve.contact import adapted as _adapted
+from smoothcurve.testing.scenarios import planted_suite
 
 HERE = Path(__file__).parent
 

@@ -33,7 +33,7 @@ import scipy
 from scipy.optimize import minimize
 
 import smoothcurve  # noqa: F401  (float64)
-from smoothcurve._solver import SolverOptions, SolveStatus, solve_constrained
+from smoothcurve.solver import SolverOptions, SolveStatus, solve_constrained
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 import smoothcurve as sc
 from smoothcurve import _statics as st
-from smoothcurve._jit import COMPILER_OPTIONS, QUICK_OPTIONS
+from smoothcurve._core.jit import COMPILER_OPTIONS, QUICK_OPTIONS
 case, options = sys.argv[1], sys.argv[2]
 q0 = None
 if case == "segment, dead tip load":

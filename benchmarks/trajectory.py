@@ -9,7 +9,8 @@ forward statics.
 
 Suites:
 
-- ``reachable`` (default): ``smoothcurve._scenarios.planted_trajectories``. Each target is the
+- ``reachable`` (default): ``smoothcurve.testing.scenarios.planted_trajectories``. Each target
+is the
   last shape of a known schedule from rest (straight to a random via point, then to random last
   forces, within the rate) that the forward statics follows step by step, pressed on a circle
   at a pose no contact-free shape reaches. An executable schedule exists by construction. The
@@ -55,12 +56,12 @@ import numpy as np
 from _machine import machine, write_result
 
 import smoothcurve as sc
-from smoothcurve import _body as body
-from smoothcurve._obstacles import min_gap
-from smoothcurve._planning import _STAGES, PlanStatus, _bounds, _physical, _release_floating
-from smoothcurve._scenarios import planted_suite, planted_trajectories
-from smoothcurve._tolerances import Tolerances
-from smoothcurve._trajectory import (
+from smoothcurve._core.tolerances import Tolerances
+from smoothcurve.contact.shapes import min_gap
+from smoothcurve.model import body
+from smoothcurve.planning.plan import _STAGES, PlanStatus, _bounds, _physical, _release_floating
+from smoothcurve.testing.scenarios import planted_suite, planted_trajectories
+from smoothcurve.trajectory.schedule import (
     SMOOTH_SHAPE,
     TRACK_SHAPE,
     _predicted,

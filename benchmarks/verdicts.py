@@ -22,8 +22,8 @@ from _machine import machine, write_result
 from planning_suite import load_or_build
 
 import smoothcurve as sc
-from smoothcurve._config import example_path, load_problem
-from smoothcurve._planning import _solved_by_cost, _summarise_as
+from smoothcurve.io.config import example_path, load_problem
+from smoothcurve.planning.plan import _solved_by_cost, _summarise_as
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent / "tests"))

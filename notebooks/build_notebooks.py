@@ -210,7 +210,7 @@ grad = [
 ("md", """# 02 · Gradient checks
 
 smoothcurve gives every derivative three ways: the analytic forms of the report's Appendix C
-(corrected and generalised to n modes, `smoothcurve.analytic`), JAX autodiff, and finite
+(corrected and generalised to n modes, `smoothcurve.model.analytic`), JAX autodiff, and finite
 differences. This notebook compares them across random configurations, shows where finite
 differences lose accuracy, and shows how to check the gradient of your own cost."""),
 ("code", """import jax
@@ -260,7 +260,7 @@ assert max(max(v) for v in ad.values()) < 1e-12 and max(max(v) for v in fd.value
 ("md", """## Where finite differences lose accuracy
 Central differences have a truncation error ~h² and a rounding error ~ε/h: the error against
 the exact (autodiff) derivative is smallest near h ≈ ε^(1/3) ≈ 6e-6 and grows on either side."""),
-("code", """from smoothcurve._kinematics import _tip_pose
+("code", """from smoothcurve.model.kinematics import _tip_pose
 
 q = jnp.array([1.2, -0.7, 0.4, 1.1])
 exact = np.asarray(jax.jacfwd(lambda q: _tip_pose(seg, q))(q))
@@ -319,8 +319,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import smoothcurve as sc
-from smoothcurve._config import example_path
-from smoothcurve._scenarios import planted_suite
+from smoothcurve.io.config import example_path
+from smoothcurve.testing.scenarios import planted_suite
 from smoothcurve.plotting import plot_comparison, plot_plan, plot_starts
 
 # the compiled planners are kept on disk: a second run of this notebook does not compile again
@@ -561,8 +561,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import smoothcurve as sc
-from smoothcurve._config import example_path
-from smoothcurve._scenarios import arc_pose_distance
+from smoothcurve.io.config import example_path
+from smoothcurve.testing.scenarios import arc_pose_distance
 from smoothcurve.plotting import plot_plan
 
 print("compilation cache:", sc.enable_compilation_cache())  # a second run does not compile again
@@ -992,8 +992,8 @@ statics: from step k − 1's shape with step k's forces, the statics must land o
 import matplotlib.pyplot as plt
 
 import smoothcurve as sc
-from smoothcurve._files import example_path
-from smoothcurve._trajectory import naive_ramp
+from smoothcurve.io.files import example_path
+from smoothcurve.trajectory.schedule import naive_ramp
 from smoothcurve.plotting import animation_frames, plot_schedule, plot_trajectory
 
 sc.enable_compilation_cache()

@@ -38,7 +38,7 @@ pressures are gauge pressures in psi and must be >= 0):
 
 Only d / EI enters the no-load tip, so d is measured (calipers) and EI = d / (d / EI) is
 fitted with d taken as exact. Each data file needs at least 3 rows. Fits are least squares
-(linear for A and k; jaxopt Levenberg–Marquardt through ``smoothcurve._solver._adapter`` for
+(linear for A and k; jaxopt Levenberg–Marquardt through ``smoothcurve.solver.adapter`` for
 the others); 1-sigma uncertainties come from cov = s^2 (J^T W J)^-1 at the optimum with
 s^2 = r^T W r / (n - p). The module fit weights x, z and theta by their own residual scatter
 (two passes).
@@ -57,9 +57,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._files import FileError, read_text, save_figure, write_text
-from ._jit import jit
-from ._segment import Segment
+from ._core.jit import jit
+from .io.files import FileError, read_text, save_figure, write_text
+from .model.segment import Segment
 
 jax.config.update("jax_enable_x64", True)
 
@@ -384,7 +384,7 @@ def _rms(r):
 
 def _lm(residual, x0, maxiter=200):
     """Levenberg–Marquardt in parameters scaled by |x0| (so all unknowns are O(1))."""
-    from ._solver._lm import minimize_least_squares
+    from .solver.lm import minimize_least_squares
 
     x0 = np.asarray(x0, float)
     scale = jnp.asarray(np.where(x0 != 0, np.abs(x0), 1.0))

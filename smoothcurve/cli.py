@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 
-from ._files import (
+from .io.files import (
     EXAMPLES,
     MODELS,
     FileError,
@@ -86,7 +86,7 @@ def _pressures(forces, area, units: str, n_modules: int):
     """Lines and JSON of each module's pressures P1, P2 in ``units`` from its forces [N]."""
     import numpy as np
 
-    from ._config import pressure_to_pa
+    from .io.config import pressure_to_pa
 
     areas = _module_areas(area, n_modules)
     rows = np.asarray(forces, dtype=float).reshape(n_modules, 2)
@@ -124,7 +124,7 @@ def _write_json(path, data) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from ._files import example_path
+    from .io.files import example_path
 
     if args.example is not None and args.problem is not None:
         raise UsageError("give a PROBLEM.toml or --example NAME, not both")
@@ -137,8 +137,8 @@ def _cmd_plan(args) -> int:
         raise UsageError(f"--starts must be >= 1, got {args.starts}")
     _preflight_outputs(args)
     t0 = time.perf_counter()
-    from . import _cache  # JAX from here on
-    from ._config import load_problem
+    from ._compile import cache as _cache
+    from .io.config import load_problem
 
     cache = _cache.enable_compilation_cache()  # before the problem: its checks use it
     area = _calibrated_area(args.calibration)
@@ -149,9 +149,9 @@ def _cmd_plan(args) -> int:
     if starts < 1:
         raise UsageError(f"--starts must be >= 1, got {starts}")
 
-    from ._body import n_modules
-    from ._jit import prng_key
-    from ._planning import plan
+    from ._core.jit import prng_key
+    from .model.body import n_modules
+    from .planning.plan import plan
 
     contact = not args.no_contact
     _progress(
@@ -234,8 +234,8 @@ def trajectory_csv(result, dwell_s: float, area=None, units: str = "psi") -> str
     ``tip_heading_rad``."""
     import numpy as np
 
-    from ._body import n_modules
-    from ._config import pressure_to_pa
+    from .io.config import pressure_to_pa
+    from .model.body import n_modules
 
     M = n_modules(result.problem.segment)
     F = np.asarray(result.forces, dtype=float).reshape(-1, M, 2)
@@ -263,8 +263,8 @@ def _cmd_trajectory(args) -> int:
             raise UsageError(f"--{option} must be >= 1, got {value}")
     _preflight_outputs(args)
     t0 = time.perf_counter()
-    from . import _cache  # JAX from here on
-    from ._config import load_problem, trajectory_settings
+    from ._compile import cache as _cache
+    from .io.config import load_problem, trajectory_settings
 
     cache = _cache.enable_compilation_cache()  # before the problem: its checks use it
 
@@ -278,9 +278,9 @@ def _cmd_trajectory(args) -> int:
     seed = args.seed if args.seed is not None else settings["seed"]
     dwell_s = traj["dwell"] * tau if tau is not None else 1.0
 
-    from ._body import n_modules
-    from ._jit import prng_key
-    from ._trajectory import plan_trajectory
+    from ._core.jit import prng_key
+    from .model.body import n_modules
+    from .trajectory.schedule import plan_trajectory
 
     rate = traj["max_force_step"]
     _progress(
@@ -332,8 +332,8 @@ def _cmd_trajectory(args) -> int:
 def _cmd_statics(args) -> int:
     import numpy as np
 
-    from ._body import force_shape, n_modules
-    from ._config import load_problem, pressure_to_pa
+    from .io.config import load_problem, pressure_to_pa
+    from .model.body import force_shape, n_modules
 
     if (args.forces is None) == (args.pressures is None):
         raise UsageError("give exactly one of --forces N_A1 N_A2 ... and --pressures P1 P2 ...")
@@ -356,9 +356,9 @@ def _cmd_statics(args) -> int:
         args.forces = [a * pressure_to_pa(p, args.units) for a, p in zip(areas, given, strict=True)]
         _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
 
-    from ._cache import enable_compilation_cache
-    from ._output import module_rows, shape_json
-    from ._statics import StaticsStatus, solve_statics
+    from ._compile.cache import enable_compilation_cache
+    from .statics.describe import module_rows, shape_json
+    from .statics.solve import StaticsStatus, solve_statics
 
     enable_compilation_cache()
     f = np.asarray(args.forces, dtype=float).reshape(force_shape(seg))
@@ -367,7 +367,7 @@ def _cmd_statics(args) -> int:
     if model == "global":
         sol, ref = solve_statics(seg, f, problem.obstacles, n_check=n_check), None
     else:
-        from ._adapted import solve_statics_adapted
+        from .statics.adapted import solve_statics_adapted
 
         sol, ref = solve_statics_adapted(seg, f, problem.obstacles, n_check=n_check)
     _checkpoint()
@@ -420,8 +420,8 @@ def _cmd_statics(args) -> int:
 
 
 def _cmd_batch(args) -> int:
-    from ._files import read_text
-    from .distributed import part_path
+    from .io.files import read_text
+    from .jobs.distributed import part_path
 
     for option in ("starts", "chunk"):
         if getattr(args, option) < 1:
@@ -435,7 +435,7 @@ def _cmd_batch(args) -> int:
     read_text(args.problems, "problems file (JSON lines)")  # readable, before JAX loads
     share = (args.host, args.hosts) if args.hosts is not None else (0, 1)
     if args.distributed:
-        from .distributed import initialize
+        from .jobs.distributed import initialize
 
         share = initialize()
     out = part_path(args.out, *share)
@@ -443,8 +443,8 @@ def _cmd_batch(args) -> int:
     if args.devices is not None and args.devices < 1:
         raise UsageError(f"--devices must be >= 1, got {args.devices}")
 
-    from . import _cache
-    from ._batch import run_batch
+    from ._compile import cache as _cache
+    from .jobs.batch import run_batch
 
     cache = _cache.enable_compilation_cache()
     _progress(
@@ -466,7 +466,7 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_warmup(args) -> int:
-    from ._files import example_path, read_text
+    from .io.files import example_path, read_text
 
     for name in args.example or ():
         if name not in EXAMPLES:
@@ -478,10 +478,10 @@ def _cmd_warmup(args) -> int:
         paths = [example_path()]
     for path in paths:
         read_text(path, "problem file (TOML)")  # readable, before JAX loads
-    from . import _cache  # JAX from here on
-    from ._config import load_problem
-    from ._jit import prng_key
-    from ._planning import plan
+    from ._compile import cache as _cache
+    from ._core.jit import prng_key
+    from .io.config import load_problem
+    from .planning.plan import plan
 
     cache = _cache.enable_compilation_cache()
     _progress(f"warming up {len(paths)} problem(s) into {cache}")
@@ -508,7 +508,7 @@ def _cmd_warmup(args) -> int:
 
 
 def _cmd_merge(args) -> int:
-    from .distributed import merge
+    from .jobs.distributed import merge
 
     check_writable(args.out, "--out")
     n = merge(args.parts, args.out)
@@ -652,7 +652,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--distributed",
         action="store_true",
         help="join the cluster (jax.distributed) and take the share from it; see "
-        "smoothcurve.distributed",
+        "smoothcurve.jobs.distributed",
     )
     b.set_defaults(func=_cmd_batch)
     m = sub.add_parser("merge", help="join the part files of a distributed batch")
@@ -760,7 +760,7 @@ def entry() -> None:
     flushed. After an interrupt it leaves at once: JAX may still hold compiler threads, and a
     normal interpreter shutdown beside them can crash. After a finished command the exit
     handlers run first, as at a normal exit (``atexit``: the settling of the programs that
-    background threads are still building, :func:`smoothcurve._cache._settle_at_exit`, and
+    background threads are still building, :func:`smoothcurve._compile.cache._settle_at_exit`, and
     JAX's shutdown of ``jax.distributed``, which the other processes of a batch wait for); only
     the teardown of the interpreter's objects is skipped, which took 0.5 s of a 3.3 s repeat
     ``plan --example`` (JAX's and XLA's, measured 2026-12-23). Outputs are atomic and their

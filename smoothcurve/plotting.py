@@ -8,10 +8,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as MplPolygon
 
-from . import _adapted
-from . import _body as body
-from ._jit import jit
-from ._obstacles import _size, gaps
+from ._core.jit import jit
+from .contact import adapted as _adapted
+from .contact.shapes import _size, gaps
+from .model import body
 
 _points = jit(body.points)
 _backbones = jit(jax.vmap(body.points, in_axes=(None, 0, None)))
@@ -22,7 +22,7 @@ _SHADES = ("black", "0.45")  # modules alternate between these, base to tip
 
 def _draw_backbone(ax, seg, q, n_points, lw=2.5, label="backbone", pieces=None):
     """The backbone, each module in its shade, the couplings marked by short bars; with
-    ``pieces``, the contact-adapted shape (:mod:`smoothcurve._adapted`) instead of q's."""
+    ``pieces``, the contact-adapted shape (:mod:`smoothcurve.contact.adapted`) instead of q's."""
     M = body.n_modules(seg)
     if pieces is None:
         sig = np.linspace(0.0, 1.0, n_points)
@@ -176,7 +176,7 @@ def plot_starts(result, ax=None, n_points=101):
 
 def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201, adapted=None):
     """A forward-statics equilibrium: backbone, obstacles and contact points; with ``adapted``
-    (the contact-adapted :class:`smoothcurve._adapted.Refined`), its shape instead."""
+    (the contact-adapted :class:`smoothcurve.contact.adapted.Refined`), its shape instead."""
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     q = jnp.asarray(solution.q)
@@ -238,7 +238,7 @@ def plot_trajectory(result, ax=None, title=None, n_points=101, every=1):
 def plot_schedule(result, ax=None, area=None, units="psi"):
     """The actuator forces [N] (or, with a piston ``area`` [m^2], pressures in ``units``)
     against the step, one line per actuator."""
-    from ._config import pressure_to_pa
+    from .io.config import pressure_to_pa
 
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 4))
@@ -272,7 +272,7 @@ def animate_trajectory(result, path, fps=4, n_points=101):
     """Write a GIF of the steps (matplotlib's FuncAnimation with the Pillow writer)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from ._files import check_writable
+    from .io.files import check_writable
 
     check_writable(path, "animation")
     frames = animation_frames(result, n_points)

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from smoothcurve import heading, point
-from smoothcurve._energy import _static_residual
+from smoothcurve.model.energy import _static_residual
 
 
 @functools.partial(jax.jit, static_argnames="iters")
@@ -75,15 +75,16 @@ def mappings() -> int:
 def programs_built():
     """What the block compiles, as a dict it fills: ``"xla"``, the name of each program XLA
     compiles (JAX's backend-compile events, every program of the process, the package's own and
-    any other), and ``"package"``, the name of each program :mod:`smoothcurve._cache` builds or
+    any other), and ``"package"``, the name of each program :mod:`smoothcurve._compile.cache`
+    builds or
     loads. A behavioural check of "no compile", where a wall-clock bound would be a benchmark.
 
-    Programs that an earlier test asked :func:`smoothcurve._cache.prefetch` for (a plan that
+    Programs that an earlier test asked :func:`smoothcurve._compile.cache.prefetch` for (a plan that
     was not solved leaves its verification's statics building) are waited for first: their
     compile, on a background thread, is not the block's."""
     from jax._src import dispatch, monitoring
 
-    from smoothcurve import _cache
+    from smoothcurve._compile import cache as _cache
 
     concurrent.futures.wait(list(_cache._pending.values()))
     built = {"xla": [], "package": []}

@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve import _adapted, _planning
-from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._jit import jit as package_jit
-from smoothcurve._jit import quick
+from smoothcurve._core.jit import jit as package_jit
+from smoothcurve._core.jit import quick
 from smoothcurve.cli import main
+from smoothcurve.contact import adapted as _adapted
+from smoothcurve.contact.shapes import gaps
+from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.planning import plan as _planning
 
 pytest.importorskip("scipy")
 from smoothcurve.reference import exact_rod  # noqa: E402
@@ -98,7 +100,8 @@ def test_adding_modes_per_piece_converges_to_the_exact_rod(rod):
 @package_jit
 @quick
 def _pieces_of(seg, lay, x, fmax, fcmax):
-    """The piece arm and the pieces' Q of x (:func:`smoothcurve._adapted._shape`), one program
+    """The piece arm and the pieces' Q of x (:func:`smoothcurve.contact.adapted._shape`), one
+    program
     instead of one per eager operation."""
     _, arm, Q, _, _, _ = _adapted._shape(seg, lay, x, fmax, fcmax)
     return arm, Q
@@ -143,7 +146,7 @@ def test_the_default_plan_of_the_example_holds_on_the_exact_rod(on_the_rod):
 
 
 # every obstacle's gap at each point (k, 2): one program, not one per eager operation
-_gaps_along = package_jit(quick(jax.vmap(sc._obstacles.gaps, in_axes=(None, 0))))
+_gaps_along = package_jit(quick(jax.vmap(gaps, in_axes=(None, 0))))
 
 
 def test_adapted_plan_json_carries_model_pieces_and_backbone(on_the_rod):

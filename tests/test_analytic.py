@@ -1,4 +1,4 @@
-"""The closed-form derivatives in smoothcurve.analytic against autodiff, finite differences of
+"""The closed-form derivatives in smoothcurve.model.analytic against autodiff, finite differences of
 the functions they differentiate, a pure arc's derivatives by hand, the report's Leibniz form
 (integrated independently by scipy) and the report's n = 3 formulas."""
 
@@ -13,9 +13,9 @@ from numpy.polynomial import legendre as npleg
 from scipy.integrate import quad
 
 import smoothcurve as sc
-from smoothcurve import analytic as an
-from smoothcurve._energy import _potential_energy
-from smoothcurve._kinematics import _heading, _point, _point_jacobian, _tip_jacobian, _tip_pose
+from smoothcurve.model import analytic as an
+from smoothcurve.model.energy import _potential_energy
+from smoothcurve.model.kinematics import _heading, _point, _point_jacobian, _tip_jacobian, _tip_pose
 
 SIGMAS = np.array([0.0, 0.13, 0.5, 0.77, 1.0])
 SEG_PARAMS = dict(EI=0.7, k_axial=250.0, L0=0.8)
@@ -373,7 +373,7 @@ def test_check_grads():
 
 
 def _shifted_legendre(k):
-    """P~_k as a numpy Legendre series in sigma (independent of smoothcurve._basis)."""
+    """P~_k as a numpy Legendre series in sigma (independent of smoothcurve.model.basis)."""
     return npleg.Legendre.basis(k, domain=[0.0, 1.0])
 
 

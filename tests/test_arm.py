@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve import _chain
-from smoothcurve._jit import jit as package_jit
-from smoothcurve._jit import quick
+from smoothcurve._core.jit import jit as package_jit
+from smoothcurve._core.jit import quick
+from smoothcurve.model import chain as _chain
 from smoothcurve.reference import exact_rod
 
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve import _planning
-from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._jit import jit as package_jit
-from smoothcurve._jit import quick
-from smoothcurve._scenarios import planted_suite
+from smoothcurve._core.jit import jit as package_jit
+from smoothcurve._core.jit import quick
 from smoothcurve.cli import main
+from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.planning import plan as _planning
+from smoothcurve.testing.scenarios import planted_suite
 
 N_STARTS = 16  # shared by every three-module plan here: one compile
 

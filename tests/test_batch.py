@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve import _batch
-from smoothcurve._sharding import pad_rows, resolve_devices
-from smoothcurve.distributed import merge, part_path
+from smoothcurve._compile.sharding import pad_rows, resolve_devices
+from smoothcurve.jobs import batch as _batch
+from smoothcurve.jobs.distributed import merge, part_path
 
 SEGMENT = {"EI": 1.0, "k_axial": 300.0, "L0": 1.0, "d": 0.05, "n_modes": 2}
 STARTS, CHUNK = 3, 2
@@ -255,7 +255,7 @@ SHARDED = textwrap.dedent(
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
     import jax, numpy as np
     import smoothcurve as sc
-    from smoothcurve._config import example_path
+    from smoothcurve.io.config import example_path
     assert len(jax.local_devices()) == 4
     # the cache on, as in the CLI: its compiled starts come back committed to one device, which
     # the sharded planner once refused ("incompatible devices")
@@ -355,7 +355,7 @@ def test_blocks_of_starts_run_on_several_threads_and_keep_their_order(monkeypatc
     blocks is the same to the bit as one made block after block."""
     import threading
 
-    from smoothcurve import _planning
+    from smoothcurve.planning import plan as _planning
 
     monkeypatch.setattr(_planning, "_cores", lambda: 3)
     seen = []

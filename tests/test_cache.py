@@ -15,9 +15,9 @@ SCRIPT = """
 import json, sys
 import jax, numpy as np
 import smoothcurve as sc
-from smoothcurve import _cache
-from smoothcurve._config import example_path
-from smoothcurve._planning import _timed_starts
+from smoothcurve._compile import cache as _cache
+from smoothcurve.io.config import example_path
+from smoothcurve.planning.plan import _timed_starts
 
 if sys.argv[1] != "none":  # "none": no cache, the plain trace, lower and compile
     sc.enable_compilation_cache(sys.argv[1])
@@ -149,7 +149,7 @@ def test_import_help_and_a_refused_argument_do_not_import_jax():
 def test_entries_of_an_older_cache_get_the_access_time_that_eviction_reads(tmp_path):
     """A cache folder written before eviction was on has no ``-atime`` files; JAX's eviction
     reads one for every entry, so without them every later write would fail."""
-    from smoothcurve import _cache
+    from smoothcurve._compile import cache as _cache
 
     old = tmp_path / "jit_f-abc-cache"
     old.write_bytes(b"x" * 10)
@@ -166,7 +166,7 @@ def test_a_prefetched_program_is_built_once_in_the_background_and_used():
     import jax
     import jax.numpy as jnp
 
-    from smoothcurve import _cache
+    from smoothcurve._compile import cache as _cache
 
     def scaled_sum(x, y, *, scale):
         return scale * jnp.sum(x * y)
@@ -190,7 +190,7 @@ def test_clear_programs_frees_the_mappings_of_compiled_code_and_programs_still_r
     import jax.numpy as jnp
 
     import smoothcurve as sc
-    from smoothcurve import _cache
+    from smoothcurve._compile import cache as _cache
 
     def shifted(x, *, shift):
         return jnp.sin(x) + shift
@@ -217,7 +217,7 @@ def test_package_jit_compiles_with_its_options_at_the_top_level_and_plain_inside
     import jax
     import jax.numpy as jnp
 
-    from smoothcurve._jit import COMPILER_OPTIONS, jit
+    from smoothcurve._core.jit import COMPILER_OPTIONS, jit
 
     def f(x, p):
         return jnp.sin(x) * p + jnp.sum(jnp.cos(x) ** 2)
@@ -263,8 +263,8 @@ def test_a_package_program_called_under_vmap_or_jacfwd_is_the_top_level_program(
     import jax
     import jax.numpy as jnp
 
-    from smoothcurve import _jit
-    from smoothcurve._jit import jit
+    from smoothcurve._core import jit as _jit
+    from smoothcurve._core.jit import jit
 
     def _kind_probe(x, c):
         return jnp.sin(x) * c + jnp.cos(c * x)
@@ -337,16 +337,14 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     import jax
     import jax.numpy as jnp
 
-    from smoothcurve import (
-        _adapted,
-        _cache,
-        _planning,
-        _sensitivity,
-        _statics,
-        _trajectory,
-        _verify,
-    )
-    from smoothcurve._jit import COMPILER_OPTIONS, QUICK_OPTIONS, compiler_options, jit, quick
+    from smoothcurve._compile import cache as _cache
+    from smoothcurve._core.jit import COMPILER_OPTIONS, QUICK_OPTIONS, compiler_options, jit, quick
+    from smoothcurve.contact import adapted as _adapted
+    from smoothcurve.planning import plan as _planning
+    from smoothcurve.planning import sensitivity as _sensitivity
+    from smoothcurve.planning import verify as _verify
+    from smoothcurve.statics import solve as _statics
+    from smoothcurve.trajectory import schedule as _trajectory
 
     assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
     assert "xla_backend_optimization_level" not in COMPILER_OPTIONS
@@ -400,7 +398,7 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
 EXIT_DURING_PREFETCH = """
 import time
 import jax, jax.numpy as jnp
-from smoothcurve import _cache
+from smoothcurve._compile import cache as _cache
 
 def _slow_to_compile(x):  # about a second of XLA on 2 cores
     for i in range(50):
@@ -450,7 +448,7 @@ def test_device_array_is_jnp_asarray_without_a_compiled_program():
     which gives the same array (dtype, weak type, values) and neither traces nor compiles."""
     import jax.numpy as jnp
 
-    from smoothcurve._jit import device_array
+    from smoothcurve._core.jit import device_array
 
     cases = [
         (1.5, None),
@@ -485,7 +483,7 @@ def test_prng_key_is_jax_random_key_without_a_compiled_program():
     gives the same key (impl and data, so the same draws) and neither traces nor compiles."""
     import jax
 
-    from smoothcurve._jit import prng_key
+    from smoothcurve._core.jit import prng_key
 
     seeds = [0, 1, 7, 2**31, 2**32 + 3, 2**40 + 12345, 2**63 - 1, -1, -5, -(2**63), np.int64(9)]
     with _compile_events() as events:
@@ -521,8 +519,9 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
     import jax
 
     import smoothcurve as sc
-    from smoothcurve import _cache, _planning
-    from smoothcurve._config import example_path
+    from smoothcurve._compile import cache as _cache
+    from smoothcurve.io.config import example_path
+    from smoothcurve.planning import plan as _planning
 
     built = []
     build = _cache._build
@@ -550,7 +549,7 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
 def test_a_program_is_named_by_the_xla_flags_too(monkeypatch):
     """Flags that change XLA's code (``XLA_FLAGS``) change a program's name, so a program
     compiled (or shipped) under other flags is never loaded in their place."""
-    from smoothcurve import _cache
+    from smoothcurve._compile import cache as _cache
 
     key = ("_offset_square", "[('shift', 0.25)]", "PyTreeDef((*,))", (((4,), "float64"),))
     monkeypatch.delenv("XLA_FLAGS", raising=False)

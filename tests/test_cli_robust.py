@@ -12,17 +12,18 @@ import pytest
 from helpers import programs_built
 
 import smoothcurve as sc
-from smoothcurve._config import example_path, load_problem
-from smoothcurve._files import atomic_path, check_writable, write_text
-from smoothcurve._planning import _chunked_vmap
 from smoothcurve.cli import main
+from smoothcurve.io.config import example_path, load_problem
+from smoothcurve.io.files import atomic_path, check_writable, write_text
+from smoothcurve.planning.plan import _chunked_vmap
 
 N_STARTS = 16  # the example's compile is shared with tests/test_planning.py
 
 
 def _refused_before_any_compile(built):
     """Nothing was compiled but the input checks of the problem file (the obstacles' gap at
-    the base and at the target: ``gaps``, built by smoothcurve._cache): no planner, no statics.
+    the base and at the target: ``gaps``, built by smoothcurve._compile.cache): no planner, no
+    statics.
     (A behavioural check; how fast a refusal is belongs in the benchmarks.)"""
     assert set(built["package"]) <= {"gaps"}, built
     assert len(built["xla"]) <= len(built["package"]), built

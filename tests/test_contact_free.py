@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve import _body as body
-from smoothcurve._obstacles import _min_gap_jit, gaps, min_gap
-from smoothcurve._planning import check_panels
+from smoothcurve.contact.shapes import _min_gap_jit, gaps, min_gap
+from smoothcurve.model import body
+from smoothcurve.planning.plan import check_panels
 
 N_STARTS = 8
 FREE = (sc.PlanStatus.SOLVED, sc.PlanStatus.NOT_REACHED)

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of the problem files (``smoothcurve._config``): nothing lost, nothing
+"""Property-based fuzzing of the problem files (``smoothcurve.io.config``): nothing lost, nothing
 cryptic.
 
 Every invalid problem, as a dict or as a file, must raise :class:`ConfigError` (never another
@@ -27,7 +27,7 @@ from hypothesis import note as _note
 from hypothesis import strategies as st
 
 from smoothcurve import cli
-from smoothcurve._config import ConfigError, load_problem, parse_problem
+from smoothcurve.io.config import ConfigError, load_problem, parse_problem
 
 FUZZ = settings(
     max_examples=150,

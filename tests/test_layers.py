@@ -125,7 +125,6 @@ def foreign_private_names() -> list[tuple[str, str, str]]:
     ]
 
 
-@pytest.mark.xfail(reason="the flat layout still has a circle", strict=False)
 def test_the_package_has_no_import_circles():
     assert cycles(edges()) == []
 

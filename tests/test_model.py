@@ -12,8 +12,8 @@ from numpy.polynomial import legendre as npleg
 from scipy.integrate import quad
 
 import smoothcurve as sc
-from smoothcurve._basis import heading_basis, legendre
-from smoothcurve._kinematics import _grid_points, _grid_points_plain
+from smoothcurve.model.basis import heading_basis, legendre
+from smoothcurve.model.kinematics import _grid_points, _grid_points_plain
 from smoothcurve.reference import ELASTICA_TABLE, elastica_tip
 
 # jitted (one small program each) rather than eager, where each jnp operation compiles one
@@ -42,7 +42,7 @@ def test_basis_matches_report_and_orthogonality():
 
 def _numpy_heading(alpha):
     """phi(sigma) = sum_k alpha_k b_k(sigma) in NumPy, b_k the integral of P~_{k-1} from 0
-    (numpy's Legendre series, independent of smoothcurve._basis): a cheap scipy callback."""
+    (numpy's Legendre series, independent of smoothcurve.model.basis): a cheap scipy callback."""
     b = [npleg.Legendre.basis(k, domain=[0.0, 1.0]).integ(lbnd=0.0) for k in range(len(alpha))]
     series = sum((a * bk for a, bk in zip(alpha, b, strict=True)), npleg.Legendre([0.0], [0, 1]))
     return lambda s: float(series(s))
@@ -231,7 +231,7 @@ def test_eager_jit_vmap_agree_and_shapes():
     qs = np.random.default_rng(1).uniform(-3, 3, (5, 5))
     qs[:, -1] = 1.1
     eager = np.stack([np.asarray(sc.tip_pose(seg, q)) for q in qs])
-    from smoothcurve._kinematics import _point_jacobian, _tip_pose
+    from smoothcurve.model.kinematics import _point_jacobian, _tip_pose
 
     batched = jax.jit(jax.vmap(lambda q: _tip_pose(seg, q)))(qs)
     np.testing.assert_allclose(batched, eager, rtol=1e-14, atol=1e-15)
@@ -244,7 +244,7 @@ def test_eager_jit_vmap_agree_and_shapes():
 
 
 def test_new_parameter_values_do_not_recompile():
-    from smoothcurve._kinematics import _tip_pose_jit
+    from smoothcurve.model.kinematics import _tip_pose_jit
 
     q = jnp.array([1.0, 0.2, 0.1, 1.0])
     sc.tip_pose(sc.Segment(EI=1.0), q)

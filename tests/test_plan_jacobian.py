@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve._config import example_path, load_problem
-from smoothcurve._obstacles import Obstacles
+from smoothcurve.contact.shapes import Obstacles
+from smoothcurve.io.config import example_path, load_problem
 
 pytestmark = pytest.mark.slow  # the whole file is in the slow tier
 

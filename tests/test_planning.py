@@ -9,10 +9,10 @@ import pytest
 from helpers import contact_is_real, programs_built
 
 import smoothcurve as sc
-from smoothcurve._cache import _memory as _compiled
-from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._planning import _summarise_as
-from smoothcurve._scenarios import arc_pose_distance, planted_suite
+from smoothcurve._compile.cache import _memory as _compiled
+from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.planning.plan import _summarise_as
+from smoothcurve.testing.scenarios import arc_pose_distance, planted_suite
 
 N_STARTS = 16  # every test here shares one compile per contact mode (notebook 03 too)
 
@@ -280,7 +280,7 @@ def test_plan_batch_rejects_mixed_shapes(example):
 @pytest.mark.slow
 def test_reaching_starts_touch_the_obstacle_at_the_target(example):
     """The seeded starts: tip at the target, contact at a gap minimum, forces within bounds."""
-    from smoothcurve._planning import _bounds, _physical, _random_starts, _reaching_start
+    from smoothcurve.planning.plan import _bounds, _physical, _random_starts, _reaching_start
 
     # each compiled once (run eagerly, each of their operations compiled a program of its own)
     starts = jax.jit(_random_starts, static_argnums=(2, 3))

@@ -17,9 +17,9 @@ import pytest
 from helpers import contact_is_real
 
 import smoothcurve as sc
-from smoothcurve._config import load_problem
-from smoothcurve._files import example_path
-from smoothcurve._scenarios import planted_suite
+from smoothcurve.io.config import load_problem
+from smoothcurve.io.files import example_path
+from smoothcurve.testing.scenarios import planted_suite
 
 pytestmark = pytest.mark.slow  # the whole file is in the slow tier
 

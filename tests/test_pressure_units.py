@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from smoothcurve import actuators
-from smoothcurve._config import ConfigError, example_path, parse_problem
 from smoothcurve.cli import main
+from smoothcurve.io.config import ConfigError, example_path, parse_problem
 
 # 1 psi = 1 lbf/in^2, from its definition: the avoirdupois pound (0.45359237 kg, exact) under
 # standard gravity (9.80665 m/s^2, exact) on a square inch (0.0254 m, exact).

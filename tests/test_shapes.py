@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve._config import ConfigError, parse_problem
-from smoothcurve._obstacles import (
+from smoothcurve.contact.shapes import (
     Obstacles,
     _min_gap_jit,
     gaps,
     outward_normal,
     signed_distance,
 )
+from smoothcurve.io.config import ConfigError, parse_problem
 
 RNG = np.random.default_rng(7)
 POINTS = RNG.uniform(-2.0, 2.0, size=(400, 2))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import smoothcurve  # noqa: F401  (switches on float64)
-from smoothcurve._solver import (
+from smoothcurve.solver import (
     RESULTS,
     Solution,
     SolverOptions,
@@ -246,7 +246,7 @@ def test_vmap_over_params_matches_loop_and_user_jit_matches_call():
         )
     np.testing.assert_allclose(np.asarray(jitted.x), np.asarray(loop[1].x), atol=1e-12)
     # New parameter values and a new start reuse the compiled solve.
-    from smoothcurve._solver._augmented_lagrangian import _solve_raw_jit as _solve_jit
+    from smoothcurve.solver.augmented_lagrangian import _solve_raw_jit as _solve_jit
 
     before = _solve_jit._cache_size()
     _solve_nearest(jnp.ones(2), (jnp.array([3.0, 0.0]), jnp.zeros(2), jnp.array(2.0)))

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve._planning import Contact
-from smoothcurve._scenarios import planted_suite
-from smoothcurve._statics import StaticsStatus, solve_statics, solve_statics_batch
-from smoothcurve._verify import verify
+from smoothcurve.planning.plan import Contact
+from smoothcurve.planning.verify import verify
+from smoothcurve.statics.solve import StaticsStatus, solve_statics, solve_statics_batch
+from smoothcurve.testing.scenarios import planted_suite
 
 sys.path.insert(0, str(Path(__file__).parent))
 from smoothcurve.reference import elastica_tip  # noqa: E402
@@ -239,8 +239,8 @@ def test_statics_command_in_contact_lands_on_the_exact_rod(tmp_path, capsys):
     import json
 
     pytest.importorskip("scipy")
-    from smoothcurve._config import example_path
     from smoothcurve.cli import main
+    from smoothcurve.io.config import example_path
     from smoothcurve.reference import exact_rod
 
     forces = np.array([0.164, 51.444])

@@ -12,7 +12,7 @@ import pytest
 from jax.test_util import check_grads
 
 import smoothcurve as sc
-from smoothcurve._obstacles import Obstacles
+from smoothcurve.contact.shapes import Obstacles
 
 SEG = sc.Segment()
 FORCES = jnp.array([0.164, 51.444])  # the built-in example: leans on its obstacle

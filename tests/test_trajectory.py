@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve._trajectory import check_executable, naive_ramp
+from smoothcurve.trajectory.schedule import check_executable, naive_ramp
 
 SEG = sc.Segment()
 STEPS, STARTS, RATE = 12, 16, 6.0  # steps, starts, N per actuator per step
@@ -247,8 +247,8 @@ def test_cli_pressures_and_dwell_with_a_calibration(tmp_path, behind, capsys):
     from pathlib import Path
 
     from smoothcurve import actuators
-    from smoothcurve._config import pressure_to_pa
     from smoothcurve.cli import main
+    from smoothcurve.io.config import pressure_to_pa
 
     cal = actuators.calibrate(Path(actuators.__file__).parent / "examples" / "calibration")
     cal_path = tmp_path / "cal.json"
@@ -274,7 +274,7 @@ def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
     """The reachable suite's targets: the test's own statics loop follows the witness step by
     step (rate, stability, landing on its shapes), the last shape's tip is the target, it
     presses on the circle, and no contact-free arc (closed form) comes near its pose."""
-    from smoothcurve._scenarios import planted_trajectories
+    from smoothcurve.testing.scenarios import planted_trajectories
 
     p = planted_trajectories(1, seed=0, n_steps=STEPS, max_force_step=RATE)[0]
     assert np.all(p.forces[0] == 0.0) and len(p.forces) == STEPS + 1
@@ -298,7 +298,7 @@ def test_a_planted_trajectory_is_reached_by_its_witness_and_only_with_contact():
 
 @pytest.fixture(scope="module")
 def planted_behind():
-    from smoothcurve._scenarios import planted_trajectories
+    from smoothcurve.testing.scenarios import planted_trajectories
 
     kw = dict(n_steps=STEPS, max_force_step=RATE, scene="behind", ramp_misses=True)
     return planted_trajectories(1, seed=0, **kw)[0]
@@ -339,14 +339,14 @@ def test_a_planted_behind_scene_is_missed_by_the_ramp_and_planned(planted_behind
 
 
 def test_a_planted_trajectory_refuses_an_unknown_scene():
-    from smoothcurve._scenarios import planted_trajectory
+    from smoothcurve.testing.scenarios import planted_trajectory
 
     with pytest.raises(ValueError, match="scene must be 'across' or 'behind'"):
         planted_trajectory(np.random.default_rng(0), SEG, scene="beside")
 
 
 def test_stopping_early_skips_only_the_groups_after_an_executable_schedule(free):
-    from smoothcurve import _trajectory
+    from smoothcurve.trajectory import schedule as _trajectory
 
     problem, _ = free  # its first group holds an executable schedule: the rest is skipped
     full = sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE, stop_early=False)
@@ -381,8 +381,8 @@ def test_a_preview_plan_of_one_block_is_kept_only_when_its_ramp_is_executable(fr
     straight ramp to its cheapest shape. In free space that ramp is executable and the full plan
     never runs; behind the obstacle it is not (the ramp passes above the circle), and the full
     plan runs with every start."""
-    from smoothcurve._planning import START_BLOCK
-    from smoothcurve._trajectory import CPU_GROUP
+    from smoothcurve.planning.plan import START_BLOCK
+    from smoothcurve.trajectory.schedule import CPU_GROUP
 
     n = 2 * START_BLOCK
     (p_free, _), (p_behind, _) = free, behind
@@ -401,7 +401,7 @@ def test_a_preview_plan_of_one_block_is_kept_only_when_its_ramp_is_executable(fr
 
 
 def test_schedule_groups_start_at_one_block_and_double():
-    from smoothcurve._trajectory import _groups
+    from smoothcurve.trajectory.schedule import _groups
 
     assert list(_groups(128, 16)) == [(0, 16), (16, 48), (48, 112), (112, 128)]
     assert list(_groups(10, 16)) == [(0, 10)]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve._config import load_problem
-from smoothcurve._scenarios import planted_suite
+from smoothcurve.io.config import load_problem
+from smoothcurve.testing.scenarios import planted_suite
 
 
 @pytest.mark.parametrize(
@@ -59,7 +59,7 @@ def test_the_wall_and_post_example_is_planned_with_two_contacts():
 
 
 def test_two_contacts_get_the_longer_budget_and_one_contact_keeps_its_own():
-    from smoothcurve import _planning
+    from smoothcurve.planning import plan as _planning
 
     one = planted_suite(1, seed=1, kinds=("wall",))[0].problem
     two = planted_suite(1, seed=1, kinds=("wall", "circle"))[0].problem

@@ -15,9 +15,10 @@ import pytest
 from helpers import contact_is_real, newton_static
 
 import smoothcurve as sc
-from smoothcurve._config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve._obstacles import _min_gap_jit
-from smoothcurve._planning import _assess
+from smoothcurve.contact.shapes import _min_gap_jit
+from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.planning.plan import _assess
+from smoothcurve.planning.result import _summarise_as
 
 N_STARTS = 16  # shares the compile of tests/test_planning.py (same problem shape)
 Stats = namedtuple("Stats", "objective outer_steps")
@@ -81,8 +82,8 @@ def test_a_force_with_no_contact_is_judged_invalid(floating):
 def _lambda_only_judge(problem, q, c, f_N, tol):
     """The old contact check, which the previous test must catch: repulsion lambda = F . n_out
     >= 0 and complementarity |gap lambda| small, with no gap, angle or local-minimum rule."""
-    from smoothcurve import _body
-    from smoothcurve._obstacles import nearest
+    from smoothcurve.contact.shapes import nearest
+    from smoothcurve.model import body as _body
 
     seg = problem.segment
     active = jnp.abs(f_N) > tol.contact_force * problem.contact_force_max
@@ -102,7 +103,7 @@ def test_a_lambda_only_check_would_accept_the_floating_force(floating, monkeypat
     """The mutation the previous test must catch, run: with the planner's contact judge
     replaced by a lambda-only one, the same candidate is SOLVED (lambda = 0 here: the force is
     normal to the backbone, n_out along its tangent), so the previous test fails on it."""
-    from smoothcurve import _planning
+    from smoothcurve.planning import plan as _planning
 
     problem, forces, q = floating
     real, _ = _candidate(problem, forces, q, 0.5, 3.0)
@@ -248,12 +249,12 @@ def _perturbed_plan(res, factor=1.02):
     """The same plan with every start's forces scaled: a model solution that does not hold."""
     starts = dict(res.starts)
     starts["forces"] = starts["forces"] * factor
-    return sc._planning._summarise_as(dataclasses.replace(res, starts=starts), res.best)
+    return _summarise_as(dataclasses.replace(res, starts=starts), res.best)
 
 
 def test_a_plan_that_fails_verification_is_not_solved(example_plan, monkeypatch, tmp_path, capsys):
-    from smoothcurve import _planning
     from smoothcurve.cli import main
+    from smoothcurve.planning import plan as _planning
 
     _, good = example_plan
     assert good.status == sc.PlanStatus.SOLVED and good.verification.holds

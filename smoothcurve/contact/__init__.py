@@ -1,0 +1,1 @@
+"""Obstacles and contact: signed distances, gap minima, and the contact-adapted pieces."""

@@ -1,0 +1,504 @@
+"""The contact-adapted curvature (issue 19): each module split at its contacts into pieces.
+
+A concentrated contact force makes the bending moment's slope jump at the contact, so the exact
+curvature has a kink there (model.md §11), which one Legendre polynomial over the whole module
+meets only slowly (27 mm on the built-in example at n = 3). Here module j with contacts at arc
+fractions c_1 < ... < c_K is split at them into K + 1 pieces, [0, c_1], ..., [c_K, 1]; each
+piece has its own n_modes + 2 shifted-Legendre modes over its own arc (:func:`piece_modes`),
+and the curvature is continuous at every break (only its slope jumps). Each contact sits
+exactly on a break.
+
+The pieces are the arm chain of :mod:`smoothcurve.model.chain` with piece lengths l_p = L_j (hi
+- lo)
+that move with the contacts: piece p of module j carries module j's EI and actuator couple M_a,j
+(which does work on the module's total turn, the sum of its pieces' alpha_1), and the break
+conditions are kappa_p(1) = kappa_{p+1}(0), imposed with a multiplier mu (a Galerkin solution
+on the continuous-curvature subspace; mu -> 0 as modes are added).
+
+Two solves use one compiled kernel (:func:`_solve_kernel`), a Gauss–Newton SQP on
+
+    unknowns x = [u (2 M), c (K), f (K), alpha (P n), mu (K)]
+    equalities: equilibrium + C^T mu, continuity, gap(c_i) = 0, tangency dg/ds(c_i) = 0
+    objective:  the planner's weighted tip-pose error (plans) or none (statics)
+
+- :func:`refine_plan` starts from a plan of the global model (whose curvature each piece
+  represents exactly at the start) and moves forces, contacts and shape until the adapted
+  model's tip is on the target, the least change that does it (a small proximal term);
+- :func:`refine_statics` keeps the forces and finds the adapted equilibrium from a statics
+  solution of the global model, with its contacts.
+
+Lengths in m, forces in N, moments in N m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._compile import cache as _cache
+from .._core.jit import quick
+from .._core.names import MODELS
+from .._core.validate import is_concrete
+from ..model import body, chain
+from ..model.arm import Arm
+from ..model.basis import gauss_legendre01, legendre
+from ..model.energy import _normal
+from .shapes import gap_of, gaps, normal_of
+
+MODEL = MODELS[1]
+ITERATIONS = 60
+PIECE_EXTRA_MODES = 2  # see piece_modes
+MAX_STEP = 0.2  # largest change of any scaled unknown in one step
+PROXIMAL = 1e-6  # weight of |x - x_start|^2 on forces and contacts: the least change
+
+
+@dataclasses.dataclass(frozen=True)
+class Pieces:
+    """The contact-adapted shape of a body (numpy arrays, base to tip).
+
+    Attributes:
+        module: (P,) the module of each piece (0-based).
+        sigma: (P, 2) each piece's [start, end] arc fraction of its module.
+        alpha: (P, n) each piece's modes over its own arc [rad].
+        length: (P,) each piece's length [m].
+    """
+
+    module: np.ndarray
+    sigma: np.ndarray
+    alpha: np.ndarray
+    length: np.ndarray
+
+    def to_json(self, n_modules: int) -> list:
+        """``pieces``: for each module, its pieces as {"sigma": [start, end], "q": [...]}
+        (q = [alpha_1 .. alpha_n, piece length (m)])."""
+        return [
+            [
+                {
+                    "sigma": [float(v) for v in self.sigma[p]],
+                    "q": [float(v) for v in self.alpha[p]] + [float(self.length[p])],
+                }
+                for p in np.flatnonzero(self.module == j)
+            ]
+            for j in range(n_modules)
+        ]
+
+
+def layout(modules) -> tuple:
+    """The static layout: the module of each break, base to tip (a sorted tuple of ints)."""
+    return tuple(int(m) for m in modules)
+
+
+def _structure(n_modules: int, modules: tuple):
+    """The layout's arrays (owner (P,), ends (K,)), int32: each piece's module, and the piece
+    that ends at each break. The kernels take them as arrays, not as a static layout, so that
+    one compiled program serves every layout of K breaks on M modules (an arm's plan is then
+    compiled before its contacts are known: :func:`prefetch`)."""
+    counts = np.bincount(np.asarray(modules, dtype=int), minlength=n_modules) + 1
+    owner = np.repeat(np.arange(n_modules, dtype=np.int32), counts)
+    ends = np.asarray([m + i for i, m in enumerate(modules)], dtype=np.int32)
+    return owner, ends
+
+
+def _module_params(b):
+    params = tuple(getattr(b, f) for f in ("EI", "k_axial", "L0", "d"))
+    if is_concrete(params):  # numpy: no eager JAX operations (each one a small program)
+        return tuple(np.atleast_1d(np.asarray(v)) for v in params)
+    return tuple(jnp.atleast_1d(v) for v in params)
+
+
+def piece_arm(b, owner):
+    """The pieces as an :class:`Arm` with the modules' EI and d (L0, k_axial unused)."""
+    EI, k, L0, d = (v[owner] for v in _module_params(b))
+    return Arm(EI=EI, k_axial=k, L0=L0, d=d, n_modes=piece_modes(b))
+
+
+def piece_modes(b) -> int:
+    """Modes per piece: the body's n_modes + PIECE_EXTRA_MODES. On the planted one-module suite
+    (20 scenarios, the planted forces' equilibrium against the exact rod) 3 modes a piece are
+    off the rod by a median 4.7e-4 L0 (worst 1.1e-2), 5 by 1.1e-5 (worst 3.1e-4)."""
+    return b.n_modes + PIECE_EXTRA_MODES
+
+
+def _sizes(b, lay):
+    M, K, n = body.n_modules(b), lay[1].shape[0], piece_modes(b)
+    P = M + K
+    return M, K, n, P
+
+
+def _unpack(b, lay, x):
+    M, K, n, P = _sizes(b, lay)
+    i = 0
+    out = []
+    for size in (2 * M, K, K, P * n, K):
+        out.append(x[i : i + size])
+        i += size
+    u, c, f, alpha, mu = out
+    return u, c, f, alpha.reshape(P, n), mu
+
+
+def _scales(b, fmax, fcmax):
+    L0 = body.length_scale(b)
+    return L0, body.moment_scale(b), jnp.asarray(fmax), jnp.asarray(fcmax)
+
+
+def _shape(b, lay, x, fmax, fcmax):
+    """(forces (M, 2) [N], piece arm, Q of the pieces, contact s in the piece arm, force [N])."""
+    M, K, n, P = _sizes(b, lay)
+    owner, ends = lay
+    u, c, f, alpha, _ = _unpack(b, lay, x)
+    forces = u.reshape(M, 2) * jnp.reshape(jnp.asarray(fmax), (-1, 1))
+    L = jnp.atleast_1d(body.lengths(b, forces if body.is_arm(b) else forces[0]))
+    lo = jnp.zeros(P).at[ends + 1].set(c)
+    hi = jnp.ones(P).at[ends].set(c)
+    ell = L[owner] * (hi - lo)
+    Q = jnp.concatenate([alpha, ell[:, None]], axis=1)
+    return forces, piece_arm(b, owner), Q, jnp.asarray(ends + 1.0), f * fcmax, (lo, hi)
+
+
+def _continuity(n: int, Q, ends):
+    """kappa at each break from the left minus from the right [1/m], (K,)."""
+    left = Q[ends, :-1] @ np.ones(n) / Q[ends, -1]
+    right = Q[ends + 1, :-1] @ ((-1.0) ** np.arange(n)) / Q[ends + 1, -1]
+    return left - right
+
+
+def _equalities(x, b, lay, obstacles, obstacle_idx, fmax, fcmax):
+    M, K, n, P = _sizes(b, lay)
+    owner, ends = lay
+    L0, m_unit, _, _ = _scales(b, fmax, fcmax)
+    forces, arm, Q, s, f_N, _ = _shape(b, lay, x, fmax, fcmax)
+    mu = _unpack(b, lay, x)[4] * m_unit * L0 * L0
+    empty = jnp.zeros((0,))
+    r = chain._equilibrium_residual(arm, Q, forces[owner], s, f_N, empty, jnp.zeros((0, 2)))
+    alpha_of = lambda a: _continuity(n, jnp.concatenate([a, Q[:, -1:]], axis=1), ends)  # noqa: E731
+    _, pull = jax.vjp(alpha_of, Q[:, :-1])
+    r = r + pull(mu)[0]
+    frames = chain._frames(arm, Q)
+    pts = jax.vmap(lambda t: chain._point(arm, Q, t, frames))(s)
+    th = jax.vmap(lambda t: chain._heading(arm, Q, t, frames))(s)
+    if K:
+        g = jax.vmap(lambda k, p: gap_of(obstacles, k, p))(obstacle_idx, pts)
+        nrm = jax.vmap(lambda k, p: normal_of(obstacles, k, p))(obstacle_idx, pts)
+        tangency = nrm[:, 0] * jnp.cos(th) + nrm[:, 1] * jnp.sin(th)
+    else:  # no contact (perhaps no obstacle): nothing to touch
+        g = tangency = empty
+    return jnp.concatenate([r.ravel() / m_unit, _continuity(n, Q, ends) * L0, g / L0, tangency])
+
+
+def _objective(x, b, lay, target, weights, fmax, fcmax):
+    L0 = body.length_scale(b)
+    _, arm, Q, _, _, _ = _shape(b, lay, x, fmax, fcmax)
+    tip = chain._tip_pose(arm, Q)
+    d = tip - target
+    e = jnp.stack([d[0] / L0, d[1] / L0, jnp.arctan2(jnp.sin(d[2]), jnp.cos(d[2]))])
+    return jnp.sqrt(jnp.asarray(weights)) * e
+
+
+@quick
+def _solve_kernel(b, lay, x0, free, obstacles, obstacle_idx, target, weights, fmax, fcmax):
+    """Gauss–Newton SQP from x0 with the entries where ``free`` is False held fixed.
+
+    Each step solves [J^T J + D, A^T; A, 0] [dx; nu] = [-J^T e - D (x - x0); -h], with J the
+    objective's Jacobian, A the equalities', D the proximal weight on forces and contacts.
+    Returns (x, max |h|, |e|^2).
+    """
+    M, K, n, P = _sizes(b, lay)
+    args = (b, lay, obstacles, obstacle_idx, fmax, fcmax)
+    h_fn = lambda x: _equalities(x, *args)  # noqa: E731
+    e_fn = lambda x: _objective(x, b, lay, target, weights, fmax, fcmax)  # noqa: E731
+    nx = x0.shape[0]
+    prox = jnp.zeros(nx).at[: 2 * M + 2 * K].set(PROXIMAL)
+    prox = jnp.where(free, prox, 1.0)
+    mask = free.astype(x0.dtype)
+
+    def step(x):
+        h, A = h_fn(x), jax.jacfwd(h_fn)(x) * mask
+        e, J = e_fn(x), jax.jacfwd(e_fn)(x) * mask
+        H = J.T @ J + jnp.diag(prox)
+        rhs_x = -(J.T @ e) - prox * (x - x0) * mask
+        m = h.shape[0]
+        kkt = jnp.block([[H, A.T], [A, jnp.zeros((m, m))]])
+        dx = jnp.linalg.solve(kkt, jnp.concatenate([rhs_x, -h]))[:nx] * mask
+        dx = dx * jnp.minimum(1.0, MAX_STEP / jnp.max(jnp.abs(dx)))  # no leap off the branch
+        return x + dx, jnp.max(jnp.abs(h))
+
+    def cond(state):
+        i, _, res, dx = state
+        return (i < ITERATIONS) & ((res > 1e-14) | (dx > 1e-13))
+
+    def body_fn(state):
+        i, x, _, _ = state
+        x_new, res = step(x)
+        return i + 1, x_new, res, jnp.max(jnp.abs(x_new - x))
+
+    _, x, _, _ = jax.lax.while_loop(cond, body_fn, (0, x0, jnp.inf, jnp.inf))
+    h = h_fn(x)
+    e = e_fn(x)
+    return x, jnp.max(jnp.abs(h)), jnp.sum(e**2)
+
+
+def _run(fn, *args):
+    """``fn(*args)`` compiled once per shape (``args`` = (body, the layout's arrays, ...): every
+    layout of as many breaks shares it, :func:`_structure`), kept in memory and in the
+    package's compile cache (:func:`smoothcurve._compile.cache.compiled`), so that a repeat run in a
+    fresh process neither traces nor compiles it again."""
+    return _cache.compiled(fn, args, {})(*args)
+
+
+# --- from the global model ------------------------------------------------------------------
+
+
+def _projected_modes(n: int, alpha_global, lo, hi):
+    """Each piece's n modes that reproduce the global curvature (of alpha_global's n_g <= n
+    modes) on its arc, (P, n): exact, since a polynomial restricted to a sub-interval keeps its
+    degree.
+
+    alpha_p,k = (2k - 1) (hi - lo) sum_i alpha_i int_0^1 P~_{i-1}(lo + (hi - lo) t) P~_{k-1}(t) dt
+    """
+    n_g = alpha_global.shape[1]
+    t, w = gauss_legendre01(max(n, n_g) + 2)
+    local = legendre(n, t)  # (n, nodes)
+    sig = lo[:, None] + (hi - lo)[:, None] * t[None, :]  # (P, nodes)
+    glob = jnp.einsum("pi,ipt->pt", alpha_global, legendre(n_g, sig))  # kappa L_j, (P, nodes)
+    k = 2.0 * np.arange(1, n + 1) - 1.0
+    return k * (hi - lo)[:, None] * jnp.einsum("pt,kt,t->pk", glob, local, w)
+
+
+def global_modes(pieces_alpha, lo, hi, owner, n_modules: int, n: int):
+    """The n global modes nearest the pieces' curvature (L2 projection per module), (M, n):
+    alpha_1 is each module's exact turn. Numpy."""
+    n_p = pieces_alpha.shape[1]
+    t, w = gauss_legendre01(n + n_p + 2)
+    out = np.zeros((n_modules, n))
+    k = 2.0 * np.arange(1, n + 1) - 1.0
+    shifted = lambda m, x: np.polynomial.legendre.legvander(2.0 * x - 1.0, m - 1).T  # noqa: E731
+    for p in range(pieces_alpha.shape[0]):
+        width = hi[p] - lo[p]
+        sig = lo[p] + width * t
+        kappa_L = (pieces_alpha[p] @ shifted(n_p, t)) / width  # kappa L_j
+        out[owner[p]] += k * width * (shifted(n, sig) * kappa_L * w).sum(axis=1)
+    return out
+
+
+@quick
+def start_vector(b, lay, Q_global, forces, c, f_N, fmax, fcmax):
+    """x from a shape of the global model: its forces and contacts, each piece its share of the
+    global curvature, mu = 0 (``lay``: :func:`_structure`'s arrays)."""
+    M = body.n_modules(b)
+    owner, ends = lay
+    P = owner.shape[0]
+    Qg = jnp.atleast_2d(jnp.asarray(Q_global))
+    lo = jnp.zeros(P).at[ends + 1].set(c)
+    hi = jnp.ones(P).at[ends].set(c)
+    alpha = _projected_modes(piece_modes(b), Qg[owner, :-1], lo, hi)
+    u = (jnp.reshape(forces, (M, 2)) / jnp.reshape(jnp.asarray(fmax), (-1, 1))).ravel()
+    return jnp.concatenate([u, c, f_N / fcmax, alpha.ravel(), jnp.zeros(ends.shape[0])])
+
+
+def break_pose(b, pieces: Pieces, module: int, sigma: float):
+    """(point [m], heading [rad]) of the pieces' backbone at the break nearest arc fraction
+    ``sigma`` of ``module`` (where a contact sits). Numpy."""
+    arm = piece_arm(b, pieces.module)
+    Q = jnp.asarray(np.column_stack([pieces.alpha, pieces.length]))
+    p_base, theta_base, _, _ = chain._frames_jit(arm, Q)
+    idx = np.flatnonzero(pieces.module == module)
+    p = idx[np.argmin(np.abs(pieces.sigma[idx, 0] - sigma))]
+    return np.asarray(p_base[p]), float(theta_base[p])
+
+
+def points(b, pieces: Pieces, n_per_module: int):
+    """Backbone points [m] of the pieces, n_per_module per module equally spaced in arc
+    fraction: (M, n_per_module, 2). Numpy."""
+    M = body.n_modules(b)
+    arm = piece_arm(b, pieces.module)
+    Q = jnp.asarray(np.column_stack([pieces.alpha, pieces.length]))
+    sig = np.linspace(0.0, 1.0, n_per_module)
+    s = []
+    for j in range(M):
+        idx = np.flatnonzero(pieces.module == j)
+        lo, hi = pieces.sigma[idx, 0], pieces.sigma[idx, 1]
+        p = np.clip(np.searchsorted(hi, sig, side="left"), 0, idx.size - 1)
+        s.append(idx[p] + (sig - lo[p]) / (hi[p] - lo[p]))
+    pts = chain._points_jit(arm, Q, jnp.asarray(np.concatenate(s)))
+    return np.asarray(pts).reshape(M, n_per_module, 2)
+
+
+# --- the two solves -------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Refined:
+    """An equilibrium of the contact-adapted model (numpy values).
+
+    Attributes:
+        forces: (M, 2) actuator forces [N].
+        pieces: the :class:`Pieces`.
+        contact_module: (K,) the module of each contact (0-based).
+        contact_sigma: (K,) each contact's arc fraction of its module.
+        contact_force: (K,) signed normal forces [N] (model.md §4's convention).
+        contact_obstacle: (K,) obstacle indices.
+        tip_pose: [x (m), y (m), heading (rad)].
+        residual: max |equalities| (scaled: equilibrium / (EI/L0), gaps / L0, ...).
+        repulsion_ok: every contact pushes the backbone away from its obstacle.
+        min_gap: the smallest dense gap [m].
+        in_bounds: every force within [0, force_max] (plans; True for statics).
+    """
+
+    forces: np.ndarray
+    pieces: Pieces
+    contact_module: np.ndarray
+    contact_sigma: np.ndarray
+    contact_force: np.ndarray
+    contact_obstacle: np.ndarray
+    tip_pose: np.ndarray
+    residual: float
+    repulsion_ok: bool
+    min_gap: float
+    in_bounds: bool = True
+
+    def global_q(self, b) -> np.ndarray:
+        """Each module's global modes nearest the pieces' curvature (L2 projection, alpha_1
+        the module's exact turn) and its length: q (n + 1,) of a segment, Q (M, n + 1) of an
+        arm, for the layouts that take the global model's q."""
+        M = body.n_modules(b)
+        p = self.pieces
+        Q = global_modes(p.alpha, p.sigma[:, 0], p.sigma[:, 1], p.module, M, b.n_modes)
+        L = np.bincount(p.module, weights=p.length, minlength=M)
+        q = np.column_stack([Q, L])
+        return q if body.is_arm(b) else q[0]
+
+    @property
+    def contacts(self) -> list:
+        """The contacts as (arm coordinate s, force [N], obstacle) triples."""
+        return [
+            (float(j + c), float(f), int(k))
+            for j, c, f, k in zip(
+                self.contact_module, self.contact_sigma, self.contact_force,
+                self.contact_obstacle, strict=True,
+            )
+        ]  # fmt: skip
+
+
+def _contact_inputs(contacts):
+    """Sorted (modules, c, f [N], obstacle) from (module, sigma, force, obstacle) tuples."""
+    contacts = sorted(contacts, key=lambda k: (k[0], k[1]))
+    modules = layout([k[0] for k in contacts])
+    c = np.asarray([k[1] for k in contacts], dtype=np.float64)
+    f = np.asarray([k[2] for k in contacts], dtype=np.float64)
+    idx = np.asarray([k[3] for k in contacts], dtype=np.int32)
+    return modules, c, f, idx
+
+
+@quick
+def _evaluate(b, lay, x, obstacles, idx, fmax, fcmax, n_dense=1001):
+    """Forces, the pieces' Q and arcs, the tip, each contact's repulsion F . n_out [N] and the
+    smallest gap [m] on n_dense points per piece, for one x (one program)."""
+    forces, arm, Q, s, f_N, (lo, hi) = _shape(b, lay, x, fmax, fcmax)
+    frames = chain._frames(arm, Q)
+
+    def repulsion(si, fi, k):
+        p = chain._point(arm, Q, si, frames)
+        return fi * jnp.dot(_normal(chain._heading(arm, Q, si, frames)), normal_of(obstacles, k, p))
+
+    rep = jax.vmap(repulsion)(s, f_N, idx) if idx.shape[0] else jnp.zeros((0,))
+    P = Q.shape[0]
+    t = jnp.linspace(0.0, 1.0, n_dense)
+    s_dense = (jnp.arange(P)[:, None] + t[None, :]).ravel()
+    pts = jax.vmap(lambda si: chain._point(arm, Q, si, frames))(s_dense)
+    g = jax.vmap(lambda p: gaps(obstacles, p))(pts) if obstacles.count else jnp.full((1,), jnp.inf)
+    return forces, Q, lo, hi, chain._tip_pose(arm, Q), rep, jnp.min(g)
+
+
+def _finish(b, modules, x, obstacles, idx, fmax, fcmax, residual, in_bounds) -> Refined:
+    M = body.n_modules(b)
+    lay = _structure(M, modules)
+    forces, Q, lo, hi, tip, rep, g = (
+        np.asarray(v) for v in _run(_evaluate, b, lay, x, obstacles, idx, fmax, fcmax)
+    )
+    x = np.asarray(x)
+    c = _unpack(b, lay, x)[1]
+    pcs = Pieces(module=lay[0], sigma=np.stack([lo, hi], axis=1), alpha=Q[:, :-1], length=Q[:, -1])
+    return Refined(
+        forces=forces.reshape(M, 2),
+        pieces=pcs,
+        contact_module=np.asarray(modules, dtype=int),
+        contact_sigma=c,
+        contact_force=np.asarray(x[2 * M + len(modules) : 2 * M + 2 * len(modules)]) * float(fcmax),
+        contact_obstacle=np.asarray(idx),
+        tip_pose=tip,
+        residual=float(residual),
+        repulsion_ok=bool(np.all(rep >= 0.0)),
+        min_gap=float(g),
+        in_bounds=in_bounds,
+    )
+
+
+def prefetch(problem) -> None:
+    """Start compiling, in the background (:func:`smoothcurve._compile.cache.prefetch`), the kernels
+    that refine and check a plan of ``problem`` whose every contact point is active (the
+    kernels take the layout as arrays, so in whichever modules the contacts then lie)."""
+    b = problem.segment
+    if b.follower_force or not problem.obstacles.count:
+        return
+    lay = _structure(body.n_modules(b), layout([0] * problem.n_contacts))
+    M, K, n, P = _sizes(b, lay)
+    f64 = jnp.float64
+    x = jax.ShapeDtypeStruct((2 * M + 3 * K + P * n,), f64)
+    idx = jax.ShapeDtypeStruct((K,), jnp.int32)
+    fmax, fcmax = jax.ShapeDtypeStruct((M,), f64), jax.ShapeDtypeStruct((), f64)
+    pose = jax.ShapeDtypeStruct((3,), f64)
+    free = jax.ShapeDtypeStruct(x.shape, jnp.bool_)
+    kernel = (b, lay, x, free, problem.obstacles, idx, pose, pose, fmax, fcmax)
+    _cache.prefetch(_solve_kernel, kernel, {})
+    _cache.prefetch(_evaluate, (b, lay, x, problem.obstacles, idx, fmax, fcmax), {})
+
+
+def refine_plan(problem, Q_global, forces, contacts) -> Refined:
+    """The adapted plan nearest a plan of the global model (module docstring).
+
+    ``contacts``: the plan's active contacts as (module, sigma, force [N], obstacle). Forces
+    that leave [0, force_max] are held at the bound and the solve is repeated (at most 2 M
+    times), so the answer keeps the actuators' limits; ``in_bounds`` says whether it does.
+    """
+    b = problem.segment
+    M = body.n_modules(b)
+    modules, c, f, idx = _contact_inputs(contacts)
+    fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
+    fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
+    lay = _structure(M, modules)
+    x0 = _cache.call(start_vector, b, lay, Q_global, forces, c, f, fmax, fcmax)
+    free = np.ones(x0.shape[0], bool)
+    weights = np.asarray(problem.weights.Q, dtype=np.float64)
+    for _ in range(2 * M + 1):
+        x, res, _ = _run(
+            _solve_kernel, b, lay, x0, free, problem.obstacles, idx,
+            problem.target, weights, fmax, fcmax,
+        )  # fmt: skip
+        x = np.asarray(x)
+        u = x[: 2 * M]
+        out = free[: 2 * M] & ((u < 0.0) | (u > 1.0))
+        if not out.any():
+            return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, True)
+        free[: 2 * M] &= ~out
+        x0 = np.array(x0)
+        x0[: 2 * M] = np.where(out, np.clip(u, 0.0, 1.0), x0[: 2 * M])
+    return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, False)
+
+
+def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
+    """The adapted equilibrium under fixed ``forces`` (M, 2) [N], from a global-model
+    equilibrium ``Q_global`` with its active ``contacts`` (module, sigma, force [N], obstacle)."""
+    M = body.n_modules(b)
+    modules, c, f, idx = _contact_inputs(contacts)
+    fmax = np.ones(M)
+    fcmax = np.asarray(body.stiffness_scale(b) / body.length_scale(b) ** 2, dtype=np.float64)
+    lay = _structure(M, modules)
+    F = np.asarray(forces, np.float64)
+    x0 = _cache.call(start_vector, b, lay, Q_global, F, c, f, fmax, fcmax)
+    free = np.arange(x0.shape[0]) >= 2 * M
+    zero = np.zeros(3)
+    x, res, _ = _run(_solve_kernel, b, lay, x0, free, obstacles, idx, zero, zero, fmax, fcmax)
+    return _finish(b, modules, x, obstacles, idx, fmax, fcmax, res, True)

@@ -1,0 +1,1 @@
+"""Files in and out: the TOML problem format, reading and writing with clear errors."""

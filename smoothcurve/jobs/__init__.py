@@ -1,0 +1,1 @@
+"""Batch jobs: a resumable JSON-lines batch and its distributed shares."""

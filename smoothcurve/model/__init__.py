@@ -1,0 +1,1 @@
+"""The body model: curvature basis, segment, arm, kinematics, energy and equilibrium."""

@@ -1,0 +1,1 @@
+"""Planted scenarios for tests, benchmarks and notebooks."""

@@ -1,0 +1,1 @@
+"""Quasi-static trajectories: a schedule of forces from rest to the target."""
