@@ -71,6 +71,7 @@ def test_adapted_statics_lands_on_the_exact_rod_where_the_global_model_misses(ro
     assert ref.repulsion_ok and ref.min_gap > -1e-9
 
 
+@pytest.mark.slow
 def test_curvature_is_continuous_at_the_break_and_an_arc_beyond_it():
     seg, _, ref = _adapted_statics(3)
     a, ell = ref.pieces.alpha, ref.pieces.length

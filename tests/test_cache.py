@@ -507,6 +507,7 @@ def test_prng_key_is_jax_random_key_without_a_compiled_program():
         prng_key(jax.random.key(5))
 
 
+@pytest.mark.slow
 def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
     """``plan`` asks the background for its planner before the starts exist
     (``_prefetch_planner``, from the problem's shape alone); that must be the very program

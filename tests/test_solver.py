@@ -124,6 +124,7 @@ def _hs071_kkt_and_objective(batch):
     return measures, jax.vmap(lambda x: p.fun(x, p.jax_params))(batch.x)
 
 
+@pytest.mark.slow
 def test_hs071_256_starts_one_vmap():
     p = hs.HS071
     x0 = jnp.asarray(p.random_starts(256))

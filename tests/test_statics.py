@@ -105,6 +105,7 @@ def test_planted_contact_is_recovered(planted):
         _contact_checks(problem.segment, sol.q, problem.obstacles, sol.contacts)
 
 
+@pytest.mark.slow
 def test_planted_scenarios_are_held_stably():
     """The planted suite keeps only stable planted equilibria: the forward statics, started on
     the planted shape with the planted forces, holds it with a positive reduced-Hessian margin

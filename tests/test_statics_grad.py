@@ -129,6 +129,7 @@ def test_load_gradient_matches_finite_differences(leaning):
     assert abs(g - fd) <= 1e-6 * abs(fd) and abs(fd) > 1e-3
 
 
+@pytest.mark.slow
 def test_check_grads_both_modes(leaning):
     def tip(F):
         return _resolve(forces=F, q0=leaning.q).tip_pose
@@ -223,6 +224,7 @@ def test_compliance_of_a_free_arc_matches_the_closed_form_moment_column():
     _close(C, fd)
 
 
+@pytest.mark.slow
 def test_compliance_in_contact_matches_finite_differences_and_is_stiffer(leaning):
     C = sc.compliance(SEG, leaning.q, FORCES, OBSTACLE)
     fd = _fd_compliance(SEG, FORCES, OBSTACLE, leaning.q)

@@ -58,6 +58,7 @@ def test_the_wall_and_post_example_is_planned_with_two_contacts():
         assert abs(float(gap)) < 1e-7
 
 
+@pytest.mark.slow
 def test_two_contacts_get_the_longer_budget_and_one_contact_keeps_its_own():
     from smoothcurve.planning import plan as _planning
 
