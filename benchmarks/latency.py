@@ -115,7 +115,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import smoothcurve as sc
 from planning import CasadiModel, judge
-from smoothcurve.planning.plan import _initial_guesses, PlanStatus
+from smoothcurve.planning.starts import _initial_guesses
+from smoothcurve.planning.plan import PlanStatus
 problem, _ = sc.load_problem(sys.argv[1])
 z0s = _initial_guesses(problem, jax.random.key(0), int(sys.argv[2]), True)
 model = CasadiModel(problem)

@@ -21,7 +21,7 @@ from _machine import machine, write_result
 from planning_suite import load_or_build
 
 import smoothcurve as sc
-from smoothcurve.planning.plan import PLAN_OPTIONS
+from smoothcurve.planning.solve import PLAN_OPTIONS
 
 HERE = Path(__file__).parent
 

@@ -24,17 +24,10 @@ from _machine import machine, write_result
 from planning_suite import load_or_build
 
 import smoothcurve as sc
-from smoothcurve.planning.plan import (
-    PLAN_OPTIONS,
-    Tolerances,
-    _bounds,
-    _equalities,
-    _inequalities,
-    _initial_guesses,
-    _plan_batch_jit,
-    _random_starts,
-    _residual,
-)
+from smoothcurve.planning.formulation import _bounds, _equalities, _inequalities, _residual
+from smoothcurve.planning.plan import Tolerances
+from smoothcurve.planning.solve import PLAN_OPTIONS, _plan_batch_jit
+from smoothcurve.planning.starts import _initial_guesses, _random_starts
 
 HERE = Path(__file__).parent
 

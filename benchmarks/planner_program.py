@@ -26,14 +26,16 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 import smoothcurve as sc
 from smoothcurve.planning import plan as P
+from smoothcurve.planning import solve as _solve
+from smoothcurve.planning import starts as _starts
 from smoothcurve.io.config import example_path
 variant, n = sys.argv[1], int(sys.argv[2])
 if variant == "vmap":
-    P._chunked_vmap = lambda fn, xs, chunk: jax.vmap(fn)(xs)
+    _solve._chunked_vmap = lambda fn, xs, chunk: jax.vmap(fn)(xs)
 problem, _ = sc.load_problem(example_path("behind_obstacle"))
-z0s = P._random_starts(problem, jax.random.key(0), n, True)
-options = P._default_options(None, True, problem)
-f = jax.jit(P._plan_batch, static_argnames=P._STATIC)
+z0s = _starts._random_starts(problem, jax.random.key(0), n, True)
+options = _solve._default_options(None, True, problem)
+f = jax.jit(_solve._plan_batch, static_argnames=_solve._STATIC)
 t0 = time.perf_counter()
 traced = f.trace(problem, z0s, contact=True, tol=sc.Tolerances(), options=options)
 t1 = time.perf_counter()

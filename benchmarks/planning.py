@@ -46,18 +46,17 @@ from scipy.optimize import Bounds, minimize
 import smoothcurve as sc
 from smoothcurve.model import body
 from smoothcurve.model.basis import bending_weights, gauss_legendre01, heading_basis
-from smoothcurve.planning.plan import (
-    _STAGES,
-    PlanStatus,
-    Tolerances,
-    _assess,
+from smoothcurve.planning.assess import _assess
+from smoothcurve.planning.formulation import (
     _bounds,
     _equalities,
     _inequalities,
-    _initial_guesses,
     _residual,
     check_panels,
 )
+from smoothcurve.planning.plan import PlanStatus, Tolerances
+from smoothcurve.planning.solve import _STAGES
+from smoothcurve.planning.starts import _initial_guesses
 
 HERE = Path(__file__).parent
 METHODS = ("smoothcurve", "slsqp", "slsqp-fd", "ipopt")

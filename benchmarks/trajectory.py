@@ -59,17 +59,13 @@ import smoothcurve as sc
 from smoothcurve._core.tolerances import Tolerances
 from smoothcurve.contact.shapes import min_gap
 from smoothcurve.model import body
-from smoothcurve.planning.plan import _STAGES, PlanStatus, _bounds, _physical, _release_floating
+from smoothcurve.planning.formulation import _bounds, _physical
+from smoothcurve.planning.plan import PlanStatus
+from smoothcurve.planning.solve import _STAGES, _release_floating
 from smoothcurve.testing.scenarios import planted_suite, planted_trajectories
-from smoothcurve.trajectory.schedule import (
-    SMOOTH_SHAPE,
-    TRACK_SHAPE,
-    _predicted,
-    _references,
-    _start_state,
-    check_executable,
-    naive_ramp,
-)
+from smoothcurve.trajectory.executability import _start_state, check_executable, naive_ramp
+from smoothcurve.trajectory.schedule import _references
+from smoothcurve.trajectory.steps import SMOOTH_SHAPE, TRACK_SHAPE, _predicted
 
 
 def arm_of(modules: int):

@@ -1,10 +1,11 @@
 """Writes and executes the notebooks: python notebooks/build_notebooks.py [NAME ...]."""
-from pathlib import Path
 import sys
 import time
+from pathlib import Path
 
 import nbformat as nbf
 from nbclient import NotebookClient
+
 
 def nb(cells):
     n = nbf.v4.new_notebook()
@@ -993,7 +994,7 @@ import matplotlib.pyplot as plt
 
 import smoothcurve as sc
 from smoothcurve.io.files import example_path
-from smoothcurve.trajectory.schedule import naive_ramp
+from smoothcurve.trajectory.executability import naive_ramp
 from smoothcurve.plotting import animation_frames, plot_schedule, plot_trajectory
 
 sc.enable_compilation_cache()

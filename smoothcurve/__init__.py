@@ -68,7 +68,7 @@ _EXPORTS = {
     "plan_trajectory": ("trajectory.schedule", "plan_trajectory"),
     "TrajectoryResult": ("trajectory.schedule", "TrajectoryResult"),
     "TrajectoryStatus": ("trajectory.schedule", "TrajectoryStatus"),
-    "naive_ramp": ("trajectory.schedule", "naive_ramp"),
+    "naive_ramp": ("trajectory.executability", "naive_ramp"),
     "check_executable": ("trajectory.schedule", "check_executable"),
     "Verification": ("planning.verify", "Verification"),
     "verify": ("planning.verify", "verify"),

@@ -358,7 +358,8 @@ def _cmd_statics(args) -> int:
 
     from ._compile.cache import enable_compilation_cache
     from .statics.describe import module_rows, shape_json
-    from .statics.solve import StaticsStatus, solve_statics
+    from .statics.solve import solve_statics
+    from .statics.status import StaticsStatus
 
     enable_compilation_cache()
     f = np.asarray(args.forces, dtype=float).reshape(force_shape(seg))

@@ -13,7 +13,9 @@ from smoothcurve._core.jit import jit as package_jit
 from smoothcurve._core.jit import quick
 from smoothcurve.cli import main
 from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.planning import formulation as _rows
 from smoothcurve.planning import plan as _planning
+from smoothcurve.planning import starts as _starts
 from smoothcurve.testing.scenarios import planted_suite
 
 N_STARTS = 16  # shared by every three-module plan here: one compile
@@ -28,7 +30,7 @@ def three():
 # The planner's own starts and formulation, each jitted once per problem type (a Segment or
 # an Arm) with the problem as an argument: run eagerly, every operation compiles on its own.
 # The package's jit compiles them with its options (the starts as the planner does, ``quick``).
-_random_starts = package_jit(_planning._random_starts, static_argnums=(2, 3))
+_random_starts = package_jit(_starts._random_starts, static_argnums=(2, 3))
 
 
 @package_jit
@@ -37,7 +39,7 @@ def _formulation(z, params):
     """The residual, equality and inequality rows of each start z (k, n_z)."""
     return tuple(
         jax.vmap(lambda zi, fn=fn: fn(zi, params))(z)
-        for fn in (_planning._residual, _planning._equalities, _planning._inequalities)
+        for fn in (_rows._residual, _rows._equalities, _rows._inequalities)
     )
 
 
@@ -61,7 +63,7 @@ def test_arm_starts_share_the_tip_heading_evenly_and_unevenly_with_the_same_sum(
         arm, jnp.array([-0.4, 0.5, 3.0]), [sc.Circle((0.3, 0.4), 0.1)]
     )
     z = np.asarray(_random_starts(problem, jax.random.key(2), 400, True))
-    _, _, _, _, alpha = _planning._unpack(problem, z.T)
+    _, _, _, _, alpha = _rows._unpack(problem, z.T)
     a1 = alpha.reshape(3, 3, -1)[:, 0, :]  # (module, start): each module's alpha_1
     share = 3.0 / 3  # target heading / M
     # every start's heading (the sum of the alpha_1) is within 3 x 0.1 of the target's
@@ -69,7 +71,7 @@ def test_arm_starts_share_the_tip_heading_evenly_and_unevenly_with_the_same_sum(
     even, odd = a1[:, 0::2], a1[:, 1::2]
     assert np.max(np.abs(even - share)) <= 0.1 + 1e-12  # equal shares, +-0.1
     spread = np.abs(odd - share).max(axis=0)
-    assert np.max(spread) <= 0.1 + 2 * _planning.SHARE_SPREAD * 2 / 3 + 1e-12
+    assert np.max(spread) <= 0.1 + 2 * _starts.SHARE_SPREAD * 2 / 3 + 1e-12
     assert np.mean(spread > 0.3) > 0.5  # most uneven starts turn modules by > 0.3 rad apart
 
 

@@ -351,13 +351,13 @@ def test_batch_cli_refuses_bad_arguments(tmp_path, capsys):
 
 def test_blocks_of_starts_run_on_several_threads_and_keep_their_order(monkeypatch):
     """The CPU planner's blocks of starts run on as many threads as there are cores
-    (``_planning._each_block``); each answer stays in its block's place, and a plan of many
+    (``_solve._each_block``); each answer stays in its block's place, and a plan of many
     blocks is the same to the bit as one made block after block."""
     import threading
 
-    from smoothcurve.planning import plan as _planning
+    from smoothcurve.planning import solve as _solve
 
-    monkeypatch.setattr(_planning, "_cores", lambda: 3)
+    monkeypatch.setattr(_solve, "_cores", lambda: 3)
     seen = []
 
     def run(block):
@@ -365,11 +365,11 @@ def test_blocks_of_starts_run_on_several_threads_and_keep_their_order(monkeypatc
         time.sleep(0.01 * (7 - block))  # overlapping, the later ones done first
         return block * 2
 
-    assert _planning._each_block(run, list(range(7))) == [2 * i for i in range(7)]
+    assert _solve._each_block(run, list(range(7))) == [2 * i for i in range(7)]
     assert len(set(seen)) == 3 and all(name.startswith("smoothcurve-run") for name in seen)
     problem = sc.PlanningProblem(sc.Segment(**SEGMENT), np.array([0.3, 0.8, 2.2]), [])
     threaded = sc.plan(problem, 0, 40, verify=False)  # 3 blocks of 16
-    monkeypatch.setattr(_planning, "_cores", lambda: 1)
+    monkeypatch.setattr(_solve, "_cores", lambda: 1)
     one_by_one = sc.plan(problem, 0, 40, verify=False)
     assert threaded.status == one_by_one.status
     np.testing.assert_array_equal(threaded.q, one_by_one.q)

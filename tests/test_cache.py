@@ -17,7 +17,7 @@ import jax, numpy as np
 import smoothcurve as sc
 from smoothcurve._compile import cache as _cache
 from smoothcurve.io.config import example_path
-from smoothcurve.planning.plan import _timed_starts
+from smoothcurve.planning.solve import _timed_starts
 
 if sys.argv[1] != "none":  # "none": no cache, the plain trace, lower and compile
     sc.enable_compilation_cache(sys.argv[1])
@@ -340,32 +340,35 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     from smoothcurve._compile import cache as _cache
     from smoothcurve._core.jit import COMPILER_OPTIONS, QUICK_OPTIONS, compiler_options, jit, quick
     from smoothcurve.contact import adapted as _adapted
-    from smoothcurve.planning import plan as _planning
     from smoothcurve.planning import sensitivity as _sensitivity
+    from smoothcurve.planning import solve as _solve
+    from smoothcurve.planning import starts as _starts
     from smoothcurve.planning import verify as _verify
+    from smoothcurve.statics import derivatives as _derivatives
+    from smoothcurve.statics import kernel as _kernel
     from smoothcurve.statics import solve as _statics
-    from smoothcurve.trajectory import schedule as _trajectory
+    from smoothcurve.trajectory import executability as _executability
 
     assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
     assert "xla_backend_optimization_level" not in COMPILER_OPTIONS
-    for fn in (_planning._random_starts, _adapted._solve_kernel, _adapted._evaluate):
+    for fn in (_starts._random_starts, _adapted._solve_kernel, _adapted._evaluate):
         assert compiler_options(fn) == QUICK_OPTIONS, fn.__name__
     assert _verify._statics_many_jit.compiler_options == QUICK_OPTIONS
     # straight-line derivatives and checks run once per call: plan_jacobian, the statics'
     # implicit tangents and compliance, a trajectory's forward statics along its steps
     for once in (
         _sensitivity._jacobian_jit,
-        _statics._implicit_tangents_jit,
+        _derivatives._implicit_tangents_jit,
         _statics._compliance_jit,
-        _trajectory._follow_map_jit,
+        _executability._follow_map_jit,
     ):
         assert once.compiler_options == QUICK_OPTIONS, once.__name__
     # a forward statics solve keeps the full optimisation: in contact a solve runs about three
     # times as long without it (benchmarks/statics_compile.py), and users call it in loops
-    for fn in (_statics._statics_jit, _statics._statics_batch_jit, _statics._statics_map_jit):
+    for fn in (_kernel._statics_jit, _kernel._statics_batch_jit, _kernel._statics_map_jit):
         assert fn.compiler_options == COMPILER_OPTIONS, fn.__name__
-    assert compiler_options(_planning._plan_batch) == COMPILER_OPTIONS
-    assert _planning._plan_batch_jit.compiler_options == COMPILER_OPTIONS
+    assert compiler_options(_solve._plan_batch) == COMPILER_OPTIONS
+    assert _solve._plan_batch_jit.compiler_options == COMPILER_OPTIONS
 
     seen = []
     compile_ = jax.stages.Lowered.compile

@@ -15,7 +15,7 @@ import smoothcurve as sc
 from smoothcurve.cli import main
 from smoothcurve.io.config import example_path, load_problem
 from smoothcurve.io.files import atomic_path, check_writable, write_text
-from smoothcurve.planning.plan import _chunked_vmap
+from smoothcurve.planning.solve import _chunked_vmap
 
 N_STARTS = 16  # the example's compile is shared with tests/test_planning.py
 

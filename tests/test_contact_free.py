@@ -11,7 +11,7 @@ import pytest
 import smoothcurve as sc
 from smoothcurve.contact.shapes import _min_gap_jit, gaps, min_gap
 from smoothcurve.model import body
-from smoothcurve.planning.plan import check_panels
+from smoothcurve.planning.formulation import check_panels
 
 N_STARTS = 8
 FREE = (sc.PlanStatus.SOLVED, sc.PlanStatus.NOT_REACHED)

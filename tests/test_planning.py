@@ -280,7 +280,8 @@ def test_plan_batch_rejects_mixed_shapes(example):
 @pytest.mark.slow
 def test_reaching_starts_touch_the_obstacle_at_the_target(example):
     """The seeded starts: tip at the target, contact at a gap minimum, forces within bounds."""
-    from smoothcurve.planning.plan import _bounds, _physical, _random_starts, _reaching_start
+    from smoothcurve.planning.formulation import _bounds, _physical
+    from smoothcurve.planning.starts import _random_starts, _reaching_start
 
     # each compiled once (run eagerly, each of their operations compiled a program of its own)
     starts = jax.jit(_random_starts, static_argnums=(2, 3))

@@ -9,7 +9,8 @@ import pytest
 import smoothcurve as sc
 from smoothcurve.planning.plan import Contact
 from smoothcurve.planning.verify import verify
-from smoothcurve.statics.solve import StaticsStatus, solve_statics, solve_statics_batch
+from smoothcurve.statics.solve import solve_statics, solve_statics_batch
+from smoothcurve.statics.status import StaticsStatus
 from smoothcurve.testing.scenarios import planted_suite
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve.trajectory.schedule import check_executable, naive_ramp
+from smoothcurve.trajectory.executability import check_executable, naive_ramp
 
 SEG = sc.Segment()
 STEPS, STARTS, RATE = 12, 16, 6.0  # steps, starts, N per actuator per step
@@ -381,7 +381,7 @@ def test_a_preview_plan_of_one_block_is_kept_only_when_its_ramp_is_executable(fr
     straight ramp to its cheapest shape. In free space that ramp is executable and the full plan
     never runs; behind the obstacle it is not (the ramp passes above the circle), and the full
     plan runs with every start."""
-    from smoothcurve.planning.plan import START_BLOCK
+    from smoothcurve.planning.solve import START_BLOCK
     from smoothcurve.trajectory.schedule import CPU_GROUP
 
     n = 2 * START_BLOCK

@@ -60,12 +60,12 @@ def test_the_wall_and_post_example_is_planned_with_two_contacts():
 
 @pytest.mark.slow
 def test_two_contacts_get_the_longer_budget_and_one_contact_keeps_its_own():
-    from smoothcurve.planning import plan as _planning
+    from smoothcurve.planning import solve as _solve
 
     one = planted_suite(1, seed=1, kinds=("wall",))[0].problem
     two = planted_suite(1, seed=1, kinds=("wall", "circle"))[0].problem
-    assert _planning._default_options(None, True, one) == _planning.PLAN_OPTIONS
-    got = _planning._default_options(None, True, two)
+    assert _solve._default_options(None, True, one) == _solve.PLAN_OPTIONS
+    got = _solve._default_options(None, True, two)
     assert (got.max_steps, got.max_inner_steps) == (8, 10)
-    assert got.rho_init == _planning.PLAN_OPTIONS.rho_init  # only the step counts differ
-    assert _planning._default_options(None, False, two) == _planning.FREE_PLAN_OPTIONS
+    assert got.rho_init == _solve.PLAN_OPTIONS.rho_init  # only the step counts differ
+    assert _solve._default_options(None, False, two) == _solve.FREE_PLAN_OPTIONS

@@ -17,7 +17,7 @@ from helpers import contact_is_real, newton_static
 import smoothcurve as sc
 from smoothcurve.contact.shapes import _min_gap_jit
 from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve.planning.plan import _assess
+from smoothcurve.planning.assess import _assess
 from smoothcurve.planning.result import _summarise_as
 
 N_STARTS = 16  # shares the compile of tests/test_planning.py (same problem shape)
@@ -103,14 +103,14 @@ def test_a_lambda_only_check_would_accept_the_floating_force(floating, monkeypat
     """The mutation the previous test must catch, run: with the planner's contact judge
     replaced by a lambda-only one, the same candidate is SOLVED (lambda = 0 here: the force is
     normal to the backbone, n_out along its tangent), so the previous test fails on it."""
-    from smoothcurve.planning import plan as _planning
+    from smoothcurve.planning import assess as _assess
 
     problem, forces, q = floating
     real, _ = _candidate(problem, forces, q, 0.5, 3.0)
     assert real == sc.PlanStatus.CONTACT_INVALID
-    monkeypatch.setattr(_planning, "_judge_contacts", _lambda_only_judge)
+    monkeypatch.setattr(_assess, "_judge_contacts", _lambda_only_judge)
     # a new function, so that no cached trace of the real judge is reused
-    mutated = jax.jit(lambda p, s, t: _planning._assess(p, s, t), static_argnums=2)
+    mutated = jax.jit(lambda p, s, t: _assess._assess(p, s, t), static_argnums=2)
     status, out = _candidate(problem, forces, q, 0.5, 3.0, assess=mutated)
     assert abs(float(out["contact_gap"][0]) - 1.5) < 1e-9  # the same floating force...
     assert status == sc.PlanStatus.SOLVED  # ...accepted by the lambda-only check
@@ -118,7 +118,7 @@ def test_a_lambda_only_check_would_accept_the_floating_force(floating, monkeypat
 
 # --- one test per contact-verdict rule (issue 44) -------------------------------------------
 # Each candidate below is a perfect model equilibrium at its own target (the tip of q) with no
-# penetration, and fails exactly one rule of _planning._judge_contacts: the verdict must be
+# penetration, and fails exactly one rule of _assess._judge_contacts: the verdict must be
 # CONTACT_INVALID itself, not merely "not solved". Without its rule, each is SOLVED (checked
 # by mutating _judge_contacts in a copy of the package, issue 44).
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from .._core.jit import jit, quick
 from ..model import body
-from ..statics.solve import _force_unit, _kkt_residual
+from ..statics.kernel import _force_unit, _kkt_residual
 from .problem import PlanStatus
 
 WRT = ("target", "obstacles", "segment")

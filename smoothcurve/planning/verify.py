@@ -20,17 +20,9 @@ from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..model import body
 from ..statics.describe import contact_json, locate, module_rows
-from ..statics.solve import (
-    TOL,
-    StaticsSolution,
-    StaticsStatus,
-    _check_inputs,
-    _contact_newton,
-    _force_unit,
-    _statics_kernel,
-    _to_solution,
-    solve_statics,
-)
+from ..statics.kernel import TOL, _contact_newton, _force_unit, _statics_kernel
+from ..statics.solve import StaticsSolution, _check_inputs, _to_solution, solve_statics
+from ..statics.status import StaticsStatus
 
 
 @dataclasses.dataclass(frozen=True)

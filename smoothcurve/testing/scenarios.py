@@ -26,7 +26,8 @@ from ..model.energy import _normal, _static_residual
 from ..model.kinematics import _heading, _point, _tip_pose_jit
 from ..model.segment import Segment
 from ..planning.problem import PlanningProblem
-from ..statics.solve import StaticsStatus, _arc_modes, _stability
+from ..statics.kernel import _arc_modes, _stability
+from ..statics.status import StaticsStatus
 
 STABILITY_MARGIN = 1e-2  # smallest reduced-Hessian eigenvalue kept, in EI / L (dimensionless)
 
@@ -484,7 +485,7 @@ def _follow_all(segment, rows, obstacles, q0, n_check, span):
     step from the previous step's shape (one batched call a step): the shapes (P, K + 1, ...),
     whether every step solved, was stable and moved the backbone by at most 0.1 ``span``, and
     the last step's solutions."""
-    from ..trajectory.schedule import _deviations, _follow
+    from ..trajectory.executability import _deviations, _follow
 
     qs, ok = [np.stack([q0] * len(rows))], np.ones(len(rows), bool)
     sols = []
@@ -537,7 +538,7 @@ def planted_trajectory(
     misses (the arm meets the circle on the other side, or takes another branch).
     """
     from .._core.tolerances import Tolerances
-    from ..trajectory.schedule import _deviation
+    from ..trajectory.executability import _deviation
 
     shape = body.force_shape(segment)
     span = float(body.length_scale(segment))  # the arm's rest length [m]

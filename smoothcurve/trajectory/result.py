@@ -1,0 +1,273 @@
+"""The outcome of a trajectory: its status, the forward statics along it, the summary and
+the JSON."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import numpy as np
+
+from ..planning.problem import PlanningProblem, PlanStatus
+from ..planning.result import PlanResult
+from ..statics.describe import body_json, contact_json, module_rows
+
+
+class TrajectoryStatus(enum.IntEnum):
+    """Status of a trajectory (and of one start's schedule)."""
+
+    SOLVED = 0
+    NOT_REACHED = 1
+    NOT_EXECUTABLE = 2
+    RATE_LIMIT = 3
+    PENETRATION = 4
+    NOT_IN_EQUILIBRIUM = 5
+    CONTACT_INVALID = 6
+    NONFINITE = 7
+    NOT_RUN = 8
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    TrajectoryStatus.SOLVED: "solved: an executable schedule of equilibria reaches the target",
+    TrajectoryStatus.NOT_REACHED: "every step is a feasible equilibrium, but the last step misses "
+    "the target beyond tolerance",
+    TrajectoryStatus.NOT_EXECUTABLE: "the schedule holds in the model, but the forward statics "
+    "does not follow it (see the verification's first failing step)",
+    TrajectoryStatus.RATE_LIMIT: "a step changes an actuator force by more than max_force_step",
+    TrajectoryStatus.PENETRATION: "a step's backbone penetrates an obstacle on the dense check",
+    TrajectoryStatus.NOT_IN_EQUILIBRIUM: "a step's equilibrium residual is above tolerance",
+    TrajectoryStatus.CONTACT_INVALID: "a step's contact force does not sit on its obstacle, "
+    "pulls, or acts off the obstacle's normal",
+    TrajectoryStatus.NONFINITE: "the solve produced NaN or infinity",
+    TrajectoryStatus.NOT_RUN: "not solved: an earlier group of schedules held an executable one, "
+    "so this start was not needed",
+}
+
+
+_FROM_PLAN = {
+    PlanStatus.PENETRATION: TrajectoryStatus.PENETRATION,
+    PlanStatus.NOT_IN_EQUILIBRIUM: TrajectoryStatus.NOT_IN_EQUILIBRIUM,
+    PlanStatus.CONTACT_INVALID: TrajectoryStatus.CONTACT_INVALID,
+    PlanStatus.NONFINITE: TrajectoryStatus.NONFINITE,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryVerification:
+    """The forward statics along a schedule (model.md §10).
+
+    Step k >= 1 is solved from step k - 1's planned shape with step k's forces
+    (:func:`solve_statics` with ``q0``). Arrays have one entry per step k = 1..K.
+
+    Attributes:
+        deviation: the largest distance [m] between the statics' backbone and the planned one
+            (BACKBONE_SAMPLES points per module).
+        stable: the statics solved and found a stable equilibrium.
+        statics_status: the :class:`StaticsStatus` names.
+        tolerance: the largest deviation allowed [m] (``Tolerances.verify_position`` x the
+            arm's rest length).
+        executable: every step lands on its planned shape and is stable.
+        first_failure: the first failing step k (1-based like the steps), or None.
+        failure: "jumped" (the statics lands elsewhere: snap-through or another branch),
+            "unstable" (it stays, but the equilibrium is not stable), "statics failed", or "".
+    """
+
+    deviation: np.ndarray
+    stable: np.ndarray
+    statics_status: list
+    tolerance: float
+    executable: bool
+    first_failure: int | None
+    failure: str
+
+    @property
+    def max_deviation(self) -> float:
+        return float(np.max(self.deviation)) if self.deviation.size else 0.0
+
+    @property
+    def reason(self) -> str:
+        if self.executable:
+            return ""
+        k = self.first_failure
+        if self.failure == "jumped":
+            return (
+                f"step {k}: the forward statics from step {k - 1}'s shape lands "
+                f"{self.deviation[k - 1]:.3g} m from the planned shape (beyond "
+                f"{self.tolerance:.1g} m): it jumps (snap-through or another branch)"
+            )
+        if self.failure == "unstable":
+            return f"step {k}: the planned shape is not a stable equilibrium"
+        return f"step {k}: the forward statics fails ({self.statics_status[k - 1]})"
+
+    def to_dict(self) -> dict:
+        return {
+            "executable": bool(self.executable),
+            "first_failure": self.first_failure,
+            "failure": self.failure,
+            "reason": self.reason,
+            "max_deviation": self.max_deviation,
+            "tolerance": self.tolerance,
+            "deviation": [float(v) for v in self.deviation],
+            "stable": [bool(v) for v in self.stable],
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryResult:
+    """The outcome of :func:`plan_trajectory`. Step 0 is the start; arrays have K + 1 rows.
+
+    Attributes:
+        problem: the :class:`PlanningProblem` (its target is the last step's).
+        status: the :class:`TrajectoryStatus`: SOLVED only when the schedule is executable.
+        forces: (K + 1, 2) or (K + 1, M, 2) actuator forces [N].
+        q: (K + 1, n + 1) or (K + 1, M, n + 1) shapes.
+        contacts: per step, a list of :class:`Contact` (module, sigma, force [N], obstacle).
+        tip_pose: (K + 1, 3) tip poses [m, m, rad].
+        position_error, heading_error: the last step's tip error [m], [rad].
+        max_force_step: the rate limit [N per actuator per step], or None.
+        verification: the :class:`TrajectoryVerification` of the schedule, or None when no
+            schedule held in the model.
+        plan: the :class:`PlanResult` of the target that the schedules were drawn towards
+            (its ``n_starts`` says how many starts it ran: see ``plan_result`` of
+            :func:`plan_trajectory`).
+        starts: per start: ``status`` (TrajectoryStatus codes), ``first_failure`` (the
+            failing step, 0 when none), ``smoothness`` (squared steps of q, summed).
+        n_starts, n_solved: schedules (each path twice), and those holding in the model.
+        n_run: schedules solved (all of them, unless ``stop_early`` skipped the rest, whose
+            status is NOT_RUN).
+        n_checked: schedules checked with the statics. best: the start returned.
+        compile_s, solve_s, verify_s: seconds (the plan's included in compile_s and solve_s).
+    """
+
+    problem: PlanningProblem
+    status: TrajectoryStatus
+    forces: np.ndarray
+    q: np.ndarray
+    contacts: list
+    tip_pose: np.ndarray
+    position_error: float
+    heading_error: float
+    max_force_step: float | None
+    verification: TrajectoryVerification | None
+    plan: PlanResult
+    starts: dict
+    n_starts: int
+    n_solved: int
+    n_checked: int
+    n_run: int
+    best: int
+    compile_s: float
+    solve_s: float
+    verify_s: float
+
+    @property
+    def n_steps(self) -> int:
+        return self.forces.shape[0] - 1
+
+    @property
+    def first_failure(self) -> int | None:
+        """The first failing step of the returned schedule (None when none fails)."""
+        if self.verification is not None and not self.verification.executable:
+            return self.verification.first_failure
+        k = int(self.starts["first_failure"][self.best])
+        return k if k > 0 and self.status != TrajectoryStatus.SOLVED else None
+
+    @property
+    def message(self) -> str:
+        msg = self.status.message
+        if self.status == TrajectoryStatus.NOT_EXECUTABLE and self.verification is not None:
+            return f"{msg}: {self.verification.reason}"
+        k = self.first_failure
+        return msg if k is None else f"{msg} (step {k})"
+
+    def times(self, dwell_s: float = 1.0) -> np.ndarray:
+        """The time [s] at each step, ``dwell_s`` per step (step 0 at 0 s)."""
+        return np.arange(self.n_steps + 1) * float(dwell_s)
+
+    def summary(self) -> str:
+        lines = [
+            f"status: {self.status.name.lower()} ({self.message})",
+            f"steps: {self.n_steps}"
+            + (
+                ""
+                if self.max_force_step is None
+                else f", at most {self.max_force_step:g} N per actuator a step"
+            ),
+            f"starts: {self.n_solved} of {self.n_run} solved hold in the model "
+            f"({self.n_starts} in all), {self.n_checked} checked with the statics",
+            f"last step tip pose: [{self.tip_pose[-1, 0]:.6f} m, {self.tip_pose[-1, 1]:.6f} m, "
+            f"{self.tip_pose[-1, 2]:.6f} rad]",
+            f"tip error: position {self.position_error:.3e} m, "
+            f"heading {self.heading_error:.3e} rad",
+        ]
+        v = self.verification
+        if v is not None:
+            lines.append(
+                "verified by forward statics: "
+                + ("executable" if v.executable else f"not executable: {v.reason}")
+                + f" (largest deviation {v.max_deviation:.1e} m)"
+            )
+        lines.append(
+            f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s, "
+            f"verify {self.verify_s:.2f} s"
+        )
+        return "\n".join(lines)
+
+    def to_dict(self, dwell_s: float | None = None) -> dict:
+        seg = self.problem.segment
+        steps = []
+        for k in range(self.n_steps + 1):
+            Q, F, tips = module_rows(seg, self.q[k], self.forces[k])
+            steps.append(
+                {
+                    "step": k,
+                    **({} if dwell_s is None else {"time_s": k * float(dwell_s)}),
+                    "modules": [
+                        {
+                            "q": [float(v) for v in Q[j]],
+                            "forces": {"N_a1": float(F[j, 0]), "N_a2": float(F[j, 1])},
+                            "tip_pose": [float(v) for v in tips[j]],
+                        }
+                        for j in range(Q.shape[0])
+                    ],
+                    "contacts": [
+                        contact_json(seg, c.s, c.force, c.obstacle) for c in self.contacts[k]
+                    ],
+                    "tip_pose": [float(v) for v in self.tip_pose[k]],
+                }
+            )
+        v = self.verification
+        return {
+            "status": self.status.name.lower(),
+            "message": self.message,
+            **body_json(seg),
+            "target": [float(v) for v in self.problem.target],
+            "obstacles": self.problem.obstacles.to_json(),
+            "tip_error": {"position": self.position_error, "heading": self.heading_error},
+            "max_force_step": self.max_force_step,
+            "starts": {
+                "total": self.n_starts,
+                "run": self.n_run,
+                "solved": self.n_solved,
+                "checked": self.n_checked,
+                "status": [TrajectoryStatus(int(s)).name.lower() for s in self.starts["status"]],
+            },
+            "timing": {
+                "compile_s": self.compile_s,
+                "solve_s": self.solve_s,
+                "verify_s": self.verify_s,
+            },
+            "verification": {
+                "executable": False,
+                "first_failure": self.first_failure,
+                "max_deviation": None,
+                "reason": "not run: no schedule holds in the model",
+            }
+            if v is None
+            else v.to_dict(),
+            "steps": steps,
+        }
