@@ -35,7 +35,7 @@ from _machine import cpu_model
 
 import smoothcurve as sc
 from smoothcurve.model import analytic
-from smoothcurve.model.kinematics import _tip_jacobian, _tip_pose
+from smoothcurve.model.kinematics import _tip_jacobian, tip_pose_unchecked
 
 N_MODES = 3
 CHUNK = 8192
@@ -49,7 +49,7 @@ NOTES = """
 Notes:
 - (d) is XLA's own float64 sin and cos. The fused kernel does not use them: it evaluates sin
   and cos together from one shared range reduction and fdlibm's polynomials, in plain
-  arithmetic that XLA vectorises and fuses (within 2 ulp of libm; `smoothcurve._core.trig._sincos`).
+  arithmetic that XLA vectorises and fuses (within 2 ulp of libm; `smoothcurve._core.trig.sincos`).
   (d') times that shared sin/cos alone on the same headings; it is why (b) can beat (d).
 - (e) bounds every method from below: at 1e6 the 120 MB of results land in fresh pages.
 - "chunked" maps the same vmapped kernel over slices of 8192 configurations, so the
@@ -88,7 +88,7 @@ def methods(seg: sc.Segment):
     """The jitted JAX methods, each a function of the batch of configurations (N, n+1)."""
 
     def autodiff(q):
-        return _tip_pose(seg, q), _tip_jacobian(seg, q)
+        return tip_pose_unchecked(seg, q), _tip_jacobian(seg, q)
 
     def fused(q):
         return analytic.tip_pose_and_jacobian(seg, q)
@@ -106,7 +106,7 @@ def floors():
     return {
         FLOOR: jax.jit(lambda phi: jnp.sum(jnp.sin(phi), axis=1) + jnp.sum(jnp.cos(phi), axis=1)),
         "(d') the fused kernel's shared sin/cos": jax.jit(
-            lambda phi: sum(jnp.sum(v, axis=1) for v in analytic._sincos(phi))
+            lambda phi: sum(jnp.sum(v, axis=1) for v in analytic.sincos(phi))
         ),
     }
 

@@ -24,7 +24,12 @@ from _machine import machine, write_result
 from planning_suite import load_or_build
 
 import smoothcurve as sc
-from smoothcurve.planning.formulation import _bounds, _equalities, _inequalities, _residual
+from smoothcurve.planning.formulation import (
+    equalities,
+    inequalities,
+    plan_residual,
+    variable_bounds,
+)
 from smoothcurve.planning.plan import Tolerances
 from smoothcurve.planning.solve import PLAN_OPTIONS, _plan_batch_jit
 from smoothcurve.planning.starts import _initial_guesses, _random_starts
@@ -89,10 +94,10 @@ def main():
         lines.append(f"| {k} | {ms:.2f} |")
 
     stage = (problem, {"heuristics": jnp.asarray(1.0)})
-    lower, upper = _bounds(problem, True, 1.0)
+    lower, upper = variable_bounds(problem, True, 1.0)
 
     def lm_residual(z):
-        pieces = [_residual(z, stage), _equalities(z, stage), _inequalities(z, stage)]
+        pieces = [plan_residual(z, stage), equalities(z, stage), inequalities(z, stage)]
         return jnp.concatenate([*pieces, lower - z, z - upper])
 
     z0s = _initial_guesses(problem, jax.random.key(0), n, True)

@@ -46,16 +46,16 @@ from scipy.optimize import Bounds, minimize
 import smoothcurve as sc
 from smoothcurve.model import body
 from smoothcurve.model.basis import bending_weights, gauss_legendre01, heading_basis
-from smoothcurve.planning.assess import _assess
+from smoothcurve.planning.assess import assess_candidate
 from smoothcurve.planning.formulation import (
-    _bounds,
-    _equalities,
-    _inequalities,
-    _residual,
     check_panels,
+    equalities,
+    inequalities,
+    plan_residual,
+    variable_bounds,
 )
 from smoothcurve.planning.plan import PlanStatus, Tolerances
-from smoothcurve.planning.solve import _STAGES
+from smoothcurve.planning.solve import STAGES
 from smoothcurve.planning.starts import _initial_guesses
 
 HERE = Path(__file__).parent
@@ -75,27 +75,27 @@ SolLike = namedtuple("SolLike", "x stats result")
 
 
 def _obj(z, p):
-    r = _residual(z, p)
+    r = plan_residual(z, p)
     return jnp.dot(r, r)
 
 
 def _neg_ineq(z, p):
-    return -_inequalities(z, p)
+    return -inequalities(z, p)
 
 
 obj_jit = jax.jit(_obj)
 grad_jit = jax.jit(jax.jacfwd(_obj))
-eq_jit = jax.jit(_equalities)
-eq_jac_jit = jax.jit(jax.jacfwd(_equalities))
+eq_jit = jax.jit(equalities)
+eq_jac_jit = jax.jit(jax.jacfwd(equalities))
 ineq_jit = jax.jit(_neg_ineq)
 ineq_jac_jit = jax.jit(jax.jacfwd(_neg_ineq))
-residual_jit = jax.jit(_residual)
+residual_jit = jax.jit(plan_residual)
 
 
 @jax.jit
 def assess_status(problem, x, objective, result, steps):
     """The planner's own check of one candidate (objective is |r|^2 / 2, as the planner's)."""
-    return _assess(problem, SolLike(x, Stats(objective, steps), result), TOL)["status"]
+    return assess_candidate(problem, SolLike(x, Stats(objective, steps), result), TOL)["status"]
 
 
 def params(problem, h):
@@ -114,8 +114,8 @@ def judge(problem, z, p_final, result, steps) -> int:
 def slsqp_start(problem, z0, exact: bool):
     z = np.asarray(z0, dtype=float)
     result, steps = 0, 0
-    for h, y_max in _STAGES:
-        lo, hi = (np.asarray(b) for b in _bounds(problem, True, y_max))
+    for h, y_max in STAGES:
+        lo, hi = (np.asarray(b) for b in variable_bounds(problem, True, y_max))
         z = np.clip(z, lo, hi)
         p = params(problem, h)
         eq = {"type": "eq", "fun": lambda x, p=p: np.asarray(eq_jit(x, p))}
@@ -333,8 +333,8 @@ class CasadiModel:
     def start(self, problem, z0):
         z = np.asarray(z0, dtype=float)
         result, steps = 0, 0
-        for h, y_max in _STAGES:
-            lo, hi = (np.asarray(b) for b in _bounds(problem, True, y_max))
+        for h, y_max in STAGES:
+            lo, hi = (np.asarray(b) for b in variable_bounds(problem, True, y_max))
             z = np.clip(z, lo, hi)
             sol = self.solver(
                 x0=z, p=self.parameters(problem, h), lbx=lo, ubx=hi, lbg=self.lbg, ubg=self.ubg
@@ -343,7 +343,7 @@ class CasadiModel:
             z = np.asarray(sol["x"]).ravel()
             result = 0 if st.get("success", False) else 1
             steps += int(st.get("iter_count", 0))
-        return z, params(problem, _STAGES[-1][0]), result, steps
+        return z, params(problem, STAGES[-1][0]), result, steps
 
 
 def check_casadi(model: CasadiModel, problem, rng) -> float:

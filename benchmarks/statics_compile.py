@@ -29,7 +29,8 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import numpy as np
 import smoothcurve as sc
-from smoothcurve import _statics as st
+from smoothcurve.statics import kernel as st_kernel
+from smoothcurve.statics import solve as st
 from smoothcurve._core.jit import COMPILER_OPTIONS, QUICK_OPTIONS
 case, options = sys.argv[1], sys.argv[2]
 q0 = None
@@ -49,11 +50,11 @@ else:
     seg = sc.Arm.uniform(sc.Segment(EI=1.0, k_axial=900.0, L0=1 / 3, d=0.05), 3)
     forces = np.array([[0.0, 20.0], [30.0, 5.0], [0.0, 40.0]])
     obstacles, loads = [sc.Circle((0.5, 0.3), 0.1)], None
-args = st._check_inputs(seg, forces, obstacles, loads, q0, 40)
+args = st.check_inputs(seg, forces, obstacles, loads, q0, 40)
 seg = jax.tree.map(lambda v: jnp.asarray(v, dtype=float), seg)
 args = (seg, args[0], *jax.tree.map(lambda v: jnp.asarray(v, dtype=float), args[1:]))
 opts = COMPILER_OPTIONS if options == "full" else QUICK_OPTIONS
-f = jax.jit(st._statics_kernel, static_argnums=6, compiler_options=opts)
+f = jax.jit(st_kernel.statics_kernel, static_argnums=6, compiler_options=opts)
 t0 = time.perf_counter()
 lowered = f.trace(*args, 40).lower()
 t1 = time.perf_counter()

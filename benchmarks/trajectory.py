@@ -59,9 +59,9 @@ import smoothcurve as sc
 from smoothcurve._core.tolerances import Tolerances
 from smoothcurve.contact.shapes import min_gap
 from smoothcurve.model import body
-from smoothcurve.planning.formulation import _bounds, _physical
+from smoothcurve.planning.formulation import to_physical, variable_bounds
 from smoothcurve.planning.plan import PlanStatus
-from smoothcurve.planning.solve import _STAGES, _release_floating
+from smoothcurve.planning.solve import STAGES, release_floating
 from smoothcurve.testing.scenarios import planted_suite, planted_trajectories
 from smoothcurve.trajectory.executability import _start_state, check_executable, naive_ramp
 from smoothcurve.trajectory.schedule import _references
@@ -110,15 +110,15 @@ def targets_of(suite, modules, n, steps, rate, seed):
 # --- IPOPT on the same transcription ------------------------------------------------------------
 
 _predicted_jit = jax.jit(_predicted)
-_release_jit = jax.jit(_release_floating)
-_physical_jit = jax.jit(_physical)
+_release_jit = jax.jit(release_floating)
+_physical_jit = jax.jit(to_physical)
 WITNESS_ROUNDS = 4  # IPOPT solves per stage at most, each adding the gap minimum as a witness
 TOL = Tolerances()
 
 
 @jax.jit
 def _min_gap_jit(problem, z):
-    _, q, _, _ = _physical(problem, z)
+    _, q, _, _ = to_physical(problem, z)
     return min_gap(problem.segment, q, problem.obstacles, TOL.dense_points)
 
 
@@ -182,8 +182,8 @@ class IpoptSteps:
                                 [ref["track"][k], final]])  # fmt: skip
             result, steps = 0, 0
             witness = np.full(WITNESS_ROUNDS, self._gap_minimum(problem, x)[1])
-            for h, y_max in _STAGES:
-                lo, hi = (np.array(b) for b in _bounds(problem, True, y_max))
+            for h, y_max in STAGES:
+                lo, hi = (np.array(b) for b in variable_bounds(problem, True, y_max))
                 lo[:a], hi[:a] = lo_u, hi_u
                 for w in range(WITNESS_ROUNDS):  # add the gap minimum as a witness, re-solve
                     p = np.concatenate([model.parameters(problem, h * final), witness, r])

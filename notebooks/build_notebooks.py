@@ -261,14 +261,14 @@ assert max(max(v) for v in ad.values()) < 1e-12 and max(max(v) for v in fd.value
 ("md", """## Where finite differences lose accuracy
 Central differences have a truncation error ~h² and a rounding error ~ε/h: the error against
 the exact (autodiff) derivative is smallest near h ≈ ε^(1/3) ≈ 6e-6 and grows on either side."""),
-("code", """from smoothcurve.model.kinematics import _tip_pose
+("code", """from smoothcurve.model.kinematics import tip_pose_unchecked
 
 q = jnp.array([1.2, -0.7, 0.4, 1.1])
-exact = np.asarray(jax.jacfwd(lambda q: _tip_pose(seg, q))(q))
+exact = np.asarray(jax.jacfwd(lambda q: tip_pose_unchecked(seg, q))(q))
 steps = np.logspace(-12, -1, 45)
 errs = []
 for h in steps:
-    cols = [(np.asarray(_tip_pose(seg, q.at[k].add(h))) - np.asarray(_tip_pose(seg, q.at[k].add(-h)))) / (2 * h)
+    cols = [(np.asarray(tip_pose_unchecked(seg, q.at[k].add(h))) - np.asarray(tip_pose_unchecked(seg, q.at[k].add(-h)))) / (2 * h)
             for k in range(4)]
     errs.append(np.max(np.abs(np.stack(cols, axis=1) - exact)))
 errs = np.array(errs)
@@ -288,7 +288,7 @@ central differences, or let `jax.test_util.check_grads` do it (it raises on a mi
 ("code", """target = jnp.array([0.6, 0.5, 1.0])
 
 def my_cost(q):
-    e = _tip_pose(seg, q) - target
+    e = tip_pose_unchecked(seg, q) - target
     return jnp.sum(e**2) + 1e-3 * sc.potential_energy(seg, q)
 
 q = jnp.array([0.9, 0.2, -0.1, 1.05])

@@ -50,7 +50,7 @@ _EXPORTS = {
     "PlanResult": ("planning.result", "PlanResult"),
     "plan_jacobian": ("planning.sensitivity", "plan_jacobian"),
     "Segment": ("model.segment", "Segment"),
-    "RESULTS": ("solver", "RESULTS"),
+    "RESULTS": ("_core.results", "RESULTS"),
     "Multipliers": ("solver", "Multipliers"),
     "Solution": ("solver", "Solution"),
     "SolverOptions": ("solver", "SolverOptions"),

@@ -10,7 +10,7 @@ from matplotlib.patches import Polygon as MplPolygon
 
 from ._core.jit import jit
 from .contact import adapted as _adapted
-from .contact.shapes import _size, gaps
+from .contact.shapes import gaps, obstacle_size
 from .model import body
 
 _points = jit(body.points)
@@ -62,7 +62,7 @@ def _outline(obstacles, k, n=240):
     c = np.asarray(obstacles.centers[k])
     u = np.linspace(0.0, 2.0 * np.pi, n)
     rays = np.stack([np.cos(u), np.sin(u)], axis=1)
-    lo, hi = np.zeros(n), np.full(n, float(_size(obstacles)[k]) * 1.01 + 1e-12)
+    lo, hi = np.zeros(n), np.full(n, float(obstacle_size(obstacles)[k]) * 1.01 + 1e-12)
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         out = np.asarray(_gaps_at(obstacles, jnp.asarray(c + mid[:, None] * rays)))[:, k] > 0.0

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from smoothcurve import heading, point
-from smoothcurve.model.energy import _static_residual
+from smoothcurve.model.energy import static_residual
 
 
 @functools.partial(jax.jit, static_argnames="iters")
@@ -21,7 +21,7 @@ def _newton(seg, q, scale, forces, cs, cf, ls, lf, iters):
     segment and the loads are arguments, not captured constants), so new values reuse it."""
 
     def res(q):
-        return _static_residual(seg, q, scale * forces, cs, scale * cf, ls, scale * lf)
+        return static_residual(seg, q, scale * forces, cs, scale * cf, ls, scale * lf)
 
     def body(_, q):
         r = res(q)
@@ -29,7 +29,7 @@ def _newton(seg, q, scale, forces, cs, cf, ls, lf, iters):
         return q - dq
 
     q = jax.lax.fori_loop(0, iters, body, q)
-    return q, _static_residual(seg, q, forces, cs, cf, ls, lf)
+    return q, static_residual(seg, q, forces, cs, cf, ls, lf)
 
 
 def newton_static(seg, forces, q0, loads=None, contacts=None, steps=1, iters=60, tol=1e-13):
@@ -82,7 +82,7 @@ def programs_built():
     Programs that an earlier test asked :func:`smoothcurve._compile.cache.prefetch` for (a plan that
     was not solved leaves its verification's statics building) are waited for first: their
     compile, on a background thread, is not the block's."""
-    from jax._src import dispatch, monitoring
+    from jax import monitoring
 
     from smoothcurve._compile import cache as _cache
 
@@ -90,7 +90,7 @@ def programs_built():
     built = {"xla": [], "package": []}
 
     def on_compile(event, duration, **kwargs):
-        if event == dispatch.BACKEND_COMPILE_EVENT:
+        if event == "/jax/core/compile/backend_compile_duration":
             built["xla"].append(kwargs.get("fun_name"))
 
     def on_build(name, seconds, how):

@@ -15,7 +15,13 @@ from scipy.integrate import quad
 import smoothcurve as sc
 from smoothcurve.model import analytic as an
 from smoothcurve.model.energy import _potential_energy
-from smoothcurve.model.kinematics import _heading, _point, _point_jacobian, _tip_jacobian, _tip_pose
+from smoothcurve.model.kinematics import (
+    _point_jacobian,
+    _tip_jacobian,
+    heading_unchecked,
+    point_unchecked,
+    tip_pose_unchecked,
+)
 
 SIGMAS = np.array([0.0, 0.13, 0.5, 0.77, 1.0])
 SEG_PARAMS = dict(EI=0.7, k_axial=250.0, L0=0.8)
@@ -38,22 +44,22 @@ def test_sincos_matches_libm():
     rng = np.random.default_rng(0)
     near_multiples = np.arange(-4000, 4001) * (np.pi / 2) + rng.uniform(-1e-9, 1e-9, 8001)
     for x in (rng.uniform(-10, 10, 10**5), rng.uniform(-1e6, 1e6, 10**5), near_multiples):
-        s, c = jax.jit(an._sincos)(x)
+        s, c = jax.jit(an.sincos)(x)
         # libm is correctly rounded here; the fdlibm kernels stay within 2 ulp of 1.
         np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=4.5e-16)
         np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
     # Up to 2^49 the three-part reduction still holds to about 1e-15.
     x = rng.uniform(-(2.0**49), 2.0**49, 10**4)
-    s, c = jax.jit(an._sincos)(x)
+    s, c = jax.jit(an.sincos)(x)
     np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=2e-15)
     np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=2e-15)
     # Where the reduction cannot hold, it says so.
-    s, c = jax.jit(an._sincos)(np.array([1e20, -1e300]))
+    s, c = jax.jit(an.sincos)(np.array([1e20, -1e300]))
     assert np.all(np.isnan(s)) and np.all(np.isnan(c))
     # Its custom JVP is (cos, -sin) (jitted: one program each, not one per operation).
     x = np.float64(0.7)
-    ds = jax.jit(jax.grad(lambda x: an._sincos(x)[0]))(x)
-    dc = jax.jit(jax.grad(lambda x: an._sincos(x)[1]))(x)
+    ds = jax.jit(jax.grad(lambda x: an.sincos(x)[0]))(x)
+    dc = jax.jit(jax.grad(lambda x: an.sincos(x)[1]))(x)
     assert ds == pytest.approx(np.cos(0.7), abs=2.3e-16)
     assert dc == pytest.approx(-np.sin(0.7), abs=2.3e-16)
 
@@ -70,13 +76,13 @@ def _grid(seg, qs, sigmas):
         return {
             "dphi_dalpha": (
                 an._dheading_dalpha(seg, q, sigma),
-                jax.grad(_heading, argnums=1)(seg, q, sigma)[:-1],
+                jax.grad(heading_unchecked, argnums=1)(seg, q, sigma)[:-1],
             ),
             "dphi_dL_fixed_s": (
                 an._dheading_dL(seg, q, sigma),
-                jax.grad(lambda q: _heading(seg, q, s / q[-1]))(q)[-1],
+                jax.grad(lambda q: heading_unchecked(seg, q, s / q[-1]))(q)[-1],
             ),
-            "dphi_dL_fixed_sigma": (0.0, jax.grad(_heading, argnums=1)(seg, q, sigma)[-1]),
+            "dphi_dL_fixed_sigma": (0.0, jax.grad(heading_unchecked, argnums=1)(seg, q, sigma)[-1]),
             "point_jacobian": (
                 an._point_jacobian_analytic(seg, q, sigma),
                 _point_jacobian(seg, q, sigma),
@@ -85,7 +91,7 @@ def _grid(seg, qs, sigmas):
                 an._dpoint_dalpha(seg, q, sigma),
                 _point_jacobian(seg, q, sigma)[:, :-1],
             ),
-            "dpoint_dL": (an._dpoint_dL(seg, q, sigma), _point(seg, q, sigma) / q[-1]),
+            "dpoint_dL": (an._dpoint_dL(seg, q, sigma), point_unchecked(seg, q, sigma) / q[-1]),
         }
 
     def per_q(q):
@@ -93,7 +99,7 @@ def _grid(seg, qs, sigmas):
         lag = lambda q: -_potential_energy(seg, q)  # noqa: E731
         return {
             "tip_jacobian": (an._tip_jacobian_analytic(seg, q), _tip_jacobian(seg, q)),
-            "fused_pose": (pose, _tip_pose(seg, q)),
+            "fused_pose": (pose, tip_pose_unchecked(seg, q)),
             "fused_jacobian": (jac, _tip_jacobian(seg, q)),
             "dlagrangian_dq": (an._dlagrangian_dq(seg, q), jax.grad(lag)(q)),
             "lagrangian_hessian": (an._lagrangian_hessian(seg, q), jax.hessian(lag)(q)),

@@ -39,7 +39,7 @@ def _formulation(z, params):
     """The residual, equality and inequality rows of each start z (k, n_z)."""
     return tuple(
         jax.vmap(lambda zi, fn=fn: fn(zi, params))(z)
-        for fn in (_rows._residual, _rows._equalities, _rows._inequalities)
+        for fn in (_rows.plan_residual, _rows.equalities, _rows.inequalities)
     )
 
 
@@ -63,7 +63,7 @@ def test_arm_starts_share_the_tip_heading_evenly_and_unevenly_with_the_same_sum(
         arm, jnp.array([-0.4, 0.5, 3.0]), [sc.Circle((0.3, 0.4), 0.1)]
     )
     z = np.asarray(_random_starts(problem, jax.random.key(2), 400, True))
-    _, _, _, _, alpha = _rows._unpack(problem, z.T)
+    _, _, _, _, alpha = _rows.unpack(problem, z.T)
     a1 = alpha.reshape(3, 3, -1)[:, 0, :]  # (module, start): each module's alpha_1
     share = 3.0 / 3  # target heading / M
     # every start's heading (the sum of the alpha_1) is within 3 x 0.1 of the target's

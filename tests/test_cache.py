@@ -430,7 +430,7 @@ def test_a_process_that_exits_while_a_program_is_prefetched_exits_cleanly():
 @contextlib.contextmanager
 def _compile_events():
     """The JAX trace, lowering and compile events of the block, as a list it fills."""
-    from jax._src import monitoring
+    from jax import monitoring
 
     events = []
 

@@ -15,7 +15,7 @@ import smoothcurve as sc
 from smoothcurve.cli import main
 from smoothcurve.io.config import example_path, load_problem
 from smoothcurve.io.files import atomic_path, check_writable, write_text
-from smoothcurve.planning.solve import _chunked_vmap
+from smoothcurve.planning.solve import chunked_vmap
 
 N_STARTS = 16  # the example's compile is shared with tests/test_planning.py
 
@@ -159,7 +159,7 @@ def test_chunked_vmap_matches_vmap():
 
     full = jax.vmap(fn)(xs)
     for chunk in (1, 5, 23, 64):
-        part = jax.jit(lambda x, c=chunk: _chunked_vmap(fn, x, c))(xs)
+        part = jax.jit(lambda x, c=chunk: chunked_vmap(fn, x, c))(xs)
         for k in full:
             np.testing.assert_array_equal(np.asarray(part[k]), np.asarray(full[k]))
 

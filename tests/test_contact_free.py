@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import smoothcurve as sc
-from smoothcurve.contact.shapes import _min_gap_jit, gaps, min_gap
+from smoothcurve.contact.shapes import gaps, min_gap, min_gap_jit
 from smoothcurve.model import body
 from smoothcurve.planning.formulation import check_panels
 
@@ -64,7 +64,7 @@ def test_contact_free_plan_clears_the_obstacles():
     res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False, model="global")
     assert res.status in FREE, res.status
     assert res.contacts == [] and not res.contact_enabled
-    gap = float(_min_gap_jit(seg, jnp.asarray(res.q), problem.obstacles, 1001)[0])
+    gap = float(min_gap_jit(seg, jnp.asarray(res.q), problem.obstacles, 1001)[0])
     assert gap >= -1e-9 * L0
     # no start penetrates either: each converged start is held off by the witness rows
     assert np.all(res.starts["status"] != sc.PlanStatus.PENETRATION)
@@ -92,7 +92,7 @@ def test_when_every_arc_to_the_target_penetrates_the_answer_still_clears():
     res = sc.plan(problem, jax.random.key(0), N_STARTS, contact=False, verify=False, model="global")
     assert all(sc.PlanStatus(int(s)) in FREE for s in res.starts["status"])
     assert res.status == sc.PlanStatus.NOT_REACHED
-    gap = float(_min_gap_jit(problem.segment, jnp.asarray(res.q), problem.obstacles, 5001)[0])
+    gap = float(min_gap_jit(problem.segment, jnp.asarray(res.q), problem.obstacles, 5001)[0])
     assert gap >= -1e-9
     assert res.position_error > 0.1  # honestly not reached: the target needs the post
     assert np.max(res.forces) > 10.0  # and not simply the unpressurised rest shape

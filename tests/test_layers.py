@@ -11,10 +11,26 @@ import functools
 import sys
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "smoothcurve"
 MAX_FLOORS = 10
+# the layers, lowest first: a module imports only from its own layer or a lower one
+RANK = {
+    "_core": 0,
+    "reference": 0,
+    "_compile": 1,
+    "solver": 1,
+    "model": 2,
+    "contact": 3,
+    "statics": 4,
+    "planning": 5,
+    "trajectory": 6,
+    "io": 7,
+    "actuators": 7,
+    "jobs": 8,
+    "testing": 8,
+    "plotting": 8,
+    "cli": 9,
+}
 
 
 def module_name(path: Path) -> str:
@@ -110,6 +126,34 @@ def floors(graph) -> dict[str, int]:
     return {m: floor(m) for m in graph}
 
 
+def layer(module: str) -> str:
+    """The layer of a package module: its subpackage, or its own name at the top level."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def layer_edges(graph) -> dict[str, set[str]]:
+    """Layer -> the other layers its modules import (the top-level ``__init__`` left out)."""
+    out = {}
+    for m, targets in graph.items():
+        if m == "smoothcurve":
+            continue
+        here = out.setdefault(layer(m), set())
+        here |= {layer(t) for t in targets if t != "smoothcurve" and layer(t) != layer(m)}
+    return out
+
+
+def upward_imports(graph) -> list[tuple[str, str]]:
+    """(importer, imported) pairs where a lower layer imports a higher one."""
+    return [
+        (m, t)
+        for m, targets in graph.items()
+        if m != "smoothcurve"
+        for t in targets
+        if t != "smoothcurve" and RANK[layer(t)] > RANK[layer(m)]
+    ]
+
+
 def foreign_private_names() -> list[tuple[str, str, str]]:
     """(importer, module, name): an underscored name one subpackage takes from another."""
 
@@ -129,9 +173,22 @@ def test_the_package_has_no_import_circles():
     assert cycles(edges()) == []
 
 
-@pytest.mark.xfail(reason="the flat layout has 16 floors", strict=False)
-def test_the_package_has_at_most_ten_floors():
-    assert max(floors(edges()).values()) <= MAX_FLOORS
+def test_every_module_belongs_to_a_layer():
+    assert {layer(m) for m in edges() if m != "smoothcurve"} <= set(RANK)
+
+
+def test_no_layer_imports_a_higher_one():
+    assert upward_imports(edges()) == []
+
+
+def test_the_layers_stand_on_at_most_ten_floors():
+    layers = layer_edges(edges())
+    assert cycles(layers) == []
+    assert max(floors(layers).values()) <= MAX_FLOORS
+
+
+def test_no_underscored_name_crosses_a_subpackage():
+    assert foreign_private_names() == []
 
 
 def test_the_graph_tools_see_a_circle_and_a_chain():
@@ -145,6 +202,11 @@ def test_the_graph_tools_see_a_circle_and_a_chain():
 if __name__ == "__main__":
     graph = edges()
     levels = floors(graph)
+    layers = layer_edges(graph)
+    print(
+        f"layers: {len(layers)}; floors: {max(floors(layers).values())}; upward imports: "
+        f"{upward_imports(graph)}"
+    )
     print(f"modules: {len(graph)}; floors: {max(levels.values())}; circles: {cycles(graph)}")
     top = max(levels, key=levels.get)
     chain = [top]

@@ -231,9 +231,9 @@ def test_eager_jit_vmap_agree_and_shapes():
     qs = np.random.default_rng(1).uniform(-3, 3, (5, 5))
     qs[:, -1] = 1.1
     eager = np.stack([np.asarray(sc.tip_pose(seg, q)) for q in qs])
-    from smoothcurve.model.kinematics import _point_jacobian, _tip_pose
+    from smoothcurve.model.kinematics import _point_jacobian, tip_pose_unchecked
 
-    batched = jax.jit(jax.vmap(lambda q: _tip_pose(seg, q)))(qs)
+    batched = jax.jit(jax.vmap(lambda q: tip_pose_unchecked(seg, q)))(qs)
     np.testing.assert_allclose(batched, eager, rtol=1e-14, atol=1e-15)
     jac = jax.vmap(lambda q: _point_jacobian(seg, q, 0.3))(qs)
     assert jac.shape == (5, 2, 5) and jac.dtype == jnp.float64
@@ -244,13 +244,13 @@ def test_eager_jit_vmap_agree_and_shapes():
 
 
 def test_new_parameter_values_do_not_recompile():
-    from smoothcurve.model.kinematics import _tip_pose_jit
+    from smoothcurve.model.kinematics import tip_pose_unchecked_jit
 
     q = jnp.array([1.0, 0.2, 0.1, 1.0])
     sc.tip_pose(sc.Segment(EI=1.0), q)
-    size = _tip_pose_jit._cache_size()
+    size = tip_pose_unchecked_jit._cache_size()
     sc.tip_pose(sc.Segment(EI=5.0, L0=2.0, d=0.1), q)
-    assert _tip_pose_jit._cache_size() == size
+    assert tip_pose_unchecked_jit._cache_size() == size
 
 
 @pytest.mark.parametrize(

@@ -280,14 +280,14 @@ def test_plan_batch_rejects_mixed_shapes(example):
 @pytest.mark.slow
 def test_reaching_starts_touch_the_obstacle_at_the_target(example):
     """The seeded starts: tip at the target, contact at a gap minimum, forces within bounds."""
-    from smoothcurve.planning.formulation import _bounds, _physical
+    from smoothcurve.planning.formulation import to_physical, variable_bounds
     from smoothcurve.planning.starts import _random_starts, _reaching_start
 
     # each compiled once (run eagerly, each of their operations compiled a program of its own)
     starts = jax.jit(_random_starts, static_argnums=(2, 3))
     moved = jax.jit(jax.vmap(_reaching_start, in_axes=(None, 0)))
-    physical = jax.jit(_physical)
-    bounds = jax.jit(_bounds, static_argnums=1)
+    physical = jax.jit(to_physical)
+    bounds = jax.jit(variable_bounds, static_argnums=1)
     seg = example.segment
     z0 = starts(example, jax.random.key(3), 32, True)
     zs, ok = moved(example, z0)

@@ -10,8 +10,8 @@ import pytest
 import smoothcurve as sc
 from smoothcurve.contact.shapes import (
     Obstacles,
-    _min_gap_jit,
     gaps,
+    min_gap_jit,
     outward_normal,
     signed_distance,
 )
@@ -223,7 +223,7 @@ def test_the_dense_check_finds_a_thin_box_between_samples():
     seg = sc.Segment()
     q = jnp.array([0.0, 0.0, 0.0, 1.0])  # straight along x from 0 to 1
     sliver = Obstacles.from_list([sc.Box((0.50025, 0.0), (2e-4, 0.1))])  # between two samples
-    g, s, k = _min_gap_jit(seg, q, sliver, 1001)  # min_gap compiled, not op by op
+    g, s, k = min_gap_jit(seg, q, sliver, 1001)  # min_gap compiled, not op by op
     assert float(g) == pytest.approx(-1e-4, abs=1e-9)  # the backbone runs through its middle
     assert float(s) == pytest.approx(0.50025, abs=1e-4)
 

@@ -15,16 +15,16 @@ import pytest
 from helpers import contact_is_real, newton_static
 
 import smoothcurve as sc
-from smoothcurve.contact.shapes import _min_gap_jit
+from smoothcurve.contact.shapes import min_gap_jit
 from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
-from smoothcurve.planning.assess import _assess
+from smoothcurve.planning.assess import assess_candidate
 from smoothcurve.planning.result import _summarise_as
 
 N_STARTS = 16  # shares the compile of tests/test_planning.py (same problem shape)
 Stats = namedtuple("Stats", "objective outer_steps")
 SolLike = namedtuple("SolLike", "x stats result")
 # compiled once for the file (a jax.jit made per call would be a new program each time)
-_assess_jit = jax.jit(_assess, static_argnums=2)
+_assess_jit = jax.jit(assess_candidate, static_argnums=2)
 
 
 def _candidate(problem, forces, q, sigma, force, tolerances=None, assess=None):
@@ -103,14 +103,14 @@ def test_a_lambda_only_check_would_accept_the_floating_force(floating, monkeypat
     """The mutation the previous test must catch, run: with the planner's contact judge
     replaced by a lambda-only one, the same candidate is SOLVED (lambda = 0 here: the force is
     normal to the backbone, n_out along its tangent), so the previous test fails on it."""
-    from smoothcurve.planning import assess as _assess
+    from smoothcurve.planning import assess as assess_module
 
     problem, forces, q = floating
     real, _ = _candidate(problem, forces, q, 0.5, 3.0)
     assert real == sc.PlanStatus.CONTACT_INVALID
-    monkeypatch.setattr(_assess, "_judge_contacts", _lambda_only_judge)
+    monkeypatch.setattr(assess_module, "_judge_contacts", _lambda_only_judge)
     # a new function, so that no cached trace of the real judge is reused
-    mutated = jax.jit(lambda p, s, t: _assess._assess(p, s, t), static_argnums=2)
+    mutated = jax.jit(lambda p, s, t: assess_module.assess_candidate(p, s, t), static_argnums=2)
     status, out = _candidate(problem, forces, q, 0.5, 3.0, assess=mutated)
     assert abs(float(out["contact_gap"][0]) - 1.5) < 1e-9  # the same floating force...
     assert status == sc.PlanStatus.SOLVED  # ...accepted by the lambda-only check
@@ -333,7 +333,7 @@ def test_exact_check_finds_penetration_between_samples():
     fine = np.asarray(sc.backbone(seg, q, 200_001))
     truth = (np.linalg.norm(fine - centre, axis=1) - radius).min()
     assert truth < -0.9 * depth
-    g, s, k = _min_gap_jit(seg, q, obs, 1001)
+    g, s, k = min_gap_jit(seg, q, obs, 1001)
     assert abs(float(g) - truth) < 1e-10 and abs(float(s) - s_mid) < 1e-4 and int(k) == 0
 
 
@@ -342,7 +342,7 @@ def test_exact_check_on_the_example_plan_matches_fine_sampling(example_plan):
     fine = np.asarray(sc.backbone(problem.segment, res.q, 200_001))
     c, r = np.asarray(problem.obstacles.centers[0]), float(problem.obstacles.radii[0])
     truth = (np.linalg.norm(fine - c, axis=1) - r).min()
-    g, _, _ = _min_gap_jit(problem.segment, jnp.asarray(res.q), problem.obstacles, 1001)
+    g, _, _ = min_gap_jit(problem.segment, jnp.asarray(res.q), problem.obstacles, 1001)
     assert abs(float(g) - truth) < 1e-10
     assert float(g) >= -1e-9 * float(problem.segment.L0)
 

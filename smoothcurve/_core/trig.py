@@ -44,7 +44,7 @@ def _horner(z, coefficients):
 
 
 @jax.custom_jvp
-def _sincos(x):
+def sincos(x):
     """(sin x, cos x) from one shared range reduction, within 2 ulp of libm for |x| <= 1e6.
 
     XLA's own float64 sin and cos on a CPU are two separate evaluations and, measured with
@@ -74,11 +74,11 @@ def _sincos(x):
     return both[0], both[1]
 
 
-@_sincos.defjvp
+@sincos.defjvp
 def _sincos_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
-    s, c = _sincos(x)
+    s, c = sincos(x)
     return (s, c), (c * dx, -s * dx)
 
 
-_sincos = jax.jit(_sincos)  # traced once per shape (see smoothcurve.model.kinematics)
+sincos = jax.jit(sincos)  # traced once per shape (see smoothcurve.model.kinematics)

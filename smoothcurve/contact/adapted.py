@@ -45,7 +45,7 @@ from .._core.validate import is_concrete
 from ..model import body, chain
 from ..model.arm import Arm
 from ..model.basis import gauss_legendre01, legendre
-from ..model.energy import _normal
+from ..model.energy import backbone_normal
 from .shapes import gap_of, gaps, normal_of
 
 MODEL = MODELS[1]
@@ -401,7 +401,9 @@ def _evaluate(b, lay, x, obstacles, idx, fmax, fcmax, n_dense=1001):
 
     def repulsion(si, fi, k):
         p = chain._point(arm, Q, si, frames)
-        return fi * jnp.dot(_normal(chain._heading(arm, Q, si, frames)), normal_of(obstacles, k, p))
+        return fi * jnp.dot(
+            backbone_normal(chain._heading(arm, Q, si, frames)), normal_of(obstacles, k, p)
+        )
 
     rep = jax.vmap(repulsion)(s, f_N, idx) if idx.shape[0] else jnp.zeros((0,))
     P = Q.shape[0]

@@ -407,7 +407,7 @@ REFINE_CANDIDATES = 3  # sampled local minima refined per obstacle
 REFINE_STEPS = 24  # safeguarded Newton steps per candidate (bisection alone: 2h / 2^24)
 
 
-def _size(obstacles: Obstacles) -> np.ndarray:
+def obstacle_size(obstacles: Obstacles) -> np.ndarray:
     """Each bounded obstacle's size [m]: its rounding plus its farthest vertex from its centre
     (a circle's radius); +inf for a half-plane."""
     reach = np.max(np.linalg.norm(np.asarray(obstacles.vertices), axis=-1), axis=-1)
@@ -418,7 +418,7 @@ def _size(obstacles: Obstacles) -> np.ndarray:
 def check_resolvable(obstacles: Obstacles, L0: float) -> None:
     """Refuse obstacles smaller than ``MIN_RADIUS_FRACTION * L0`` [m] (see the module doc)."""
     smallest = MIN_RADIUS_FRACTION * float(L0)
-    for i, r in enumerate(_size(obstacles)):
+    for i, r in enumerate(obstacle_size(obstacles)):
         if r < smallest:
             what = "radius" if obstacles.kind(i) == "circle" else "its size"
             raise ValueError(
@@ -521,4 +521,4 @@ def min_gap(seg, q, obstacles: Obstacles, n_points: int = 1001):
     )
 
 
-_min_gap_jit = jit(min_gap, static_argnums=3)  # for checks on concrete shapes
+min_gap_jit = jit(min_gap, static_argnums=3)  # for checks on concrete shapes

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.jit import jit
-from .._core.trig import _sincos
+from .._core.trig import sincos
 from .._core.validate import check_q, check_sigma
 from . import chain as _chain
 from .arm import Arm
@@ -45,15 +45,15 @@ from .basis import bending_weights, gauss_legendre01, heading_basis
 from .energy import _actuation, _check_forces, _equilibrium_residual, _potential_energy
 from .kinematics import (
     _curvature,
-    _heading,
     _jacobian_from_moments,
     _moments,
     _phase,
-    _point,
     _point_jacobian,
     _point_jacobian_closed,
     _tip_jacobian,
-    _tip_pose,
+    heading_unchecked,
+    point_unchecked,
+    tip_pose_unchecked,
 )
 from .segment import Segment
 
@@ -106,7 +106,7 @@ def _tip_rule(n_modes: int, n_nodes: int):
 def _tip_pose_and_jacobian(seg: Segment, q):
     """The fused tip kernel: one sin/cos per node feeds the pose and all of its Jacobian."""
     b, wb = _tip_rule(seg.n_modes, seg.n_nodes)
-    s, c = _sincos(_phase(q[:-1], b))
+    s, c = sincos(_phase(q[:-1], b))
     m_cos, m_sin = wb @ c, wb @ s
     L = q[-1]
     pose = jnp.stack([L * m_cos[0], L * m_sin[0], q[0]])
@@ -259,7 +259,7 @@ def _lagrangian(seg: Segment, q):
 
 
 def _heading_at_fixed_s(seg: Segment, q, s):
-    return _heading(seg, q, s / q[-1])
+    return heading_unchecked(seg, q, s / q[-1])
 
 
 def _central_jacobian(f, q, h):
@@ -286,8 +286,8 @@ def _references(seg: Segment, q, sigma, forces, h, h2):
     """Autodiff and central-difference versions of every closed form, one compiled call."""
     s = sigma * q[-1]
     fixed_s = functools.partial(_heading_at_fixed_s, seg, s=s)
-    point = functools.partial(_point, seg, sigma=sigma)
-    tip = functools.partial(_tip_pose, seg)
+    point = functools.partial(point_unchecked, seg, sigma=sigma)
+    tip = functools.partial(tip_pose_unchecked, seg)
     lag = functools.partial(_lagrangian, seg)
     empty = jnp.zeros((0,)), jnp.zeros((0,)), jnp.zeros((0,)), jnp.zeros((0, 2))
 

@@ -107,11 +107,11 @@ def frames(body, q):
 
 
 def point(body, q, s, fr=None):
-    return chain._point(body, q, s, fr) if is_arm(body) else seg_kin._point(body, q, s)
+    return chain._point(body, q, s, fr) if is_arm(body) else seg_kin.point_unchecked(body, q, s)
 
 
 def heading(body, q, s, fr=None):
-    return chain._heading(body, q, s, fr) if is_arm(body) else seg_kin._heading(body, q, s)
+    return chain._heading(body, q, s, fr) if is_arm(body) else seg_kin.heading_unchecked(body, q, s)
 
 
 def curvature(body, q, s):
@@ -136,7 +136,7 @@ def grid_points(body, q, n_panels: int):
 
 
 def tip_pose(body, q):
-    return chain._tip_pose(body, q) if is_arm(body) else seg_kin._tip_pose(body, q)
+    return chain._tip_pose(body, q) if is_arm(body) else seg_kin.tip_pose_unchecked(body, q)
 
 
 def potential_energy(body, q):

@@ -20,7 +20,7 @@ from . import energy as seg_energy
 from . import kinematics as seg_kin
 from .arm import Arm, proto
 from .basis import bending_weights
-from .energy import _normal
+from .energy import backbone_normal
 from .segment import Segment
 
 # --- kernels (one configuration, no checks) -------------------------------------------------
@@ -37,7 +37,7 @@ def _frames(arm: Arm, Q):
     """Every module's base and tip pose: (p_base (M, 2), theta_base (M,), p_tip (M, 2),
     theta_tip (M,)) in m and rad, the composition of the modules' local tips."""
     seg = proto(arm)
-    local_tip = jax.vmap(lambda q: seg_kin._point(seg, q, 1.0))(Q)
+    local_tip = jax.vmap(lambda q: seg_kin.point_unchecked(seg, q, 1.0))(Q)
     theta_tip = jnp.cumsum(Q[:, 0])
     theta_base = theta_tip - Q[:, 0]
     step = _rotate(theta_base, local_tip)
@@ -49,14 +49,14 @@ def _frames(arm: Arm, Q):
 def _point(arm: Arm, Q, s, frames=None):
     p_base, theta_base, _, _ = _frames(arm, Q) if frames is None else frames
     j, sigma = arm.locate(s)
-    return p_base[j] + _rotate(theta_base[j], seg_kin._point(proto(arm), Q[j], sigma))
+    return p_base[j] + _rotate(theta_base[j], seg_kin.point_unchecked(proto(arm), Q[j], sigma))
 
 
 @jax.jit
 def _heading(arm: Arm, Q, s, frames=None):
     theta_base = (_frames(arm, Q) if frames is None else frames)[1]
     j, sigma = arm.locate(s)
-    return theta_base[j] + seg_kin._heading(proto(arm), Q[j], sigma)
+    return theta_base[j] + seg_kin.heading_unchecked(proto(arm), Q[j], sigma)
 
 
 def _curvature(arm: Arm, Q, s):
@@ -145,7 +145,7 @@ def _equilibrium_residual(arm: Arm, Q, forces, contact_s, contact_force, load_s,
         return jnp.einsum("d,dmk->mk", F, J[:, :, :-1])
 
     def contact_term(s, f):
-        return work(s, f * _normal(_heading(arm, Q, s, frames)))
+        return work(s, f * backbone_normal(_heading(arm, Q, s, frames)))
 
     r = r + jnp.sum(jax.vmap(contact_term)(contact_s, contact_force), axis=0)
     return r + jnp.sum(jax.vmap(work)(load_s, load), axis=0)

@@ -12,7 +12,7 @@ import numpy as np
 from .._core.jit import device_array, jit
 from .._core.validate import check_finite, check_q, check_sigma
 from .basis import bending_weights
-from .kinematics import _heading, _point_jacobian_closed
+from .kinematics import _point_jacobian_closed, heading_unchecked
 from .segment import Segment
 
 
@@ -28,7 +28,7 @@ def _actuation(seg: Segment, forces):
     return forces[0] + forces[1], seg.d * (forces[1] - forces[0])
 
 
-def _normal(phi):
+def backbone_normal(phi):
     """The backbone normal [sin phi, -cos phi] along which a contact force acts."""
     return jnp.stack([jnp.sin(phi), -jnp.cos(phi)])
 
@@ -46,7 +46,7 @@ def _equilibrium_residual(seg: Segment, q, forces, contact_sigma, contact_force,
     r = r.at[0].add(m_a)
 
     def contact_term(s, f):
-        return _alpha_jacobian(seg, q, s).T @ (f * _normal(_heading(seg, q, s)))
+        return _alpha_jacobian(seg, q, s).T @ (f * backbone_normal(heading_unchecked(seg, q, s)))
 
     def load_term(s, f):
         return _alpha_jacobian(seg, q, s).T @ f
@@ -64,7 +64,7 @@ def _length_residual(seg: Segment, q, forces):
     return q[-1] - seg.L0 - n_a / seg.k_axial
 
 
-def _static_residual(seg: Segment, q, forces, contact_sigma, contact_force, load_sigma, load):
+def static_residual(seg: Segment, q, forces, contact_sigma, contact_force, load_sigma, load):
     """Equilibrium rows with the length condition appended: (n_modes + 1,)."""
     r = _equilibrium_residual(seg, q, forces, contact_sigma, contact_force, load_sigma, load)
     return jnp.concatenate([r, _length_residual(seg, q, forces)[None]])

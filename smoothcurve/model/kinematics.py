@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from .._core.jit import jit
-from .._core.trig import _sincos
+from .._core.trig import sincos
 from .._core.validate import check_q, check_sigma
 from .basis import gauss_legendre01, heading_basis, legendre
 from .segment import Segment
@@ -28,7 +28,7 @@ from .segment import Segment
 
 
 @jax.jit
-def _heading(seg: Segment, q, sigma):
+def heading_unchecked(seg: Segment, q, sigma):
     return _phase(q[:-1], heading_basis(seg.n_modes, sigma))
 
 
@@ -46,7 +46,7 @@ def _moments(seg: Segment, q, sigma):
     """
     t, w = gauss_legendre01(seg.n_nodes)
     b = heading_basis(seg.n_modes, sigma * t)
-    s, c = _sincos(_phase(q[:-1], b))
+    s, c = sincos(_phase(q[:-1], b))
     wb = sigma * jnp.concatenate([w[None], w * b])
     return wb @ c, wb @ s
 
@@ -71,20 +71,20 @@ def _curvature(seg: Segment, q, sigma):
 
 
 @jax.jit
-def _point(seg: Segment, q, sigma):
+def point_unchecked(seg: Segment, q, sigma):
     """P(sigma) = L * integral_0^sigma [cos phi, sin phi], by Gauss–Legendre on [0, sigma]."""
     t, w = gauss_legendre01(seg.n_nodes)
-    sin_phi, cos_phi = _sincos(_heading(seg, q, sigma * t))
+    sin_phi, cos_phi = sincos(heading_unchecked(seg, q, sigma * t))
     return q[-1] * sigma * jnp.stack([jnp.dot(w, cos_phi), jnp.dot(w, sin_phi)])
 
 
-def _tip_pose(seg: Segment, q):
-    p = _point(seg, q, 1.0)
+def tip_pose_unchecked(seg: Segment, q):
+    p = point_unchecked(seg, q, 1.0)
     return jnp.stack([p[0], p[1], q[0]])
 
 
 def _backbone(seg: Segment, q, sigmas):
-    return jax.vmap(lambda s: _point(seg, q, s))(sigmas)
+    return jax.vmap(lambda s: point_unchecked(seg, q, s))(sigmas)
 
 
 def panel_nodes(seg: Segment, n_panels: int) -> int:
@@ -104,7 +104,7 @@ def _grid_moments(seg: Segment, q, n_panels: int):
     t, w = gauss_legendre01(panel_nodes(seg, n_panels))
     sigma = (jnp.arange(n_panels)[:, None] + t[None, :]) / n_panels  # (n_panels, nodes)
     b = heading_basis(seg.n_modes, sigma)
-    sin_phi, cos_phi = _sincos(_phase(q[:-1], b))
+    sin_phi, cos_phi = sincos(_phase(q[:-1], b))
     wb = jnp.concatenate([jnp.ones_like(b[:1]), b]) * (w / n_panels)  # (n + 1, n_panels, nodes)
     zero = jnp.zeros((1, seg.n_modes + 1), sin_phi.dtype)
 
@@ -149,18 +149,18 @@ def _grid_points_jvp(n_modes, n_nodes, n_panels, primals, tangents):
 
 
 def _point_jacobian(seg: Segment, q, sigma):
-    return jax.jacfwd(_point, argnums=1)(seg, q, sigma)
+    return jax.jacfwd(point_unchecked, argnums=1)(seg, q, sigma)
 
 
 def _tip_jacobian(seg: Segment, q):
-    return jax.jacfwd(_tip_pose, argnums=1)(seg, q)
+    return jax.jacfwd(tip_pose_unchecked, argnums=1)(seg, q)
 
 
-_heading_jit = jit(_heading)
+_heading_jit = jit(heading_unchecked)
 _curvature_jit = jit(_curvature)
-_point_jit = jit(_point)
-_tip_pose_jit = jit(_tip_pose)
-_backbone_jit = jit(_backbone)
+_point_jit = jit(point_unchecked)
+tip_pose_unchecked_jit = jit(tip_pose_unchecked)
+backbone_jit = jit(_backbone)
 _point_jacobian_jit = jit(_point_jacobian)
 _tip_jacobian_jit = jit(_tip_jacobian)
 
@@ -196,12 +196,12 @@ def backbone(seg: Segment, q, n: int = 101):
     """n >= 2 backbone points [m] from base to tip, equally spaced in arc length, shape (n, 2)."""
     if not isinstance(n, int) or n < 2:
         raise ValueError(f"backbone needs an integer n >= 2 points, got {n!r}")
-    return _backbone_jit(seg, check_q(seg, q), jnp.linspace(0.0, 1.0, n))
+    return backbone_jit(seg, check_q(seg, q), jnp.linspace(0.0, 1.0, n))
 
 
 def tip_pose(seg: Segment, q):
     """Tip pose [x (m), y (m), heading (rad)]; the tip heading is exactly alpha_1."""
-    return _tip_pose_jit(seg, check_q(seg, q))
+    return tip_pose_unchecked_jit(seg, check_q(seg, q))
 
 
 def point_jacobian(seg: Segment, q, sigma):

@@ -9,8 +9,8 @@ import jax.numpy as jnp
 from .._core.tolerances import Tolerances
 from ..contact.shapes import gaps, min_gap, nearest
 from ..model import body
-from ..model.energy import _normal
-from .formulation import _physical, _pose_error
+from ..model.energy import backbone_normal
+from .formulation import _pose_error, to_physical
 from .problem import PlanningProblem, PlanStatus
 
 LOCAL_MIN_STEP = 1e-3  # arc fraction either side of a contact for its local-minimum test
@@ -46,7 +46,7 @@ def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
     def one(ci, fi):
         p = body.point(seg, q, ci, fr)
         g, n_out, j = nearest(problem.obstacles, p)
-        normal = _normal(body.heading(seg, q, ci, fr))
+        normal = backbone_normal(body.heading(seg, q, ci, fr))
         angle = jnp.arctan2(
             jnp.abs(fi * (normal[0] * n_out[1] - normal[1] * n_out[0])), fi * jnp.dot(normal, n_out)
         )
@@ -61,7 +61,7 @@ def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
     return active, ok | ~active, g, angle, j
 
 
-def _assess(problem: PlanningProblem, sol, tol: Tolerances):
+def assess_candidate(problem: PlanningProblem, sol, tol: Tolerances):
     """Check one candidate in the problem's units (:mod:`smoothcurve._core.tolerances`).
 
     Inactive contacts (|f| at most ``tol.contact_force`` of the bound) are dropped: their force
@@ -70,7 +70,7 @@ def _assess(problem: PlanningProblem, sol, tol: Tolerances):
     """
     seg = problem.segment
     z = sol.x
-    forces, q, cs, cf = _physical(problem, z)
+    forces, q, cs, cf = to_physical(problem, z)
     forces = jnp.maximum(forces, 0.0)  # the bound u >= 0 holds to rounding: no -1e-16 N
     e, tip = _pose_error(problem, q)
     active, contact_ok, g, angle, obstacle = _judge_contacts(problem, q, cs, cf, tol)

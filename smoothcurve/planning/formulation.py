@@ -10,14 +10,14 @@ import numpy as np
 
 from ..contact.shapes import gap_of, gaps, nearest, normal_of
 from ..model import body
-from ..model.energy import _normal
+from ..model.energy import backbone_normal
 from .problem import PlanningProblem
 
 ALPHA_MAX = 2.0 * np.pi  # rad; the quadrature rule of Segment.n_nodes holds up to here
 
 
-def _unpack(problem: PlanningProblem, z):
-    m, n, a = problem.n_contacts, body.n_alpha(problem.segment), _n_forces(problem)
+def unpack(problem: PlanningProblem, z):
+    m, n, a = problem.n_contacts, body.n_alpha(problem.segment), n_forces(problem)
     u = z[0:a]
     f = z[a : a + m]
     c = z[a + m : a + 2 * m]
@@ -26,11 +26,11 @@ def _unpack(problem: PlanningProblem, z):
     return u, f, c, y, alpha
 
 
-def _n_forces(problem: PlanningProblem) -> int:
+def n_forces(problem: PlanningProblem) -> int:
     return 2 * body.n_modules(problem.segment)
 
 
-def _force_max(problem: PlanningProblem):
+def force_max(problem: PlanningProblem):
     """The actuator bound [N] in the shape of the forces: a scalar, or (M, 1) for an arm."""
     fmax = jnp.asarray(problem.force_max)
     return fmax[:, None] if body.is_arm(problem.segment) else fmax
@@ -46,11 +46,11 @@ def check_panels(problem: PlanningProblem) -> int:
     return -(-problem.n_check // body.n_modules(problem.segment))
 
 
-def _physical(problem: PlanningProblem, z):
+def to_physical(problem: PlanningProblem, z):
     """(forces [N], q, contact sigma, contact force [N]) from the scaled decision vector."""
     seg = problem.segment
-    u, f, c, _, alpha = _unpack(problem, z)
-    forces = u.reshape(body.force_shape(seg)) * _force_max(problem)
+    u, f, c, _, alpha = unpack(problem, z)
+    forces = u.reshape(body.force_shape(seg)) * force_max(problem)
     q = body.assemble(seg, alpha, body.lengths(seg, forces))
     return forces, q, c, f * problem.contact_force_max
 
@@ -71,7 +71,7 @@ def _contact_geometry(problem: PlanningProblem, q, c, f_scaled):
         p = body.point(seg, q, ci, fr)
         phi = body.heading(seg, q, ci, fr)
         g, n_out, j = nearest(problem.obstacles, p)
-        lam = fi * jnp.dot(_normal(phi), n_out)
+        lam = fi * jnp.dot(backbone_normal(phi), n_out)
         tangent = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
         dg = body.module_length(seg, q, ci) * jnp.dot(n_out, tangent)
         return g, lam, dg, j
@@ -85,11 +85,11 @@ def _pose_error(problem: PlanningProblem, q):
     return jnp.stack([d[0], d[1], jnp.arctan2(jnp.sin(d[2]), jnp.cos(d[2]))]), tip
 
 
-def _residual(z, params):
+def plan_residual(z, params):
     problem, stage = params
     w, L0 = problem.weights, body.length_scale(problem.segment)
-    u, f, c, y, _ = _unpack(problem, z)
-    _, q, _, _ = _physical(problem, z)
+    u, f, c, y, _ = unpack(problem, z)
+    _, q, _, _ = to_physical(problem, z)
     e, _ = _pose_error(problem, q)
     e = e.at[:2].divide(L0)
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
@@ -105,22 +105,22 @@ def _residual(z, params):
     )
 
 
-def _equalities(z, params):
+def equalities(z, params):
     problem, _ = params
     seg = problem.segment
-    _, f, c, _, _ = _unpack(problem, z)
-    forces, q, cs, cf = _physical(problem, z)
+    _, f, c, _, _ = unpack(problem, z)
+    forces, q, cs, cf = to_physical(problem, z)
     empty = jnp.zeros((0,))
     r = body.equilibrium_residual(seg, q, forces, cs, cf, empty, jnp.zeros((0, 2)))
     _, _, dg, _ = _contact_geometry(problem, q, c, f)
     return jnp.concatenate([r / body.moment_scale(seg), f * dg / body.length_scale(seg)])
 
 
-def _inequalities(z, params):
+def inequalities(z, params):
     problem, _ = params
     seg = problem.segment
-    _, f, c, y, _ = _unpack(problem, z)
-    _, q, _, _ = _physical(problem, z)
+    _, f, c, y, _ = unpack(problem, z)
+    _, q, _, _ = to_physical(problem, z)
     pts = body.grid_points(seg, q, check_panels(problem))[1:]  # every module's panel ends
     check = jax.vmap(lambda p: _check_gap(problem.obstacles, p))(pts).ravel()
     g, lam, _, _ = _contact_geometry(problem, q, c, f)
@@ -145,7 +145,7 @@ def _check_gap(obstacles, p):
 WITNESS_BISECTIONS = 8  # halvings of each witness's bracket before its final secant step
 
 
-def _witnesses(problem: PlanningProblem, q):
+def witnesses(problem: PlanningProblem, q):
     """Arm coordinate s of each obstacle's gap minimum along the backbone, shape (k,).
 
     The lowest check point (the grid of :func:`check_panels`, base included: the same points
@@ -195,14 +195,14 @@ def _witnesses(problem: PlanningProblem, q):
     return jnp.where(ga >= 0, a, jnp.where(gb <= 0, b, jnp.clip(secant, a, b)))
 
 
-def _witness_gaps(problem: PlanningProblem, q):
+def witness_gaps(problem: PlanningProblem, q):
     """Gap [m] of each obstacle at its gap minimum along the backbone (:func:`_witnesses`),
     differentiable through the backbone point at fixed s: shape (k,).
 
     At a minimum d gap / ds = 0, so holding s fixed loses nothing to first order.
     """
     seg = problem.segment
-    s = _witnesses(problem, q)
+    s = witnesses(problem, q)
     fr = body.frames(seg, q)
 
     def one(s_k, k):
@@ -211,18 +211,18 @@ def _witness_gaps(problem: PlanningProblem, q):
     return jax.vmap(one)(s, jnp.arange(problem.obstacles.count))
 
 
-def _free_inequalities(z, params):
+def free_inequalities(z, params):
     """The inequalities with contact off: those of :func:`_inequalities`, and each obstacle's
     gap at its gap minimum along the backbone (a witness point, :func:`_witness_gaps`) >= 0, so
     that the best arc cannot graze an obstacle between the check points."""
     problem, _ = params
-    _, q, _, _ = _physical(problem, z)
-    witness = _witness_gaps(problem, q) / body.length_scale(problem.segment)
-    return jnp.concatenate([_inequalities(z, params), -witness])
+    _, q, _, _ = to_physical(problem, z)
+    witness = witness_gaps(problem, q) / body.length_scale(problem.segment)
+    return jnp.concatenate([inequalities(z, params), -witness])
 
 
-def _bounds(problem: PlanningProblem, contact, y_max):
-    m, n, a = problem.n_contacts, body.n_alpha(problem.segment), _n_forces(problem)
+def variable_bounds(problem: PlanningProblem, contact, y_max):
+    m, n, a = problem.n_contacts, body.n_alpha(problem.segment), n_forces(problem)
     f_hi = 1.0 if contact else 0.0
     lower = jnp.concatenate(
         [jnp.zeros(a), -f_hi * jnp.ones(m), jnp.zeros(m), jnp.zeros(m), -ALPHA_MAX * jnp.ones(n)]

@@ -59,8 +59,8 @@ from .solve import (
     _plan_rows,
     _plan_rows_jit,
     _prefetch_planner,
-    _run,
     _timed_starts,
+    run_blocks,
 )
 from .verify import _exact_rod_or_none, prefetch_verify, verify_adapted
 
@@ -119,8 +119,8 @@ def plan(
     """
     model = _check_model(model, problem)
     devices = resolve_devices(devices)
-    _check_n_starts(n_starts)
-    _check_chunk(chunk)
+    check_n_starts(n_starts)
+    check_chunk(chunk)
     key = prng_key(key) if isinstance(key, int) else key
     contact = contact and problem.obstacles.count > 0  # nothing to lean on without obstacles
     options = _default_options(options, contact, problem)
@@ -135,7 +135,7 @@ def plan(
             prefetch_verify(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
     if len(devices) == 1:
-        starts, compile_s, solve_s = _run(_plan_batch_jit, (problem,), z0s, static)
+        starts, compile_s, solve_s = run_blocks(_plan_batch_jit, (problem,), z0s, static)
     else:
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -323,8 +323,8 @@ def plan_batch(
             "plan_batch needs problems of one static shape (PlanningProblem.key: n_modes, "
             f"n_nodes, follower_force, n_contacts, n_check, obstacle count); got {sorted(shapes)}"
         )
-    _check_n_starts(n_starts)
-    _check_chunk(chunk)
+    check_n_starts(n_starts)
+    check_chunk(chunk)
     devices = resolve_devices(devices)
     keys = _problem_keys(key, len(problems))
     contact = contact and problems[0].obstacles.count > 0
@@ -340,7 +340,7 @@ def plan_batch(
     options = _default_options(options, contact, problems[0])
     static = dict(treedef=treedef, contact=contact, tol=tolerances, options=options, chunk=chunk)
     if len(devices) == 1:
-        out, compile_s, solve_s = _run(_plan_rows_jit, (), (leaves, z0s), static)
+        out, compile_s, solve_s = run_blocks(_plan_rows_jit, (), (leaves, z0s), static)
     else:
         out, compile_s, solve_s = run_sharded(_plan_rows, (), (leaves, z0s), static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
@@ -365,11 +365,11 @@ def _problem_keys(key, n_problems: int) -> list:
     return [jax.random.fold_in(key, i) for i in range(n_problems)]
 
 
-def _check_n_starts(n_starts):
+def check_n_starts(n_starts):
     if not isinstance(n_starts, int) or isinstance(n_starts, bool) or n_starts < 1:
         raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
 
 
-def _check_chunk(chunk):
+def check_chunk(chunk):
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ValueError(f"chunk must be an integer >= 1 (starts solved at once), got {chunk!r}")

@@ -4,13 +4,13 @@ cost weights, and the status every start and plan carries."""
 from __future__ import annotations
 
 import dataclasses
-import enum
 
 import jax
 import numpy as np
 
 from .._compile import cache as _cache
 from .._core.jit import device_array
+from .._core.results import RESULTS
 from .._core.tolerances import Tolerances
 from .._core.validate import check_finite, is_concrete
 from ..contact.shapes import Obstacles, check_base_outside, check_resolvable, gaps
@@ -141,30 +141,4 @@ jax.tree_util.register_dataclass(
 )
 
 
-class PlanStatus(enum.IntEnum):
-    """Status of one start (and of a plan)."""
-
-    SOLVED = 0
-    NOT_REACHED = 1
-    PENETRATION = 2
-    NOT_IN_EQUILIBRIUM = 3
-    CONTACT_INVALID = 4
-    NONFINITE = 5
-    VERIFICATION_FAILED = 6
-
-    @property
-    def message(self) -> str:
-        return _PLAN_MESSAGES[self]
-
-
-_PLAN_MESSAGES = {
-    PlanStatus.SOLVED: "solved: target reached by a feasible equilibrium",
-    PlanStatus.NOT_REACHED: "feasible equilibrium, but the tip misses the target beyond tolerance",
-    PlanStatus.PENETRATION: "the backbone penetrates an obstacle on the dense check",
-    PlanStatus.NOT_IN_EQUILIBRIUM: "equilibrium residual above tolerance",
-    PlanStatus.CONTACT_INVALID: "a contact force does not sit on its obstacle, pulls, or acts "
-    "off the obstacle's normal (it must touch, be tangent and push along the outward normal)",
-    PlanStatus.NONFINITE: "the solve produced NaN or infinity",
-    PlanStatus.VERIFICATION_FAILED: "the model's plan reaches the target, but its forces, applied "
-    "alone in the forward statics, do not hold that shape (see the verification's reason)",
-}
+PlanStatus = RESULTS  # a plan's name of the package's result codes

@@ -35,7 +35,7 @@ import numpy as np
 
 from .._core.jit import jit, quick
 from ..model import body
-from ..statics.kernel import _force_unit, _kkt_residual
+from ..statics.kernel import force_unit, kkt_residual
 from .problem import PlanStatus
 
 WRT = ("target", "obstacles", "segment")
@@ -121,7 +121,7 @@ def plan_jacobian(result, wrt: str) -> dict:
     u0 = np.asarray(result.forces, float).reshape(-1) / fmax
     free = (u0 > BOUND_MARGIN) & (u0 < 1.0 - BOUND_MARGIN)
     alpha0 = np.asarray(body.alpha_of(seg, jnp.asarray(result.q)))
-    x0 = np.concatenate([alpha0, f0 / float(_force_unit(seg)), s0])
+    x0 = np.concatenate([alpha0, f0 / float(force_unit(seg)), s0])
     out = _jacobian_jit(
         problem,
         jnp.asarray(u0),
@@ -168,7 +168,7 @@ def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
     def h(v, theta):
         seg, _, obs, _, forces, x = physical(v, theta)
         empty = jnp.zeros((0,))
-        return _kkt_residual(x, seg, forces, obs, empty, jnp.zeros((0, 2)), active, s_pin)
+        return kkt_residual(x, seg, forces, obs, empty, jnp.zeros((0, 2)), active, s_pin)
 
     v0 = jnp.concatenate([u0, x0])
     g = jax.grad(cost)(v0, theta0)
@@ -201,7 +201,7 @@ def _jacobian(problem, u0, x0, active, s_pin, free, fmax):
             "forces": forces,
             "q": q,
             "tip_pose": body.tip_pose(seg, q),
-            "contact_force": jnp.where(active, x[n : n + K] * _force_unit(seg), 0.0),
+            "contact_force": jnp.where(active, x[n : n + K] * force_unit(seg), 0.0),
             "contact_sigma": jnp.where(active, x[n + K :], 0.0),
         }
 

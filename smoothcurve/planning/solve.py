@@ -19,20 +19,20 @@ from .._core.tolerances import Tolerances
 from ..contact.shapes import min_gap
 from ..model import body
 from ..solver import SolverOptions, solve_constrained
-from ..statics.kernel import _arc_modes
-from .assess import _assess
+from ..statics.kernel import arc_modes
+from .assess import assess_candidate
 from .formulation import (
     ALPHA_MAX,
-    _bounds,
     _contact_geometry,
-    _equalities,
-    _force_max,
-    _free_inequalities,
-    _inequalities,
-    _n_forces,
-    _physical,
-    _residual,
-    _unpack,
+    equalities,
+    force_max,
+    free_inequalities,
+    inequalities,
+    n_forces,
+    plan_residual,
+    to_physical,
+    unpack,
+    variable_bounds,
 )
 from .problem import PlanningProblem, PlanStatus
 from .starts import _random_starts, _reached
@@ -78,7 +78,7 @@ MULTI_CONTACT_STEPS = {"max_steps": 8, "max_inner_steps": 10}
 
 
 # (heuristics on/off, slack bound): a Scholtes-type schedule ending at exact complementarity
-_STAGES = ((1.0, 1.0), (0.0, 0.0))
+STAGES = ((1.0, 1.0), (0.0, 0.0))
 
 
 def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptions):
@@ -87,8 +87,8 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     With contact off the contact forces are held at exactly zero: every function sees z with
     its f entries masked, so a loosely converged bound cannot leak a small force into the plan.
     """
-    stages = jnp.asarray(_STAGES)
-    m, a = problem.n_contacts, _n_forces(problem)
+    stages = jnp.asarray(STAGES)
+    m, a = problem.n_contacts, n_forces(problem)
     keep = jnp.ones_like(z0) if contact else jnp.ones_like(z0).at[a : a + m].set(0.0)
 
     def masked(fn):
@@ -98,15 +98,15 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     # the check points (the behind_obstacle example at n_modes = 1: every start ended 1.5 mm
     # deep, PENETRATION, instead of the honest NOT_REACHED): it gets the witness rows too.
     witness = not contact or problem.segment.n_modes == 1
-    ineq = _free_inequalities if witness and problem.obstacles.count > 0 else _inequalities
+    ineq = free_inequalities if witness and problem.obstacles.count > 0 else inequalities
 
     def stage(z, s):
-        lower, upper = _bounds(problem, contact, s[1])
+        lower, upper = variable_bounds(problem, contact, s[1])
         sol = solve_constrained(
-            masked(_residual),
+            masked(plan_residual),
             jnp.clip(z, lower, upper),
             (problem, {"heuristics": s[0]}),
-            eq=masked(_equalities),
+            eq=masked(equalities),
             ineq=masked(ineq),
             lower=lower,
             upper=upper,
@@ -118,7 +118,7 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
     _, sols = jax.lax.scan(stage, z0, stages)
     sol = jax.tree_util.tree_map(lambda a: a[-1], sols)
     if contact:
-        sol = dataclasses.replace(sol, x=_release_floating(problem, sol.x))
+        sol = dataclasses.replace(sol, x=release_floating(problem, sol.x))
     return sol
 
 
@@ -128,7 +128,7 @@ RELEASE_GAP = 1e-6  # L0: a contact farther than this from every obstacle touche
 RELEASE_STEPS = 8
 
 
-def _release_floating(problem: PlanningProblem, z):
+def release_floating(problem: PlanningProblem, z):
     """Drop the forces of contacts that touch nothing, and re-balance the shape without them.
 
     The relaxed complementarity |gap f| <= y can end with a tiny force (say 1e-5 N) at a contact
@@ -138,8 +138,8 @@ def _release_floating(problem: PlanningProblem, z):
     :func:`_assess`; contacts that touch are left as they are.
     """
     seg = problem.segment
-    u, f, c, y, alpha = _unpack(problem, z)
-    forces, q, cs, _ = _physical(problem, z)
+    u, f, c, y, alpha = unpack(problem, z)
+    forces, q, cs, _ = to_physical(problem, z)
     g, _, _, _ = _contact_geometry(problem, q, c, f)
     off = jnp.abs(g) > RELEASE_GAP * body.length_scale(seg)
     f_kept = jnp.where(off, 0.0, f)
@@ -164,7 +164,7 @@ def _release_floating(problem: PlanningProblem, z):
 START_CHUNK = 256  # starts solved at once; more run one chunk after another (bounded memory)
 
 
-def _chunked_vmap(fn, xs, chunk: int):
+def chunked_vmap(fn, xs, chunk: int):
     """``fn`` over the leading axis of the pytree ``xs``: one start after another on the CPU,
     else a ``vmap``, at most ``chunk`` rows at a time.
 
@@ -204,12 +204,14 @@ def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, option
     """
     z0 = _reached(problem, z0, contact) if reach else z0
     sol = _solve_one(problem, z0, contact, options)
-    out = _assess(problem, sol, tol)
+    out = assess_candidate(problem, sol, tol)
     if contact or problem.obstacles.count == 0 or problem.segment.follower_force:
         return out
-    forces, _, _, _ = _physical(problem, sol.x)
-    forces = jnp.clip(forces, 0.0, _force_max(problem))  # as _assess reads them
-    arc = _assess(problem, dataclasses.replace(sol, x=_arcs_z(problem, sol.x, forces)), tol)
+    forces, _, _, _ = to_physical(problem, sol.x)
+    forces = jnp.clip(forces, 0.0, force_max(problem))  # as _assess reads them
+    arc = assess_candidate(
+        problem, dataclasses.replace(sol, x=_arcs_z(problem, sol.x, forces)), tol
+    )
 
     def free(status):
         return (status == PlanStatus.SOLVED) | (status == PlanStatus.NOT_REACHED)
@@ -229,9 +231,9 @@ def _answer(problem: PlanningProblem, z0, contact: bool, tol: Tolerances, option
 def _arcs_z(problem: PlanningProblem, x, forces):
     """The decision vector x with the given forces [N] and their contact-free arcs."""
     seg = problem.segment
-    modes = _arc_modes(seg, forces)
-    start = _n_forces(problem) + 3 * problem.n_contacts  # where alpha begins in z
-    x = x.at[: _n_forces(problem)].set(jnp.ravel(forces / _force_max(problem)))
+    modes = arc_modes(seg, forces)
+    start = n_forces(problem) + 3 * problem.n_contacts  # where alpha begins in z
+    x = x.at[: n_forces(problem)].set(jnp.ravel(forces / force_max(problem)))
     return x.at[start : start + modes.shape[0]].set(modes)
 
 
@@ -248,7 +250,7 @@ def _shrunk_arcs(problem: PlanningProblem, sol, forces, tol: Tolerances):
         return _arcs_z(problem, sol.x, t * forces)
 
     def clears(t):
-        _, q, _, _ = _physical(problem, arcs(t))
+        _, q, _, _ = to_physical(problem, arcs(t))
         return min_gap(seg, q, problem.obstacles, tol.dense_points)[0] >= margin
 
     def step(_, bracket):
@@ -258,7 +260,7 @@ def _shrunk_arcs(problem: PlanningProblem, sol, forces, tol: Tolerances):
         return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
 
     t, _ = jax.lax.fori_loop(0, SHRINK_BISECTIONS, step, (jnp.asarray(0.0), jnp.asarray(1.0)))
-    return _assess(problem, dataclasses.replace(sol, x=arcs(t)), tol)
+    return assess_candidate(problem, dataclasses.replace(sol, x=arcs(t)), tol)
 
 
 def _plan_batch(
@@ -273,7 +275,7 @@ def _plan_batch(
     def one(z0):
         return _answer(problem, z0, contact, tol, options, reach)
 
-    return _chunked_vmap(one, z0s, chunk)
+    return chunked_vmap(one, z0s, chunk)
 
 
 _STATIC = ("contact", "tol", "options", "chunk")
@@ -292,7 +294,7 @@ def _plan_rows(rows, treedef, contact, tol, options, chunk=START_CHUNK):
         problem = jax.tree.unflatten(treedef, row[0])
         return _answer(problem, row[1], contact, tol, options)
 
-    return _chunked_vmap(one, (leaves, z0s), chunk)
+    return chunked_vmap(one, (leaves, z0s), chunk)
 
 
 def _prefetch_planner(problem: PlanningProblem, static: dict) -> None:
@@ -300,7 +302,7 @@ def _prefetch_planner(problem: PlanningProblem, static: dict) -> None:
     starts, whatever their number), before the starts exist: only their shape counts."""
     if jax.default_backend() != "cpu":
         return
-    n_z = _n_forces(problem) + 3 * problem.n_contacts + body.n_alpha(problem.segment)  # _unpack
+    n_z = n_forces(problem) + 3 * problem.n_contacts + body.n_alpha(problem.segment)  # _unpack
     block = jax.ShapeDtypeStruct((START_BLOCK, n_z), jnp.float64)
     _cache.prefetch(_plan_batch_jit, (problem, block), dict(static, chunk=START_CHUNK))
 
@@ -359,7 +361,7 @@ def _each_block(run, blocks: list) -> list:
         return list(pool.map(run, blocks))
 
 
-def _run(fn, fixed, rows, static, block: int = START_BLOCK):
+def run_blocks(fn, fixed, rows, static, block: int = START_BLOCK):
     """Compile the jitted ``fn(*fixed, rows, **static)`` once (kept in memory and, with the
     cache enabled, on disk: :func:`smoothcurve._compile.cache.compiled`) and run it over ``rows`` (a
     pytree whose leaves share a leading axis: the starts).

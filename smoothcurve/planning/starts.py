@@ -11,8 +11,8 @@ import jax.numpy as jnp
 from .._core.jit import jit, quick
 from ..contact.shapes import nearest
 from ..model import body
-from ..model.energy import _normal
-from .formulation import ALPHA_MAX, _unpack
+from ..model.energy import backbone_normal
+from .formulation import ALPHA_MAX, unpack
 from .problem import PlanningProblem
 
 # rad: how unevenly an arm's starts share the tip heading among the modules. Planted arm
@@ -72,7 +72,7 @@ def _reaching_start(problem: PlanningProblem, z):
     """
     seg = problem.segment
     n, m, M = seg.n_modes, problem.n_contacts, body.n_modules(seg)
-    u, f, c, y, alpha = _unpack(problem, z)
+    u, f, c, y, alpha = unpack(problem, z)
     A = alpha.reshape(M, n)
     L0 = jnp.atleast_1d(seg.L0)
     L0_total = jnp.sum(L0)
@@ -110,7 +110,7 @@ def _reaching_start(problem: PlanningProblem, z):
     # forces: -EI_j/L_j W alpha_j + d_j D_j e_1 + sum_i F_i J_ij^T n_i = 0, D_j = N_a2 - N_a1
     fr = body.frames(seg, q)
     phi = jax.vmap(lambda s: body.heading(seg, q, s, fr))(c_new)
-    cols = jax.vmap(lambda s, p: body.alpha_jacobian(seg, q, s).T @ _normal(p))(c_new, phi)
+    cols = jax.vmap(lambda s, p: body.alpha_jacobian(seg, q, s).T @ backbone_normal(p))(c_new, phi)
     turns = jnp.zeros((M * n, M)).at[body.turn_index(seg), jnp.arange(M)].set(jnp.atleast_1d(seg.d))
     A_eq = jnp.concatenate([turns, (cols * found[:, None]).T], axis=1)
     stiff = jnp.repeat(jnp.atleast_1d(seg.EI) / L, n)

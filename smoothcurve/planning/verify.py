@@ -20,8 +20,8 @@ from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..model import body
 from ..statics.describe import contact_json, locate, module_rows
-from ..statics.kernel import TOL, _contact_newton, _force_unit, _statics_kernel
-from ..statics.solve import StaticsSolution, _check_inputs, _to_solution, solve_statics
+from ..statics.kernel import TOL, contact_newton, force_unit, statics_kernel
+from ..statics.solve import StaticsSolution, check_inputs, solve_statics, to_solution
 from ..statics.status import StaticsStatus
 
 
@@ -254,8 +254,8 @@ def _statics_many(leaves, forces, alpha0, hints, treedef, n_check, warm):
     def one(args):
         seg, obs, f, a, (active, s0, f0) = args
         if warm:
-            return _contact_newton(seg, f, obs, empty_s, empty_f, a, active, s0, f0)
-        return _statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
+            return contact_newton(seg, f, obs, empty_s, empty_f, a, active, s0, f0)
+        return statics_kernel(seg, f, obs, empty_s, empty_f, a, n_check)
 
     return jax.lax.map(one, (segs, obstacles, forces, alpha0, hints))
 
@@ -283,7 +283,7 @@ def verify_many(
     if len(keys) > 1 or problems[0].segment.follower_force:
         return [verify(r, n_check, tolerances) for r in plan_results]
     for r in plan_results:  # the checks of solve_statics, on concrete input
-        _check_inputs(r.problem.segment, r.forces, r.problem.obstacles, None, r.q, n_check)
+        check_inputs(r.problem.segment, r.forces, r.problem.obstacles, None, r.q, n_check)
 
     def run(members, warm):
         rs = [plan_results[i] for i in members]
@@ -296,7 +296,7 @@ def verify_many(
         program = _cache.compiled(_statics_many_jit, args, static)
         out = dict(program(*args))
         out["follower"] = False
-        return [_compare(_to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
+        return [_compare(to_solution(out, k), r, tolerances) for k, r in enumerate(rs)]
 
     checks = run(range(len(plan_results)), warm=True)
     # the cold statics runs where the warm one failed or moved; a plan the warm Newton found in
@@ -360,7 +360,7 @@ def _contact_hint(plan_result):
         np.full(K, 0.5 * body.span(plan_result.problem.segment)),
         np.zeros(K),
     )
-    unit = float(_force_unit(plan_result.problem.segment))
+    unit = float(force_unit(plan_result.problem.segment))
     for k in plan_result.contacts:
         if not active[k.obstacle]:
             active[k.obstacle], s[k.obstacle], f[k.obstacle] = True, k.s, k.force / unit

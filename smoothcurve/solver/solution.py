@@ -3,54 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
-import enum
 from typing import TYPE_CHECKING
 
 import jax
-import numpy as np
+
+from .._core.results import RESULTS, status_message  # noqa: F401 (re-exported)
 
 if TYPE_CHECKING:  # annotations only: importing jaxtyping costs a CLI run 45 ms
     from jaxtyping import Array, Float, Int
 
 
-class SolveStatus(enum.IntEnum):
-    """Result codes of :func:`solve_constrained`; ``Solution.result`` holds one as an integer.
-
-    Use :func:`status_message` (or ``SolveStatus(code).message``) for a readable explanation.
-    """
-
-    SUCCESS = 0
-    MAX_STEPS = 1
-    INFEASIBLE = 2
-    NONFINITE = 3
-
-    @property
-    def message(self) -> str:
-        return _MESSAGES[self]
-
-
-RESULTS = SolveStatus
-"""Alias of :class:`SolveStatus`, in the spirit of optimistix's ``RESULTS``."""
-
-_MESSAGES = {
-    SolveStatus.SUCCESS: "converged: feasibility, stationarity and complementarity are within "
-    "their tolerances",
-    SolveStatus.MAX_STEPS: "the maximum number of outer (multiplier) steps was reached before the "
-    "KKT tolerances were met",
-    SolveStatus.INFEASIBLE: "stalled: the constraint violation stopped decreasing with the penalty "
-    "at its cap; the problem is probably (locally) infeasible",
-    SolveStatus.NONFINITE: "a NaN or infinity appeared in the objective, the constraints, their "
-    "gradients or the iterate; the last finite iterate is returned",
-}
-
-
-def status_message(code) -> str:
-    """Readable message for a result code (an int, a 0-d array or a :class:`SolveStatus`)."""
-    code = int(np.asarray(code))
-    try:
-        return SolveStatus(code).message
-    except ValueError:
-        return f"unknown result code {code}"
+SolveStatus = RESULTS  # the constrained solver's name of the package's result codes
 
 
 @jax.tree_util.register_dataclass

@@ -11,7 +11,7 @@ import numpy as np
 
 from .._core.jit import jit, quick
 from ..model import body
-from .kernel import _force_unit, _kkt_residual, _q_of, _statics_jit
+from .kernel import _q_of, _statics_jit, force_unit, kkt_residual
 
 DIFFERENTIABLE = ("q", "tip", "contact_force", "contact_sigma")  # outputs with derivatives
 
@@ -47,7 +47,7 @@ def _solve_jvp(treedef, n_check, primals, tangents):
 
 def _kkt_unknowns(seg, out):
     """The unknowns x = [alpha, f / (EI/L0^2), sigma] of ``_kkt_residual`` at a solution."""
-    f = out["contact_force"] / _force_unit(seg)
+    f = out["contact_force"] / force_unit(seg)
     return jnp.concatenate([body.alpha_of(seg, out["q"]), f, out["contact_sigma"]])
 
 
@@ -63,7 +63,7 @@ def _implicit_tangents(out, leaves, d_leaves, treedef):
     x = _kkt_unknowns(seg, out)
 
     def res(x_, th):
-        return _kkt_residual(x_, *th, active, s_star)
+        return kkt_residual(x_, *th, active, s_star)
 
     _, r_dot = jax.jvp(lambda th: res(x, th), (theta,), (dtheta,))
     dx = -jnp.linalg.solve(jax.jacfwd(res)(x, theta), r_dot)
@@ -74,7 +74,7 @@ def _implicit_tangents(out, leaves, d_leaves, treedef):
         return {
             "q": q,
             "tip": body.tip_pose(seg_, q),
-            "contact_force": jnp.where(active, x_[n : n + K] * _force_unit(seg_), 0.0),
+            "contact_force": jnp.where(active, x_[n : n + K] * force_unit(seg_), 0.0),
             "contact_sigma": jnp.where(active, x_[n + K :], s_star),
         }
 

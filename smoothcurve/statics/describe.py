@@ -14,7 +14,7 @@ import numpy as np
 from .._compile import cache as _cache
 from ..contact import adapted as _adapted
 from ..model import body, chain
-from ..model.kinematics import _backbone_jit, _tip_pose
+from ..model.kinematics import backbone_jit, tip_pose_unchecked
 
 BACKBONE_POINTS = 201  # per module
 
@@ -64,7 +64,7 @@ def module_rows(b, q, forces):
     """(Q (M, n + 1), forces (M, 2), module tip poses (M, 3)) as numpy arrays."""
     q, forces = np.asarray(q, dtype=float), np.asarray(forces, dtype=float)
     if not body.is_arm(b):
-        return q[None], forces[None], np.asarray(_cache.call(_tip_pose, b, q))[None]
+        return q[None], forces[None], np.asarray(_cache.call(tip_pose_unchecked, b, q))[None]
     _, _, p_tip, theta_tip = _cache.call(chain._frames, b, q)
     return q, forces.reshape(b.M, 2), np.column_stack([np.asarray(p_tip), np.asarray(theta_tip)])
 
@@ -74,7 +74,7 @@ def backbone_json(b, q) -> list:
     sig = np.linspace(0.0, 1.0, BACKBONE_POINTS)
     s = np.concatenate([j + sig for j in range(body.n_modules(b))])
     q, s = jnp.asarray(q, dtype=float), jnp.asarray(s)
-    pts = np.asarray(chain._points_jit(b, q, s) if body.is_arm(b) else _backbone_jit(b, q, s))
+    pts = np.asarray(chain._points_jit(b, q, s) if body.is_arm(b) else backbone_jit(b, q, s))
     return pts.reshape(body.n_modules(b), BACKBONE_POINTS, 2).tolist()
 
 

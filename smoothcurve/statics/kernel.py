@@ -17,7 +17,7 @@ from ..contact.shapes import (
     normal_of,
 )
 from ..model import body
-from ..model.energy import _normal
+from ..model.energy import backbone_normal
 from ..solver import SolverOptions, solve_constrained
 from .status import StaticsStatus
 
@@ -73,21 +73,21 @@ def _gap_at(seg, q, obs, k, s):
 def _repulsion(seg, q, obs, k, s, f):
     """lambda = F . n_out [N]: the contact force at s along obstacle k's outward normal."""
     n_out = normal_of(obs, k, body.point(seg, q, s))
-    return f * jnp.dot(_normal(body.heading(seg, q, s)), n_out)
+    return f * jnp.dot(backbone_normal(body.heading(seg, q, s)), n_out)
 
 
-def _force_unit(seg):
+def force_unit(seg):
     """EI / L0^2 [N]: the contact forces in the Newton unknowns are in this unit, so that its
     step limit, and every verdict, is the same at any size of the arm."""
     return body.stiffness_scale(seg) / body.length_scale(seg) ** 2
 
 
-def _kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin):
+def kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin):
     """x = [alpha (n), f / (EI/L0^2) (K), sigma (K)]."""
     n, K = body.n_alpha(seg), obs.radii.shape[0]
     alpha, f, s = x[:n], x[n : n + K], x[n + K :]
     q = _q_of(seg, forces, alpha)
-    fe = jnp.where(active, f * _force_unit(seg), 0.0)
+    fe = jnp.where(active, f * force_unit(seg), 0.0)
     r = body.equilibrium_residual(seg, q, forces, s, fe, ls, lf) / body.moment_scale(seg)
     if K == 0:
         return r
@@ -110,7 +110,7 @@ def _newton(res, x0, clip_lo, clip_hi, iters=NEWTON_ITERS):
     return jax.lax.fori_loop(0, iters, body, x0)
 
 
-def _stability(seg, forces, obs, ls, lf, alpha, f, s, active):
+def stability(seg, forces, obs, ls, lf, alpha, f, s, active):
     """Smallest eigenvalue [N m] of the Lagrangian Hessian on the active contacts' tangent space,
     and whether every active contact is a strict gap minimum (g_ss > 0)."""
     n, K = body.n_alpha(seg), obs.radii.shape[0]
@@ -155,10 +155,10 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
         near_touch = ~active & (
             jnp.min(g_dense, axis=0) < ACTIVE_SET_MARGIN * body.length_scale(seg)
         )
-        near_release = active & (jnp.abs(fe) < ACTIVE_SET_MARGIN * _force_unit(seg))
+        near_release = active & (jnp.abs(fe) < ACTIVE_SET_MARGIN * force_unit(seg))
         near = jnp.any(near_touch | near_release)
         lam = jax.vmap(lambda k, sk, fk: _repulsion(seg, q, obs, k, sk, fk))(jnp.arange(K), s, fe)
-        repulsion_ok = jnp.all(lam >= -TOL.contact_force * _force_unit(seg))
+        repulsion_ok = jnp.all(lam >= -TOL.contact_force * force_unit(seg))
         contact_gap = jax.vmap(lambda k, sk: _gap_at(seg, q, obs, k, sk))(jnp.arange(K), s)
         comp = jnp.max(jnp.abs(jnp.where(active, contact_gap * lam, 0.0)))
     else:
@@ -176,7 +176,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
         min_eig = jnp.where(jnp.any(active), jnp.nan, min_eig)
         minima = jnp.asarray(True)
     else:
-        min_eig, minima = _stability(seg, forces, obs, ls, lf, alpha, f, s, active)
+        min_eig, minima = stability(seg, forces, obs, ls, lf, alpha, f, s, active)
     finite = jnp.all(jnp.isfinite(q)) & jnp.isfinite(eq_res) & jnp.all(jnp.isfinite(fe))
     status = jnp.where(
         ~finite, StaticsStatus.NONFINITE,
@@ -202,7 +202,7 @@ def _finish(seg, forces, obs, ls, lf, alpha, f, s, active, stage1_result):
     )
 
 
-def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
+def statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     """One forward statics solve, pure JAX (see the module docstring); returns a dict of arrays."""
     K = obstacles.radii.shape[0]
     L = body.lengths(seg, forces)
@@ -292,22 +292,22 @@ def _statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         sig_all = jnp.concatenate([sig, w])
         q1 = body.assemble(seg, alpha1, L)
         # N per check point: the objective is Pi/(EI/L0) * OBJ_SCALE, the gaps g/L0
-        mu = sol.multipliers.ineq.reshape(sig.shape[0] + K, K) * _force_unit(seg) / OBJ_SCALE
+        mu = sol.multipliers.ineq.reshape(sig.shape[0] + K, K) * force_unit(seg) / OBJ_SCALE
         pts = body.points(seg, q1, sig_all)
         n_out = jax.vmap(lambda pt: jax.vmap(lambda k: normal_of(obstacles, k, pt))(ks))(pts)
         f_vec = jnp.sum(mu[:, :, None] * n_out, axis=0)  # (K, 2) total force per obstacle
-        active = jnp.sum(mu, axis=0) > 1e-8 * _force_unit(seg)
+        active = jnp.sum(mu, axis=0) > 1e-8 * force_unit(seg)
         s0 = jnp.where(active, w, 0.5 * span)
-        normals = jax.vmap(lambda t: _normal(body.heading(seg, q1, t)))(s0)  # (K, 2)
-        f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0) / _force_unit(seg)
+        normals = jax.vmap(lambda t: backbone_normal(body.heading(seg, q1, t)))(s0)  # (K, 2)
+        f0 = jnp.where(active, jnp.einsum("kd,kd->k", f_vec, normals), 0.0) / force_unit(seg)
     else:
         active, s0, f0 = empty_s > 0, empty_s, empty_s
-    out = _contact_newton(seg, forces, obstacles, load_sigma, load, alpha1, active, s0, f0)
+    out = contact_newton(seg, forces, obstacles, load_sigma, load, alpha1, active, s0, f0)
     out["stage1_result"], out["rounds"] = sol.result, rounds
     return out
 
 
-def _contact_newton(seg, forces, obstacles, load_sigma, load, alpha0, active, s0, f0):
+def contact_newton(seg, forces, obstacles, load_sigma, load, alpha0, active, s0, f0):
     """Stage 2 and the verdicts: Newton on the contact KKT system for the active set ``active``
     (per obstacle), from the modes alpha0, contact locations s0 and forces f0 [EI/L0^2]."""
     n, K = body.n_alpha(seg), obstacles.radii.shape[0]
@@ -316,20 +316,20 @@ def _contact_newton(seg, forces, obstacles, load_sigma, load, alpha0, active, s0
     hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.full(K, body.span(seg))])
 
     def res(x):
-        return _kkt_residual(x, seg, forces, obstacles, load_sigma, load, active, s0)
+        return kkt_residual(x, seg, forces, obstacles, load_sigma, load, active, s0)
 
     x = _newton(res, x0, lo, hi)
     out = _finish(
-        seg, forces, obstacles, load_sigma, load, x[:n], x[n : n + K] * _force_unit(seg),
+        seg, forces, obstacles, load_sigma, load, x[:n], x[n : n + K] * force_unit(seg),
         x[n + K :], active, 0,
     )  # fmt: skip
     out["rounds"] = jnp.asarray(0)
     return out
 
 
-def _statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
+def statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     def one(fa):
-        return _statics_kernel(seg, fa[0], obstacles, load_sigma, load, fa[1], n_check)
+        return statics_kernel(seg, fa[0], obstacles, load_sigma, load, fa[1], n_check)
 
     return jax.lax.map(one, (forces, alpha0))
 
@@ -341,7 +341,7 @@ def _kkt_newton(seg, forces, obs, ls, lf, x0, active, s_pin):
     hi = jnp.concatenate([jnp.full(n + K, jnp.inf), jnp.ones(K)])
 
     def res(x):
-        return _kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin)
+        return kkt_residual(x, seg, forces, obs, ls, lf, active, s_pin)
 
     x = _newton(res, x0, lo, hi, 25)
     return x, jnp.max(jnp.abs(res(x)))
@@ -354,7 +354,7 @@ def _contact_state(seg, forces, obs, x, active, n_dense_sigma):
     q = _q_of(seg, forces, x[:n])
     g = jax.vmap(lambda pt: gaps(obs, pt))(body.points(seg, q, n_dense_sigma))  # (m, K)
     j = jnp.argmin(g, axis=0)
-    f = jnp.where(active, x[n : n + K] * _force_unit(seg), 0.0)
+    f = jnp.where(active, x[n : n + K] * force_unit(seg), 0.0)
     lam = jax.vmap(lambda k, sk, fk: _repulsion(seg, q, obs, k, sk, fk))(
         jnp.arange(K), x[n + K :], f
     )
@@ -390,7 +390,7 @@ def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_
             if not changed:
                 break
     out = _finish_jit(
-        seg, forces, obs, ls, lf, x[:n], x[n : n + K] * _force_unit(seg), x[n + K :],
+        seg, forces, obs, ls, lf, x[:n], x[n : n + K] * force_unit(seg), x[n + K :],
         jnp.asarray(active), 0,
     )  # fmt: skip
     out = dict(out)
@@ -398,7 +398,7 @@ def _follower_contact(seg, forces, obs, ls, lf, alpha0, n_check, steps=FOLLOWER_
     return out
 
 
-def _arc_modes(seg, forces):
+def arc_modes(seg, forces):
     """The contact-free equilibrium: each module an arc of angle M_a,j L_j / EI_j (flat modes)."""
     turns = body.actuator_moments(seg, forces) * body.lengths(seg, forces) / seg.EI
     return jnp.zeros(body.n_alpha(seg)).at[body.turn_index(seg)].set(jnp.ravel(turns))
@@ -409,12 +409,12 @@ def _arc_modes(seg, forces):
 # segment leaning on a peg: XLA 4.2 -> 2.5 s, a solve from its equilibrium 7.5 -> 21 ms,
 # from the arc 34 -> 99 ms; benchmarks/statics_compile.py), and users call it in loops (a fit,
 # a ramp): notebook 06's fit of 480 solves took 12 s longer (ad hoc, 2026-12-24).
-_statics_jit = jit(_statics_kernel, static_argnums=6)
+_statics_jit = jit(statics_kernel, static_argnums=6)
 
 _statics_batch_jit = jit(
-    jax.vmap(_statics_kernel, in_axes=(None, 0, None, None, None, 0, None)), static_argnums=6
+    jax.vmap(statics_kernel, in_axes=(None, 0, None, None, None, 0, None)), static_argnums=6
 )
 
-_statics_map_jit = jit(_statics_map, static_argnums=6)
+_statics_map_jit = jit(statics_map, static_argnums=6)
 
 _finish_jit = jit(_finish)

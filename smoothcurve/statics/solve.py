@@ -63,13 +63,13 @@ from ..solver import status_message
 from .derivatives import _kkt_unknowns, _solve
 from .describe import body_json, shape_json
 from .kernel import (
-    _arc_modes,
     _follower_contact,
-    _kkt_residual,
     _q_of,
     _statics_batch_jit,
     _statics_jit,
     _statics_map_jit,
+    arc_modes,
+    kkt_residual,
 )
 from .status import StaticsStatus
 
@@ -210,7 +210,7 @@ def _traced_inputs(segment, forces, obstacles, loads, q0):
     else:
         ls, lf = as_loads(loads)
     if q0 is None:
-        alpha0 = _arc_modes(segment, forces)
+        alpha0 = arc_modes(segment, forces)
     else:
         alpha0 = body.alpha_of(segment, jnp.asarray(q0, dtype=float).reshape(
             (segment.M, -1) if body.is_arm(segment) else (-1,)))  # fmt: skip
@@ -220,7 +220,7 @@ def _traced_inputs(segment, forces, obstacles, loads, q0):
 # --- public API ---------------------------------------------------------------------------------
 
 
-def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False):
+def check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False):
     segment = body.check_body(segment)
     forces = np.asarray(forces, dtype=float)
     shape = body.force_shape(segment)
@@ -277,7 +277,7 @@ def _check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False)
     return device_array(forces), obstacles, ls, lf, device_array(alpha0)
 
 
-_arc_modes_many = jit(jax.vmap(_arc_modes, in_axes=(None, 0)))  # one call for a batch
+_arc_modes_many = jit(jax.vmap(arc_modes, in_axes=(None, 0)))  # one call for a batch
 
 
 def _reason(sol: StaticsSolution) -> str:
@@ -328,7 +328,7 @@ def _solution(out, follower: bool) -> StaticsSolution:
     )
 
 
-def _to_solution(out, i=None) -> StaticsSolution:
+def to_solution(out, i=None) -> StaticsSolution:
     """The concrete :class:`StaticsSolution` of a kernel's output (member ``i`` of a batch)."""
     follower = bool(out.get("follower", False))
     pick = (lambda a: np.asarray(a)) if i is None else (lambda a: np.asarray(a)[i])
@@ -375,7 +375,7 @@ def solve_statics(
             raise ValueError(f"n_check must be an integer >= 2, got {n_check!r}")
         forces, obs, ls, lf, alpha0 = _traced_inputs(segment, forces, obstacles, loads, q0)
     else:
-        forces, obs, ls, lf, alpha0 = _check_inputs(segment, forces, obstacles, loads, q0, n_check)
+        forces, obs, ls, lf, alpha0 = check_inputs(segment, forces, obstacles, loads, q0, n_check)
     if segment.follower_force and obs.count:
         if traced:
             raise NotImplementedError(
@@ -384,7 +384,7 @@ def solve_statics(
             )
         out = _follower_contact(segment, forces, obs, ls, lf, alpha0, n_check)
         out["follower"] = True
-        return _to_solution(out)
+        return to_solution(out)
     # float64 arrays (not weak Python floats) throughout: a concrete call, a traced one and a
     # derivative rule's primal call then share one compiled kernel
     segment, obs, ls, lf, alpha0 = jax.tree.map(
@@ -393,7 +393,7 @@ def solve_statics(
     if not traced:
         out = dict(_statics_jit(segment, forces, obs, ls, lf, alpha0, n_check))
         out["follower"] = segment.follower_force
-        return _to_solution(out)
+        return to_solution(out)
     leaves, treedef = jax.tree.flatten((segment, forces, obs, ls, lf, alpha0))
     out = _solve(treedef, n_check, leaves)
     return _solution(out, segment.follower_force)
@@ -410,7 +410,7 @@ def _compliance(seg, forces, obs, ls, lf, out):
     def res(x_, w):  # w = [Fx, Fy, Mz]: a dead force and a couple at the tip
         ls_w = jnp.concatenate([ls, jnp.full((1,), float(body.span(seg)))])
         lf_w = jnp.concatenate([lf, w[None, :2]])
-        r = _kkt_residual(x_, seg, forces, obs, ls_w, lf_w, active, s_star)
+        r = kkt_residual(x_, seg, forces, obs, ls_w, lf_w, active, s_star)
         turn = jax.grad(lambda a: tip(a)[2])(x_[:n])  # d(tip heading)/d alpha
         return r.at[:n].add(w[2] * turn / body.moment_scale(seg))
 
@@ -450,7 +450,7 @@ def compliance(segment, Q, forces, obstacles=(), loads=None, n_check: int = 40) 
             f"Q is not an equilibrium of these forces: the statics from Q moves by {moved:.3g} "
             "(give Q = solve_statics(...).q)"
         )
-    forces, obs, ls, lf, _ = _check_inputs(segment, forces, obstacles, loads, Q, n_check)
+    forces, obs, ls, lf, _ = check_inputs(segment, forces, obstacles, loads, Q, n_check)
     out = {
         "q": jnp.asarray(sol.q),
         "active": jnp.asarray(sol.contact_active),
@@ -482,10 +482,10 @@ def solve_statics_batch(
     0.6 s for five single solves), since the batched nested while loops and line searches run
     to the slowest member. On CPU use the default; vmap is for accelerators and similar members.
     """
-    forces, obs, ls, lf, alpha0 = _check_inputs(
+    forces, obs, ls, lf, alpha0 = check_inputs(
         segment, forces, obstacles, loads, q0, n_check, batched=True
     )
     kernel = _statics_batch_jit if vectorize else _statics_map_jit
     out = dict(kernel(segment, forces, obs, ls, lf, alpha0, n_check))
     out["follower"] = segment.follower_force
-    return [_to_solution(out, i) for i in range(forces.shape[0])]
+    return [to_solution(out, i) for i in range(forces.shape[0])]

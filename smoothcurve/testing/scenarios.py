@@ -19,14 +19,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.jit import jit
-from ..contact.shapes import Box, Circle, HalfPlane, Obstacles, _min_gap_jit
+from ..contact.shapes import Box, Circle, HalfPlane, Obstacles, min_gap_jit
 from ..model import body
 from ..model.arm import Arm
-from ..model.energy import _normal, _static_residual
-from ..model.kinematics import _heading, _point, _tip_pose_jit
+from ..model.energy import backbone_normal, static_residual
+from ..model.kinematics import heading_unchecked, point_unchecked, tip_pose_unchecked_jit
 from ..model.segment import Segment
 from ..planning.problem import PlanningProblem
-from ..statics.kernel import _arc_modes, _stability
+from ..statics.kernel import arc_modes, stability
 from ..statics.status import StaticsStatus
 
 STABILITY_MARGIN = 1e-2  # smallest reduced-Hessian eigenvalue kept, in EI / L (dimensionless)
@@ -37,7 +37,7 @@ def _newton_static(seg, forces, cs, cf, q0):
     empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
 
     def res(q):
-        return _static_residual(seg, q, forces, cs, cf, *empty)
+        return static_residual(seg, q, forces, cs, cf, *empty)
 
     def body(_, q):
         return q - jnp.linalg.solve(jax.jacfwd(res)(q), res(q))
@@ -57,7 +57,9 @@ def _solve_with_contact(seg, forces, sigma_c, f, steps=6):
     return q, res
 
 
-_point_heading_jit = jit(lambda seg, q, s: (_point(seg, q, s), _heading(seg, q, s)))
+_point_heading_jit = jit(
+    lambda seg, q, s: (point_unchecked(seg, q, s), heading_unchecked(seg, q, s))
+)
 
 
 def arc_pose_distance(seg: Segment, force_max: float, pose, grid: int = 241) -> float:
@@ -106,7 +108,7 @@ def planted_scenario(
         if not np.isfinite(float(res)) or float(res) > 1e-10 or np.any(np.abs(q[:-1]) > 6.0):
             continue
         p, phi = _point_heading_jit(segment, q, sigma_c)
-        tip = _tip_pose_jit(segment, q)
+        tip = tip_pose_unchecked_jit(segment, q)
         kept = _tangent_circle(
             segment, forces, q, sigma_c, p, phi, tip, f, radius, arc_margin, force_max,
             contact_force_max,
@@ -144,11 +146,11 @@ def _tangent_circle(
     the side the force f comes from, or None when the circle holds the base, the backbone
     crosses it, the equilibrium is not stable on it, or a contact-free shape comes within
     ``arc_margin`` of the tip pose."""
-    center = np.asarray(p) - radius * np.sign(f) * np.asarray(_normal(phi))
+    center = np.asarray(p) - radius * np.sign(f) * np.asarray(backbone_normal(phi))
     obstacles = Obstacles(jnp.asarray(center[None, :]), jnp.asarray([radius]))
     if float(np.linalg.norm(center)) <= radius * 1.05:
         return None
-    if float(_min_gap_jit(b, q, obstacles, 2001)[0]) < -1e-12 * float(np.sum(b.L0)):
+    if float(min_gap_jit(b, q, obstacles, 2001)[0]) < -1e-12 * float(np.sum(b.L0)):
         return None
     if not _stable(b, forces, obstacles, q, s, f):
         return None
@@ -197,14 +199,14 @@ def _stability_many_jit(b, forces, obstacles, q, s, f):
     """:func:`_stability_jit` with every obstacle k pressed at s[k] with force f[k] [N]."""
     empty = (jnp.zeros((0,)), jnp.zeros((0, 2)))
     active = jnp.ones(s.shape, bool)
-    return _stability(b, forces, obstacles, *empty, body.alpha_of(b, q), f, s, active)
+    return stability(b, forces, obstacles, *empty, body.alpha_of(b, q), f, s, active)
 
 
 def _equilibrium_with_contacts(b, forces, s, f, steps=6):
     """The equilibrium [q] of forces with contact forces f [N] normal to the backbone at arm
     coordinates s, the contact forces stepped up from the free shape; and its residual."""
     F = jnp.asarray(forces)
-    alpha = _arc_modes(b, F)
+    alpha = arc_modes(b, F)
     q, res = None, jnp.inf
     for k in range(1, steps + 1):
         cs, cf = jnp.asarray(s), jnp.asarray(f) * k / steps
@@ -268,7 +270,7 @@ def planted_contact_scenario(
         shapes = []
         for kind, s_k, f_k in zip(kinds, s, f, strict=True):
             p, phi, _ = (np.asarray(v) for v in _arm_geometry_jit(segment, q, s_k))
-            n_out = np.sign(f_k) * np.asarray(_normal(phi))
+            n_out = np.sign(f_k) * np.asarray(backbone_normal(phi))
             shapes.append(_tangent_shape(kind, rng, p, n_out, float(phi), scale))
         tip = np.asarray(body.tip_pose(segment, q))
         try:
@@ -283,7 +285,7 @@ def planted_contact_scenario(
         except ValueError:  # an obstacle holds the base, or the target
             continue
         obstacles = problem.obstacles
-        if float(_min_gap_jit(segment, q, obstacles, 2001)[0]) < -1e-12 * scale:
+        if float(min_gap_jit(segment, q, obstacles, 2001)[0]) < -1e-12 * scale:
             continue
         if not _stable(segment, forces, obstacles, q, s, f):
             continue
@@ -359,7 +361,7 @@ def planted_arm_scenario(
         f = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0) * contact_force_max
         radius = rng.uniform(0.05, 0.2) * L0
         F = jnp.asarray(forces)
-        alpha0 = _arc_modes(arm, F)
+        alpha0 = arc_modes(arm, F)
         q = None
         for k in range(1, 7):  # step the contact force up from the free shape
             q, res = _newton_arm(arm, F, jnp.array([s_c]), jnp.array([f * k / 6]), alpha0)
@@ -440,15 +442,17 @@ def _across(rng, segment, rest, n_steps, rate, force_max, span, paths):
     last = rng.uniform(0.0, force_max, shape)
     if np.max(last) > n_steps * rate:
         return None
-    free = body.assemble(segment, _arc_modes(segment, jnp.asarray(last)),
+    free = body.assemble(segment, arc_modes(segment, jnp.asarray(last)),
                          body.lengths(segment, jnp.asarray(last)))  # fmt: skip
     s = rng.uniform(0.3, 0.9) * body.span(segment)
     p, phi = _body_point_heading_jit(segment, free, s)
     radius = rng.uniform(0.05, 0.15) * span
     depth = rng.uniform(0.2, 0.8) * radius
-    center = np.asarray(p) + rng.choice([-1.0, 1.0]) * (radius - depth) * np.asarray(_normal(phi))
+    center = np.asarray(p) + rng.choice([-1.0, 1.0]) * (radius - depth) * np.asarray(
+        backbone_normal(phi)
+    )
     obstacles = Obstacles.from_list([Circle(tuple(center), radius)])
-    if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
+    if float(min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
         return None
     drawn = [_witness_forces(rng, last, n_steps, rate, force_max) for _ in range(paths)]
     drawn = [w for w in drawn if w is not None]
@@ -475,7 +479,7 @@ def _behind(rng, segment, rest, n_steps, rate, force_max, span):
     x = rng.uniform(0.5 * span, reach)
     y = (1.0 if side == 1 else -1.0) * (radius + rng.uniform(0.01, 0.03) * span)
     obstacles = Obstacles.from_list([Circle((x, y), radius)])
-    if float(_min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
+    if float(min_gap_jit(segment, jnp.asarray(rest), obstacles, 2001)[0]) < 0.01 * span:
         return None
     return last, obstacles, [witness]
 
@@ -485,15 +489,15 @@ def _follow_all(segment, rows, obstacles, q0, n_check, span):
     step from the previous step's shape (one batched call a step): the shapes (P, K + 1, ...),
     whether every step solved, was stable and moved the backbone by at most 0.1 ``span``, and
     the last step's solutions."""
-    from ..trajectory.executability import _deviations, _follow
+    from ..trajectory.executability import follow, shape_deviations
 
     qs, ok = [np.stack([q0] * len(rows))], np.ones(len(rows), bool)
     sols = []
     for k in range(1, rows.shape[1]):
-        sols = _follow(segment, rows[:, k], obstacles, qs[-1], n_check)
+        sols = follow(segment, rows[:, k], obstacles, qs[-1], n_check)
         q_k = np.stack([np.asarray(sol.q) for sol in sols])
         held = np.array([sol.status == StaticsStatus.SOLVED and bool(sol.stable) for sol in sols])
-        ok &= held & (_deviations(segment, q_k, qs[-1]) <= 0.1 * span)
+        ok &= held & (shape_deviations(segment, q_k, qs[-1]) <= 0.1 * span)
         qs.append(q_k)
     return np.stack(qs, axis=1), ok, sols
 
@@ -538,7 +542,7 @@ def planted_trajectory(
     misses (the arm meets the circle on the other side, or takes another branch).
     """
     from .._core.tolerances import Tolerances
-    from ..trajectory.executability import _deviation
+    from ..trajectory.executability import shape_deviation
 
     shape = body.force_shape(segment)
     span = float(body.length_scale(segment))  # the arm's rest length [m]
@@ -571,7 +575,9 @@ def planted_trajectory(
             if ramp is None:
                 t = (np.arange(n_steps + 1) / n_steps).reshape((-1,) + (1,) * len(shape))
                 ramp = _follow_all(segment, (last * t)[None], obstacles, rest, n_check, span)
-            reaches = bool(ramp[1][0]) and _deviation(segment, ramp[0][0, -1], qs[i, -1]) <= tol
+            reaches = (
+                bool(ramp[1][0]) and shape_deviation(segment, ramp[0][0, -1], qs[i, -1]) <= tol
+            )
             if ramp_misses and reaches:
                 continue
             problem = PlanningProblem(

@@ -11,15 +11,15 @@ import numpy as np
 
 from .._core.jit import jit, quick
 from .._core.tolerances import Tolerances
-from ..contact.shapes import _min_gap_jit
+from ..contact.shapes import min_gap_jit
 from ..model import body
 from ..planning.formulation import (
-    _force_max,
+    force_max,
 )
 from ..planning.problem import PlanningProblem, PlanStatus
 from ..planning.result import PlanResult
-from ..statics.kernel import _statics_map
-from ..statics.solve import StaticsSolution, _check_inputs, _to_solution, solve_statics
+from ..statics.kernel import statics_map
+from ..statics.solve import StaticsSolution, check_inputs, solve_statics, to_solution
 from ..statics.status import StaticsStatus
 from .result import TrajectoryVerification
 
@@ -34,7 +34,7 @@ def _start_state(problem: PlanningProblem, start, n_check: int):
         forces = np.zeros(body.force_shape(seg))
         q = np.asarray(body.assemble(seg, jnp.zeros(body.n_alpha(seg)), body.lengths(seg, forces)))
         if problem.obstacles.count:
-            g = float(_min_gap_jit(seg, jnp.asarray(q), problem.obstacles, 1001)[0])
+            g = float(min_gap_jit(seg, jnp.asarray(q), problem.obstacles, 1001)[0])
             if g < 0.0:
                 raise ValueError(
                     f"the arm at rest (straight, no pressure) penetrates an obstacle ({-g:.3g} m "
@@ -62,7 +62,7 @@ def _start_state(problem: PlanningProblem, start, n_check: int):
             f"start must be None (rest), a StaticsSolution or a solved PlanResult, got "
             f"{type(start).__name__}"
         )
-    fmax = np.broadcast_to(np.asarray(_force_max(problem)), body.force_shape(seg))
+    fmax = np.broadcast_to(np.asarray(force_max(problem)), body.force_shape(seg))
     if np.any(forces < -1e-9 * fmax) or np.any(forces > fmax * (1 + 1e-9)):
         raise ValueError(
             f"start: its actuator forces {np.round(forces, 6).tolist()} N lie outside "
@@ -70,7 +70,7 @@ def _start_state(problem: PlanningProblem, start, n_check: int):
         )
     forces = np.clip(forces, 0.0, fmax)
     sol = solve_statics(seg, forces, problem.obstacles, q0=q, n_check=n_check)
-    moved = _deviation(seg, sol.q, q)
+    moved = shape_deviation(seg, sol.q, q)
     if sol.status != StaticsStatus.SOLVED or not sol.stable or moved > 1e-6 * L0:
         why = sol.reason or f"the statics from it moves by {moved:.3g} m"
         raise ValueError(
@@ -103,16 +103,18 @@ def _max_distance(seg, q_a, q_b):
     return jnp.max(jnp.linalg.norm(body.points(seg, q_a, s) - body.points(seg, q_b, s), axis=1))
 
 
-def _deviations(seg, q_a, q_b) -> np.ndarray:
+def shape_deviations(seg, q_a, q_b) -> np.ndarray:
     """The largest distance [m] between the backbones of each pair of shapes (rows of q_a and
     q_b), in one compiled call."""
     q_a, q_b = jnp.asarray(q_a, dtype=float), jnp.asarray(q_b, dtype=float)
     return np.asarray(_deviations_jit(seg, q_a, q_b))
 
 
-def _deviation(seg, q_a, q_b) -> float:
+def shape_deviation(seg, q_a, q_b) -> float:
     """The largest distance [m] between the backbones of two shapes."""
-    return float(_deviations(seg, np.asarray(q_a, float)[None], np.asarray(q_b, float)[None])[0])
+    return float(
+        shape_deviations(seg, np.asarray(q_a, float)[None], np.asarray(q_b, float)[None])[0]
+    )
 
 
 @quick
@@ -121,19 +123,19 @@ def _follow_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     (:func:`smoothcurve._core.jit.quick`): the map of ``solve_statics_batch`` compiles with
     XLA's full
     optimisation for batches that run long."""
-    return _statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check)
+    return statics_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check)
 
 
-def _follow(seg, forces, obstacles, q_prev, n_check) -> list:
+def follow(seg, forces, obstacles, q_prev, n_check) -> list:
     """The forward statics of each row of ``forces`` [N], started from the matching row of
     ``q_prev``: one compiled ``lax.map`` (the kernel of :func:`solve_statics_batch`)."""
-    forces, obs, ls, lf, _ = _check_inputs(seg, forces, obstacles, None, None, n_check, True)
+    forces, obs, ls, lf, _ = check_inputs(seg, forces, obstacles, None, None, n_check, True)
     alpha0 = jnp.asarray(
         np.stack([np.asarray(body.alpha_of(seg, jnp.asarray(qk))) for qk in q_prev])
     )
     out = dict(_follow_map_jit(seg, forces, obs, ls, lf, alpha0, n_check))
     out["follower"] = False
-    return [_to_solution(out, i) for i in range(forces.shape[0])]
+    return [to_solution(out, i) for i in range(forces.shape[0])]
 
 
 def check_executable(
@@ -152,9 +154,9 @@ def check_executable(
     """
     seg = problem.segment
     forces, q = np.asarray(forces, float), np.asarray(q, float)
-    sols = _follow(seg, forces[1:], problem.obstacles, q[:-1], n_check)
+    sols = follow(seg, forces[1:], problem.obstacles, q[:-1], n_check)
     tol_m = tolerances.verify_position * float(body.length_scale(seg))
-    dev = _deviations(seg, np.stack([np.asarray(s.q) for s in sols]), q[1:])
+    dev = shape_deviations(seg, np.stack([np.asarray(s.q) for s in sols]), q[1:])
     solved = np.array([s.status == StaticsStatus.SOLVED for s in sols])
     stable = np.array([bool(s.stable) for s in sols])
     bad = ~solved | (dev > tol_m) | ~stable
@@ -230,7 +232,7 @@ def naive_ramp(
         if not reason and not sol.stable:
             reason = f"step {k}: the statics fails or is unstable ({sol.reason})"
     tol_m = tolerances.verify_position * float(body.length_scale(seg))
-    dev = _deviation(seg, qs[-1], final.q)
+    dev = shape_deviation(seg, qs[-1], final.q)
     if not reason and dev > tol_m:
         reason = (
             f"the ramped arm ends {dev:.3g} m from the planned shape: it meets an obstacle on "

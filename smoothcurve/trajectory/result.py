@@ -4,56 +4,15 @@ the JSON."""
 from __future__ import annotations
 
 import dataclasses
-import enum
 
 import numpy as np
 
-from ..planning.problem import PlanningProblem, PlanStatus
+from .._core.results import RESULTS
+from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 from ..statics.describe import body_json, contact_json, module_rows
 
-
-class TrajectoryStatus(enum.IntEnum):
-    """Status of a trajectory (and of one start's schedule)."""
-
-    SOLVED = 0
-    NOT_REACHED = 1
-    NOT_EXECUTABLE = 2
-    RATE_LIMIT = 3
-    PENETRATION = 4
-    NOT_IN_EQUILIBRIUM = 5
-    CONTACT_INVALID = 6
-    NONFINITE = 7
-    NOT_RUN = 8
-
-    @property
-    def message(self) -> str:
-        return _MESSAGES[self]
-
-
-_MESSAGES = {
-    TrajectoryStatus.SOLVED: "solved: an executable schedule of equilibria reaches the target",
-    TrajectoryStatus.NOT_REACHED: "every step is a feasible equilibrium, but the last step misses "
-    "the target beyond tolerance",
-    TrajectoryStatus.NOT_EXECUTABLE: "the schedule holds in the model, but the forward statics "
-    "does not follow it (see the verification's first failing step)",
-    TrajectoryStatus.RATE_LIMIT: "a step changes an actuator force by more than max_force_step",
-    TrajectoryStatus.PENETRATION: "a step's backbone penetrates an obstacle on the dense check",
-    TrajectoryStatus.NOT_IN_EQUILIBRIUM: "a step's equilibrium residual is above tolerance",
-    TrajectoryStatus.CONTACT_INVALID: "a step's contact force does not sit on its obstacle, "
-    "pulls, or acts off the obstacle's normal",
-    TrajectoryStatus.NONFINITE: "the solve produced NaN or infinity",
-    TrajectoryStatus.NOT_RUN: "not solved: an earlier group of schedules held an executable one, "
-    "so this start was not needed",
-}
-
-
-_FROM_PLAN = {
-    PlanStatus.PENETRATION: TrajectoryStatus.PENETRATION,
-    PlanStatus.NOT_IN_EQUILIBRIUM: TrajectoryStatus.NOT_IN_EQUILIBRIUM,
-    PlanStatus.CONTACT_INVALID: TrajectoryStatus.CONTACT_INVALID,
-    PlanStatus.NONFINITE: TrajectoryStatus.NONFINITE,
-}
+TrajectoryStatus = RESULTS  # a trajectory's name of the package's result codes
 
 
 @dataclasses.dataclass(frozen=True)

@@ -51,15 +51,15 @@ from .._core.jit import jit, prng_key
 from .._core.tolerances import Tolerances
 from ..model import body
 from ..planning.formulation import (
-    _force_max,
+    force_max,
 )
-from ..planning.plan import _check_chunk, _check_n_starts, plan
+from ..planning.plan import check_chunk, check_n_starts, plan
 from ..planning.problem import PlanningProblem, PlanStatus
 from ..planning.result import Contact, PlanResult
 from ..planning.solve import (
     START_BLOCK,
     START_CHUNK,
-    _run,
+    run_blocks,
 )
 from ..solver import SolverOptions
 from .executability import (
@@ -68,7 +68,7 @@ from .executability import (
     _start_state,
     check_executable,
 )
-from .result import _FROM_PLAN, TrajectoryResult, TrajectoryStatus
+from .result import TrajectoryResult, TrajectoryStatus
 from .steps import TRAJECTORY_OPTIONS, _both_ways, _reference_paths, _schedules, _z_of
 
 PATHS_PER_FINAL = 8  # starts per final plan: the ramp, three structured via points, random ones
@@ -159,9 +159,9 @@ def plan_trajectory(
     Returns:
         A :class:`TrajectoryResult`; SOLVED only when its schedule is executable.
     """
-    _check_n_starts(n_starts)
+    check_n_starts(n_starts)
     _check_steps(n_steps)
-    _check_chunk(chunk)
+    check_chunk(chunk)
     rate = _check_rate(max_force_step)
     if not isinstance(problem, PlanningProblem):
         raise TypeError(f"problem must be a PlanningProblem, got {type(problem).__name__}")
@@ -276,7 +276,7 @@ def _search(problem, fixed, refs, static, start_state, groups, check) -> dict:
     compile_s = solve_s = verify_s = 0.0
     for lo, hi in groups:
         these = jax.tree.map(lambda a, lo=lo, hi=hi: a[lo:hi], rows)
-        part, c_s, s_s = _run(_schedules_jit, fixed, these, static, block=CPU_GROUP)
+        part, c_s, s_s = run_blocks(_schedules_jit, fixed, these, static, block=CPU_GROUP)
         parts.append(part)
         compile_s, solve_s = compile_s + c_s, solve_s + s_s
         out = {k: np.concatenate([p[k] for p in parts]) for k in part}
@@ -316,7 +316,7 @@ def _references(problem, key, plan_result, f_start, q_start, c_start, n_starts, 
     seg = problem.segment
     z_start = _z_of(problem, f_start, q_start, [(s, f) for s, f, _ in c_start])
     finals = _finals(problem, plan_result, max(1, n_starts // PATHS_PER_FINAL))
-    fmax = np.broadcast_to(np.asarray(_force_max(problem)), body.force_shape(seg)).ravel()
+    fmax = np.broadcast_to(np.asarray(force_max(problem)), body.force_shape(seg)).ravel()
     du = np.ones_like(fmax) if rate is None else np.minimum(rate / fmax, 1.0)
     rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel()[-1].item())
     refs, _ = _reference_paths(problem, z_start, finals, n_starts, n_steps, du, rng)
@@ -361,7 +361,7 @@ def _judge(problem, out, f_start, q_start, rate) -> dict:
             k for k in range(K) if status[i, k] not in (PlanStatus.SOLVED, PlanStatus.NOT_REACHED)
         ]
         if bad:
-            code[i], first[i] = _FROM_PLAN[PlanStatus(int(status[i, bad[0]]))], bad[0] + 1
+            code[i], first[i] = TrajectoryStatus(int(status[i, bad[0]])), bad[0] + 1
         elif status[i, -1] != PlanStatus.SOLVED:
             code[i], first[i] = TrajectoryStatus.NOT_REACHED, K
         elif rate is not None and np.any(steps[i] > rate * (1 + 1e-6)):

@@ -12,31 +12,31 @@ import numpy as np
 from .._core.jit import jit
 from .._core.tolerances import Tolerances
 from ..model import body
-from ..planning.assess import _assess
+from ..planning.assess import assess_candidate
 from ..planning.formulation import (
     ALPHA_MAX,
-    _bounds,
-    _equalities,
-    _force_max,
-    _free_inequalities,
-    _inequalities,
-    _n_forces,
-    _physical,
-    _residual,
-    _unpack,
-    _witness_gaps,
-    _witnesses,
+    equalities,
+    force_max,
+    free_inequalities,
+    inequalities,
+    n_forces,
+    plan_residual,
+    to_physical,
+    unpack,
+    variable_bounds,
+    witness_gaps,
+    witnesses,
 )
 from ..planning.problem import PlanningProblem
 from ..planning.solve import (
-    _STAGES,
     PLAN_OPTIONS,
+    STAGES,
     START_CHUNK,
-    _chunked_vmap,
-    _release_floating,
+    chunked_vmap,
+    release_floating,
 )
 from ..solver import SolverOptions, solve_constrained
-from ..statics.kernel import _arc_modes
+from ..statics.kernel import arc_modes
 
 VIA_SPREAD = 1.0  # via points are drawn uniformly in [0, VIA_SPREAD * force_max] per actuator
 
@@ -62,7 +62,7 @@ def _step_residual(z, params):
     """One step's cost: the planner's (the target) on the last step, else tracking of the
     reference; and the change of shape from the previous step."""
     problem, stage, ref = params
-    u, _, _, y, alpha = _unpack(problem, z)
+    u, _, _, y, alpha = unpack(problem, z)
     final = ref["final"]
     track = jnp.concatenate(
         [
@@ -72,7 +72,7 @@ def _step_residual(z, params):
     )
     return jnp.concatenate(
         [
-            final * _residual(z, (problem, stage)),
+            final * plan_residual(z, (problem, stage)),
             (1.0 - final) * jnp.sqrt(problem.weights.beta1) * y,
             (1.0 - final) * track,
             jnp.sqrt(SMOOTH_SHAPE) * (alpha - ref["alpha_prev"]),
@@ -95,8 +95,8 @@ def _predicted(problem, z):
     (nothing holds it in free steps), and when the arm reaches the obstacle the solve would
     rather undo the new forces (they are free variables too) than find the contact."""
     seg = problem.segment
-    u, f, c, y, alpha = _unpack(problem, z)
-    forces, _, cs, cf = _physical(problem, z)
+    u, f, c, y, alpha = unpack(problem, z)
+    forces, _, cs, cf = to_physical(problem, z)
     L = body.lengths(seg, forces)
 
     def residual(a):
@@ -115,8 +115,8 @@ def _predicted(problem, z):
         # an idle contact waits where the backbone comes closest to an obstacle (the lowest
         # gap minima first): there it can take up the load when the arm arrives
         q = body.assemble(seg, alpha, L)
-        order = jnp.argsort(_witness_gaps(problem, q))
-        s_w = jnp.resize(_witnesses(problem, q)[order], c.shape)
+        order = jnp.argsort(witness_gaps(problem, q))
+        s_w = jnp.resize(witnesses(problem, q)[order], c.shape)
         c = jnp.where(f == 0.0, s_w, c)
     return jnp.concatenate([u, f, c, y, alpha])
 
@@ -124,11 +124,11 @@ def _predicted(problem, z):
 def _solve_step(problem, z_prev, ref, du, contact: bool, options: SolverOptions):
     """Step k: the planner's NLP from the previous step's answer ``z_prev``, the rate limit as
     bounds on u (``du`` per actuator, in u units), the stage schedule of :func:`_solve_one`."""
-    m, a = problem.n_contacts, _n_forces(problem)
+    m, a = problem.n_contacts, n_forces(problem)
     keep = jnp.ones_like(z_prev) if contact else jnp.ones_like(z_prev).at[a : a + m].set(0.0)
     # the witness rows (each obstacle's gap at its gap minimum) on every step: a step that
     # grazes an obstacle between the check points is as unusable as one that misses the target
-    ineq = _free_inequalities if problem.obstacles.count else _inequalities
+    ineq = free_inequalities if problem.obstacles.count else inequalities
 
     def masked(fn):
         return fn if contact else (lambda z, p: fn(z * keep, p))
@@ -139,13 +139,13 @@ def _solve_step(problem, z_prev, ref, du, contact: bool, options: SolverOptions)
     x0 = jnp.where(ref["predict"] > 0, _predicted(problem, plain), plain)
 
     def stage(z, s):
-        lower, upper = _bounds(problem, contact, s[1])
+        lower, upper = variable_bounds(problem, contact, s[1])
         lower, upper = lower.at[:a].set(rate_lo), upper.at[:a].set(rate_hi)
         sol = solve_constrained(
             masked(_step_residual),
             jnp.clip(z, lower, upper),
             (problem, {"heuristics": s[0] * ref["final"]}, ref),
-            eq=masked(_planner_rows(_equalities)),
+            eq=masked(_planner_rows(equalities)),
             ineq=masked(_planner_rows(ineq)),
             lower=lower,
             upper=upper,
@@ -154,10 +154,10 @@ def _solve_step(problem, z_prev, ref, du, contact: bool, options: SolverOptions)
         sol = dataclasses.replace(sol, x=sol.x * keep)
         return sol.x, sol
 
-    _, sols = jax.lax.scan(stage, x0, jnp.asarray(_STAGES))
+    _, sols = jax.lax.scan(stage, x0, jnp.asarray(STAGES))
     sol = jax.tree_util.tree_map(lambda v: v[-1], sols)
     if contact:
-        sol = dataclasses.replace(sol, x=_release_floating(problem, sol.x))
+        sol = dataclasses.replace(sol, x=release_floating(problem, sol.x))
     return sol
 
 
@@ -169,13 +169,13 @@ def _schedule(problem, z_start, du, ref, contact: bool, tol: Tolerances, options
     n_steps = ref["u"].shape[0]
 
     def step(z_prev, r):
-        _, _, _, _, alpha_prev = _unpack(problem, z_prev)
+        _, _, _, _, alpha_prev = unpack(problem, z_prev)
         sol = _solve_step(problem, z_prev, dict(r, alpha_prev=alpha_prev), du, contact, options)
         return sol.x, sol
 
     final = (jnp.arange(n_steps) == n_steps - 1).astype(z_start.dtype)
     _, sols = jax.lax.scan(step, z_start, dict(ref, final=final))
-    out = jax.vmap(lambda s: _assess(problem, s, tol))(sols)
+    out = jax.vmap(lambda s: assess_candidate(problem, s, tol))(sols)
     out["z"] = sols.x
     return out
 
@@ -184,14 +184,14 @@ def _schedules(problem, z_start, du, refs, contact, tol, options, chunk=START_CH
     def one(ref):
         return _schedule(problem, z_start, du, ref, contact, tol, options)
 
-    return _chunked_vmap(one, refs, chunk)
+    return chunked_vmap(one, refs, chunk)
 
 
 def _z_of(problem: PlanningProblem, forces, q, contacts) -> np.ndarray:
     """The planner's scaled z of one equilibrium: forces [N], q, contacts (s, force [N])."""
     seg = problem.segment
     m = problem.n_contacts
-    u = np.ravel(np.asarray(forces, float) / np.asarray(_force_max(problem)))
+    u = np.ravel(np.asarray(forces, float) / np.asarray(force_max(problem)))
     f, c = np.zeros(m), np.full(m, 0.5 * body.span(seg))
     for i, (s, force) in enumerate(contacts[:m]):
         f[i], c[i] = force / problem.contact_force_max, s
@@ -209,9 +209,9 @@ def _reference_paths(problem, z_start, finals, n_starts, n_steps, du, rng):
     until it fits. Returns dict(u (n_starts, K, a), alpha (n_starts, K, n)) and the index of
     the final plan of each start."""
     seg = problem.segment
-    a = _n_forces(problem)
+    a = n_forces(problem)
     n_alpha = body.n_alpha(seg)
-    fmax = np.broadcast_to(np.asarray(_force_max(problem)), body.force_shape(seg)).ravel()
+    fmax = np.broadcast_to(np.asarray(force_max(problem)), body.force_shape(seg)).ravel()
     u0 = z_start[:a]
     t = np.arange(1, n_steps + 1) / n_steps
     us, alphas, which = [], [], []
@@ -272,4 +272,4 @@ def _both_ways(refs: dict, n_steps: int) -> dict:
     return out
 
 
-_arc_modes_path = jit(jax.vmap(_arc_modes, in_axes=(None, 0)))
+_arc_modes_path = jit(jax.vmap(arc_modes, in_axes=(None, 0)))
