@@ -8,6 +8,7 @@ tolerances assume it. The public names are imported on first use, so that ``impo
 import importlib as _importlib
 import os as _os
 import sys as _sys
+from typing import TYPE_CHECKING
 
 if "jax" in _sys.modules:
     _sys.modules["jax"].config.update("jax_enable_x64", True)
@@ -51,13 +52,13 @@ _EXPORTS = {
     "plan_jacobian": ("planning.sensitivity", "plan_jacobian"),
     "Segment": ("model.segment", "Segment"),
     "RESULTS": ("_core.results", "RESULTS"),
-    "Multipliers": ("solver", "Multipliers"),
-    "Solution": ("solver", "Solution"),
-    "SolverOptions": ("solver", "SolverOptions"),
+    "Multipliers": ("solver.solution", "Multipliers"),
+    "Solution": ("solver.solution", "Solution"),
+    "SolverOptions": ("solver.options", "SolverOptions"),
     "SolveStatus": ("solver", "SolveStatus"),
-    "Stats": ("solver", "Stats"),
-    "solve_constrained": ("solver", "solve_constrained"),
-    "status_message": ("solver", "status_message"),
+    "Stats": ("solver.solution", "Stats"),
+    "solve_constrained": ("solver.augmented_lagrangian", "solve_constrained"),
+    "status_message": ("_core.results", "status_message"),
     "StaticsSolution": ("statics.solve", "StaticsSolution"),
     "compliance": ("statics.solve", "compliance"),
     "StaticsStatus": ("statics.solve", "StaticsStatus"),
@@ -66,14 +67,70 @@ _EXPORTS = {
     "solve_statics_adapted": ("statics.adapted", "solve_statics_adapted"),
     "Tolerances": ("_core.tolerances", "Tolerances"),
     "plan_trajectory": ("trajectory.schedule", "plan_trajectory"),
-    "TrajectoryResult": ("trajectory.schedule", "TrajectoryResult"),
+    "TrajectoryResult": ("trajectory.result", "TrajectoryResult"),
     "TrajectoryStatus": ("trajectory.schedule", "TrajectoryStatus"),
     "naive_ramp": ("trajectory.executability", "naive_ramp"),
-    "check_executable": ("trajectory.schedule", "check_executable"),
+    "check_executable": ("trajectory.executability", "check_executable"),
     "Verification": ("planning.verify", "Verification"),
     "verify": ("planning.verify", "verify"),
     "verify_many": ("planning.verify", "verify_many"),
 }
+if TYPE_CHECKING:  # the same names, for static tools and IDEs (tests/test_layers.py)
+    from . import actuators as actuators
+    from ._compile.cache import clear_programs as clear_programs
+    from ._compile.cache import enable_compilation_cache as enable_compilation_cache
+    from ._core.results import RESULTS as RESULTS
+    from ._core.results import status_message as status_message
+    from ._core.tolerances import Tolerances as Tolerances
+    from .contact.shapes import Box as Box
+    from .contact.shapes import Capsule as Capsule
+    from .contact.shapes import Circle as Circle
+    from .contact.shapes import HalfPlane as HalfPlane
+    from .contact.shapes import Obstacles as Obstacles
+    from .contact.shapes import Polygon as Polygon
+    from .contact.shapes import outward_normal as outward_normal
+    from .contact.shapes import signed_distance as signed_distance
+    from .io.config import load_problem as load_problem
+    from .model import analytic as analytic
+    from .model.arm import Arm as Arm
+    from .model.chain import backbone as backbone
+    from .model.chain import curvature as curvature
+    from .model.chain import equilibrium_residual as equilibrium_residual
+    from .model.chain import heading as heading
+    from .model.chain import length_residual as length_residual
+    from .model.chain import point as point
+    from .model.chain import point_jacobian as point_jacobian
+    from .model.chain import potential_energy as potential_energy
+    from .model.chain import tip_jacobian as tip_jacobian
+    from .model.chain import tip_pose as tip_pose
+    from .model.segment import Segment as Segment
+    from .planning.plan import plan as plan
+    from .planning.plan import plan_batch as plan_batch
+    from .planning.problem import PlanningProblem as PlanningProblem
+    from .planning.problem import PlanStatus as PlanStatus
+    from .planning.problem import Weights as Weights
+    from .planning.result import PlanResult as PlanResult
+    from .planning.sensitivity import plan_jacobian as plan_jacobian
+    from .planning.verify import Verification as Verification
+    from .planning.verify import verify as verify
+    from .planning.verify import verify_many as verify_many
+    from .solver import SolveStatus as SolveStatus
+    from .solver.augmented_lagrangian import solve_constrained as solve_constrained
+    from .solver.options import SolverOptions as SolverOptions
+    from .solver.solution import Multipliers as Multipliers
+    from .solver.solution import Solution as Solution
+    from .solver.solution import Stats as Stats
+    from .statics.adapted import solve_statics_adapted as solve_statics_adapted
+    from .statics.solve import StaticsSolution as StaticsSolution
+    from .statics.solve import StaticsStatus as StaticsStatus
+    from .statics.solve import compliance as compliance
+    from .statics.solve import solve_statics as solve_statics
+    from .statics.solve import solve_statics_batch as solve_statics_batch
+    from .trajectory.executability import check_executable as check_executable
+    from .trajectory.executability import naive_ramp as naive_ramp
+    from .trajectory.result import TrajectoryResult as TrajectoryResult
+    from .trajectory.schedule import TrajectoryStatus as TrajectoryStatus
+    from .trajectory.schedule import plan_trajectory as plan_trajectory
 __all__ = sorted(_EXPORTS)
 
 

@@ -73,9 +73,9 @@ def imports() -> dict[str, list[tuple[str, str]]]:
 
 
 def edges() -> dict[str, set[str]]:
-    """Module -> the package modules it imports (a package's ``__init__`` left out as a target
-    of its own submodules: importing a sibling through it is the same edge)."""
-    return {m: {t for t, _ in targets} for m, targets in imports().items()}
+    """Module -> the package modules it imports. The top-level ``__init__`` is no target: it
+    re-exports the public names, and a module takes only ``__version__`` from it."""
+    return {m: {t for t, _ in targets} - {"smoothcurve"} for m, targets in imports().items()}
 
 
 def cycles(graph) -> list[list[str]]:
@@ -189,6 +189,30 @@ def test_the_layers_stand_on_at_most_ten_floors():
 
 def test_no_underscored_name_crosses_a_subpackage():
     assert foreign_private_names() == []
+
+
+def test_the_static_imports_of_the_public_names_are_the_lazy_table():
+    """``smoothcurve/__init__.py`` imports its public names on first use (``_EXPORTS``) and
+    lists the same imports under ``TYPE_CHECKING`` for static tools: the two must agree."""
+    import smoothcurve
+
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    (block,) = [
+        n for n in tree.body if isinstance(n, ast.If) and ast.unparse(n.test) == "TYPE_CHECKING"
+    ]
+    static = {}
+    for node in block.body:
+        for alias in node.names:
+            module = node.module or ""
+            if node.level and not module:  # from . import a_module as name
+                static[alias.asname] = (alias.name, None)
+            elif (
+                alias.asname and (PACKAGE / module.replace(".", "/") / f"{alias.name}.py").exists()
+            ):
+                static[alias.asname] = (f"{module}.{alias.name}", None)
+            else:
+                static[alias.asname] = (module, alias.name)
+    assert static == smoothcurve._EXPORTS
 
 
 def test_the_graph_tools_see_a_circle_and_a_chain():
