@@ -231,6 +231,7 @@ def test_follower_force_is_refused_by_the_adapted_model():
 OTHER_FORCES = np.array([2.0, 50.0])
 
 
+@pytest.mark.slow
 def test_plan_batch_refines_each_problem(on_the_rod):
     """Two different problems in one batch: each result is its own problem's plan (its own
     target reached, its own planted forces found), not the other's."""

@@ -57,6 +57,7 @@ def test_unloaded_modules_are_arcs_and_compose(M):
             np.testing.assert_allclose(sol.tip_pose, tip, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_identical_modules_with_equal_moments_form_one_arc():
     seg = sc.Segment(L0=0.25)
     arm = sc.Arm.uniform(seg, 4)

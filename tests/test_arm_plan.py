@@ -43,6 +43,7 @@ def _formulation(z, params):
     )
 
 
+@pytest.mark.slow
 def test_formulation_of_a_one_module_arm_is_the_segments():
     problem = planted_suite(1, seed=3)[0].problem
     as_arm = _planning.PlanningProblem(

@@ -160,6 +160,7 @@ def test_jit_returns_the_solution_and_traced_values_are_not_refused(leaning):
         jax.jit(lambda F: _resolve(forces=F).reason)(FORCES)
 
 
+@pytest.mark.slow
 def test_traced_stiffness_gradient_of_a_free_arc_is_the_closed_form():
     """Free arc: heading t = M_a L / EI, so dt/dEI = -t / EI (with L fixed by the forces)."""
     F = FREE_FORCES
@@ -173,6 +174,7 @@ def test_traced_stiffness_gradient_of_a_free_arc_is_the_closed_form():
     assert abs(float(jax.grad(heading)(2.0)) + t / 2.0) < 1e-9
 
 
+@pytest.mark.slow
 def test_near_active_set_change_is_flagged():
     """A circle placed to just graze the free arc: touched with (almost) no force."""
     sol = sc.solve_statics(SEG, FREE_FORCES)

@@ -275,6 +275,7 @@ def test_a_plan_that_fails_verification_is_not_solved(example_plan, monkeypatch,
     assert json.loads(out.read_text())["status"] == "verification_failed"
 
 
+@pytest.mark.slow
 def test_plan_batch_verifies_by_default():
     problem, _ = load_problem(example_path("behind_obstacle"))
     (res,) = sc.plan_batch([problem], jax.random.key(0), N_STARTS, model="global")
