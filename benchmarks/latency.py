@@ -88,9 +88,10 @@ def problem_args(case: str, folder: Path) -> list[str]:
     return [str(path)]
 
 
-def runs_of(cli: Path, args: list[str], cache: Path, home: Path) -> dict:
-    """Wall times [s] and statuses of a first run, a repeat, and warmup then a first run."""
-    env = dict(os.environ, HOME=str(home))
+def runs_of(cli: Path, args: list[str], cache: Path, home: Path, extra_env=None) -> dict:
+    """(wall [s], exit code, status, compile [s], solve [s]) of a first run, a repeat, and
+    warmup then a first run; compile and solve are the plan's own timing line."""
+    env = dict(os.environ, HOME=str(home), **(extra_env or {}))
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # bytecode as a user's Python writes it
     out = {}
     for label, folder, cmds in (
@@ -103,7 +104,9 @@ def runs_of(cli: Path, args: list[str], cache: Path, home: Path) -> dict:
         for command, more in cmds:
             wall, code, text = run([str(cli), command, *more], env)
             status = re.search(r"^status: (\S+)", text, re.M)
-            out[label] = (wall, code, status.group(1) if status else "")
+            timing = re.search(r"timing: compile ([0-9.]+) s, solve ([0-9.]+) s", text)
+            split = tuple(map(float, timing.groups())) if timing else (float("nan"),) * 2
+            out[label] = (wall, code, status.group(1) if status else "", *split)
     return out
 
 
@@ -131,9 +134,13 @@ print(f"IPOPT: {solved} of {len(z0s)} starts solved; setup {t1 - t0:.2f} s, solv
 
 
 def median(values) -> str:
-    values = sorted(values)
+    values = sorted(v for v in values if v == v) or [float("nan")]
     mid = values[len(values) // 2]
-    return f"{mid:.1f}" + (f" ({values[0]:.1f}-{values[-1]:.1f})" if len(values) > 1 else "")
+    if mid != mid:  # NaN: no timing line (warmup prints none)
+        return ""
+    digits = 2 if mid < 1 else 1
+    spread = f" ({values[0]:.{digits}f}-{values[-1]:.{digits}f})" if len(values) > 1 else ""
+    return f"{mid:.{digits}f}" + spread
 
 
 def main():
@@ -142,6 +149,12 @@ def main():
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--no-ipopt", action="store_true")
     ap.add_argument("--against", metavar="REV", help="also time revision REV's wheel")
+    ap.add_argument(
+        "--against-env",
+        default="",
+        metavar="VAR=VALUE",
+        help="an environment variable for REV's runs only (e.g. SMOOTHCURVE_NO_SHIPPED=1)",
+    )
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -163,13 +176,20 @@ def main():
             for r in range(args.runs):  # the builds in turn: drift hits both alike
                 for name, cli in builds.items():
                     cache = tmp / f"cache-{name.replace(' ', '_')}-{case}-{r}"
-                    results[name].append(runs_of(cli, plan_args, cache, home))
+                    extra = (
+                        dict([args.against_env.split("=", 1)]) if name != "this checkout" else {}
+                    )
+                    extra = extra if args.against_env else {}
+                    results[name].append(runs_of(cli, plan_args, cache, home, extra))
                     print(case, name, results[name][-1], flush=True)
             for name, runs in results.items():
                 for label in runs[0]:
-                    code, status = runs[0][label][1:]
-                    walls = [one[label][0] for one in runs]
-                    rows.append((NAMES.get(case, case), name, label, median(walls), code, status))
+                    code, status = runs[0][label][1:3]
+                    walls, compiles, solves = ([one[label][k] for one in runs] for k in (0, 3, 4))
+                    rows.append(
+                        (NAMES.get(case, case), name, label, median(walls), median(compiles),
+                         median(solves), code, status)
+                    )  # fmt: skip
             if not args.no_ipopt:
                 path = plan_args[-1] if case[0] == "n" else None
                 if path is None:
@@ -179,7 +199,9 @@ def main():
                 wall, code, text = run([*cmd, str(ROOT / "benchmarks")], dict(os.environ))
                 line = re.search(r"IPOPT: .*", text)
                 note = line.group(0) if line else text.strip().splitlines()[-1]
-                rows.append((NAMES.get(case, case), "IPOPT one-off", note, f"{wall:.1f}", code, ""))
+                rows.append(
+                    (NAMES.get(case, case), "IPOPT one-off", note, f"{wall:.1f}", "", "", code, "")
+                )
                 print(rows[-1], flush=True)
     command = " ".join(["python benchmarks/latency.py", *sys.argv[1:]])
     lines = [
@@ -188,10 +210,11 @@ def main():
         f"Machine: {machine()}. Command: `{command}`. Wall time of a fresh process each, "
         "imports included. first: an empty cache folder; repeat: the same folder again; warmup: "
         "`smoothcurve warmup` with the same arguments into a new folder, then a first run "
-        f"there. Median of {args.runs} (range).",
+        f"there. Median of {args.runs} (range). compile and solve: the plan's own timing line. "
+        + (f"{args.against}'s runs with `{args.against_env}`." if args.against_env else ""),
         "",
-        "| problem | build | run | wall [s] | exit code | status |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| problem | build | run | wall [s] | compile [s] | solve [s] | exit code | status |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     lines += ["| " + " | ".join(map(str, row)) + " |" for row in rows]
     write_result("latency_against.md" if args.against else "latency.md", lines)

@@ -763,8 +763,8 @@ def entry() -> None:
     handlers run first, as at a normal exit (``atexit``: the settling of the programs that
     background threads are still building, :func:`smoothcurve._compile.cache._settle_at_exit`, and
     JAX's shutdown of ``jax.distributed``, which the other processes of a batch wait for); only
-    the teardown of the interpreter's objects is skipped, which took 0.5 s of a 3.3 s repeat
-    ``plan --example`` (JAX's and XLA's, measured 2026-12-23). Outputs are atomic and their
+    the teardown of the interpreter's objects (JAX's and XLA's) is skipped, a sizeable share of
+    a short repeat ``plan --example``. Outputs are atomic and their
     temporary files are already removed, so nothing is lost by skipping it.
     """
     code = main()

@@ -1,30 +1,25 @@
 """``jax.jit`` with the XLA options the package compiles its programs with.
 
 The package's programs are many small loops over a few dozen unknowns, and XLA's CPU compile
-of them, not their run, is what a one-off user waits for. One option cuts it at the same run
-time; measured on the built-in example's planner (2-core AMD EPYC, jax 0.10.2, 64 starts, each
-in a fresh process without a cache, ``benchmarks/planner_program.py``):
+of them, not their run, is what a one-off user waits for. The options below shorten that
+compile at the same run time (``benchmarks/planner_program.py`` and
+``benchmarks/statics_compile.py`` measure them):
 
-- ``xla_cpu_use_fusion_emitters = False``: each fusion is emitted with XLA's older loop
-  emitters instead of its newer fusion emitters. XLA 8.3-10.4 s -> 5.9-6.9 s; the run
-  0.14-0.27 s either way. A user's own jit of a package function (``jax.jit(jax.vmap(...))``)
-  compiles without it and agrees with the package's program to 1e-12
-  (``tests/test_solver.py``).
+- ``xla_cpu_use_fusion_emitters = False``: each fusion is emitted with XLA's loop emitters
+  rather than its fusion emitters, which compile the package's programs faster and run them
+  as fast. A user's own jit of a package function (``jax.jit(jax.vmap(...))``) compiles
+  without it and agrees with the package's program to 1e-12 (``tests/test_solver.py``).
 
-Not kept: ``xla_disable_hlo_passes = "while-loop-invariant-code-motion"`` (that pass is 1.1 s
-of XLA's HLO passes on the planner). It gained little and unevenly (first runs of ``plan
---example`` 36-45 s against 43-47 s, alternating), and a user's ``jax.jit(jax.vmap(...))`` of
-the augmented Lagrangian then took another outer step than the package's own program and
-ended 3e-7 away.
+Not used: ``xla_disable_hlo_passes = "while-loop-invariant-code-motion"``. Its gain in compile
+time is small and uneven, and with it a user's ``jax.jit(jax.vmap(...))`` of the augmented
+Lagrangian takes another outer step than the package's own program and ends 3e-7 away.
 
 Programs that run for milliseconds once per plan (its random starts, the contact-adapted
 refinement and its check, and the verification's forward statics) are marked :func:`quick`:
 they also compile with ``xla_backend_optimization_level = 0``, XLA's backend optimisation off.
-Measured on a first ``smoothcurve plan --example`` without shipped programs (same session, one
-run each): XLA of the starts 0.94 -> 0.32 s, of the refinement 4.5 -> 2.8 s, of the
-verification's statics 6.7 -> 2.7 s (alone: 3.4 -> 2.4 s, its run 2.8 -> 9 ms); CPU time of the
-whole run 37.7 -> 30.8 s; the refinement's run in a repeat run 0.14-0.25 s either way. The
-planner itself keeps the full optimisation: without it, its run takes three times as long.
+Their compile is most of their cost, and it shrinks far more than their short run grows, so a
+first ``smoothcurve plan --example`` spends less time in XLA. The planner itself keeps the full
+optimisation: without it, its run takes several times as long.
 
 The options are compile options of each program (part of JAX's cache key), not process-wide
 flags, so a user's own programs keep XLA's defaults; other backends ignore them.
@@ -71,10 +66,10 @@ def _program_kind(args) -> str:
     them such a call is the top-level program (``"eval"``: called as at the top level, it is
     the very program a plain call compiled, from JAX's in-memory cache; called through the
     traces, JAX compiles it again). ``vmap`` and ``jvp`` turn a call on their tracers into a
-    batched or differentiated program of its own (``"top"``). Without this, a package function
+    batched or differentiated program of its own (``"top"``). This keeps a package function
     under ``jax.jacfwd`` or ``jax.vmap`` of a user's un-jitted code (the primal solve of
-    :func:`smoothcurve.solve_statics`, say) compiled a second program, without the package's
-    options (about twice the XLA time)."""
+    :func:`smoothcurve.solve_statics`, say) from compiling a second program, without the
+    package's options and with a longer XLA compile."""
     if core.trace_state_clean():
         return "top"
     traced = any(isinstance(leaf, core.Tracer) for leaf in jax.tree_util.tree_leaves(args))
@@ -123,8 +118,8 @@ def jit(fun=None, **kwargs):
 
 def device_array(x, dtype=None):
     """``jnp.asarray(x, dtype)``, for a concrete ``x`` without a compiled program: in jax 0.10
-    ``jnp.asarray`` of a NumPy array or list compiles a small program for each shape (10-60 ms
-    in a fresh process, repeat runs included), ``jax.device_put`` compiles none. A JAX array
+    ``jnp.asarray`` of a NumPy array or list compiles a small program for each shape, in every
+    fresh process (repeat runs included); ``jax.device_put`` compiles none. A JAX array
     of that dtype is returned as it is; Python scalars keep their weak type as in ``jnp``."""
     if any(isinstance(leaf, core.Tracer) for leaf in jax.tree_util.tree_leaves(x)):
         return jax.numpy.asarray(x, dtype=dtype)  # inside a trace: what jnp does
@@ -137,9 +132,9 @@ def device_array(x, dtype=None):
 
 def prng_key(seed):
     """``jax.random.key(seed)`` for an integer seed, without a compiled program: in a fresh
-    process ``jax.random.key`` compiles two small programs (0.13-0.15 s of a repeat ``plan
-    --example``, most of it setting up MLIR, which a run that loads its programs needs for
-    nothing else). With x64 and the default ``threefry2x32`` the key's data is the seed's 64
+    process ``jax.random.key`` compiles two small programs, and most of their cost is setting
+    up MLIR, which a run that loads its programs (a repeat ``plan --example``) needs for
+    nothing else. With x64 and the default ``threefry2x32`` the key's data is the seed's 64
     bits as two uint32 words (high, low), exactly as ``jax.random.key`` makes them; anything
     else (a key, a traced seed, x64 off, another PRNG) goes to ``jax.random.key``."""
     plain = isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))

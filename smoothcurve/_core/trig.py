@@ -1,8 +1,8 @@
 """sin and cos of float64 arrays together, from one shared range reduction (fdlibm).
 
 XLA's float64 sin and cos on a CPU are two separate, slow evaluations; this plain arithmetic
-vectorizes and fuses with its neighbours. Measured with ``benchmarks/kinematics.py`` it is
-several times faster, and it made the planner's batch about 3x faster.
+vectorizes and fuses with its neighbours: it is several times faster
+(``benchmarks/kinematics.py``), and the planner's batch is markedly faster for it.
 """
 
 from __future__ import annotations
@@ -47,9 +47,9 @@ def _horner(z, coefficients):
 def sincos(x):
     """(sin x, cos x) from one shared range reduction, within 2 ulp of libm for |x| <= 1e6.
 
-    XLA's own float64 sin and cos on a CPU are two separate evaluations and, measured with
-    ``benchmarks/kinematics.py``, several times slower than this plain arithmetic, which XLA
-    vectorizes and fuses into its neighbours. Up to |x| = 2^49 (5.6e14 rad) it stays within
+    XLA's own float64 sin and cos on a CPU are two separate evaluations and several times
+    slower than this plain arithmetic (``benchmarks/kinematics.py``), which XLA vectorizes and
+    fuses into its neighbours. Up to |x| = 2^49 (5.6e14 rad) it stays within
     1e-15 of libm (measured); beyond that, far outside any meaningful heading and the
     quadrature's own range, the three-part reduction breaks down and the result is NaN.
     """
@@ -65,10 +65,10 @@ def sincos(x):
     s = jnp.where((quadrant & 2) == 2, -s, s)
     c = jnp.where(((quadrant + 1) & 2) == 2, -c, c)
     # NaN out of range, as a division by 1 or NaN of both results stacked: XLA duplicates cheap
-    # elementwise work into every consumer's fusion (4.4 copies of each sincos in the arm's
+    # elementwise work into every consumer's fusion (several copies of each sincos in the arm's
     # planner), but not a division, so the pair is computed once and read by its consumers.
-    # The arm's planner then has 12% fewer HLO instructions and the verifying statics 16%, and
-    # their machine code loads 14% faster; the solve takes 2-5% longer (ad hoc, 2026-12-24).
+    # The planner's and the verifying statics' programs are then smaller and their machine
+    # code loads faster, for a slightly slower solve.
     scale = jnp.where(jnp.abs(x) < _SINCOS_LIMIT, 1.0, jnp.nan)
     both = jnp.stack([s, c]) / scale
     return both[0], both[1]

@@ -28,7 +28,7 @@ def is_concrete(x) -> bool:
 def array_module(*xs):
     """NumPy for concrete input, else ``jax.numpy``: a check or a conversion of concrete values
     in NumPy compiles no XLA program (each ``jnp`` operation on concrete arrays compiles one,
-    10-30 ms apiece in a fresh process)."""
+    again in every fresh process)."""
     return np if is_concrete(xs) else jnp
 
 

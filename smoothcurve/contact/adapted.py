@@ -1,4 +1,4 @@
-"""The contact-adapted curvature (issue 19): each module split at its contacts into pieces.
+"""The contact-adapted curvature: each module split at its contacts into pieces.
 
 A concentrated contact force makes the bending moment's slope jump at the contact, so the exact
 curvature has a kink there (model.md §11), which one Legendre polynomial over the whole module

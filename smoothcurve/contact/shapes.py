@@ -342,8 +342,8 @@ def _signed_distance(center, radius, vertices, normal, kind, p):
     # Convex: inside, and wherever p projects onto an edge from its outer side, the distance
     # is the largest edge-line distance (so no square root at g = 0 on a face); elsewhere p
     # is nearest to a vertex. A capsule's core (two vertices, zero area) has no inside. No
-    # argmin and gather (as an earlier form had): on a scene of four kinds the planner then
-    # compiled 26.1 s instead of 34.5 s and solved 64 starts in 0.49 s instead of 0.73 s.
+    # argmin and gather: without them the planner of a scene of mixed kinds compiles and
+    # solves markedly faster (benchmarks/obstacle_mix.py).
     face = jnp.any(real & (t >= 0.0) & (t <= 1.0) & (line >= 0.0))
     inside = (area > 0.0) & jnp.all(line <= 0.0)
     # The largest and smallest entries by index, not jnp.max / jnp.min: their derivative rule

@@ -1,5 +1,5 @@
 """The batch job: plan every problem of a JSON-lines file into a JSON-lines file of results,
-resumably (``smoothcurve batch``, issue 16).
+resumably (``smoothcurve batch``).
 
 Input: one problem a line, a JSON object with an ``id`` (a string or an integer) and the
 sections of a problem file (``segment`` or ``modules``, ``target``, ``obstacles``, ``contact``,

@@ -222,8 +222,8 @@ def tip_pose_and_jacobian(seg: Segment, q):
     The pose is [x (m), y (m), heading (rad)] as in :func:`smoothcurve.tip_pose`; the Jacobian is
     :func:`tip_jacobian`. One sin/cos per quadrature node serves both, which makes this the fast
     path for batches. It works under ``jax.vmap``; for batches of 1e5 and more, map it over
-    slices so that the (batch x nodes) intermediates stay in cache (about twice as fast on a
-    CPU; see ``benchmarks/kinematics.py``)::
+    slices so that the (batch x nodes) intermediates stay in cache (faster on a CPU; see
+    ``benchmarks/kinematics.py``)::
 
         fast = jit(lambda qs: jax.lax.map(
             lambda q: tip_pose_and_jacobian(seg, q), qs, batch_size=8192))

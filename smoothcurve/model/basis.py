@@ -57,9 +57,9 @@ def default_nodes(n_modes: int) -> int:
 
     The integrand cos/sin(phi) oscillates with a phase rate |phi'(sigma)| <= sum |alpha_k|
     <= 2 pi n_modes. Gauss–Legendre with m nodes resolves it to 1e-12 once m exceeds about
-    half the total phase plus a margin. Measured against adaptive quadrature (random and
-    all-corner configurations, sigma = 1 and 0.63), the smallest m reaching 1e-13 L was
-    10, 14, 18, 22, 24, 30 for n_modes = 1..6; the rule m = 8 + 4 n_modes keeps two nodes
+    half the total phase plus a margin. Against adaptive quadrature (random and all-corner
+    configurations, sigma = 1 and 0.63), the smallest m reaching 1e-13 L is 10, 14, 18, 22,
+    24, 30 for n_modes = 1..6; the rule m = 8 + 4 n_modes keeps two nodes
     of margin above each (checked in tests/test_model.py).
     """
     return 8 + 4 * n_modes

@@ -3,8 +3,8 @@
 The solvers work on a flat vector of bending modes ``alpha`` (n for a segment, M n for an arm,
 module by module) with every length fixed by the length condition, and name points by s in
 [0, span] (span = 1 for a segment, whose s is sigma, and M for an arm). Everything dispatches on
-the Python type, so under jit each body compiles its own program and a segment's program is the
-one it always had. Lengths in m, forces in N, moments in N m.
+the Python type, so under jit each body compiles its own program and a segment's program holds
+nothing of an arm's. Lengths in m, forces in N, moments in N m.
 """
 
 from __future__ import annotations

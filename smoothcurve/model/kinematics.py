@@ -22,9 +22,9 @@ from .segment import Segment
 # _point and _heading (and _sincos, the arm's frames and points, an obstacle's signed distance)
 # are jax.jit functions: the statics and the planner call them dozens of times, under vmap,
 # jvp and grad, and JAX traces a jitted function (and each transformation of it) once per
-# shape instead of at every call. XLA inlines the calls. Measured (2-core EPYC, one process):
-# tracing the example's statics kernel 6.0 -> 3.6 s, the three-module planner 6.6 -> 2.9 s;
-# their results and their XLA compile time unchanged (within the timing noise).
+# shape instead of at every call, which shortens the tracing of the statics kernel and of the
+# planner markedly. XLA inlines the calls, so their results and their XLA compile time are
+# those of plain functions.
 
 
 @jax.jit

@@ -17,7 +17,7 @@ LOCAL_MIN_STEP = 1e-3  # arc fraction either side of a contact for its local-min
 
 
 def _judge_contacts(problem: PlanningProblem, q, c, f_N, tol: Tolerances):
-    """Judge each contact force itself (model.md §5, issue 20), in the problem's units.
+    """Judge each contact force itself (model.md §5), in the problem's units.
 
     A contact is active when |f| > ``tol.contact_force`` * contact_force_max. An active contact
     must sit on the nearest obstacle (|gap| <= ``tol.contact_gap`` L0), push along that

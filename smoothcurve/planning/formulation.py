@@ -40,9 +40,9 @@ def check_panels(problem: PlanningProblem) -> int:
     """Non-penetration check points per module during the solve: ``n_check`` spread over the
     whole backbone, ceil(n_check / M) on each of the M modules (at the ends of equal panels).
 
-    On the planted three-module suite (20 scenarios, 64 starts, 8 x 8) 20 per module solved
-    20/20 at 2.76 s median, 7 per module 20/20 at 1.76 s: the check rows' Jacobian is most of a
-    step, and the dense exact check after the solve catches what falls between the points."""
+    On the planted three-module suite (``benchmarks/planning_suite.py``) 7 per module solve as
+    many scenarios as 20 per module, in less time: the check rows' Jacobian is most of a step,
+    and the dense exact check after the solve catches what falls between the points."""
     return -(-problem.n_check // body.n_modules(problem.segment))
 
 

@@ -23,7 +23,7 @@ Constraints (all scaled by L0, EI/L0 or the force bounds):
 
 Complementarity and tangency are written with the force f_i itself, not with lambda_i: lambda_i
 vanishes whenever the backbone normal is perpendicular to n_out, so conditions on lambda alone
-let a force float off its obstacle (issue 20). Together they make a nonzero force sit on its
+let a force float off its obstacle. Together they make a nonzero force sit on its
 obstacle, tangent to it, where F_i is along n_out; :func:`_assess` checks exactly that.
 
 The solve runs in stages (a Scholtes-type schedule): the first stage keeps the report's

@@ -178,7 +178,7 @@ class PlanResult:
         }
 
 
-VERIFY_TRIES = 16  # solved starts checked per problem, cheapest first (a warm check: 0.01 s)
+VERIFY_TRIES = 16  # solved starts checked per problem, cheapest first (a warm check is cheap)
 
 
 def _verified(results: list, tol: Tolerances, tries: int = VERIFY_TRIES) -> list:

@@ -37,12 +37,12 @@ from .formulation import (
 from .problem import PlanningProblem, PlanStatus
 from .starts import _random_starts, _reached
 
-# The budget, from benchmarks/plan_options.py (20 planted scenarios, 64 reaching starts, 2
-# cores; outer x inner steps, scenarios solved, median batch): 8 x 15 20/20 0.38 s, 6 x 10 20/20
-# 0.21 s, 6 x 5 20/20 0.11 s, 6 x 3 20/20 0.09 s, 4 x 5 17/20 0.11 s. Short inexact inner solves
-# lose nothing (each outer step updates the multipliers anyway), and the batch runs as long as
-# its slowest start, so a small inner cap is what makes it fast. rho_init = 1e3 with a 0.01
-# decrease test halves the outer steps of good starts (about 10 -> 4-6).
+# The budget (outer x inner steps) comes from benchmarks/plan_options.py, on the planted
+# scenarios with the reaching starts: 6 x 5 solves as many as 8 x 15 or 6 x 10 in far less
+# time, and 4 x 5 solves fewer. Short inexact inner solves lose nothing (each outer step
+# updates the multipliers anyway), and the batch runs as long as its slowest start, so a small
+# inner cap is what makes it fast. rho_init = 1e3 with a 0.01 decrease test halves the outer
+# steps of good starts.
 PLAN_OPTIONS = SolverOptions(
     least_squares=True,
     max_steps=6,
@@ -57,23 +57,22 @@ PLAN_OPTIONS = SolverOptions(
 
 
 # Contact off, the best a start can do is an arc grazing the obstacle, which the check points
-# only approach slowly: it keeps the longer budget (8 x 15) the planner had before the reaching
-# starts, so that its plan is an equilibrium (at 6 x 10 the example's was not, to 1.4e-8 N m).
+# only approach slowly: it takes a longer budget (8 x 15), so that its plan is an equilibrium
+# (at 6 x 10 the example's plan is off it by 1.4e-8 N m).
 FREE_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=8, max_inner_steps=15)
 
 
 # An arm has M times the unknowns and its contacts may sit on any module: on the planted
-# three-module suite (benchmarks/planning_suite.py, 20 scenarios, 64 starts, before
-# verification, 2-core AMD EPYC), 7 check points per module: 8 x 8 solved 20/20 at 1.76 s,
-# 8 x 6 20/20 at 1.39 s, 6 x 6 20/20 at 1.09 s, 7 x 5 18/20 at 1.08 s, 6 x 5 18/20 at 0.94 s;
-# 20 per module: 8 x 8 20/20 at 2.76 s, 8 x 5 19/20 at 1.72 s
+# three-module suite (benchmarks/planning_suite.py, before verification, 7 check points per
+# module) 6 x 6 solves as many scenarios as 8 x 8 or 8 x 6 in less time, and 7 x 5 or 6 x 5
+# solve fewer; 20 check points per module take longer for no more scenarios
 ARM_PLAN_OPTIONS = dataclasses.replace(PLAN_OPTIONS, max_steps=6, max_inner_steps=6)
 
 
 # Two or more contacts: each start must find every contact's branch, and few starts do. On the
-# planted two-contact suites (64 starts, 2-core AMD EPYC) 8 x 10 solved, for one module, a wall
-# and a post 20/20 and two posts 19/20 (6 x 5: 19/20 and 18/20, at about 0.85 of the time), and
-# for three modules a wall and a post 18/20 (6 x 6: 17/20, at about 0.6 of the time)
+# planted two-contact suites (benchmarks/planning_suite.py --obstacles) 8 x 10 solves more
+# scenarios than the shorter budgets (6 x 5 for one module, 6 x 6 for three modules), which
+# save some time but lose scenarios
 MULTI_CONTACT_STEPS = {"max_steps": 8, "max_inner_steps": 10}
 
 
@@ -95,8 +94,9 @@ def _solve_one(problem: PlanningProblem, z0, contact: bool, options: SolverOptio
         return fn if contact else (lambda z, p: fn(z * keep, p))
 
     # With one mode every shape is an arc, contact or not, and it can graze an obstacle between
-    # the check points (the behind_obstacle example at n_modes = 1: every start ended 1.5 mm
-    # deep, PENETRATION, instead of the honest NOT_REACHED): it gets the witness rows too.
+    # the check points (the behind_obstacle example at n_modes = 1: without them every start
+    # ends 1.5 mm deep, PENETRATION, instead of the honest NOT_REACHED): it gets the witness
+    # rows too.
     witness = not contact or problem.segment.n_modes == 1
     ineq = free_inequalities if witness and problem.obstacles.count > 0 else inequalities
 
@@ -170,9 +170,8 @@ def chunked_vmap(fn, xs, chunk: int):
 
     On the CPU the starts run in sequence (``lax.map``): under ``vmap`` every while loop runs
     as long as its slowest member, and batching the nested solver loops is most of the trace.
-    On the built-in example (64 starts, 2-core AMD EPYC, ``benchmarks/planner_program.py``)
-    sequence against ``vmap``: trace 5.1 s against 9.3 s, XLA 14.5 s against 14.0 s, run 0.21
-    s against 0.18 s, 14.0k against 15.2k lines of StableHLO.
+    In sequence the planner's program is a little smaller and traces far faster, and XLA
+    compiles and runs it about as fast as the ``vmap`` (``benchmarks/planner_program.py``).
 
     Elsewhere (an accelerator), up to ``chunk`` rows this is a plain ``vmap``. Beyond, the
     rows are padded (with copies of the first) to whole chunks and run by a ``lax.map`` over
@@ -351,9 +350,9 @@ def _cores() -> int:
 
 def _each_block(run, blocks: list) -> list:
     """``[run(b) for b in blocks]``, the blocks on as many threads as there are cores: XLA runs
-    one compiled program on several threads at once, each block of starts on one core (64
-    starts of the three-module arm, 4 blocks on 2 cores: 0.41-0.46 s against 0.86-1.27 s one
-    after another; the same results to the bit)."""
+    one compiled program on several threads at once, each block of starts on one core, so the
+    blocks finish well before they would one after another, with the same results to the
+    bit."""
     workers = min(len(blocks), _cores())
     if workers < 2:
         return [run(b) for b in blocks]
@@ -368,7 +367,7 @@ def run_blocks(fn, fixed, rows, static, block: int = START_BLOCK):
 
     On the CPU the program takes ``block`` rows and is called once a block (the last block
     padded with copies of the first row), so every start count, and every ``chunk``, shares
-    one compiled program: 16 and 64 starts no longer compile twice. The starts of a block run
+    one compiled program (16 and 64 starts compile once). The starts of a block run
     one after another there (:func:`_chunked_vmap`), and the blocks on as many threads as
     there are cores (:func:`_each_block`), so the blocks cost nothing but the padding.
     Elsewhere all rows go in one call.

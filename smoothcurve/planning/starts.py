@@ -16,9 +16,9 @@ from .formulation import ALPHA_MAX, unpack
 from .problem import PlanningProblem
 
 # rad: how unevenly an arm's starts share the tip heading among the modules. Planted arm
-# shapes turn unevenly (alpha_1 of (1.7, 1.32, 0.48) for a heading of 3.5 rad); with equal
-# shares only (+-0.1) the three-module arm against a wall solved 18/20 (64 starts), and two
-# scenarios at no start; with every other start spread by +-0.8, those two at 7-8 starts each
+# shapes turn unevenly (alpha_1 of (1.7, 1.32, 0.48) for a heading of 3.5 rad): with equal
+# shares only (+-0.1) some scenarios of the three-module arm against a wall are solved from no
+# start, and with every other start spread by +-0.8 several starts solve each of them
 SHARE_SPREAD = 0.8
 
 
@@ -130,9 +130,8 @@ def _reaching_start(problem: PlanningProblem, z):
 def _initial_guesses(problem: PlanningProblem, key, n_starts, contact):
     """The starts: random, then (with contact) moved onto target-reaching contact shapes.
 
-    On the 20-scenario planted suite (64 starts, seed i for scenario i) the reaching starts
-    raised the fraction of starts solved from 19% to 72%; a start whose Newton step fails stays
-    random (about a quarter of them).
+    On the planted suite several times as many reaching starts solve as random ones
+    (``benchmarks/planner_profile.py``); a start whose Newton step fails stays random.
     """
     z = _random_starts(problem, key, n_starts, contact)
     return jax.vmap(lambda zi: _reached(problem, zi, contact))(z)

@@ -1,4 +1,4 @@
-"""Verification of a plan (issue 20): do its forces, applied alone, hold its shape?
+"""Verification of a plan: do its forces, applied alone, hold its shape?
 
 The forward statics (:mod:`smoothcurve.statics.solve`) runs from the planned shape, warm from the
 plan's own contacts first, cold when that does not hold; optionally the exact elastic rod
@@ -112,7 +112,7 @@ def verify(
     contacts, judged by every check of the statics (equilibrium, dense non-penetration,
     repulsion, stability); then, when that does not hold, cold (:func:`solve_statics`, whose
     stage 1 finds the contacts itself). The warm start matters for arms, whose stage 1 can stall
-    from a pressed contact (issue 12). ``exact=True`` also applies the forces to the exact
+    from a pressed contact. ``exact=True`` also applies the forces to the exact
     elastic rod (:func:`exact_rod_check`); None does so when SciPy is installed.
     The exact rod reports how far the model is from the real rod; it does not change ``holds``.
     A contact-adapted plan (``plan_result.model``) is verified by :func:`verify_adapted`.

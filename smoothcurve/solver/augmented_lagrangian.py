@@ -14,31 +14,33 @@ value. In the least-squares form ``f = 0.5 |r|^2`` and, up to a constant,
 
 so the inner problem goes to Levenberg-Marquardt.
 
-Bounds (``SolverOptions.bounds``). Measured on HS071 (cubic objective, 1 <= x <= 5), 256
-uniform starts in one ``jit(vmap)``, float64, 2 shared CPU cores:
+Bounds (``SolverOptions.bounds``), compared on HS071 (cubic objective, 1 <= x <= 5) from
+uniform random starts in one ``jit(vmap)``, float64:
 
-- as AL inequalities, BFGS/backtracking inner: 163/256 SUCCESS, 88 NONFINITE. Outside the box
-  the AL of a cubic objective is unbounded below and the first quasi-Newton steps ran off to
-  it. Batch 1.4 s, compile 4.6 s.
-- as AL inequalities, LBFGS/hager-zhang: 256/256, batch 1.3 s, but compile 35 s.
-- projected in the inner solver (jaxopt LBFGSB, zoom line search): 256/256 SUCCESS (240 at the
-  global optimum; IPOPT from the same starts: 235), batch 2.0 s, compile 7 s; the iterates never
-  leave the box. With backtracking LBFGSB failed on every HS problem; with hager-zhang HS004
-  had not compiled after 150 s.
-- smooth map ``x = l + (u - l)(1 + sin z)/2``, BFGS: 180/256 SUCCESS, 75 INFEASIBLE, batch 50 s
-  (active bounds sit where the map is flat); HS038 ran out of outer steps.
+- as AL inequalities, BFGS/backtracking inner: many starts fail, most of them NONFINITE.
+  Outside the box the AL of a cubic objective is unbounded below and the first quasi-Newton
+  steps run off to it.
+- as AL inequalities, LBFGS/hager-zhang: every start succeeds, but the compile takes several
+  times as long.
+- projected in the inner solver (jaxopt LBFGSB, zoom line search): every start succeeds (at
+  the global optimum at least as often as IPOPT from the same starts), and the iterates never
+  leave the box. With backtracking LBFGSB fails on every HS problem; with hager-zhang HS004
+  takes impractically long to compile.
+- smooth map ``x = l + (u - l)(1 + sin z)/2``, BFGS: many starts end INFEASIBLE and the batch
+  is slow (active bounds sit where the map is flat); HS038 runs out of outer steps.
 
 So the scalar form projects by default (robust, and safe for objectives undefined outside the
 box), and ``bounds="constraints"`` is the cheaper choice when f is bounded below: LBFGSB is slow
-under ``vmap`` when some member needs many iterations (HS001: 7 s per 256 starts). The
-least-squares form always takes the bounds into the AL: a sum of squares plus the PHR terms is
-bounded below, LM needs no line search, and jaxopt has no projected LM.
+under ``vmap`` when some member needs many iterations (HS001). The least-squares form always
+takes the bounds into the AL: a sum of squares plus the PHR terms is bounded below, LM needs no
+line search, and jaxopt has no projected LM.
 
-Inner solvers (256 random starts each, ``benchmarks/results/solver.md``): Levenberg-Marquardt
-on the least-squares form solved every start of HS001/HS006/HS038 in 2-11 ms per batch of 256
-(BFGS/LBFGSB on the same problems: 0.2-7 s). BFGS with jaxopt's backtracking line search
-failed from 103/256 HS006 starts (95 NONFINITE) and 56/256 HS039 starts; with zoom from none,
-hence the default. LBFGS with hager-zhang was as robust but compiles several times longer.
+Inner solvers (random starts, ``benchmarks/solver.py``, ``benchmarks/results/solver.md``):
+Levenberg-Marquardt on the least-squares form solves every start of HS001/HS006/HS038 and runs
+a batch orders of magnitude faster than BFGS/LBFGSB on the same problems. BFGS with jaxopt's
+backtracking line search fails from many HS006 starts (most of them NONFINITE) and some HS039
+starts; with zoom from none, hence the default. LBFGS with hager-zhang is as robust but
+compiles several times longer.
 """
 
 from __future__ import annotations
@@ -423,8 +425,8 @@ def solve_constrained(
     stationarity_tol`` and ``Stats.complementarity <= complementarity_tol``. Inner solver by
     default: Levenberg-Marquardt for the least-squares form (bounds in the AL); for a scalar
     objective jaxopt LBFGSB with the bounds projected, or BFGS (zoom line search) without
-    bounds. Prefer the least-squares form whenever the objective is a sum of squares: it was
-    10-1000x faster per batch in the benchmarks and compiles faster.
+    bounds. Prefer the least-squares form whenever the objective is a sum of squares: it is
+    much faster per batch (``benchmarks/results/solver.md``) and compiles faster.
 
     Args:
         fun: ``fun(x, params)``, a pure JAX function returning a scalar objective, or, with

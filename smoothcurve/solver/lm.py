@@ -6,10 +6,9 @@ Fitting"), as jaxopt's ``LevenbergMarquardt`` does, with the same constants. It 
 here so that the residual and its Jacobian are evaluated once per iteration, at the trial
 point, together (a forward-mode Jacobian whose primal is the residual). jaxopt's ``update``
 evaluates the residual twice and the Jacobian once at every trial, and ``init_state`` both
-again; each evaluation is a whole pass through the model in the compiled program. On the
-built-in example's planner (64 starts, 2-core AMD EPYC) that made 37.7k lines of StableHLO,
-tracing 21.7 s and XLA 31.4 s (an ad-hoc profile); ``benchmarks/planner_program.py`` gives
-the figures since (14.0k lines, 5.1 s, 14.5 s).
+again; each evaluation is a whole pass through the model in the compiled program, so with
+jaxopt's solver the planner's program would be far larger and take far longer to trace and
+compile (``benchmarks/planner_program.py`` measures the planner's program).
 
 The first pass of the loop evaluates the start itself (a zero step that is always accepted),
 so that the compiled loop holds the only evaluation. The loop stops when the inf-norm of the

@@ -28,22 +28,22 @@ class SolverOptions:
             ``"lbfgs"`` or ``"lm"`` (Levenberg-Marquardt; needs ``least_squares=True``).
         linesearch: line search of BFGS/LBFGS/LBFGSB: ``"backtracking"``, ``"zoom"``,
             ``"hager-zhang"``, or ``"auto"``: zoom for BFGS and LBFGSB, hager-zhang for LBFGS.
-            (Measured, 256 random starts: BFGS with backtracking failed from 103/256 HS006
-            starts, 95 of them diverging to NONFINITE, and from 56/256 HS039 starts; with zoom
-            from none. LBFGSB with backtracking failed on every HS problem; LBFGS with
-            backtracking diverged on HS039.)
+            (From random starts, ``benchmarks/solver.py``: BFGS with backtracking fails from
+            many HS006 starts, most of them diverging to NONFINITE, and from some HS039 starts;
+            with zoom from none. LBFGSB with backtracking fails on every HS problem; LBFGS with
+            backtracking diverges on HS039.)
         bounds: ``"constraints"`` puts the bounds into the augmented Lagrangian as inequalities;
             ``"project"`` keeps them in the inner solver (jaxopt LBFGSB whatever
             ``inner_solver`` says; scalar form only), so the iterates never leave the box;
             ``"auto"`` is ``"project"`` for the scalar form and ``"constraints"`` for least
-            squares. See the docstring of ``_augmented_lagrangian`` for the measurements.
+            squares. See the docstring of ``_augmented_lagrangian`` for the comparison.
         max_steps: maximum outer (multiplier-update) steps.
         max_inner_steps: maximum iterations of each inner solve.
         feasibility_tol: bound on ``max(|h|, g+, bound violation)``. ``None``: 1e-9 in float64,
             1e-4 in float32 (the type of ``x0``).
         stationarity_tol: bound on ``|grad_x Lagrangian|_inf / max(1, |grad f|_inf)``. ``None``:
             1e-6 in float64, 1e-3 in float32. (Value-based line searches stall near 1e-7: with
-            LBFGSB, 13 of 256 HS035 starts sat at the optimum with 3e-7.)
+            LBFGSB, some HS035 starts sit at the optimum with 3e-7.)
         complementarity_tol: bound on ``max |mu_i g_i|``. ``None``: 1e-9 / 1e-4.
         rho_init: initial penalty parameter.
         rho_growth: factor applied to rho when the violation does not drop enough.

@@ -9,7 +9,7 @@ import jax
 
 from .._core.results import RESULTS, status_message  # noqa: F401 (re-exported)
 
-if TYPE_CHECKING:  # annotations only: importing jaxtyping costs a CLI run 45 ms
+if TYPE_CHECKING:  # annotations only: importing jaxtyping would slow every CLI run
     from jaxtyping import Array, Float, Int
 
 

@@ -404,11 +404,10 @@ def arc_modes(seg, forces):
     return jnp.zeros(body.n_alpha(seg)).at[body.turn_index(seg)].set(jnp.ravel(turns))
 
 
-# XLA's full optimisation, not the quick options of the planner's small programs: they cut the
-# compile by a third to a half, but a solve in contact takes about three times as long (a
-# segment leaning on a peg: XLA 4.2 -> 2.5 s, a solve from its equilibrium 7.5 -> 21 ms,
-# from the arc 34 -> 99 ms; benchmarks/statics_compile.py), and users call it in loops (a fit,
-# a ramp): notebook 06's fit of 480 solves took 12 s longer (ad hoc, 2026-12-24).
+# XLA's full optimisation, not the quick options of the planner's small programs: they shorten
+# the compile, but a solve in contact then takes several times as long (a segment leaning on a
+# peg; benchmarks/statics_compile.py), and users call it in loops (a fit, a ramp, notebook
+# 06's fit of many solves), where the run time adds up.
 _statics_jit = jit(statics_kernel, static_argnums=6)
 
 _statics_batch_jit = jit(

@@ -1,4 +1,4 @@
-"""Forward contact statics (issue 5): the equilibrium of given actuator forces among obstacles.
+"""Forward contact statics: the equilibrium of given actuator forces among obstacles.
 
 Default model (``segment.follower_force`` False). The actuation and the point loads are
 conservative, so a stable equilibrium is a local minimum of the total potential
@@ -476,11 +476,11 @@ def solve_statics_batch(
     runs the kernel over the batch with ``lax.map`` (sequential, one compile); ``True`` uses
     ``jax.vmap`` of the same kernel.
 
-    Measured on 2 shared CPU cores with one obstacle: vmap is as fast as one solve when the
-    members need the same number of stage-1 rounds (2 equal members: 0.04 s), but members that
-    diverge cost far more (forces 40 and 60 N from one guess: 2.0 s; a sweep of 5: 12 s against
-    0.6 s for five single solves), since the batched nested while loops and line searches run
-    to the slowest member. On CPU use the default; vmap is for accelerators and similar members.
+    On a CPU with one obstacle, vmap is as fast as one solve when the members need the same
+    number of stage-1 rounds, but members that diverge (forces 40 and 60 N from one guess, a
+    sweep of five) cost far more than as many single solves, since the batched nested while
+    loops and line searches run to the slowest member. On CPU use the default; vmap is for
+    accelerators and similar members.
     """
     forces, obs, ls, lf, alpha0 = check_inputs(
         segment, forces, obstacles, loads, q0, n_check, batched=True

@@ -1,4 +1,4 @@
-"""Planted planning scenarios (issue 4): targets that are reachable with contact and not without.
+"""Planted planning scenarios: targets that are reachable with contact and not without.
 
 1. Random actuator forces and a contact force at a random sigma; Newton solves the equilibrium.
 2. A circle is placed tangent to the backbone at the contact, on the side the force comes from.
@@ -174,12 +174,13 @@ def planted_suite(
     """``n`` planted scenarios from a fixed seed (the reference segment by default; an
     :class:`Arm` gives the arm's suite, :func:`planted_arm_scenario`). ``kinds``, a tuple of
     obstacle kinds ("circle", "wall", "box"), one per contact, gives
-    :func:`planted_contact_scenario`'s suites instead (circles alone: the original suite).
+    :func:`planted_contact_scenario`'s suites instead (circles alone: the suite of
+    :func:`planted_scenario`).
 
     Plan a suite with the segment it was planted with: the contact equilibria on a fixed
     obstacle form a two-parameter family (the actuator forces), so the reachable tip poses are
     a surface in pose space that moves with ``n_modes``. Targets planted at n_modes = 3 and
-    planned at 6 miss by 1.5 to 15 mm (0 of 6 solved), as the built-in example does at 4 to 8
+    planned at 6 miss by 1.5 to 15 mm and none solves, as the built-in example does at 4 to 8
     modes (13 to 15 mm); planted and planned at the same n_modes = 2 to 8, the suite solves."""
     segment = Segment() if segment is None else segment
     rng = np.random.default_rng(seed)
@@ -189,7 +190,7 @@ def planted_suite(
     return [draw(rng, segment, **kwargs) for _ in range(n)]
 
 
-# --- walls, boxes and several contacts (issue 13) --------------------------------------------
+# --- walls, boxes and several contacts -------------------------------------------------------
 
 PLANTED_KINDS = ("circle", "wall", "box")
 
@@ -378,7 +379,7 @@ def planted_arm_scenario(
     raise RuntimeError(f"no planted scenario kept in {max_tries} tries")
 
 
-# --- targets reached from rest along a known schedule (issue 14) -----------------------------
+# --- targets reached from rest along a known schedule ----------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)

@@ -32,10 +32,10 @@ configuration):
    group is the straight ramp (both ways) to the cheapest shape of a plan of one block of
    starts; only when it falls short does the full plan run and the groups go on from there.
 
-One NLP over all K steps at once (variables K (2M + 3m + Mn)) was the first design: the
+The steps are not one NLP over all K steps at once (variables K (2M + 3m + Mn)): the
 solver's Levenberg–Marquardt steps use a dense Jacobian (one forward-mode tangent per
-variable), so a step of it costs about K^2 times one step of the planner, and the steps are
-coupled only through the rate limit and the smoothing. The scan keeps the planner's cost per
+variable), so a step of it would cost about K^2 times one step of the planner, while the steps
+are coupled only through the rate limit and the smoothing. The scan keeps the planner's cost per
 step and its compiled body.
 """
 
@@ -77,8 +77,8 @@ VERIFY_TRIES = 8  # schedules checked with the forward statics per group, smooth
 # with stop_early, schedules are solved in groups (the loose and close way of each path side by
 # side), this many in the first and twice the one before in each next, and the rest is skipped
 # once a group holds an executable one. On an accelerator a group runs as one vmap, so the first
-# is one planner block (START_BLOCK): 20-31 of the first 32 schedules held in the model on every
-# target of the one-module suite, and 28 of 32 on the first three-module target. On the CPU the
+# is one planner block (START_BLOCK): on the planted suites most of its schedules already hold
+# in the model (benchmarks/trajectory.py). On the CPU the
 # schedules run one after another (_chunked_vmap), so a group costs its size: the first is the
 # straight ramp to the cheapest plan, both ways (CPU_GROUP), and the program takes that many.
 EARLY_GROUP = 16
