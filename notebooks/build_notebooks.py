@@ -170,7 +170,7 @@ P1) L / EI, nearly linear because L grows with P1 + P2 only), the extension is e
 ("code", """from pathlib import Path
 from smoothcurve import actuators
 
-cal = actuators.calibrate(Path(actuators.__file__).parent / "examples" / "calibration")
+cal = actuators.calibrate(Path(actuators.__file__).parents[1] / "examples" / "calibration")
 module = cal.module()
 print(cal.summary().splitlines()[0])
 print(f"A = {cal.value('area'):.4g} m^2, EI = {cal.value('EI'):.4g} N m^2, "

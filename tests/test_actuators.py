@@ -11,8 +11,9 @@ from scipy import stats
 import smoothcurve
 from smoothcurve import actuators as act
 from smoothcurve.actuators import Actuator, Module, psi_to_pa
+from smoothcurve.actuators.calibration import _load_dir
 
-DATA = Path(act.__file__).parent / "examples" / "calibration"
+DATA = Path(act.__file__).parents[1] / "examples" / "calibration"
 GEN = Path(__file__).resolve().parents[1] / "benchmarks" / "make_calibration_data.py"
 
 
@@ -45,7 +46,7 @@ def result():
 
 @pytest.fixture(scope="module")
 def raw():
-    return act._load_dir(DATA)
+    return _load_dir(DATA)
 
 
 # --- units and actuator ------------------------------------------------------------------------

@@ -352,7 +352,7 @@ def test_returns_documented_shapes():
 
 def _minpack_only(monkeypatch):
     """Make the shooting's Newton fast path give up at once, so that every root is SciPy's."""
-    import smoothcurve.reference as ref
+    import smoothcurve.reference.rod as ref  # _root reads _newton from its module
 
     monkeypatch.setattr(ref, "_newton", lambda fun, z0, *args: (np.asarray(z0), math.inf))
 
@@ -394,7 +394,7 @@ def test_newton_fast_path_lands_where_minpack_does(case, monkeypatch):
 
 
 def test_refined_minimum_of_a_parabola_and_of_a_monotone_gap():
-    from smoothcurve.reference import _refined_minimum
+    from smoothcurve.reference.solve import _refined_minimum
 
     a = 0.3141592653589793
     x, f = _refined_minimum(lambda v: (v - a) ** 2, 0.3, 0.33, 1e-13)

@@ -13,7 +13,7 @@ from smoothcurve.io.config import ConfigError, example_path, parse_problem
 # 1 psi = 1 lbf/in^2, from its definition: the avoirdupois pound (0.45359237 kg, exact) under
 # standard gravity (9.80665 m/s^2, exact) on a square inch (0.0254 m, exact).
 PSI = 0.45359237 * 9.80665 / 0.0254**2
-CAL_DIR = Path(actuators.__file__).parent / "examples" / "calibration"
+CAL_DIR = Path(actuators.__file__).parents[1] / "examples" / "calibration"
 
 
 @pytest.fixture(scope="module")

@@ -250,7 +250,7 @@ def test_cli_pressures_and_dwell_with_a_calibration(tmp_path, behind, capsys):
     from smoothcurve.cli import main
     from smoothcurve.io.config import pressure_to_pa
 
-    cal = actuators.calibrate(Path(actuators.__file__).parent / "examples" / "calibration")
+    cal = actuators.calibrate(Path(actuators.__file__).parents[1] / "examples" / "calibration")
     cal_path = tmp_path / "cal.json"
     actuators.save_calibration(cal, cal_path)
     area, tau = float(cal.value("area")), float(cal.value("tau"))
