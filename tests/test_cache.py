@@ -317,9 +317,9 @@ def test_statics_under_jacfwd_reuses_its_compiled_kernel(monkeypatch):
     p = jnp.log(jnp.asarray([1.1, 0.045]))
     names = _compiled_names(monkeypatch)
     base = tip(p)
-    assert names.count("jit__statics_kernel") == 1
+    assert names.count("jit_statics_kernel") == 1
     J = jax.jacfwd(tip)(p)
-    assert names.count("jit__statics_kernel") == 1, names
+    assert names.count("jit_statics_kernel") == 1, names
     h = 1e-6
     fd = np.stack(
         [(tip(p.at[k].add(h)) - tip(p.at[k].add(-h))) / (2 * h) for k in range(2)], axis=1
