@@ -19,16 +19,8 @@ import sys
 import threading
 import time
 
-from .io.files import (
-    EXAMPLES,
-    MODELS,
-    FileError,
-    check_writable,
-    model_for,
-    one_line,
-    save_figure,
-    write_text,
-)
+from ._core.names import MODELS, model_for, one_line
+from .io.files import EXAMPLES, FileError, check_writable, save_figure, write_text
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT, EXIT_NOT_HELD = 0, 1, 2, 3
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143

@@ -310,12 +310,10 @@ def _result_or_none(future):
         return None
 
 
-def _exported(program, flat, path: Path | None):
-    """The program's ``jax.export`` form: loaded from ``path``, else traced and stored there.
-    None without a cache folder, or where ``jax.export`` cannot write it (the caller then
-    lowers the plain program)."""
-    if path is None:
-        return None
+def _exported(program, flat, path: Path):
+    """(the program's ``jax.export`` form, "loaded" or "traced"): loaded from ``path``, else
+    traced and stored there. The form is None where ``jax.export`` cannot write it (the caller
+    then lowers the plain program)."""
     if path.exists():
         try:
             exported = _load(path)
@@ -323,28 +321,27 @@ def _exported(program, flat, path: Path | None):
             stats["rebuilt"] += 1
         else:
             stats["loaded"] += 1
-            return exported
+            return exported, "loaded"
+    stats["traced"] += 1
     try:
         exported = jax.export.export(program)(
             *[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in flat]
         )
         _write(path, bytes(exported.serialize()))
     except Exception:  # a program jax.export cannot write, or a read-only or full disk
-        return None
-    finally:
-        stats["traced"] += 1
-    return exported
+        return None, "traced"
+    return exported, "traced"
 
 
 def _build(fn, static, treedef, impls, flat, program_key):
     t0 = time.perf_counter()
     folder = _folder()
     program = _flat_program(fn, static, treedef, impls)
-    path = None if folder is None else folder / f"{_signature(program_key)}.bin"
-    before = stats["loaded"]
-    exported = _exported(program, flat, path)
-    if path is None:
+    if folder is None:  # no cache: the plain trace, lower and compile
         stats["traced"] += 1
+        exported, how = None, "traced"
+    else:
+        exported, how = _exported(program, flat, folder / f"{_signature(program_key)}.bin")
     lowered = (program if exported is None else jax.jit(exported.call)).lower(*flat)
     t1 = time.perf_counter()
     executable = lowered.compile(compiler_options=compiler_options(fn))
@@ -352,5 +349,5 @@ def _build(fn, static, treedef, impls, flat, program_key):
     seconds["trace"] += t1 - t0
     seconds["xla"] += t2 - t1
     for report in reporters:
-        report(fn.__name__, t2 - t0, "loaded" if stats["loaded"] > before else "traced")
+        report(fn.__name__, t2 - t0, how)
     return executable

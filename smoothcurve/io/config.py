@@ -17,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .._core.names import MODELS, one_line
 from ..contact.shapes import Obstacles
 from ..model.arm import Arm
 from ..model.segment import Segment
 from ..planning.problem import PlanningProblem
-from .files import EXAMPLES, MODELS, FileError, example_path, one_line, read_text, show_path  # noqa: F401
+from .files import EXAMPLES, FileError, example_path, read_text, show_path  # noqa: F401
 
 
 class ConfigError(ValueError):
@@ -304,7 +305,7 @@ def parse_problem(
     settings = {
         "starts": sol.get("starts", DEFAULTS["starts"]),
         "seed": sol.get("seed", DEFAULTS["seed"]),
-        "model": sol.get("model"),  # None: the default (smoothcurve.io.files.model_for)
+        "model": sol.get("model"),  # None: the default (smoothcurve._core.names.model_for)
         "units": units,
     }
     if "trajectory" in data:

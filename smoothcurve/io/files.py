@@ -11,7 +11,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .._core.names import DEFAULT_MODEL, MODELS, model_for, one_line  # noqa: F401 (re-exported)
+from .._core.names import one_line
 
 
 class FileError(ValueError):
