@@ -280,7 +280,10 @@ def _cmd_trajectory(args) -> int:
         + ("unlimited" if rate is None else f"{rate:g} N per actuator a step")
         + f", {dwell_s:g} s a step (first run compiles; cache in {cache})"
     )
-    result = plan_trajectory(problem, prng_key(seed), starts, steps, max_force_step=rate)
+    model = args.model if args.model is not None else settings["model"]
+    result = plan_trajectory(
+        problem, prng_key(seed), starts, steps, max_force_step=rate, model=model
+    )
     _checkpoint()
     print(result.summary())
     print(
@@ -349,7 +352,7 @@ def _cmd_statics(args) -> int:
         _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
 
     from ._compile.cache import enable_compilation_cache
-    from .statics.describe import module_rows, shape_json
+    from .statics.describe import shape_json, shape_lines
     from .statics.solve import solve_statics
     from .statics.status import StaticsStatus
 
@@ -367,12 +370,10 @@ def _cmd_statics(args) -> int:
     q, tip, contacts = (sol.q, sol.tip_pose, sol.contacts) if ref is None else (
         ref.global_q(seg), ref.tip_pose, ref.contacts
     )  # fmt: skip
-    Q, F, _ = module_rows(seg, q, f)
-    lines = [f"status: {sol.status.name.lower()} ({sol.message})"]
-    for j in range(M):
-        name = f"module {j + 1} " if M > 1 else ""
-        lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
-        lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in Q[j]) + "]")
+    lines = [
+        f"status: {sol.status.name.lower()} ({sol.message})",
+        *shape_lines(seg, q, f, None if ref is None else ref.pieces),
+    ]
     lines += [
         f"tip pose: [{tip[0]:.6f} m, {tip[1]:.6f} m, {tip[2]:.6f} rad]",
         f"stable: {'yes' if sol.stable else 'no'}" + (f" ({sol.reason})" if sol.reason else ""),
@@ -658,6 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan each problem once with its file's settings, so that the compilation "
         "cache (~/.cache/smoothcurve/jax, or $SMOOTHCURVE_CACHE_DIR) holds every program its "
         "`smoothcurve plan` needs; a later first run then compiles nothing. Without arguments: "
+    _model_option(t)
         "the default example.",
         epilog="exit codes: 0 warmed up, 2 bad input, 130/143 interrupted",
     )

@@ -153,9 +153,13 @@ _gaps_along = package_jit(quick(jax.vmap(gaps, in_axes=(None, 0))))
 def test_adapted_plan_json_carries_model_pieces_and_backbone(on_the_rod):
     _, r = on_the_rod
     d = json.loads(json.dumps(r.to_dict()))
-    assert d["model"] == "contact-adapted"
-    (pieces,) = d["pieces"]
+    assert d["model"] == "contact-adapted" and d["schema"] == 2
+    assert "q" not in d and "q" not in d["modules"][0]  # no global shape beside the pieces
+    (module,) = d["modules"]
+    pieces = module["pieces"]
     assert len(pieces) == 2 and pieces[0]["sigma"][1] == pieces[1]["sigma"][0]
+    assert module["length"] == pytest.approx(sum(p["length"] for p in pieces), abs=1e-15)
+    np.testing.assert_allclose(module["tip_pose"], d["tip_pose"], rtol=0, atol=1e-12)
     assert pieces[0]["sigma"][1] == pytest.approx(d["contacts"][0]["sigma"], abs=1e-12)
     backbone = np.asarray(d["backbone"][0])
     assert backbone.shape == (201, 2)
@@ -209,7 +213,9 @@ def test_an_arm_plan_holds_on_the_exact_rod():
     F = np.asarray(r.forces)
     assert np.all(F >= 0.0) and np.all(F <= np.reshape(np.asarray(problem.force_max), (-1, 1)))
     d = r.to_dict()
-    assert d["model"] == "contact-adapted" and [len(m) for m in d["pieces"]].count(2) == 1
+    assert d["model"] == "contact-adapted"
+    assert [len(m["pieces"]) for m in d["modules"]].count(2) == 1
+    np.testing.assert_allclose(d["modules"][-1]["tip_pose"], d["tip_pose"], rtol=0, atol=1e-12)
     assert np.asarray(d["backbone"]).shape == (3, 201, 2)
 
 
@@ -221,8 +227,8 @@ def test_follower_force_is_refused_by_the_adapted_model():
     with pytest.raises(ValueError, match="follower_force"):
         sc.plan(follower, 0, 4, model="contact-adapted")
     # by default a follower-force segment plans in the global model; every other, adapted
-    assert _planning._check_model(None, follower) == "global"
-    assert _planning._check_model(None, problem) == "contact-adapted"
+    assert _planning.check_model(None, follower) == "global"
+    assert _planning.check_model(None, problem) == "contact-adapted"
     assert load_problem(example_path("behind_obstacle"))[1]["model"] == "global"
 
 

@@ -351,7 +351,12 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
 
     assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
     assert "xla_backend_optimization_level" not in COMPILER_OPTIONS
-    for fn in (_starts._random_starts, _adapted._solve_kernel, _adapted._evaluate):
+    for fn in (
+        _starts._random_starts,
+        _adapted._solve_kernel,
+        _adapted._evaluate,
+        _executability._follow_map,
+    ):
         assert compiler_options(fn) == QUICK_OPTIONS, fn.__name__
     assert _verify._statics_many_jit.compiler_options == QUICK_OPTIONS
     # straight-line derivatives and checks run once per call: plan_jacobian, the statics'
@@ -360,7 +365,6 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
         _sensitivity._jacobian_jit,
         _derivatives._implicit_tangents_jit,
         _statics._compliance_jit,
-        _executability._follow_map_jit,
     ):
         assert once.compiler_options == QUICK_OPTIONS, once.__name__
     # a forward statics solve keeps the full optimisation: in contact a solve runs about three

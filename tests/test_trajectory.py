@@ -6,6 +6,7 @@ Both scenes use one segment, one circular obstacle, 16 starts and 12 steps, so t
 every compiled program (the plan, the steps, the statics)."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -37,6 +38,15 @@ def _deviation(q_a, q_b) -> float:
 
 @pytest.fixture(scope="module")
 def behind():
+    """The global model's schedule (its steps are checked with the global statics)."""
+    problem = sc.PlanningProblem(SEG, BEHIND_TARGET, BEHIND)
+    kw = dict(max_force_step=RATE, model="global")
+    return problem, sc.plan_trajectory(problem, 0, STARTS, STEPS, **kw)
+
+
+@pytest.fixture(scope="module")
+def behind_adapted():
+    """The default: every step in the contact-adapted model."""
     problem = sc.PlanningProblem(SEG, BEHIND_TARGET, BEHIND)
     return problem, sc.plan_trajectory(problem, 0, STARTS, STEPS, max_force_step=RATE)
 
@@ -130,6 +140,64 @@ def test_rate_equilibrium_penetration_and_complementarity(behind):
     assert np.linalg.norm(tip[:2] - np.asarray(BEHIND_TARGET[:2])) < 1e-3 * SEG.L0
 
 
+def test_adapted_schedule_holds_step_by_step_on_the_adapted_statics_and_the_rod(
+    behind_adapted, behind
+):
+    """The default trajectory: every step an equilibrium of the contact-adapted model. The
+    test's own adapted statics follows it from each step to the next, and the exact elastic rod
+    (an independent shooting solve) under each step's forces lands on each step's tip."""
+    from smoothcurve.contact.adapted import points
+    from smoothcurve.reference import exact_rod
+
+    problem, result = behind_adapted
+    assert result.status == sc.TrajectoryStatus.SOLVED, result.message
+    assert result.model == "contact-adapted" and len(result.pieces) == STEPS + 1
+    L0 = float(SEG.L0)
+    assert np.all(np.abs(np.diff(result.forces, axis=0)) <= RATE * (1 + 1e-9))
+    rod = None  # the exact rod follows the schedule too, each step from the one before
+    for k in range(1, STEPS + 1):
+        sol, ref = sc.solve_statics_adapted(SEG, result.forces[k], BEHIND, q0=result.q[k - 1])
+        assert sol.status == sc.StaticsStatus.SOLVED and sol.stable, (k, sol.reason)
+        assert ref.residual < 1e-10, k
+        d = points(SEG, ref.pieces, 41) - points(SEG, result.pieces[k], 41)
+        assert np.max(np.linalg.norm(d, axis=-1)) <= 1e-6 * L0, k
+        for t in np.linspace(0.0, 1.0, 9)[1:]:  # in sub-steps, as the real rod moves
+            f = result.forces[k - 1] + t * (result.forces[k] - result.forces[k - 1])
+            L = SEG.L0 + f.sum() / SEG.k_axial
+            couple = SEG.d * (f[1] - f[0])
+            rod = exact_rod(L, SEG.EI, couple, [((1.25, 0.09), 0.08)], guess=rod)
+            assert rod.converged, k
+        assert np.linalg.norm(rod.tip_pose[:2] - result.tip_pose[k][:2]) < 1e-4 * L0, k
+    rod = result.verification.exact_rod
+    assert rod["converged"] and rod["max_tip_deviation_m"] < 1e-4 * L0
+    assert 1 <= rod["worst_step"] <= STEPS
+    assert rod["max_tip_deviation_m"] == max(rod["tip_deviation_m"])
+    tip = result.tip_pose[-1]  # the target was planted in the global model: the adapted
+    # model's nearest tip is within the plan's tolerance, not exactly on it
+    assert np.linalg.norm(tip[:2] - np.asarray(BEHIND_TARGET[:2])) < 1e-4 * L0
+    assert result.contacts[-1] and result.contacts[-1][0].force > 0.0
+    # the same scene in the global model: the answers differ by the model's error only
+    _, other = behind
+    assert other.model == "global" and other.pieces is None
+    assert np.max(np.abs(result.forces[-1] - other.forces[-1])) < 5.0
+
+
+def test_adapted_json_describes_every_step_in_the_adapted_model(behind_adapted):
+    _, result = behind_adapted
+    d = json.loads(json.dumps(result.to_dict()))
+    assert d["schema"] == 2 and d["model"] == "contact-adapted"
+    for k, step in enumerate(d["steps"]):
+        (module,) = step["modules"]
+        assert "q" not in module and module["pieces"], k
+        n_contacts = len(step["contacts"])
+        assert len(module["pieces"]) == n_contacts + 1, k  # split at each contact
+        np.testing.assert_allclose(module["tip_pose"], step["tip_pose"], rtol=0, atol=1e-12)
+        length = sum(p["length"] for p in module["pieces"])
+        assert module["length"] == pytest.approx(length, abs=1e-14)
+    rod = d["verification"]["exact_rod"]
+    assert rod["worst_step"] >= 1 and rod["max_tip_deviation_m"] < 1e-4
+
+
 def test_check_executable_catches_a_jump(behind, ramp):
     problem, result = behind
     # step K - 1 replaced by the ramp's end: the arm above the circle with the final forces.
@@ -206,8 +274,8 @@ def test_cli_json_and_csv(tmp_path, behind, capsys):
                  "--csv", str(csv), "--plot", str(png), "--animate", str(gif)])  # fmt: skip
     assert code == 0, capsys.readouterr().err
     assert png.read_bytes()[:4] == b"\x89PNG" and gif.read_bytes()[:3] == b"GIF"
-    import json
-
+    text = capsys.readouterr().out
+    assert "model: contact-adapted" in text and "worst step" in text
     d = json.loads(out.read_text())
     assert d["status"] == "solved" and len(d["steps"]) == STEPS + 1
     assert set(d["verification"]) >= {"executable", "first_failure", "max_deviation"}
@@ -328,7 +396,8 @@ def test_a_planted_behind_scene_is_missed_by_the_ramp_and_planned(planted_behind
     for k in range(1, STEPS + 1):  # the straight ramp
         q = np.asarray(sc.solve_statics(SEG, last * k / STEPS, p.problem.obstacles, q0=q).q)
     assert _deviation(q, p.q[-1]) > 1e-3 * SEG.L0
-    result = sc.plan_trajectory(p.problem, 0, STARTS, STEPS, max_force_step=RATE)
+    kw = dict(max_force_step=RATE, model="global")
+    result = sc.plan_trajectory(p.problem, 0, STARTS, STEPS, **kw)
     assert result.status == sc.TrajectoryStatus.SOLVED, result.message
     for k in range(1, STEPS + 1):
         sol = sc.solve_statics(SEG, result.forces[k], p.problem.obstacles, q0=result.q[k - 1])
@@ -391,7 +460,7 @@ def test_a_preview_plan_of_one_block_is_kept_only_when_its_ramp_is_executable(fr
     assert quick.plan.n_starts == START_BLOCK and quick.n_run == CPU_GROUP
     assert quick.n_starts == 2 * n
     np.testing.assert_allclose(quick.forces[-1], FREE_FORCES, atol=1e-2)
-    slow = sc.plan_trajectory(p_behind, 0, n, STEPS, max_force_step=RATE)
+    slow = sc.plan_trajectory(p_behind, 0, n, STEPS, max_force_step=RATE, model="global")
     assert slow.status == sc.TrajectoryStatus.SOLVED, slow.message
     assert slow.plan.n_starts == n and slow.n_run > CPU_GROUP
     for k in range(1, STEPS + 1):

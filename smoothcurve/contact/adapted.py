@@ -72,13 +72,14 @@ class Pieces:
     length: np.ndarray
 
     def to_json(self, n_modules: int) -> list:
-        """``pieces``: for each module, its pieces as {"sigma": [start, end], "q": [...]}
-        (q = [alpha_1 .. alpha_n, piece length (m)])."""
+        """For each module, its pieces as {"sigma": [start, end] (arc fractions of the module),
+        "modes": [alpha_1 .. alpha_n] (rad), "length": the piece's length (m)}."""
         return [
             [
                 {
                     "sigma": [float(v) for v in self.sigma[p]],
-                    "q": [float(v) for v in self.alpha[p]] + [float(self.length[p])],
+                    "modes": [float(v) for v in self.alpha[p]],
+                    "length": float(self.length[p]),
                 }
                 for p in np.flatnonzero(self.module == j)
             ]
@@ -438,14 +439,16 @@ def _finish(b, modules, x, obstacles, idx, fmax, fcmax, residual, in_bounds) -> 
     )
 
 
-def prefetch(problem) -> None:
+def prefetch(problem, n_contacts: int | None = None) -> None:
     """Start compiling, in the background (:func:`smoothcurve._compile.cache.prefetch`), the kernels
-    that refine and check a plan of ``problem`` whose every contact point is active (the
-    kernels take the layout as arrays, so in whichever modules the contacts then lie)."""
+    that refine and check a plan of ``problem`` with ``n_contacts`` active contacts (default:
+    every contact point of the problem; the kernels take the layout as arrays, so in whichever
+    modules the contacts then lie)."""
     b = problem.segment
     if b.follower_force or not problem.obstacles.count:
         return
-    lay = _structure(body.n_modules(b), layout([0] * problem.n_contacts))
+    K = problem.n_contacts if n_contacts is None else n_contacts
+    lay = _structure(body.n_modules(b), layout([0] * K))
     M, K, n, P = _sizes(b, lay)
     f64 = jnp.float64
     x = jax.ShapeDtypeStruct((2 * M + 3 * K + P * n,), f64)

@@ -117,7 +117,7 @@ def plan(
             exact rod (the global model misses it by 2.7% of L on the example); ``pieces``
             holds the shape. Without contact both are the same (the arcs are exact).
     """
-    model = _check_model(model, problem)
+    model = check_model(model, problem)
     devices = resolve_devices(devices)
     check_n_starts(n_starts)
     check_chunk(chunk)
@@ -165,7 +165,7 @@ def _with_exact_rod(result, exact):
 ADAPT_TRIES = 4  # global candidates refined, of the solved (cheapest first) and of the closest
 
 
-def _check_model(model, problem) -> str:
+def check_model(model, problem) -> str:
     """The model a plan uses (see :func:`plan`), or a ValueError."""
     model = model_for(model, problem.segment.follower_force)
     if model not in MODELS:
@@ -187,7 +187,7 @@ def _adapted_candidates(result) -> list:
     return solved + list(feasible[np.argsort(err, kind="stable")][:ADAPT_TRIES])
 
 
-def _adapted_status(problem, ref, tol: Tolerances):
+def adapted_status(problem, ref, tol: Tolerances):
     """(status, position error [m], heading error [rad]) of a contact-adapted answer."""
     L0 = float(body.length_scale(problem.segment))
     d = ref.tip_pose - np.asarray(problem.target)
@@ -205,6 +205,9 @@ def _adapted_status(problem, ref, tol: Tolerances):
     else:
         status = PlanStatus.SOLVED
     return status, pos, head
+
+
+_adapted_status = adapted_status  # the name the replanner imports
 
 
 def _adapted_answer(result, tol: Tolerances, verify: bool, exact):
@@ -226,7 +229,7 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact):
         t1 = time.perf_counter()
         ref = _adapted.refine_plan(problem, cand.q, cand.forces, contacts)
         refine_s += time.perf_counter() - t1
-        status, pos, head = _adapted_status(problem, ref, tol)
+        status, pos, head = adapted_status(problem, ref, tol)
         if status not in (PlanStatus.SOLVED, PlanStatus.NOT_REACHED):
             note = f"the contact-adapted refinement failed: {status.message}"
             continue
@@ -316,7 +319,7 @@ def plan_batch(
     problems = list(problems)
     if not problems or not all(isinstance(p, PlanningProblem) for p in problems):
         raise ValueError("problems must be a non-empty sequence of PlanningProblem")
-    model = [_check_model(model, p) for p in problems][0]  # one key: one follower_force
+    model = [check_model(model, p) for p in problems][0]  # one key: one follower_force
     shapes = {p.key for p in problems}
     if len(shapes) > 1:
         raise ValueError(

@@ -10,7 +10,7 @@ import numpy as np
 
 from .._core.tolerances import Tolerances
 from ..model import body
-from ..statics.describe import body_json, locate, module_rows, shape_json
+from ..statics.describe import body_json, locate, shape_json, shape_lines
 from .problem import PlanningProblem, PlanStatus
 from .verify import verify_many
 
@@ -77,17 +77,13 @@ class PlanResult:
 
     def summary(self) -> str:
         seg = self.problem.segment
-        Q, F, _ = module_rows(seg, self.q, self.forces)
         lines = [
             f"status: {self.status.name.lower()} ({self.message})",
             f"starts: {self.n_solved} of {self.n_starts} solved"
             + ("" if self.model == "global" else " in the global model")
             + ("" if self.contact_enabled else " (contact disabled)"),
         ]
-        for j in range(Q.shape[0]):
-            name = f"module {j + 1} " if body.is_arm(seg) else ""
-            lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
-            lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in Q[j]) + "]")
+            *shape_lines(seg, self.q, self.forces, self.pieces),
         lines += [
             f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
             f"{self.tip_pose[2]:.6f} rad]",

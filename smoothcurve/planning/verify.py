@@ -168,11 +168,18 @@ def exact_rod_check(plan_result) -> dict:
     ``plan_difference_m`` (|rod tip - planned tip| [m]), ``contacts`` (``sigma``, ``force``
     [N] along the outward normal, ``obstacle``), ``converged``.
     """
+    r = plan_result
+    return exact_rod_at(r.problem, r.forces, r.q, r.contacts, r.tip_pose, r.problem.target)
+
+
+def exact_rod_at(problem, forces, q, contacts, tip_pose, target) -> dict:
+    """:func:`exact_rod_check` of one shape: actuator ``forces`` [N], the global-model shape
+    ``q`` (the rod's lengths and its start) with its ``contacts`` (:class:`Contact`), the model's
+    ``tip_pose`` [m, m, rad] and the ``target`` the rod's tip is measured against."""
     from ..reference import exact_rod
 
-    problem = plan_result.problem
     seg = problem.segment
-    Q, F, _ = module_rows(seg, plan_result.q, plan_result.forces)
+    Q, F, _ = module_rows(seg, q, forces)
     L = Q[:, -1]
     circles = [
         (np.asarray(c), float(r))
@@ -183,16 +190,13 @@ def exact_rod_check(plan_result) -> dict:
     couples = np.atleast_1d(seg.d) * (F[:, 1] - F[:, 0])
     EI = np.atleast_1d(seg.EI)
     rod = exact_rod(
-        list(L), list(EI), list(couples), circles, guess=_plan_guess(plan_result, L, EI)
+        list(L), list(EI), list(couples), circles, guess=_guess(seg, q, contacts, L, EI)
     )
-    target = np.asarray(problem.target, dtype=float)
-    d = rod.tip_pose - target
+    d = rod.tip_pose - np.asarray(target, dtype=float)
     return {
         "tip_deviation_m": float(np.hypot(d[0], d[1])),
         "heading_deviation_rad": float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2])))),
-        "plan_difference_m": float(
-            np.linalg.norm(rod.tip_pose[:2] - np.asarray(plan_result.tip_pose)[:2])
-        ),
+        "plan_difference_m": float(np.linalg.norm(rod.tip_pose[:2] - np.asarray(tip_pose)[:2])),
         "contacts": [
             contact_json(seg, _arm_coordinate(L, k.s), k.force, k.obstacle) for k in rod.contacts
         ],
@@ -200,30 +204,30 @@ def exact_rod_check(plan_result) -> dict:
     }
 
 
-def _plan_guess(plan_result, L, EI):
-    """The plan as a start for the exact rod: its base moment EI_1 kappa(0) [N m] and its
-    contacts (where, how hard), so that the rod is solved on the plan's side of each obstacle
+def _guess(seg, q, contacts, L, EI):
+    """A shape as a start for the exact rod: its base moment EI_1 kappa(0) [N m] and its
+    contacts (where, how hard), so that the rod is solved on the shape's side of each obstacle
     rather than by continuation from the straight rod, which may end on another branch."""
     from ..reference import Contact as RodContact
     from ..reference import RodSolution
 
-    seg, q = plan_result.problem.segment, np.asarray(plan_result.q)
+    q = np.asarray(q)
     starts = np.concatenate([[0.0], np.cumsum(L)[:-1]])
-    s = np.asarray([k.s for k in plan_result.contacts], np.float64)
+    s = np.asarray([k.s for k in contacts], np.float64)
     points, headings, kappa0 = map(np.asarray, _cache.call(_guess_geometry, seg, q, s))
-    contacts = [
+    rod_contacts = [
         RodContact(
             starts[k.module] + k.sigma * L[k.module], abs(k.force), k.obstacle, points[i],
             float(headings[i]), np.zeros(2), False,
         )
-        for i, k in enumerate(plan_result.contacts)
+        for i, k in enumerate(contacts)
     ]  # fmt: skip
     base_moment = float(EI[0] * kappa0)
     none = np.zeros(0)
     return RodSolution(
         s=none, points=np.zeros((0, 2)), heading=none, moment=none, tip_pose=np.zeros(3),
-        base_moment=base_moment, contacts=contacts, min_gap=np.nan, residual=np.nan,
-        converged=False, message="the plan, as a start",
+        base_moment=base_moment, contacts=rod_contacts, min_gap=np.nan, residual=np.nan,
+        converged=False, message="a model shape, as a start",
     )  # fmt: skip
 
 

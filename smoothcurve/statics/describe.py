@@ -1,9 +1,10 @@
 """The JSON layout of a shape, shared by plans and statics: body, modules, contacts, backbone.
 
-Every plan and statics result carries ``model`` ("global": the report's whole-module modes),
-``modules`` (one entry per module: its q, forces and tip pose), ``contacts`` (module, sigma, s,
-force, obstacle) and ``backbone`` (201 points per module, in m), so that it can be checked
-from its JSON alone. A one-module result also keeps its top-level ``q`` and ``forces``.
+Every plan and statics result carries ``schema`` (the layout's version), ``model`` (the model
+that answers), ``modules`` (one entry per module: its shape in that model, forces and tip
+pose), ``contacts`` (module, sigma, s, force, obstacle) and ``backbone`` (201 points per
+module, in m), so that it can be checked from its JSON alone. A one-module result also keeps
+its top-level ``forces`` (and, in the global model, ``q``). docs/guide/json.md documents it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from ..model import body, chain
 from ..model.kinematics import backbone_jit, tip_pose_unchecked
 
 BACKBONE_POINTS = 201  # per module
+SCHEMA = 2  # the version of the JSON layout (docs/guide/json.md)
 
 
 def _segment_json(seg) -> dict:
@@ -78,26 +80,77 @@ def backbone_json(b, q) -> list:
     return pts.reshape(body.n_modules(b), BACKBONE_POINTS, 2).tolist()
 
 
+def piece_tips(b, pieces) -> np.ndarray:
+    """Each module's tip pose [m, m, rad] of a contact-adapted shape (the end of its last
+    piece): (M, 3)."""
+    arm = _adapted.piece_arm(b, pieces.module)
+    Q = np.column_stack([pieces.alpha, pieces.length])
+    _, _, p_tip, theta_tip = _cache.call(chain._frames, arm, Q)
+    last = [int(np.flatnonzero(pieces.module == j)[-1]) for j in range(body.n_modules(b))]
+    return np.column_stack([np.asarray(p_tip), np.asarray(theta_tip)])[last]
+
+
+def modules_json(b, q, forces, pieces=None) -> list:
+    """``modules``: per module its forces, its tip pose and its shape in the answering model:
+    ``q`` (global modes and length) or, contact-adapted, ``pieces`` (each piece's arc range
+    ``sigma``, ``modes`` [rad] and ``length`` [m]) and the module's ``length`` [m]."""
+    if pieces is None:
+        Q, F, tips = module_rows(b, q, forces)
+        return [
+            {"q": [float(v) for v in Q[j]], "forces": _forces_json(F[j]),
+             "tip_pose": tips[j].tolist()}
+            for j in range(Q.shape[0])
+        ]  # fmt: skip
+    M = body.n_modules(b)
+    F = np.reshape(np.asarray(forces, dtype=float), (M, 2))
+    tips = piece_tips(b, pieces)
+    out = []
+    for j, shape in enumerate(pieces.to_json(M)):
+        length = float(np.sum(pieces.length[pieces.module == j]))
+        out.append({"pieces": shape, "length": length, "forces": _forces_json(F[j]),
+                    "tip_pose": tips[j].tolist()})  # fmt: skip
+    return out
+
+
+def shape_lines(b, q, forces, pieces=None) -> list:
+    """The summary's lines of a shape in the answering model: per module its forces and its
+    ``q`` (global) or its pieces (contact-adapted)."""
+    M = body.n_modules(b)
+    F = np.reshape(np.asarray(forces, dtype=float), (M, 2))
+    rows = module_rows(b, q, F if M > 1 else F[0])[0] if pieces is None else None
+    lines = []
+    for j in range(M):
+        name = f"module {j + 1} " if M > 1 else ""
+        lines.append(f"{name}forces: N_a1 = {F[j, 0]:.4f} N, N_a2 = {F[j, 1]:.4f} N")
+        if pieces is None:
+            lines.append(f"{name}q: [" + ", ".join(f"{v:.6g}" for v in rows[j]) + "]")
+            continue
+        for p in np.flatnonzero(pieces.module == j):
+            lo, hi = pieces.sigma[p]
+            lines.append(
+                f"{name}piece sigma [{lo:.4f}, {hi:.4f}]: modes ["
+                + ", ".join(f"{v:.6g}" for v in pieces.alpha[p])
+                + f"] rad, length {pieces.length[p]:.6g} m"
+            )
+    return lines
+
+
 def shape_json(b, q, forces, contacts, pieces=None) -> dict:
-    """The shape keys of a result. ``contacts``: (s, force [N], obstacle) triples. With the
-    contact-adapted model's ``pieces`` (:class:`smoothcurve.contact.adapted.Pieces`), ``model``
-    names it,
-    ``pieces`` lists each module's pieces and the backbone is theirs; ``q`` is then each module's
-    global modes nearest the pieces' curvature (an L2 projection, alpha_1 the exact turn)."""
-    Q, F, tips = module_rows(b, q, forces)
-    out = {}
+    """The shape keys of a result (``schema`` :data:`SCHEMA`). ``contacts``: (s, force [N],
+    obstacle) triples. Global model: ``modules[j].q`` (and a segment's top-level ``q``). With
+    the contact-adapted model's ``pieces`` (:class:`smoothcurve.contact.adapted.Pieces`),
+    ``model`` names it, every module lists its pieces (:func:`modules_json`), no global ``q``
+    appears, and the backbone is the pieces'."""
+    out = {"schema": SCHEMA}
     if not body.is_arm(b):
-        out["forces"] = _forces_json(F[0])
-        out["q"] = [float(v) for v in Q[0]]
+        out["forces"] = _forces_json(np.ravel(np.asarray(forces, dtype=float)))
+        if pieces is None:
+            out["q"] = [float(v) for v in np.asarray(q, dtype=float)]
     out["model"] = "global" if pieces is None else _adapted.MODEL
-    out["modules"] = [
-        {"q": [float(v) for v in Q[j]], "forces": _forces_json(F[j]), "tip_pose": tips[j].tolist()}
-        for j in range(Q.shape[0])
-    ]
+    out["modules"] = modules_json(b, q, forces, pieces)
     out["contacts"] = [contact_json(b, s, f, k) for s, f, k in contacts]
     if pieces is None:
         out["backbone"] = backbone_json(b, q)
     else:
-        out["pieces"] = pieces.to_json(body.n_modules(b))
         out["backbone"] = _adapted.points(b, pieces, BACKBONE_POINTS).tolist()
     return out

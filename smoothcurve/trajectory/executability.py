@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compile import cache as _cache
 from .._core.jit import jit, quick
 from .._core.tolerances import Tolerances
 from ..contact.shapes import min_gap_jit
@@ -128,14 +129,22 @@ def _follow_map(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
 
 def follow(seg, forces, obstacles, q_prev, n_check) -> list:
     """The forward statics of each row of ``forces`` [N], started from the matching row of
-    ``q_prev``: one compiled ``lax.map`` (the kernel of :func:`solve_statics_batch`)."""
+    ``q_prev``: one compiled ``lax.map`` (the kernel of :func:`solve_statics_batch`), kept in
+    the package's compile cache."""
     forces, obs, ls, lf, _ = check_inputs(seg, forces, obstacles, None, None, n_check, True)
-    alpha0 = jnp.asarray(
-        np.stack([np.asarray(body.alpha_of(seg, jnp.asarray(qk))) for qk in q_prev])
-    )
-    out = dict(_follow_map_jit(seg, forces, obs, ls, lf, alpha0, n_check))
+    alpha0 = np.stack([np.asarray(body.alpha_of(seg, jnp.asarray(qk))) for qk in q_prev])
+    out = dict(_cache.call(_follow_map, seg, forces, obs, ls, lf, alpha0, n_check=n_check))
     out["follower"] = False
     return [to_solution(out, i) for i in range(forces.shape[0])]
+
+
+def prefetch_follow(seg, obstacles, n_steps: int, n_check: int = DEFAULT_STATICS_CHECK) -> None:
+    """Start compiling :func:`follow` of ``n_steps`` steps in the background."""
+    zeros = np.zeros((n_steps, *body.force_shape(seg)))
+    forces, obs, ls, lf, alpha0 = check_inputs(seg, zeros, obstacles, None, None, n_check, True)
+    _cache.prefetch(
+        _follow_map, (seg, forces, obs, ls, lf, np.asarray(alpha0)), {"n_check": n_check}
+    )
 
 
 def check_executable(
@@ -250,8 +259,6 @@ def naive_ramp(
 
 
 _deviations_jit = jit(jax.vmap(_max_distance, in_axes=(None, 0, 0)))
-
-_follow_map_jit = jit(_follow_map, static_argnums=6)
 
 
 def _check_steps(n_steps):

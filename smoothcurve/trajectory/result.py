@@ -8,9 +8,10 @@ import dataclasses
 import numpy as np
 
 from .._core.results import RESULTS
+from ..model import body
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
-from ..statics.describe import body_json, contact_json, module_rows
+from ..statics.describe import SCHEMA, body_json, contact_json, modules_json
 
 TrajectoryStatus = RESULTS  # a trajectory's name of the package's result codes
 
@@ -33,6 +34,9 @@ class TrajectoryVerification:
         first_failure: the first failing step k (1-based like the steps), or None.
         failure: "jumped" (the statics lands elsewhere: snap-through or another branch),
             "unstable" (it stays, but the equilibrium is not stable), "statics failed", or "".
+        exact_rod: the exact elastic rod at every step
+            (:func:`smoothcurve.trajectory.adapted.exact_rod_steps`: ``max_tip_deviation_m``,
+            ``worst_step``, ...), or None when it did not run.
     """
 
     deviation: np.ndarray
@@ -42,6 +46,7 @@ class TrajectoryVerification:
     executable: bool
     first_failure: int | None
     failure: str
+    exact_rod: dict | None = None
 
     @property
     def max_deviation(self) -> float:
@@ -72,6 +77,7 @@ class TrajectoryVerification:
             "tolerance": self.tolerance,
             "deviation": [float(v) for v in self.deviation],
             "stable": [bool(v) for v in self.stable],
+            "exact_rod": self.exact_rod,
         }
 
 
@@ -100,6 +106,13 @@ class TrajectoryResult:
             status is NOT_RUN).
         n_checked: schedules checked with the statics. best: the start returned.
         compile_s, solve_s, verify_s: seconds (the plan's included in compile_s and solve_s).
+        model: the model that answers: "contact-adapted" (every step an equilibrium of the
+            pieces split at that step's contacts, ``pieces``; ``q`` then holds each step's
+            nearest global modes, for drawing) or "global".
+        pieces: per step, the :class:`smoothcurve.contact.adapted.Pieces` (contact-adapted).
+        model_note: why the global model answers where the adapted one was asked for.
+        adapted: the schedules carried into the adapted model: ``tried`` and ``held`` (their
+            every step holds there), or None.
     """
 
     problem: PlanningProblem
@@ -122,6 +135,10 @@ class TrajectoryResult:
     compile_s: float
     solve_s: float
     verify_s: float
+    model: str = "global"
+    pieces: list | None = None
+    model_note: str = ""
+    adapted: dict | None = None
 
     @property
     def n_steps(self) -> int:
@@ -156,8 +173,9 @@ class TrajectoryResult:
                 if self.max_force_step is None
                 else f", at most {self.max_force_step:g} N per actuator a step"
             ),
-            f"starts: {self.n_solved} of {self.n_run} solved hold in the model "
+            f"starts: {self.n_solved} of {self.n_run} solved hold in the global model "
             f"({self.n_starts} in all), {self.n_checked} checked with the statics",
+            self._model_line(),
             f"last step tip pose: [{self.tip_pose[-1, 0]:.6f} m, {self.tip_pose[-1, 1]:.6f} m, "
             f"{self.tip_pose[-1, 2]:.6f} rad]",
             f"tip error: position {self.position_error:.3e} m, "
@@ -170,29 +188,43 @@ class TrajectoryResult:
                 + ("executable" if v.executable else f"not executable: {v.reason}")
                 + f" (largest deviation {v.max_deviation:.1e} m)"
             )
+            rod = v.exact_rod
+            if rod is not None and "error" in rod:
+                lines.append(f"exact elastic rod: not solved ({rod['error']})")
+            elif rod is not None:
+                L0 = float(body.length_scale(self.problem.segment))
+                lines.append(
+                    f"on an exact elastic rod every step's tip lands within "
+                    f"{rod['max_tip_deviation_m']:.2e} m of the step's "
+                    f"({rod['max_tip_deviation_m'] / L0:.1e} L0; worst step "
+                    f"{rod['worst_step']})"
+                    + ("" if rod["converged"] else " (the exact rod did not converge)")
+                )
         lines.append(
             f"timing: compile {self.compile_s:.2f} s, solve {self.solve_s:.2f} s, "
             f"verify {self.verify_s:.2f} s"
         )
         return "\n".join(lines)
 
+    def _model_line(self) -> str:
+        if self.model != "global":
+            a = self.adapted
+            return (
+                f"model: {self.model} (every step; {a['held']} of {a['tried']} schedules "
+                "carried over hold there)"
+            )
+        return "model: global" + (f" ({self.model_note})" if self.model_note else "")
+
     def to_dict(self, dwell_s: float | None = None) -> dict:
         seg = self.problem.segment
         steps = []
         for k in range(self.n_steps + 1):
-            Q, F, tips = module_rows(seg, self.q[k], self.forces[k])
+            pieces = None if self.pieces is None else self.pieces[k]
             steps.append(
                 {
                     "step": k,
                     **({} if dwell_s is None else {"time_s": k * float(dwell_s)}),
-                    "modules": [
-                        {
-                            "q": [float(v) for v in Q[j]],
-                            "forces": {"N_a1": float(F[j, 0]), "N_a2": float(F[j, 1])},
-                            "tip_pose": [float(v) for v in tips[j]],
-                        }
-                        for j in range(Q.shape[0])
-                    ],
+                    "modules": modules_json(seg, self.q[k], self.forces[k], pieces),
                     "contacts": [
                         contact_json(seg, c.s, c.force, c.obstacle) for c in self.contacts[k]
                     ],
@@ -201,8 +233,12 @@ class TrajectoryResult:
             )
         v = self.verification
         return {
+            "schema": SCHEMA,
             "status": self.status.name.lower(),
             "message": self.message,
+            "model": self.model,
+            **({"model_note": self.model_note} if self.model_note else {}),
+            **({"adapted": self.adapted} if self.adapted is not None else {}),
             **body_json(seg),
             "target": [float(v) for v in self.problem.target],
             "obstacles": self.problem.obstacles.to_json(),

@@ -41,6 +41,7 @@ step and its compiled body.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -49,11 +50,12 @@ import numpy as np
 
 from .._core.jit import jit, prng_key
 from .._core.tolerances import Tolerances
+from ..contact import adapted as _adapted
 from ..model import body
 from ..planning.formulation import (
     force_max,
 )
-from ..planning.plan import check_chunk, check_n_starts, plan
+from ..planning.plan import check_chunk, check_model, check_n_starts, plan
 from ..planning.problem import PlanningProblem, PlanStatus
 from ..planning.result import Contact, PlanResult
 from ..planning.solve import (
@@ -62,6 +64,7 @@ from ..planning.solve import (
     run_blocks,
 )
 from ..solver import SolverOptions
+from .adapted import adapt_schedule, exact_rod_or_none, prefetch
 from .executability import (
     DEFAULT_STATICS_CHECK,
     _check_steps,
@@ -127,6 +130,8 @@ def plan_trajectory(
     n_check: int = DEFAULT_STATICS_CHECK,
     chunk: int = START_CHUNK,
     stop_early: bool = True,
+    model: str | None = None,
+    exact: bool | None = None,
 ) -> TrajectoryResult:
     """Plan a quasi-static schedule of forces from ``start`` to ``problem.target`` (§10).
 
@@ -155,6 +160,15 @@ def plan_trajectory(
             ``EARLY_GROUP`` elsewhere, then each group twice the one before) and stop after
             the first group that holds an executable one (the rest: NOT_RUN); False solves
             all of them (full per-start statistics) and checks the smoothest of all.
+        model: "contact-adapted" (the default, :mod:`smoothcurve.trajectory.adapted`): the
+            global model's schedules find the path, and the ``tries`` most promising of them
+            (executable first, then those closest to the target) are carried into the
+            contact-adapted model, every step an adapted equilibrium and the executability
+            check the adapted statics, until one is executable; "global": the report's
+            whole-module modes throughout.
+        exact: apply every step's forces to the exact elastic rod
+            (``verification.exact_rod``: the largest tip deviation and its step); None
+            (default) does so when SciPy is installed and the obstacles are circles.
 
     Returns:
         A :class:`TrajectoryResult`; SOLVED only when its schedule is executable.
@@ -172,10 +186,14 @@ def plan_trajectory(
         )
     if options is not None and not isinstance(options, SolverOptions):
         raise TypeError(f"options must be a SolverOptions, got {type(options).__name__}")
+    model = check_model(model, problem)
     seg = problem.segment
     key = prng_key(key) if isinstance(key, int) else key
     f_start, q_start, c_start = _start_state(problem, start, n_check)
     contact = problem.obstacles.count > 0
+    adapted = contact and model == _adapted.MODEL
+    if adapted:
+        prefetch(problem, n_steps, n_check)
     static = dict(contact=contact, tol=tolerances, options=options or TRAJECTORY_OPTIONS,
                   chunk=chunk)  # fmt: skip
     start_state = (f_start, q_start, c_start)
@@ -226,15 +244,10 @@ def plan_trajectory(
         status = (
             TrajectoryStatus.SOLVED if verification.executable else TrajectoryStatus.NOT_EXECUTABLE
         )
-    forces, q = _with_start(out, best, f_start, q_start)
-    contacts = [_contacts(seg, c_start, is_start=True)] + [
-        _contacts(seg, (out["contact_sigma"][best, k], out["contact_force"][best, k],
-                        out["contact_obstacle"][best, k], out["contact_active"][best, k]))
-        for k in range(n_steps)
-    ]  # fmt: skip
+    forces, q, contacts = _schedule_of(seg, out, best, start_state)
     tips = np.concatenate([np.asarray(body.tip_pose(seg, jnp.asarray(q_start)))[None],
                            out["tip"][best]])  # fmt: skip
-    return TrajectoryResult(
+    result = TrajectoryResult(
         problem=problem,
         status=status,
         forces=forces,
@@ -255,6 +268,106 @@ def plan_trajectory(
         compile_s=compile_s,
         solve_s=solve_s,
         verify_s=verify_s,
+        model="global",
+        model_note="no contact: its arcs are exact" if model == _adapted.MODEL else "",
+    )
+    if adapted:
+        return _in_adapted_model(result, out, start_state, check, exact)
+    if exact is False or status != TrajectoryStatus.SOLVED:
+        return result
+    t0 = time.perf_counter()
+    rod = exact_rod_or_none(problem, forces, q, contacts, tips, exact)
+    return dataclasses.replace(
+        result,
+        verification=dataclasses.replace(verification, exact_rod=rod),
+        verify_s=result.verify_s + time.perf_counter() - t0,
+    )
+
+
+def _schedule_of(seg, out, i, start_state):
+    """(forces [N], q, contacts) of schedule ``i``, the start as step 0."""
+    f_start, q_start, c_start = start_state
+    forces, q = _with_start(out, i, f_start, q_start)
+    contacts = [_contacts(seg, c_start, is_start=True)] + [
+        _contacts(seg, (out["contact_sigma"][i, k], out["contact_force"][i, k],
+                        out["contact_obstacle"][i, k], out["contact_active"][i, k]))
+        for k in range(out["forces"].shape[1])
+    ]  # fmt: skip
+    return forces, q, contacts
+
+
+def _adapt_order(result, out, tries: int) -> list:
+    """The schedules to carry into the adapted model, most promising first: the executable
+    one, those that hold in the global model (smoothest first), then those whose steps hold
+    but whose last step misses (closest first); at most ``tries``."""
+    st = result.starts
+    n = result.n_run
+    first = [result.best] if result.status == TrajectoryStatus.SOLVED else []
+    held = np.flatnonzero(np.isin(st["status"][:n], [TrajectoryStatus.SOLVED,
+                                                     TrajectoryStatus.NOT_EXECUTABLE]))  # fmt: skip
+    held = held[np.argsort(st["smoothness"][held], kind="stable")]
+    near = np.flatnonzero(st["status"][:n] == TrajectoryStatus.NOT_REACHED)
+    err = np.asarray(out["position_error"])[near, -1]
+    near = near[np.argsort(np.where(np.isfinite(err), err, np.inf), kind="stable")]
+    order = list(dict.fromkeys([*first, *held.tolist(), *near.tolist()]))
+    return [int(i) for i in order[:tries]]
+
+
+def _in_adapted_model(result, out, start_state, check, exact) -> TrajectoryResult:
+    """The first of the global schedules (:func:`_adapt_order`) that is executable in the
+    contact-adapted model (:func:`adapt_schedule`), else the one that came closest; the
+    global result, with a note, when none carries over."""
+    problem, seg = result.problem, result.problem.segment
+    t0 = time.perf_counter()
+    best, best_rank, reason, tried, held = None, None, "no schedule's steps hold", 0, 0
+    for i in _adapt_order(result, out, check["tries"]):
+        forces, q, contacts = _schedule_of(seg, out, i, start_state)
+        a = adapt_schedule(problem, forces, q, contacts, check["tolerances"],
+                           check["n_check"], check["rate"])  # fmt: skip
+        tried += 1
+        v = a.get("verification")
+        if v is None:
+            reason = a["reason"]
+            continue
+        held += 1
+        rank = (not v.executable, a["status"] != PlanStatus.SOLVED, a["position_error"])
+        if best is None or rank < best_rank:
+            best, best_rank = (i, a), rank
+        if rank[:2] == (False, False):
+            break
+    spent = time.perf_counter() - t0
+    adapted = {"tried": tried, "held": held}
+    if best is None:
+        note = f"no schedule of the global model carries into the contact-adapted model: {reason}"
+        return dataclasses.replace(result, model_note=note, adapted=adapted,
+                                   verify_s=result.verify_s + spent)  # fmt: skip
+    i, a = best
+    v = a["verification"]
+    if not v.executable:
+        status = TrajectoryStatus.NOT_EXECUTABLE
+    else:
+        status = TrajectoryStatus(int(a["status"]))
+    steps = a["refined"]
+    q = np.stack([r.global_q(seg) for r in steps])
+    tips = np.stack([r.tip_pose for r in steps])
+    t1 = time.perf_counter()
+    rod = exact_rod_or_none(problem, a["forces"], q, a["contacts"], tips, exact)
+    return dataclasses.replace(
+        result,
+        status=status,
+        forces=a["forces"],
+        q=q,
+        contacts=a["contacts"],
+        tip_pose=tips,
+        position_error=a["position_error"],
+        heading_error=a["heading_error"],
+        verification=dataclasses.replace(v, exact_rod=rod),
+        best=i,
+        verify_s=result.verify_s + time.perf_counter() - t1 + spent,
+        model=_adapted.MODEL,
+        pieces=[r.pieces for r in steps],
+        model_note="",
+        adapted=adapted,
     )
 
 

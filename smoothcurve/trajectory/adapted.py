@@ -1,0 +1,235 @@
+"""Trajectories in the contact-adapted model (:mod:`smoothcurve.contact.adapted`).
+
+The global model's schedules find the path: which side of each obstacle, and when contacts
+come and go. A schedule of the global model is then carried into the adapted model:
+
+1. its last step is refined into the adapted plan of the target (:func:`refine_plan`), whose
+   forces F_a differ a little from the global last step's F_K;
+2. the difference is spread over the steps, F'_k = F_k + (k / K) (F_a - F_K), clipped to the
+   actuators' range, so that each step moves by about as much as before;
+3. every step k < K is the adapted equilibrium of F'_k with that step's contacts
+   (:func:`refine_statics` from the global step), and step K is the adapted plan itself;
+4. the executability check follows the schedule with the adapted statics: for every k >= 1,
+   :func:`solve_statics_adapted` of F'_k started from step k - 1 (the global statics finds the
+   branch and the contacts, the pieces split there solve it again) must converge, be stable
+   and land on step k within ``Tolerances.verify_position`` of the rest length.
+
+The exact elastic rod (:func:`smoothcurve.reference.exact_rod`) may then be applied at every
+step: its tip deviation from the step's tip, the largest over the steps, and the step where it
+occurs.
+
+Lengths in m, forces in N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._core.names import one_line
+from .._core.tolerances import Tolerances
+from ..contact import adapted as _adapted
+from ..model import body
+from ..planning.plan import adapted_status
+from ..planning.problem import PlanningProblem, PlanStatus
+from ..planning.result import Contact
+from ..planning.verify import exact_rod_at
+from ..statics.describe import locate
+from ..statics.status import StaticsStatus
+from .executability import follow, prefetch_follow
+from .result import TrajectoryVerification
+
+BACKBONE_SAMPLES = 41  # per module, for the deviation between two shapes
+
+
+def _inputs(contacts) -> list:
+    """(module, sigma, force [N], obstacle) of each :class:`Contact`."""
+    return [(c.module, c.sigma, c.force, c.obstacle) for c in contacts]
+
+
+def _contacts_of(ref) -> list:
+    return [
+        Contact(float(c), float(f), int(o), int(j))
+        for j, c, f, o in zip(
+            ref.contact_module, ref.contact_sigma, ref.contact_force, ref.contact_obstacle,
+            strict=True,
+        )
+    ]  # fmt: skip
+
+
+def _holds(problem, ref, tol: Tolerances) -> str:
+    """Why the adapted equilibrium ``ref`` fails the plan's conditions ("" when it holds)."""
+    L0 = float(body.length_scale(problem.segment))
+    if not (np.isfinite(ref.residual) and np.all(np.isfinite(ref.tip_pose))):
+        return "not finite"
+    if ref.residual > tol.equilibrium:
+        return f"not in equilibrium (residual {ref.residual:.2g})"
+    if ref.min_gap < -tol.penetration * L0:
+        return f"penetrates an obstacle by {-ref.min_gap:.3g} m"
+    if not ref.repulsion_ok:
+        return "a contact pulls"
+    return ""
+
+
+def _deviation(b, a, c) -> float:
+    """The largest distance [m] between the backbones of two :class:`Pieces`."""
+    pa = _adapted.points(b, a, BACKBONE_SAMPLES)
+    pc = _adapted.points(b, c, BACKBONE_SAMPLES)
+    return float(np.max(np.linalg.norm(pa - pc, axis=-1)))
+
+
+def adapt_schedule(
+    problem: PlanningProblem,
+    forces,
+    q,
+    contacts,
+    tolerances: Tolerances = Tolerances(),  # noqa: B008
+    n_check: int = 40,
+    rate: float | None = None,
+) -> dict:
+    """Carry a schedule of the global model (``forces``, ``q``, ``contacts``: K + 1 steps,
+    step 0 the start) into the contact-adapted model (module docstring, steps 1–4).
+
+    Returns a dict: ``status`` (a :class:`PlanStatus` of the schedule in the adapted model:
+    SOLVED when every step holds and the last reaches the target), ``reason``, and, when the
+    adapted plan of the last step exists, ``forces`` (K + 1, ...) [N], ``refined`` (one
+    :class:`Refined` a step), ``contacts`` (per step, :class:`Contact` lists),
+    ``position_error`` [m], ``heading_error`` [rad] and ``verification`` (a
+    :class:`TrajectoryVerification` of the adapted statics along it, or None when a step does
+    not hold in the model).
+    """
+    seg = problem.segment
+    forces = np.asarray(forces, dtype=float)
+    K = forces.shape[0] - 1
+    last = _adapted.refine_plan(problem, q[-1], forces[-1], _inputs(contacts[-1]))
+    status, pos, head = adapted_status(problem, last, tolerances)
+    if status not in (PlanStatus.SOLVED, PlanStatus.NOT_REACHED):
+        return dict(status=status, reason=f"the adapted plan of the last step: {status.message}")
+    fmax = np.broadcast_to(
+        np.asarray(problem.force_max, dtype=float).reshape(-1, 1), last.forces.shape
+    ).reshape(forces.shape[1:])
+    delta = last.forces.reshape(forces.shape[1:]) - forces[-1]
+    ramp = np.arange(K + 1).reshape((-1,) + (1,) * (forces.ndim - 1)) / K
+    corrected = np.clip(forces + ramp * delta, 0.0, fmax)
+    corrected[-1] = last.forces.reshape(forces.shape[1:])
+    steps = [
+        _adapted.refine_statics(
+            seg, corrected[k].reshape(-1, 2), problem.obstacles, q[k], _inputs(contacts[k])
+        )
+        for k in range(K)
+    ] + [last]
+    out = dict(
+        forces=corrected,
+        refined=steps,
+        contacts=[_contacts_of(r) for r in steps],
+        position_error=pos,
+        heading_error=head,
+        verification=None,
+    )
+    for k, ref in enumerate(steps):
+        why = _holds(problem, ref, tolerances)
+        if why:
+            return dict(out, status=PlanStatus.NOT_IN_EQUILIBRIUM, reason=f"step {k}: {why}")
+    if rate is not None:
+        change = np.abs(np.diff(corrected.reshape(K + 1, -1), axis=0)).max(axis=1)
+        if np.any(change > rate * (1 + 1e-6)):
+            k = int(np.argmax(change > rate * (1 + 1e-6))) + 1
+            return dict(out, status=PlanStatus.RATE_LIMIT, reason=f"step {k}: above the rate")
+    out["verification"] = follow_adapted(problem, corrected, steps, tolerances, n_check)
+    reason = "" if status == PlanStatus.SOLVED else f"step {K}: {status.message}"
+    return dict(out, status=status, reason=reason)
+
+
+def follow_adapted(problem, forces, steps, tolerances: Tolerances, n_check: int = 40):
+    """The adapted statics along a schedule: for every k >= 1, the adapted statics of
+    ``forces[k]`` [N] from step k - 1 (``steps``: one :class:`Refined` a step) must converge,
+    be stable and land on step k (module docstring, step 4). The global statics of all steps
+    is one compiled call (:func:`follow`), as :func:`solve_statics_adapted` solves each."""
+    seg = problem.segment
+    L0 = float(body.length_scale(seg))
+    tol_m = tolerances.verify_position * L0
+    starts = [r.global_q(seg) for r in steps[:-1]]
+    sols = follow(seg, np.asarray(forces[1:]), problem.obstacles, starts, n_check)
+    dev, stable, names = [], [], []
+    for k, sol in enumerate(sols, start=1):
+        contacts = [(*locate(seg, s), f, o) for s, f, o in sol.contacts]
+        F = np.reshape(forces[k], (body.n_modules(seg), 2))
+        ref = _adapted.refine_statics(seg, F, problem.obstacles, sol.q, contacts)
+        ok = sol.status == StaticsStatus.SOLVED and ref.residual <= tolerances.equilibrium
+        dev.append(_deviation(seg, ref.pieces, steps[k].pieces) if ok else np.inf)
+        stable.append(bool(ok and sol.stable))
+        names.append(sol.status.name.lower() if ok or sol.status != StaticsStatus.SOLVED
+                     else "not_converged")  # fmt: skip
+    dev, stable = np.asarray(dev), np.asarray(stable)
+    solved = np.asarray([n == "solved" for n in names])
+    bad = ~solved | (dev > tol_m) | ~stable
+    first = int(np.argmax(bad)) + 1 if bad.any() else None
+    if first is None:
+        failure = ""
+    elif not solved[first - 1]:
+        failure = "statics failed"
+    elif dev[first - 1] > tol_m:
+        failure = "jumped"
+    else:
+        failure = "unstable"
+    return TrajectoryVerification(
+        deviation=dev,
+        stable=stable,
+        statics_status=names,
+        tolerance=tol_m,
+        executable=first is None,
+        first_failure=first,
+        failure=failure,
+    )
+
+
+def exact_rod_steps(problem, forces, q, contacts, tips) -> dict:
+    """The exact elastic rod at every step k >= 1 of a schedule (``forces`` [N], global-model
+    shapes ``q`` or the adapted steps' nearest ones, ``contacts`` (:class:`Contact` lists) and
+    ``tips`` [m, m, rad], K + 1 rows each), each solved warm from its step's shape.
+
+    Returns a dict: ``tip_deviation_m`` (per step k = 1..K, |rod tip - the step's tip| [m]),
+    ``max_tip_deviation_m``, ``worst_step`` (the step of the largest, 1-based like the
+    steps) and ``converged`` (every step's rod converged); or ``converged`` False and
+    ``error`` when a step's rod fails.
+    """
+    devs, converged = [], True
+    for k in range(1, len(forces)):
+        try:
+            rod = exact_rod_at(problem, forces[k], q[k], contacts[k], tips[k], tips[k])
+        except (ValueError, ArithmeticError, RuntimeError) as err:
+            return {"converged": False, "error": f"step {k}: {one_line(err)}"}
+        devs.append(rod["tip_deviation_m"])
+        converged &= rod["converged"]
+    devs = np.asarray(devs)
+    worst = int(np.argmax(devs))
+    return {
+        "tip_deviation_m": [float(v) for v in devs],
+        "max_tip_deviation_m": float(devs[worst]),
+        "worst_step": worst + 1,
+        "converged": bool(converged),
+    }
+
+
+def exact_rod_or_none(problem, forces, q, contacts, tips, exact: bool | None):
+    """:func:`exact_rod_steps`, or None where it does not run: ``exact=False``, obstacles
+    other than circles, or SciPy missing with ``exact=None``."""
+    obstacles = problem.obstacles
+    if exact is False or any(obstacles.kind(k) != "circle" for k in range(obstacles.count)):
+        if exact:
+            raise NotImplementedError("the exact rod handles circular obstacles only")
+        return None
+    try:
+        return exact_rod_steps(problem, forces, q, contacts, tips)
+    except ImportError:
+        if exact:
+            raise
+        return None
+
+
+def prefetch(problem, n_steps: int, n_check: int = 40) -> None:
+    """Start compiling, in the background, what carrying a schedule into the adapted model
+    needs: the adapted kernels of a step with every contact point active and with none (the
+    start and the free steps), and the global statics along the steps."""
+    _adapted.prefetch(problem)
+    _adapted.prefetch(problem, n_contacts=0)
+    prefetch_follow(problem.segment, problem.obstacles, n_steps, n_check)
