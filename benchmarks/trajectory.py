@@ -41,6 +41,15 @@ seconds pass. The JAX steps' witness rows (each obstacle's gap at the backbone's
 have no smooth CasADi form: IPOPT's steps have 40 check points per module instead of the
 planner's panels, so that a shape cannot pass through the circle between them.
 
+``--model``: the model that answers (``plan_trajectory(model=...)``, contact-adapted by
+default). ``--rod``: every target is moved onto the exact elastic rod: the witness's schedule
+is followed by the exact rod itself (``smoothcurve.reference.exact_rod``, each step in
+ROD_SUBSTEPS sub-steps, each solved warm from the one before: a quasi-static follower of the
+real rod, independent of the planner's models), and the target is the rod's last tip pose.
+The straight ramp of the witness's last forces is followed by the exact rod the same way, and
+the table says how often it lands there too. Each schedule's ``verification.exact_rod`` gives
+the largest tip deviation of the exact rod from the schedule's steps.
+
 Writes ``benchmarks/results/trajectory.md`` (``trajectory_<suite>_<modules>.md`` for other
 choices).
 """
@@ -86,6 +95,47 @@ def clear_at_rest(problem) -> bool:
 # kept targets' contact-free shapes came within 4-9 mm), so its targets need only press on the
 # circle at the end: a schedule from rest among the obstacle, not a pose only contact reaches
 ARC_MARGIN = {False: 0.05, True: 0.0}
+
+
+ROD_SUBSTEPS = 8
+
+
+def rod_follow(seg, forces, circles):
+    """The exact rod along a schedule of ``forces`` [N] (K + 1 rows, from rest), each step in
+    ROD_SUBSTEPS sub-steps warm from the one before: (the last RodSolution, all converged)."""
+    from smoothcurve.reference import exact_rod
+
+    EI, L0, k, d = (np.atleast_1d(np.asarray(getattr(seg, f), float))
+                    for f in ("EI", "L0", "k_axial", "d"))  # fmt: skip
+    M = L0.shape[0]
+    forces = np.asarray(forces, float).reshape(len(forces), M, 2)
+    rod, ok = None, True
+    for a, b in zip(forces[:-1], forces[1:], strict=True):
+        for t in np.linspace(0.0, 1.0, ROD_SUBSTEPS + 1)[1:]:
+            f = a + t * (b - a)
+            L = L0 + f.sum(axis=1) / k
+            rod = exact_rod(list(L), list(EI), list(d * (f[:, 1] - f[:, 0])), circles, guess=rod)
+            ok &= rod.converged
+    return rod, ok
+
+
+def on_the_rod(problem, witness, steps):
+    """``problem`` with its target moved to the exact rod's end of the witness's schedule,
+    and whether the exact rod under the straight ramp of the same last forces lands there
+    (within Tolerances.position of L0): (problem or None when the rod fails, ramp reaches)."""
+    import dataclasses
+
+    obs = problem.obstacles
+    circles = [(np.asarray(c), float(r)) for c, r in zip(obs.centers, obs.radii, strict=True)]
+    rod, ok = rod_follow(problem.segment, witness.forces, circles)
+    if not ok:
+        return None, None
+    last = np.asarray(witness.forces[-1], float)
+    ramp = [last * k / steps for k in range(steps + 1)]
+    end, ok_ramp = rod_follow(problem.segment, ramp, circles)
+    L0 = float(body.length_scale(problem.segment))
+    reaches = ok_ramp and np.hypot(*(end.tip_pose[:2] - rod.tip_pose[:2])) <= TOL.position * L0
+    return dataclasses.replace(problem, target=tuple(float(v) for v in rod.tip_pose)), reaches
 
 
 def targets_of(suite, modules, n, steps, rate, seed):
@@ -240,17 +290,28 @@ def run_suite(a, modules):
     targets, drawn = targets_of(a.suite, modules, a.targets, a.steps, a.rate, a.seed)
     rows = []
     for i, problem, witness in targets:
+        rod_ramp = None
+        if a.rod:
+            problem, rod_ramp = on_the_rod(problem, witness, a.steps)
+            if problem is None:
+                print(modules, i, "skipped: the exact rod does not follow the witness", flush=True)
+                continue
         t0 = time.perf_counter()
-        r = sc.plan_trajectory(problem, i, a.starts, a.steps, max_force_step=a.rate)
+        r = sc.plan_trajectory(problem, i, a.starts, a.steps, max_force_step=a.rate,
+                               model=a.model)  # fmt: skip
         wall = time.perf_counter() - t0
         ramp = None
         if r.plan.status == sc.PlanStatus.SOLVED:
             ramp = naive_ramp(problem, r.plan, a.steps).executable
+        v = r.verification
+        rod = None if v is None or v.exact_rod is None else v.exact_rod.get("max_tip_deviation_m")
         row = dict(i=i, status=r.status.name.lower(), ramp=ramp, compile_s=r.compile_s,
                    run_s=r.solve_s + r.verify_s, plan_s=r.plan.solve_s, wall_s=wall,
                    solved=r.n_solved, run=r.n_run, total=r.n_starts,
                    checked=r.n_checked, plan=r.plan.status.name.lower(),
-                   witness_ramp=None if witness is None else witness.ramp_reaches)  # fmt: skip
+                   witness_ramp=None if witness is None else (
+                       rod_ramp if a.rod else witness.ramp_reaches),
+                   rod=rod, model=r.model)  # fmt: skip
         if a.ipopt:
             ok, t, tried, capped, setup = ipopt_trajectory(
                 problem, r, i, a.starts, a.steps, a.rate, a.ipopt_cap
@@ -260,6 +321,12 @@ def run_suite(a, modules):
         rows.append(row)
         print(modules, row, flush=True)
     return rows, drawn
+
+
+def _largest(rows, modules) -> str:
+    devs = [r["rod"] for r in rows if r["rod"] is not None and r["status"] == "solved"]
+    L0 = float(body.length_scale(arm_of(modules)))
+    return f"{max(devs) / L0:.1e}" if devs else "-"
 
 
 def _count(rows, key, want=True):
@@ -278,6 +345,8 @@ def main():
                     default="reachable")  # fmt: skip
     ap.add_argument("--ipopt", action="store_true", help="IPOPT (CasADi) on the same steps")
     ap.add_argument("--ipopt-cap", type=float, default=120.0, help="IPOPT seconds per target")
+    ap.add_argument("--model", choices=("contact-adapted", "global"), default="contact-adapted")
+    ap.add_argument("--rod", action="store_true", help="targets moved onto the exact rod")
     a = ap.parse_args()
     sc.enable_compilation_cache()
     ipopt = f" --ipopt --ipopt-cap {a.ipopt_cap:g}" if a.ipopt else ""
@@ -299,7 +368,16 @@ def main():
         f"Machine: {machine()}. Command: `python benchmarks/trajectory.py "
         f"--targets {a.targets} --starts {a.starts} --steps {a.steps} --rate {a.rate:g} "
         f"--modules {' '.join(map(str, a.modules))} --seed {a.seed} --suite {a.suite}"
-        f"{ipopt}`.",
+        f" --model {a.model}{' --rod' if a.rod else ''}{ipopt}`.",
+        "",
+        f"Model: {a.model}."
+        + (
+            " Targets on the exact rod: the witness's schedule followed by the exact rod "
+            "(ROD_SUBSTEPS sub-steps a step); the witness's ramp column follows the straight "
+            "ramp with the exact rod too."
+            if a.rod
+            else ""
+        ),
         "",
         f"Suite: {suite}. {a.starts} starts, {a.steps} steps, rate {a.rate:g} N per actuator a "
         "step, from rest. Naive ramp: the plan's final forces ramped linearly from zero, "
@@ -312,8 +390,9 @@ def main():
     ]
     head = ("| suite | targets (drawn) | plan solved | executable schedules | naive ramp "
             "executable | ramp of the witness's forces reaches it | median run [s] | max run [s] "
-            "| of which the plan, median [s] | first compile [s] |")  # fmt: skip
-    sep = "|---|---|---|---|---|---|---|---|---|---|"
+            "| of which the plan, median [s] | first compile [s] | exact rod, largest step "
+            "deviation [L0] |")  # fmt: skip
+    sep = "|---|---|---|---|---|---|---|---|---|---|---|"
     if a.ipopt:
         head += " IPOPT executable | IPOPT median [s] | IPOPT capped | IPOPT median / ours |"
         sep += "---|---|---|---|"
@@ -330,7 +409,7 @@ def main():
             f"{sum(r['plan'] == 'solved' for r in rows)}/{n} | "
             f"{sum(r['status'] == 'solved' for r in rows)}/{n} | {_count(rows, 'ramp')}/{n} | "
             f"{witness} | {np.median(run):.2f} | {run.max():.2f} | {np.median(plan_s):.2f} | "
-            f"{rows[0]['compile_s']:.1f} |"
+            f"{rows[0]['compile_s']:.1f} | {_largest(rows, m)} |"
         )
         if a.ipopt:
             # over the same targets as ours: the first one's is left out of both
@@ -350,6 +429,8 @@ def main():
             if r["witness_ramp"] is not None:
                 text += f"; the witness's ramp {'reaches' if r['witness_ramp'] else 'misses'} it"
             text += f"), run {r['run_s']:.2f} s"
+            if r["rod"] is not None:
+                text += f", exact rod within {r['rod']:.1e} m of every step"
             if a.ipopt:
                 text += (
                     f"; IPOPT {'executable' if r['ipopt'] else 'none executable'} after "
@@ -358,9 +439,11 @@ def main():
                 )
             details.append(text)
     lines += ["", "Per target:", "", *details, ""]
-    default = a.modules == [1, 3] and a.suite == "reachable"
+    default = a.modules == [1, 3] and a.suite == "reachable" and not a.rod
+    default &= a.model == "contact-adapted"
+    tag = ("_rod" if a.rod else "") + ("_global" if a.model == "global" else "")
     name = "trajectory.md" if default else (
-        f"trajectory_{a.suite}_{'_'.join(map(str, a.modules))}.md"
+        f"trajectory_{a.suite}_{'_'.join(map(str, a.modules))}{tag}.md"
     )  # fmt: skip
     write_result(name, lines)
 

@@ -4,7 +4,7 @@ Every plan and statics result carries ``schema`` (the layout's version), ``model
 that answers), ``modules`` (one entry per module: its shape in that model, forces and tip
 pose), ``contacts`` (module, sigma, s, force, obstacle) and ``backbone`` (201 points per
 module, in m), so that it can be checked from its JSON alone. A one-module result also keeps
-its top-level ``forces`` (and, in the global model, ``q``). docs/guide/json.md documents it.
+its top-level ``forces`` (and, in the global model, ``q``). docs/json.md documents it.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from ..model import body, chain
 from ..model.kinematics import backbone_jit, tip_pose_unchecked
 
 BACKBONE_POINTS = 201  # per module
-SCHEMA = 2  # the version of the JSON layout (docs/guide/json.md)
+SCHEMA = 2  # the version of the JSON layout (docs/json.md)
 
 
 def _segment_json(seg) -> dict:
