@@ -389,7 +389,8 @@ def _cmd_statics(args) -> int:
         where = "s" if M > 1 else "sigma"
         lines.append(f"contact: {where} = {s:.4f}, force = {fk:.4f} N, obstacle {k}")
     out = sol.to_dict(seg, f)
-    if ref is not None:
+    if ref is not None:  # the adapted shape replaces the global one
+        out.pop("q", None)
         out.update(shape_json(seg, q, f, contacts, ref.pieces))
         out["tip_pose"] = [float(v) for v in tip]
         out["residuals"]["adapted"] = ref.residual

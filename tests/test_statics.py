@@ -249,9 +249,14 @@ def test_statics_command_in_contact_lands_on_the_exact_rod(tmp_path, capsys):
     out = tmp_path / "eq.json"
     argv = ["statics", str(example_path("on_the_rod")), "--forces", "0.164", "51.444"]
     assert main([*argv, "--json", str(out)]) == 0
-    capsys.readouterr()
+    text = capsys.readouterr().out
+    assert "piece sigma [0.0000, 0.2779]" in text and "\nq:" not in text  # the answering model
     data = json.loads(out.read_text())
     assert data["status"] == "solved" and data["model"] == "contact-adapted"
+    assert data["schema"] == 2 and "q" not in data
+    (module,) = data["modules"]
+    assert "q" not in module and len(module["pieces"]) == 2
+    np.testing.assert_allclose(module["tip_pose"], data["tip_pose"], rtol=0, atol=1e-12)
     L = 1.0 + forces.sum() / 300.0
     (obstacle,) = data["obstacles"]
     rod = exact_rod(L, 1.0, 0.05 * (forces[1] - forces[0]),

@@ -7,8 +7,9 @@ come and go. A schedule of the global model is then carried into the adapted mod
    forces F_a differ a little from the global last step's F_K;
 2. the difference is spread over the steps, F'_k = F_k + (k / K) (F_a - F_K), clipped to the
    actuators' range, so that each step moves by about as much as before;
-3. every step k < K is the adapted equilibrium of F'_k with that step's contacts
-   (:func:`refine_statics` from the global step), and step K is the adapted plan itself;
+3. every step 0 < k < K is the adapted equilibrium of F'_k: the global statics from the
+   global step's shape finds the branch and the contacts, and the pieces split at those
+   contacts solve F'_k again (:func:`refine_statics`); step K is the adapted plan itself;
 4. the executability check follows the schedule with the adapted statics: for every k >= 1,
    :func:`solve_statics_adapted` of F'_k started from step k - 1 (the global statics finds the
    branch and the contacts, the pieces split there solve it again) must converge, be stable
@@ -111,12 +112,11 @@ def adapt_schedule(
     ramp = np.arange(K + 1).reshape((-1,) + (1,) * (forces.ndim - 1)) / K
     corrected = np.clip(forces + ramp * delta, 0.0, fmax)
     corrected[-1] = last.forces.reshape(forces.shape[1:])
-    steps = [
-        _adapted.refine_statics(
-            seg, corrected[k].reshape(-1, 2), problem.obstacles, q[k], _inputs(contacts[k])
-        )
-        for k in range(K)
-    ] + [last]
+    start = _adapted.refine_statics(
+        seg, corrected[0].reshape(-1, 2), problem.obstacles, q[0], _inputs(contacts[0])
+    )
+    middle = _adapted_statics(problem, corrected[1:K], q[1:K], n_check)
+    steps = [start, *(ref for _, ref in middle), last]
     out = dict(
         forces=corrected,
         refined=steps,
@@ -127,6 +127,8 @@ def adapt_schedule(
     )
     for k, ref in enumerate(steps):
         why = _holds(problem, ref, tolerances)
+        if 0 < k < K and middle[k - 1][0].status != StaticsStatus.SOLVED:
+            why = f"the statics of its forces fails ({middle[k - 1][0].reason})"
         if why:
             return dict(out, status=PlanStatus.NOT_IN_EQUILIBRIUM, reason=f"step {k}: {why}")
     if rate is not None:
@@ -139,6 +141,23 @@ def adapt_schedule(
     return dict(out, status=status, reason=reason)
 
 
+def _adapted_statics(problem, forces, q0, n_check: int) -> list:
+    """The adapted statics of each row of ``forces`` [N] from the matching global shape of
+    ``q0``: the global statics (one compiled call, :func:`follow`) finds the branch and the
+    contacts, the pieces split there solve the same forces again (:func:`refine_statics`).
+    Returns (global :class:`StaticsSolution`, :class:`Refined`) pairs."""
+    seg = problem.segment
+    if len(forces) == 0:
+        return []
+    sols = follow(seg, np.asarray(forces), problem.obstacles, list(q0), n_check)
+    out = []
+    for F, sol in zip(forces, sols, strict=True):
+        contacts = [(*locate(seg, s), f, o) for s, f, o in sol.contacts]
+        F = np.reshape(F, (body.n_modules(seg), 2))
+        out.append((sol, _adapted.refine_statics(seg, F, problem.obstacles, sol.q, contacts)))
+    return out
+
+
 def follow_adapted(problem, forces, steps, tolerances: Tolerances, n_check: int = 40):
     """The adapted statics along a schedule: for every k >= 1, the adapted statics of
     ``forces[k]`` [N] from step k - 1 (``steps``: one :class:`Refined` a step) must converge,
@@ -148,12 +167,8 @@ def follow_adapted(problem, forces, steps, tolerances: Tolerances, n_check: int 
     L0 = float(body.length_scale(seg))
     tol_m = tolerances.verify_position * L0
     starts = [r.global_q(seg) for r in steps[:-1]]
-    sols = follow(seg, np.asarray(forces[1:]), problem.obstacles, starts, n_check)
     dev, stable, names = [], [], []
-    for k, sol in enumerate(sols, start=1):
-        contacts = [(*locate(seg, s), f, o) for s, f, o in sol.contacts]
-        F = np.reshape(forces[k], (body.n_modules(seg), 2))
-        ref = _adapted.refine_statics(seg, F, problem.obstacles, sol.q, contacts)
+    for k, (sol, ref) in enumerate(_adapted_statics(problem, forces[1:], starts, n_check), 1):
         ok = sol.status == StaticsStatus.SOLVED and ref.residual <= tolerances.equilibrium
         dev.append(_deviation(seg, ref.pieces, steps[k].pieces) if ok else np.inf)
         stable.append(bool(ok and sol.stable))
