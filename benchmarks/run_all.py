@@ -37,6 +37,7 @@ BENCHMARKS = {
     "memory": ([], ["memory.md"]),
     "verdicts": ([], ["verdicts.md"]),
     "latency": ([], ["latency.md"]),
+    "replanning": ([], ["replanning.md"]),
     "scale": ([], ["scale.md"]),
     "gradients": ([], ["gradients.md"]),
     "figures": ([], ["plan_example.png", "plan_contact_vs_free.png"]),

@@ -49,6 +49,7 @@ _EXPORTS = {
     "PlanStatus": ("planning.problem", "PlanStatus"),
     "Weights": ("planning.problem", "Weights"),
     "PlanResult": ("planning.result", "PlanResult"),
+    "Replanner": ("planning.replan", "Replanner"),
     "plan_jacobian": ("planning.sensitivity", "plan_jacobian"),
     "Segment": ("model.segment", "Segment"),
     "RESULTS": ("_core.results", "RESULTS"),
@@ -109,6 +110,7 @@ if TYPE_CHECKING:  # the same names, for static tools and IDEs (tests/test_layer
     from .planning.problem import PlanningProblem as PlanningProblem
     from .planning.problem import PlanStatus as PlanStatus
     from .planning.problem import Weights as Weights
+    from .planning.replan import Replanner as Replanner
     from .planning.result import PlanResult as PlanResult
     from .planning.sensitivity import plan_jacobian as plan_jacobian
     from .planning.verify import Verification as Verification

@@ -1,11 +1,12 @@
 """The command line: ``smoothcurve plan``, ``trajectory``, ``statics``, ``calibrate``, ``batch``,
-``merge`` and ``warmup``.
+``replan``, ``merge`` and ``warmup``.
 
 Every command checks its inputs (files readable and decodable, the problem itself) and its
 outputs (writable paths in existing folders) before it compiles anything; a failure exits with
 code 2 and one line on stderr that names what to fix. Outputs are written atomically (a
 temporary file in the same folder, then renamed), so Ctrl-C (exit 130) or SIGTERM (exit 143)
-leaves no partial file. No traceback reaches the user; set SMOOTHCURVE_DEBUG=1 to see one.
+leaves no partial file (``batch`` and ``replan`` write a line at a time, each line complete).
+No traceback reaches the user; set SMOOTHCURVE_DEBUG=1 to see one.
 """
 
 from __future__ import annotations
@@ -502,6 +503,86 @@ def _cmd_warmup(args) -> int:
     return EXIT_SOLVED
 
 
+def _cmd_replan(args) -> int:
+    from .io.files import read_text
+    from .io.poses import read_targets, with_obstacles
+
+    if args.starts is not None and args.starts < 1:  # before JAX is imported
+        raise UsageError(f"--starts must be >= 1, got {args.starts}")
+    rows = read_targets(read_text(args.targets, "targets file (CSV)"), args.targets)
+    obstacles_text = read_text(args.obstacles, "obstacles file (CSV)") if args.obstacles else None
+    read_text(args.problem, "problem file (TOML)")
+    check_writable(args.out, "--out")
+    from ._compile import cache as _cache
+    from .io.config import load_problem
+
+    cache = _cache.enable_compilation_cache()
+    problem, settings = load_problem(args.problem)
+    if obstacles_text is not None:
+        rows, notes = with_obstacles(rows, obstacles_text, args.obstacles, problem.obstacles.count)
+        for note in notes:
+            _progress(f"note: {note}")
+    starts = args.starts if args.starts is not None else settings["starts"]
+    seed = args.seed if args.seed is not None else settings["seed"]
+    model = args.model if args.model is not None else settings["model"]
+    from .planning.replan import Replanner
+
+    replanner = Replanner(problem, model=model, n_starts=starts, key=seed, exact=args.exact)
+    _progress(
+        f"replanning {args.problem}: {len(rows)} target rows from {args.targets}, cold plans "
+        f"with {starts} starts, seed {seed} (the first plan compiles; cache in {cache})"
+    )
+    seconds, solved, warm, invalid = [], 0, 0, 0
+    with open(args.out, "w", encoding="utf-8") as out:  # a line a row, written as it goes
+
+        def emit(line: dict) -> None:
+            out.write(json.dumps(line) + "\n")
+            out.flush()
+
+        for row in rows:
+            _checkpoint()
+            where, error = {"row": row.number, "line": row.line}, row.error
+            if not error:
+                t0 = time.perf_counter()
+                try:
+                    result = replanner.plan(target=row.target, obstacles=row.centers)
+                except ValueError as err:  # the problem refuses the row (PlanningProblem)
+                    error = f"{args.targets} line {row.line}: {_one_line(err)}"
+                else:
+                    seconds.append(time.perf_counter() - t0)
+            if error:
+                invalid += 1
+                _progress(f"skipped: {error}")
+                emit({**where, "status": "invalid", "message": error})
+                continue
+            solved += result.status.name == "SOLVED"
+            warm += bool(result.warm)
+            line = {**where, **result.to_dict()}
+            if not result.warm:
+                line["cold_reason"] = replanner.reason
+            emit(line)
+        planned = len(seconds)
+        total = sum(seconds)
+        summary = {
+            "rows": len(rows),
+            "planned": planned,
+            "invalid": invalid,
+            "solved_fraction": solved / planned if planned else 0.0,
+            "warm_fraction": warm / planned if planned else 0.0,
+            "rate_hz": planned / total if total else 0.0,
+            "median_ms": 1e3 * sorted(seconds)[planned // 2] if planned else None,
+        }
+        emit({"summary": summary})
+    print(
+        f"replanned {planned} of {len(rows)} rows ({invalid} invalid): "
+        f"{100 * summary['solved_fraction']:.1f}% solved, "
+        f"{100 * summary['warm_fraction']:.1f}% warm, {summary['rate_hz']:.1f} plans/s "
+        "(the first, cold plan's compile included)"
+    )
+    _progress(f"wrote {args.out}")
+    return EXIT_SOLVED if planned == len(rows) and solved == planned else EXIT_NOT_SOLVED
+
+
 def _cmd_merge(args) -> int:
     from .jobs.distributed import merge
 
@@ -579,6 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--csv", metavar="SCHEDULE.csv", help="write the schedule as CSV (a row a step)")
     t.add_argument("--plot", metavar="T.png", help="draw the shapes and the force schedule")
     t.add_argument("--animate", metavar="T.gif", help="write an animation of the steps (GIF)")
+    _model_option(t)
     t.add_argument(
         "--calibration",
         nargs="+",
@@ -650,6 +732,34 @@ def build_parser() -> argparse.ArgumentParser:
         "smoothcurve.jobs.distributed",
     )
     b.set_defaults(func=_cmd_batch)
+    r = sub.add_parser(
+        "replan",
+        help="plan a sequence of targets (and obstacle positions), each warm from the last",
+        description="Plan one target pose a row of --targets (CSV, header x_m,y_m,heading_rad), "
+        "each from the last answer (sc.Replanner): a cold multi-start only for the first row "
+        "and where the warm solve fails. --obstacles (CSV, header obstacle,x_m,y_m) moves the "
+        "problem's obstacles: one line per obstacle per target row, in order (rows past its "
+        "end keep the last centres). Writes one line a row to --out as it goes: the plan's JSON "
+        "with 'row', 'line', 'warm' and its 'timing' ('cold_reason' for a cold plan); a bad row "
+        "is reported with its line number, written as 'status': 'invalid' and skipped. The "
+        "last line is a summary: the rate and the fractions solved and warm.",
+        epilog="exit codes: 0 every row planned and solved, 1 a row not solved or invalid, 2 bad "
+        "input (a file, a header, the problem), 130/143 interrupted (the lines written so far "
+        "stay, each complete)",
+    )
+    r.add_argument("problem", metavar="PROBLEM.toml", help="problem file (TOML)")
+    r.add_argument("--targets", required=True, metavar="PATH.csv", help="target poses, one a row")
+    r.add_argument("--obstacles", metavar="OBST.csv", help="obstacle centres for each row")
+    r.add_argument("--out", required=True, metavar="PLANS.jsonl", help="one plan a row")
+    r.add_argument("--starts", type=int, help="starts of a cold plan (default: the file's)")
+    r.add_argument("--seed", type=int, help="PRNG seed of the cold plans (default: the file's)")
+    _model_option(r)
+    r.add_argument(
+        "--exact",
+        action="store_true",
+        help="also apply each plan's forces to the exact elastic rod (SciPy; slower)",
+    )
+    r.set_defaults(func=_cmd_replan)
     m = sub.add_parser("merge", help="join the part files of a distributed batch")
     m.add_argument("parts", nargs="+", metavar="PART.jsonl", help="the hosts' results files")
     m.add_argument("--out", required=True, metavar="RESULTS.jsonl", help="merged results")
@@ -660,7 +770,6 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan each problem once with its file's settings, so that the compilation "
         "cache (~/.cache/smoothcurve/jax, or $SMOOTHCURVE_CACHE_DIR) holds every program its "
         "`smoothcurve plan` needs; a later first run then compiles nothing. Without arguments: "
-    _model_option(t)
         "the default example.",
         epilog="exit codes: 0 warmed up, 2 bad input, 130/143 interrupted",
     )

@@ -56,6 +56,7 @@ SHARED_WORKER = {
     "test_trajectory.py": "arms-and-pieces",
     "test_statics.py": "arms-and-pieces",
     "test_cache.py": "arms-and-pieces",
+    "test_replan.py": "arms-and-pieces",  # the examples' plans of test_adapted and test_arm_plan
     "test_shapes.py": "boxes",
     "test_two_contacts.py": "boxes",
     "test_statics_grad.py": "boxes",

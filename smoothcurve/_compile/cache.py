@@ -233,6 +233,18 @@ def call(fn, *args, **static):
     return compiled(fn, args, static)(*args)
 
 
+def executable(fn, args, static: dict):
+    """The compiled program of :func:`compiled` itself, a callable of the flat leaves of
+    ``args`` (``jax.tree_util.tree_leaves`` order), for a caller that runs it many times: the
+    leaves go in as they are, NumPy arrays included, where :func:`compiled`'s callable puts each
+    on the device first (about 50 us an array on the CPU, more than a small program's run).
+    Not for arguments that hold typed PRNG keys."""
+    compiled(fn, args, static)
+    flat, treedef, impls = _flat_inputs(args)
+    with _lock:
+        return _memory[_program_key(fn, static, flat, treedef, impls)]
+
+
 def clear_programs() -> None:
     """Free the compiled programs this process holds: the package's (planners, verification,
     sharded batches) and JAX's own caches. The disk cache stays, so a later plan loads its

@@ -46,7 +46,7 @@ from ..model import body, chain
 from ..model.arm import Arm
 from ..model.basis import gauss_legendre01, legendre
 from ..model.energy import backbone_normal
-from .shapes import gap_of, gaps, normal_of
+from .shapes import gap_of, gaps, min_gap, normal_of
 
 MODEL = MODELS[1]
 ITERATIONS = 60
@@ -507,3 +507,220 @@ def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
     zero = np.zeros(3)
     x, res, _ = _run(_solve_kernel, b, lay, x0, free, obstacles, idx, zero, zero, fmax, fcmax)
     return _finish(b, modules, x, obstacles, idx, fmax, fcmax, res, True)
+
+
+# --- warm starts: a replan from the last answer (smoothcurve.planning.replan) ------------------
+
+
+def vector(forces, c, f_N, alpha, mu, fmax, fcmax) -> np.ndarray:
+    """The unknowns x (module docstring) of given parts, numpy: forces (M, 2) [N], the breaks'
+    arc fractions c (K,) and forces f_N (K,) [N], the pieces' modes alpha (P, n) and the
+    continuity multipliers mu (K,) (scaled, as in x), for the bounds fmax (M,) and fcmax [N]."""
+    fmax = np.asarray(fmax, dtype=np.float64)
+    u = (np.reshape(np.asarray(forces, np.float64), (fmax.shape[0], 2)) / fmax[:, None]).ravel()
+    f = np.asarray(f_N, np.float64) / float(fcmax)
+    return np.concatenate([u, np.asarray(c, np.float64), f, np.ravel(alpha), np.asarray(mu)])
+
+
+def _arcs(n_modules: int, modules, c):
+    """Each piece's (module, start, end arc fraction) for breaks of ``modules`` at ``c``."""
+    owner, ends = _structure(n_modules, modules)
+    lo, hi = np.zeros(owner.shape[0]), np.ones(owner.shape[0])
+    lo[ends + 1], hi[ends] = c, c
+    return owner, lo, hi
+
+
+def drop_breaks(b, modules, x, keep):
+    """(modules, x) with only the breaks where ``keep`` (K,) is True: the pieces on either side
+    of each dropped break become one, with the modes nearest the two pieces' curvature (an L2
+    projection on the merged arc; curvature times module length is kept). Forces, the kept
+    breaks' c, f and mu are kept. Numpy."""
+    M = body.n_modules(b)
+    lay = _structure(M, modules)
+    u, c, f, alpha, mu = _unpack(b, lay, np.asarray(x))
+    keep = np.asarray(keep, bool)
+    owner, lo, hi = _arcs(M, modules, c)
+    kept = tuple(m for m, k in zip(modules, keep, strict=True) if k)
+    new_owner, new_lo, new_hi = _arcs(M, kept, c[keep])
+    n = alpha.shape[1]
+    t, w = gauss_legendre01(4 * n + 8)  # the merged curvature has a kink: many nodes
+    shifted = lambda m, s: np.polynomial.legendre.legvander(2.0 * s - 1.0, m - 1)  # noqa: E731
+    k = 2.0 * np.arange(1, n + 1) - 1.0
+    new_alpha = np.zeros((new_owner.shape[0], n))
+    for p in range(new_owner.shape[0]):
+        width = new_hi[p] - new_lo[p]
+        sig = new_lo[p] + width * t
+        mine = np.flatnonzero(owner == new_owner[p])
+        old = mine[np.clip(np.searchsorted(hi[mine], sig, side="left"), 0, mine.size - 1)]
+        tau = (sig - lo[old]) / (hi[old] - lo[old])
+        kappa_L = np.einsum("tk,tk->t", alpha[old], shifted(n, tau)) / (hi[old] - lo[old])
+        new_alpha[p] = k * width * (shifted(n, t) * (kappa_L * w)[:, None]).sum(axis=0)
+    x_new = np.concatenate([u, c[keep], f[keep], new_alpha.ravel(), mu[keep]])
+    return kept, x_new
+
+
+def _bound_rounds(n_forces: int, x0, solve):
+    """:func:`refine_plan`'s handling of the actuators' bounds around ``solve(x0, free)`` ->
+    (x, residual): forces that leave [0, 1] (scaled) are held at the bound and the solve
+    repeated, at most ``n_forces`` more times. Returns (x, residual, in_bounds), numpy."""
+    x0 = np.array(x0, dtype=np.float64)
+    free = np.ones(x0.shape[0], bool)
+    for _ in range(n_forces + 1):
+        x, res = solve(x0, free)
+        u = x[:n_forces]
+        out = free[:n_forces] & ((u < 0.0) | (u > 1.0))
+        if not out.any():
+            return x, res, True
+        free[:n_forces] &= ~out
+        x0[:n_forces] = np.where(out, np.clip(u, 0.0, 1.0), x0[:n_forces])
+    return x, res, False
+
+
+def _call(fn, *args, **static):
+    return _cache.compiled(fn, args, static)(*args)
+
+
+def resolve(b, modules, x0, obstacles, obstacle_idx, target, weights, fmax, fcmax, run=None):
+    """:func:`refine_plan` from an x of this layout (a previous answer) instead of a shape of
+    the global model: the same compiled kernel, the same bounds. ``modules``: the break
+    layout (:func:`layout`); ``target`` [m, m, rad], ``weights`` (3,), ``fmax`` (M,) [N],
+    ``fcmax`` [N]; ``run``: a :class:`Programs` (default: the package's cache, looked up at
+    every call). Returns (x, residual, in_bounds), numpy."""
+    lay = _structure(body.n_modules(b), modules)
+    run = _call if run is None else run
+
+    def solve(start, free):
+        x, res, _ = run(
+            _solve_kernel, b, lay, start, free, obstacles, obstacle_idx, target, weights,
+            fmax, fcmax,
+        )  # fmt: skip
+        return np.asarray(x), float(res)
+
+    return _bound_rounds(2 * body.n_modules(b), x0, solve)
+
+
+def statics_from(b, modules, x_start, u, obstacles, obstacle_idx, fmax, fcmax, run=None):
+    """The adapted statics of the scaled forces ``u`` (2 M,) (forces / fmax), warm from
+    ``x_start`` (a previous answer of this layout, its breaks as the contacts): the kernel
+    with the forces held and no objective, as :func:`refine_statics` runs it, but from the
+    pieces rather than from global modes. ``run`` as in :func:`resolve`. Returns (x,
+    residual), numpy."""
+    M = body.n_modules(b)
+    run = _call if run is None else run
+    lay = _structure(M, modules)
+    x0 = np.array(x_start, dtype=np.float64)
+    x0[: 2 * M] = u
+    free = np.arange(x0.shape[0]) >= 2 * M
+    zero = np.zeros(3)
+    x, res, _ = run(
+        _solve_kernel, b, lay, x0, free, obstacles, obstacle_idx, zero, zero, fmax, fcmax
+    )  # fmt: skip
+    return np.asarray(x), float(res)
+
+
+def warm_check(b, lay, x, x_statics, obstacles, obstacle_idx, fmax, fcmax, n_dense):
+    """What a warm answer is judged by, in one program: of the plan ``x``, the forces (M, 2)
+    [N], the pieces' Q and arcs (lo, hi), the tip, each contact's repulsion F . n_out [N] and
+    the exact smallest gap [m] (:func:`smoothcurve.contact.shapes.min_gap` on the pieces,
+    ``n_dense`` samples a piece, its lowest minima refined); of the statics ``x_statics``
+    (:func:`statics_from`), its tip and the sign and log |det| of its equalities' Jacobian in
+    the unknowns other than the forces. That square matrix is singular where the branch of
+    equilibria folds or bifurcates, so two equilibria with the same sign lie on the same side
+    of every such point passed an even number of times (in particular, of none).
+
+    Compiled with the package's full optimisation (not :func:`quick`): it runs at every
+    replan, and its dense check costs several times as much without it.
+    """
+    M = body.n_modules(b)
+    nu = 2 * M
+    forces, arm, Q, s, f_N, (lo, hi) = _shape(b, lay, x, fmax, fcmax)
+    frames = chain._frames(arm, Q)
+
+    def repulsion(si, fi, k):
+        p = chain._point(arm, Q, si, frames)
+        return fi * jnp.dot(
+            backbone_normal(chain._heading(arm, Q, si, frames)), normal_of(obstacles, k, p)
+        )
+
+    rep = jax.vmap(repulsion)(s, f_N, obstacle_idx) if s.shape[0] else jnp.zeros((0,))
+
+    def rows(y):
+        return _equalities(
+            jnp.concatenate([x_statics[:nu], y]), b, lay, obstacles, obstacle_idx, fmax, fcmax
+        )
+
+    sign, logdet = jnp.linalg.slogdet(jax.jacfwd(rows)(x_statics[nu:]))
+    _, arm_s, Q_s, _, _, _ = _shape(b, lay, x_statics, fmax, fcmax)
+    return dict(
+        forces=forces,
+        Q=Q,
+        lo=lo,
+        hi=hi,
+        tip=chain._tip_pose(arm, Q),
+        repulsion=rep,
+        min_gap=min_gap(arm, Q, obstacles, n_dense)[0],
+        statics_tip=chain._tip_pose(arm_s, Q_s),
+        sign=sign,
+        logdet=logdet,
+    )
+
+
+def judged(b, modules, x, x_statics, obstacles, obstacle_idx, fmax, fcmax, residual, in_bounds,
+           n_dense: int = 1001, run=None):  # fmt: skip
+    """The :class:`Refined` of a warm answer ``x`` (:func:`resolve`'s ``residual`` and
+    ``in_bounds``) and what :func:`warm_check` found of it and of its statics ``x_statics``:
+    (Refined, {"repulsion" (K,) [N], "statics_tip" [m, m, rad], "sign", "logdet"}). One
+    program run (``run`` as in :func:`resolve`); the rest is numpy."""
+    M, K = body.n_modules(b), len(modules)
+    lay = _structure(M, modules)
+    args = (b, lay, x, x_statics, obstacles, obstacle_idx, fmax, fcmax)
+    run = _call if run is None else run
+    out = {k: np.asarray(v) for k, v in run(warm_check, *args, n_dense=n_dense).items()}
+    Q = out["Q"]
+    pieces = Pieces(
+        module=lay[0], sigma=np.stack([out["lo"], out["hi"]], axis=1), alpha=Q[:, :-1],
+        length=Q[:, -1],
+    )  # fmt: skip
+    x = np.asarray(x)
+    ref = Refined(
+        forces=out["forces"].reshape(M, 2),
+        pieces=pieces,
+        contact_module=np.asarray(modules, dtype=int),
+        contact_sigma=x[2 * M : 2 * M + K],
+        contact_force=x[2 * M + K : 2 * M + 2 * K] * float(fcmax),
+        contact_obstacle=np.asarray(obstacle_idx),
+        tip_pose=out["tip"],
+        residual=float(residual),
+        repulsion_ok=bool(np.all(out["repulsion"] >= 0.0)),
+        min_gap=float(out["min_gap"]),
+        in_bounds=bool(in_bounds),
+    )
+    extra = {k: out[k] for k in ("repulsion", "statics_tip", "sign", "logdet")}
+    return ref, extra
+
+
+def global_start(b, modules, Q_global, forces, c, f_N, fmax, fcmax) -> np.ndarray:
+    """:func:`start_vector` for the break layout ``modules`` (:func:`layout`): x of a shape of
+    the global model, numpy."""
+    lay = _structure(body.n_modules(b), modules)
+    args = (b, lay, Q_global, forces, np.asarray(c), np.asarray(f_N), fmax, fcmax)
+    return np.asarray(_cache.call(start_vector, *args))
+
+
+class Programs:
+    """The compiled programs of one caller that runs them many times (a replanner), called
+    with their leaves as they are (:func:`smoothcurve._compile.cache.executable`): a call costs
+    a flatten and a dict look-up, where :func:`_run` builds the program's key and puts every
+    NumPy leaf on the device. ``programs(fn, *args, **static)`` is ``fn(*args, **static)``."""
+
+    def __init__(self):
+        self._programs: dict = {}
+
+    def __call__(self, fn, *args, **static):
+        leaves, treedef = jax.tree_util.tree_flatten(args)
+        shapes = tuple((np.shape(v), getattr(v, "dtype", type(v))) for v in leaves)
+        key = (fn.__name__, treedef, tuple(sorted(static.items())), shapes)
+        program = self._programs.get(key)
+        if program is None:
+            program = self._programs[key] = _cache.executable(fn, args, static)
+        return program(*leaves)

@@ -70,6 +70,7 @@ class PlanResult:
     pieces: object = None
     model_note: str = ""
     refine_s: float = 0.0
+    warm: bool | None = None  # a Replanner's answer: True warm from its last, False cold
 
     @property
     def message(self) -> str:
@@ -82,8 +83,8 @@ class PlanResult:
             f"starts: {self.n_solved} of {self.n_starts} solved"
             + ("" if self.model == "global" else " in the global model")
             + ("" if self.contact_enabled else " (contact disabled)"),
-        ]
             *shape_lines(seg, self.q, self.forces, self.pieces),
+        ]
         lines += [
             f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
             f"{self.tip_pose[2]:.6f} rad]",
@@ -166,6 +167,7 @@ class PlanResult:
                 "verify_s": self.verify_s,
                 **({"refine_s": self.refine_s} if self.model != "global" else {}),
             },
+            "warm": self.warm,
             **({"model_note": self.model_note} if self.model_note else {}),
             "contact_enabled": self.contact_enabled,
             "verification": {"holds": None, "reason": self.verification_note}
