@@ -153,9 +153,17 @@ def plot_starts(result, ax=None, n_points=101):
     problem = result.problem
     seg = problem.segment
     _draw_obstacles(ax, problem.obstacles)
-    qs = jnp.asarray(result.starts["q"])
-    s = jnp.linspace(0.0, body.span(seg), n_points)
-    pts = np.asarray(_backbones(seg, qs, s))
+    adapted = getattr(result, "adapted_starts", None)
+    if adapted is not None:  # the starts of the contact-adapted model: their pieces
+        from .contact.adapted import points, refined_of
+
+        n = max(2, n_points // body.n_modules(seg))
+        pts = [points(seg, refined_of(adapted, i).pieces, n).reshape(-1, 2)
+               for i in range(result.n_starts)]  # fmt: skip
+    else:
+        qs = jnp.asarray(result.starts["q"])
+        s = jnp.linspace(0.0, body.span(seg), n_points)
+        pts = np.asarray(_backbones(seg, qs, s))
     solved = result.starts["status"] == 0
     for p, ok in zip(pts, solved, strict=True):
         ax.plot(
@@ -168,8 +176,7 @@ def plot_starts(result, ax=None, n_points=101):
     ax.plot([], [], color="tab:green", label=f"solved ({int(solved.sum())})")
     ax.plot([], [], color="0.6", label=f"not solved ({int((~solved).sum())})")
     _pose_arrow(ax, problem.target, 0.15 * float(body.length_scale(seg)), color="tab:red")
-    refined = getattr(result, "model", "global") != "global"  # the starts ran in the global model
-    _setup(ax, f"{result.n_starts} starts" + (" (global model)" if refined else ""))
+    _setup(ax, f"{result.n_starts} starts ({getattr(result, 'model', 'global')} model)")
     ax.legend(loc="best", fontsize=8)
     return ax
 

@@ -146,6 +146,27 @@ def test_the_default_plan_of_the_example_holds_on_the_exact_rod(on_the_rod):
     assert r.summary().count("model: contact-adapted (2 pieces)") == 1
 
 
+def test_the_starts_are_counted_in_the_adapted_model_and_hold_on_the_rod(on_the_rod):
+    """Every start is solved again in the adapted model: its verdicts are the adapted model's,
+    and a start it calls solved lands on the target on the exact rod (an independent solve of
+    each sampled start's forces), where the global model, for the same starts, solves none."""
+    problem, r = on_the_rod
+    st = r.starts
+    assert r.n_solved == int(np.sum(st["status"] == sc.PlanStatus.SOLVED))
+    assert r.n_solved >= 0.3 * r.n_starts  # measured 15 of 16 (64 starts: 62)
+    assert not np.any(st["global_status"] == sc.PlanStatus.SOLVED)  # 7.8 mm off the rod
+    assert r.summary().startswith("status: solved") and (
+        f"starts: {r.n_solved} of {r.n_starts} solved in the contact-adapted model" in r.summary()
+    )
+    target = np.asarray(problem.target)
+    for i in np.flatnonzero(st["status"] == sc.PlanStatus.SOLVED)[:4]:
+        F = r.adapted_starts["forces"][i].ravel()
+        L = 1.0 + F.sum() / 300.0
+        rod = exact_rod(L, 1.0, 0.05 * (F[1] - F[0]), obstacles=[(CENTER, RADIUS)])
+        assert rod.converged and np.hypot(*(rod.tip_pose[:2] - target[:2])) < 1e-4, i
+    assert r.best in np.flatnonzero(st["status"] == sc.PlanStatus.SOLVED)
+
+
 # every obstacle's gap at each point (k, 2): one program, not one per eager operation
 _gaps_along = package_jit(quick(jax.vmap(gaps, in_axes=(None, 0))))
 

@@ -50,7 +50,15 @@ from ..contact import adapted as _adapted
 from ..model import body
 from ..solver import SolverOptions
 from .problem import PlanningProblem, PlanStatus, Weights  # noqa: F401 (re-exported)
-from .result import Contact, PlanResult, _solved_by_cost, _summarise, _summarise_as, _verified  # noqa: F401 (re-exported)
+from .result import (  # noqa: F401 (re-exported)
+    VERIFY_TRIES,
+    Contact,
+    PlanResult,
+    _solved_by_cost,
+    _summarise,
+    _summarise_as,
+    _verified,
+)
 from .solve import (
     START_CHUNK,
     _default_options,
@@ -112,10 +120,13 @@ def plan(
         model: "contact-adapted" (:mod:`smoothcurve.contact.adapted`) or "global" (the report's
             whole-module modes); None (default) is "contact-adapted", or "global" for a
             follower-force segment. Contact-adapted: the starts run in the global model, which
-            finds the contact branch, and the best of them (solved, or closest) is then
-            re-solved with each module split at its contacts, so that the plan holds on the
-            exact rod (the global model misses it by 2.7% of L on the example); ``pieces``
-            holds the shape. Without contact both are the same (the arcs are exact).
+            finds each start's contact branch, and then every start is solved again at once
+            with each module split at its contacts (one compiled ``vmap``,
+            :func:`smoothcurve.contact.adapted.refine_starts`), so that the plan holds on the
+            exact rod (the global model misses it by 2.7% of L on the example). ``starts``
+            and ``n_solved`` are then the adapted model's (the global verdicts are
+            ``starts["global_status"]``), and ``pieces`` holds the shape. Without contact
+            both are the same (the arcs are exact).
     """
     model = check_model(model, problem)
     devices = resolve_devices(devices)
@@ -162,9 +173,6 @@ def _with_exact_rod(result, exact):
     )
 
 
-ADAPT_TRIES = 4  # global candidates refined, of the solved (cheapest first) and of the closest
-
-
 def check_model(model, problem) -> str:
     """The model a plan uses (see :func:`plan`), or a ValueError."""
     model = model_for(model, problem.segment.follower_force)
@@ -176,15 +184,6 @@ def check_model(model, problem) -> str:
             "follower_force=True plans with model='global'"
         )
     return model
-
-
-def _adapted_candidates(result) -> list:
-    starts = result.starts
-    solved = list(_solved_by_cost(starts)[:ADAPT_TRIES])
-    feasible = np.flatnonzero(starts["status"] == PlanStatus.NOT_REACHED)
-    L0 = float(body.length_scale(result.problem.segment))
-    err = starts["position_error"][feasible] / L0 + starts["heading_error"][feasible]
-    return solved + list(feasible[np.argsort(err, kind="stable")][:ADAPT_TRIES])
 
 
 def adapted_status(problem, ref, tol: Tolerances):
@@ -207,77 +206,84 @@ def adapted_status(problem, ref, tol: Tolerances):
     return status, pos, head
 
 
-_adapted_status = adapted_status  # the name the replanner imports
-
-
-def _adapted_answer(result, tol: Tolerances, verify: bool, exact):
-    """Refine global candidates in the contact-adapted model (:func:`plan`'s ``model``): the
-    first that solves (and, with ``verify``, whose adapted statics holds it), else the
-    reachable one closest to the target; the global answer stays when none refines. The
-    refinement's time (its compile included, on a first call) joins ``solve_s``."""
-    refine_s = verify_s = 0.0
+def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = VERIFY_TRIES):
+    """The plan in the contact-adapted model (:func:`plan`'s ``model``): every start of the
+    global multi-start solved again in the adapted model at once
+    (:func:`smoothcurve.contact.adapted.refine_starts`) and judged there, so that ``starts``
+    (its ``status``, ``cost``, ``n_solved``) counts the answers of the adapted model; the
+    global verdicts stay as ``starts["global_status"]``. With ``verify``, the cheapest solved
+    starts are checked with the adapted statics (:func:`verify_adapted`), at most ``tries``,
+    until one holds. The refinement's time (its compile included, on a first call) is
+    ``refine_s``, within ``solve_s``."""
     problem = result.problem
     seg = problem.segment
     L0 = float(body.length_scale(seg))
-    best, note = None, "no start of the global model to refine"
-    for k in _adapted_candidates(result):
-        cand = _summarise_as(result, int(k))
-        contacts = [(c.module, c.sigma, c.force, c.obstacle) for c in cand.contacts]
-        if not contacts:
-            note = "the global answer touches nothing: its arcs are exact"
-            continue
-        t1 = time.perf_counter()
-        ref = _adapted.refine_plan(problem, cand.q, cand.forces, contacts)
-        refine_s += time.perf_counter() - t1
-        status, pos, head = adapted_status(problem, ref, tol)
-        if status not in (PlanStatus.SOLVED, PlanStatus.NOT_REACHED):
-            note = f"the contact-adapted refinement failed: {status.message}"
-            continue
-        contacts = [
-            Contact(float(c), float(f), int(o), int(j))
-            for j, c, f, o in zip(
-                ref.contact_module,
-                ref.contact_sigma,
-                ref.contact_force,
-                ref.contact_obstacle,
-                strict=True,
-            )
-        ]
-        adapted = dataclasses.replace(
-            cand,
-            status=status,
-            forces=ref.forces if body.is_arm(seg) else ref.forces[0],
-            q=ref.global_q(seg),
-            contacts=contacts,
-            tip_pose=ref.tip_pose,
-            position_error=pos,
-            heading_error=head,
-            model=_adapted.MODEL,
-            pieces=ref.pieces,
-            verification=None,
-        )
-        if status == PlanStatus.SOLVED and verify:
-            t1 = time.perf_counter()
-            v = verify_adapted(adapted, tolerances=tol)
-            verify_s += time.perf_counter() - t1
-            adapted = dataclasses.replace(adapted, verification=v)
-            if not v.holds:
-                adapted = dataclasses.replace(adapted, status=PlanStatus.VERIFICATION_FAILED)
-        err = pos / L0 + head
-        if best is None or _better(adapted, err, best):
-            best = (adapted, err)
-        if adapted.status == PlanStatus.SOLVED:
+    t0 = time.perf_counter()
+    out = _adapted.refine_starts(problem, result.starts)
+    refs = [_adapted.refined_of(out, i) for i in range(result.n_starts)]
+    judged = [adapted_status(problem, ref, tol) for ref in refs]
+    refine_s = time.perf_counter() - t0
+    starts = dict(result.starts)
+    starts["global_status"] = starts["status"]
+    starts["status"] = np.asarray([int(j[0]) for j in judged], dtype=starts["status"].dtype)
+    starts["cost"] = out["cost"]
+    starts["position_error"] = np.asarray([j[1] for j in judged])
+    starts["heading_error"] = np.asarray([j[2] for j in judged])
+    solved = _solved_by_cost(starts)
+    verify_s = 0.0
+    answer = None
+    for k in solved[: tries if verify else 1]:
+        cand = _adapted_plan(result, starts, out, int(k), refs[int(k)], judged[int(k)])
+        if not verify:
+            answer = cand
             break
+        t1 = time.perf_counter()
+        v = verify_adapted(cand, tolerances=tol)
+        verify_s += time.perf_counter() - t1
+        cand = dataclasses.replace(cand, verification=v)
+        answer = answer or dataclasses.replace(cand, status=PlanStatus.VERIFICATION_FAILED)
+        if v.holds:
+            answer = cand
+            break
+    if answer is None:  # none solved: the reachable start closest to the target, else the
+        # start with the smallest error
+        status = starts["status"]
+        feasible = np.flatnonzero(status == PlanStatus.NOT_REACHED)
+        pool = feasible if feasible.size else np.arange(result.n_starts)
+        err = starts["position_error"][pool] / L0 + starts["heading_error"][pool]
+        k = int(pool[np.argmin(np.where(np.isfinite(err), err, np.inf))])
+        answer = _adapted_plan(result, starts, out, k, refs[k], judged[k])
     timing = dict(solve_s=result.solve_s + refine_s, verify_s=verify_s, refine_s=refine_s)
-    if best is None:
-        return dataclasses.replace(result, model_note=note, **timing)
-    out = dataclasses.replace(best[0], **timing)
-    return _with_exact_rod(out, exact) if out.verification is not None else out
+    answer = dataclasses.replace(answer, **timing)
+    return _with_exact_rod(answer, exact) if answer.verification is not None else answer
 
 
-def _better(adapted, err, best) -> bool:
-    rank = {PlanStatus.SOLVED: 0, PlanStatus.VERIFICATION_FAILED: 1, PlanStatus.NOT_REACHED: 2}
-    return (rank[adapted.status], err) < (rank[best[0].status], best[1])
+def _adapted_plan(result, starts, adapted, k: int, ref, judged) -> PlanResult:
+    """Start ``k`` of the adapted starts as the plan's answer."""
+    seg = result.problem.segment
+    status, pos, head = judged
+    contacts = [
+        Contact(float(c), float(f), int(o), int(j))
+        for j, c, f, o in zip(ref.contact_module, ref.contact_sigma, ref.contact_force,
+                              ref.contact_obstacle, strict=True)
+    ]  # fmt: skip
+    return dataclasses.replace(
+        result,
+        status=status,
+        best=k,
+        starts=starts,
+        adapted_starts=adapted,
+        n_solved=int(np.sum(starts["status"] == PlanStatus.SOLVED)),
+        forces=ref.forces if body.is_arm(seg) else ref.forces[0],
+        q=ref.global_q(seg),
+        contacts=contacts,
+        tip_pose=ref.tip_pose,
+        position_error=pos,
+        heading_error=head,
+        model=_adapted.MODEL,
+        pieces=ref.pieces,
+        verification=None,
+    )
 
 
 def plan_batch(

@@ -5,7 +5,8 @@ contacts' arc fractions and forces, the pieces' modes and the continuity multipl
 unknowns x of :mod:`smoothcurve.contact.adapted`) and starts the next plan from it, with the
 new target, obstacles or force bound and the same contact layout. From a nearby solution the
 Gauss–Newton kernel needs few iterations, so a warm replan costs a few kernel steps where a
-cold plan runs a multi-start in the global model and refines its candidates.
+cold plan runs a multi-start in the global model and solves every start again in the adapted
+model.
 
 One warm replan is:
 
@@ -17,7 +18,7 @@ One warm replan is:
 3. one evaluation (:func:`~smoothcurve.contact.adapted.warm_check`): the tip, each contact's
    repulsion, the exact smallest gap along the pieces, and the sign of the statics'
    Jacobian determinant;
-4. the verdict of a cold adapted answer (:func:`smoothcurve.planning.plan._adapted_status`).
+4. the verdict of a cold adapted answer (:func:`smoothcurve.planning.plan.adapted_status`).
 
 The contact set is updated, not trusted: a contact whose force turns non-repulsive is dropped
 (the pieces on either side merge) and the plan is solved again; an answer that penetrates an
@@ -52,7 +53,7 @@ from ..model import body
 from ..solver import SolverOptions
 from ..statics.solve import StaticsSolution
 from ..statics.status import StaticsStatus
-from .plan import _adapted_status, _with_exact_rod, plan
+from .plan import _with_exact_rod, adapted_status, plan
 from .problem import PlanningProblem, PlanStatus
 from .result import Contact, PlanResult
 from .verify import Verification, verify_adapted
@@ -278,7 +279,7 @@ class Replanner:
                     _adapted.statics_from(*args, run=self._programs) if self.verify else (x, res)
                 )
                 ref, check = self._judged(problem, modules, x, xs, idx, fmax, fcmax, res, in_bounds)
-            status, pos, head = _adapted_status(problem, ref, self.tolerances)
+            status, pos, head = adapted_status(problem, ref, self.tolerances)
             pulling = check["repulsion"] < 0.0
             if status != PlanStatus.CONTACT_INVALID or not pulling.any():
                 break
@@ -336,6 +337,7 @@ class Replanner:
             n_starts=0,
             n_solved=0,
             starts={k: np.asarray(v)[:0] for k, v in base.starts.items()},
+            adapted_starts=None,
             model=_adapted.MODEL,
             pieces=ref.pieces,
             model_note="",

@@ -47,6 +47,9 @@ class PlanResult:
     arrays (status, cost, errors, forces, q, ...), one row a start. ``verification`` is None
     when it did not
     run (``verify=False``, or no start solved); ``verify_s`` is its time [s], compile included.
+    In the contact-adapted model ``starts`` holds the adapted model's verdicts (the global
+    ones as ``starts["global_status"]``) and ``adapted_starts`` every start's adapted answer
+    (:func:`smoothcurve.contact.adapted.refine_starts`).
     """
 
     problem: PlanningProblem
@@ -70,6 +73,7 @@ class PlanResult:
     pieces: object = None
     model_note: str = ""
     refine_s: float = 0.0
+    adapted_starts: dict | None = None
     warm: bool | None = None  # a Replanner's answer: True warm from its last, False cold
 
     @property
@@ -81,7 +85,7 @@ class PlanResult:
         lines = [
             f"status: {self.status.name.lower()} ({self.message})",
             f"starts: {self.n_solved} of {self.n_starts} solved"
-            + ("" if self.model == "global" else " in the global model")
+            + (f" in the {self.model} model" if self.pieces is not None else "")
             + ("" if self.contact_enabled else " (contact disabled)"),
             *shape_lines(seg, self.q, self.forces, self.pieces),
         ]
