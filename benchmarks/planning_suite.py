@@ -203,8 +203,7 @@ def main():
         return "not run" if args.no_contact_off else f"{count}/{len(rows)}"
 
     held = sum(d <= 1e-3 for d in rod)
-    # a contact-adapted plan refines the best global starts: its count is the global model's
-    starts_note = "" if args.model == "global" else " (by the global multi-start)"
+    starts_note = f" (in the {args.model} model)"
     if args.targets == "rod":
         what += f", targets planted on the rod ({len(unplanted)} of {len(suite)} unplanted)"
     if args.model != "global":

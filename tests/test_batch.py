@@ -377,3 +377,43 @@ def test_blocks_of_starts_run_on_several_threads_and_keep_their_order(monkeypatc
     assert threaded.starts.keys() == one_by_one.starts.keys()
     for key, value in threaded.starts.items():
         np.testing.assert_array_equal(value, one_by_one.starts[key], err_msg=key)
+
+
+def test_each_line_keeps_its_model_and_lines_of_two_models_never_share_a_call():
+    base = {
+        "segment": {"EI": 1.0, "k_axial": 300.0, "L0": 1.0, "d": 0.05},
+        "target": {"pose": [0.5, 0.5, 1.0]},
+        "obstacles": [{"center": [0.3, 0.3], "radius": 0.1}],
+    }
+    lines = [
+        _batch.parse_line(1, json.dumps({"id": "a", **base})),
+        _batch.parse_line(2, json.dumps({"id": "b", **base, "solver": {"model": "global"}})),
+        _batch.parse_line(3, json.dumps({"id": "c", **base, "solver": {"model": "nope"}})),
+    ]
+    assert lines[0].error is None and lines[0].model is None  # the default: contact-adapted
+    assert lines[1].error is None and lines[1].model == "global"
+    assert "model" in lines[2].error
+    seen = []
+
+    def record(problems, keys, n_starts, devices, model=None):
+        seen.append((len(problems), model))
+        raise KeyboardInterrupt  # nothing is planned: only the calls' grouping is checked
+
+    texts = [json.dumps({"id": i, **base, **({"solver": {"model": "global"}} if i % 2 else {})})
+             for i in range(4)]  # fmt: skip
+    real = _batch._plan_call
+    _batch._plan_call = record
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _batch._plan_lines(texts, set(), _NullWriter(), 4, 8, 0, (0, 1), None, False)
+    finally:
+        _batch._plan_call = real
+    assert seen == [(2, None)]  # the first call holds the two default lines only
+
+
+class _NullWriter:
+    def write(self, record):
+        pass
+
+    def sync(self):
+        pass

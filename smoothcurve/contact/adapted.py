@@ -33,6 +33,7 @@ Lengths in m, forces in N, moments in N m.
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import jax
 import jax.numpy as jnp
@@ -778,7 +779,10 @@ def _refine_one(b, lay, Q_global, forces, c, f_N, active, obstacles, obstacle_id
         return r + 1, start, free, x, ~jnp.any(out)
 
     _, _, _, x, in_bounds = jax.lax.while_loop(cond, round_, (0, x0, free0, x0, jnp.asarray(False)))
-    forces, Q, lo, hi, tip, rep, g = _evaluate(b, lay, x, obstacles, obstacle_idx, fmax, fcmax)
+    forces, Q, lo, hi, tip, rep, _ = _evaluate(b, lay, x, obstacles, obstacle_idx, fmax, fcmax,
+                                               n_dense=2)  # fmt: skip
+    # the dense check of the pieces as an arm: sampled, then each sampled minimum refined
+    g = min_gap(piece_arm(b, lay[0]), Q, obstacles, DENSE_PER_PIECE)[0]
     e = e_fn(x)
     u = x[:nu]
     return dict(
@@ -810,6 +814,7 @@ def _refine_many(b, owner, ends, Q_global, forces, c, f_N, active, obstacles, ob
 
 
 MIN_PIECE = 1e-3  # of a module: an inactive break is put no nearer than this to another
+DENSE_PER_PIECE = 257  # samples of each piece's gap before its minima are refined
 
 
 def _start_layout(b, s, f, active, obstacle):
@@ -859,7 +864,8 @@ def refine_starts(problem, starts: dict) -> dict:
     row a start: ``forces`` (M, 2) [N], ``alpha`` (P, n), ``length`` (P,) [m], ``lo``/``hi``
     (P,) each piece's arc, ``owner`` (P,) its module, ``modules``/``c``/``f``/``active``/
     ``obstacle`` (K,) the breaks (f [N]), ``tip`` [m, m, rad], ``residual``, ``in_bounds``,
-    ``repulsion_ok``, ``min_gap`` [m] and ``cost`` (the weighted tip error squared plus R |u|^2).
+    ``repulsion_ok``, ``min_gap`` [m] and ``cost`` (the weighted tip error squared plus R |u|^2),
+    and ``compile_s`` and ``solve_s`` [s] (building or loading the program, and running it).
     """
     b = problem.segment
     M = body.n_modules(b)
@@ -880,9 +886,13 @@ def refine_starts(problem, starts: dict) -> dict:
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
     R = np.asarray(problem.weights.R, dtype=np.float64)
     target = np.asarray(problem.target, dtype=np.float64)
-    out = _run(_refine_many, b, owner, ends, Q, forces, c, f, active, problem.obstacles,
-               obstacle, target, weights, R, fmax, fcmax)  # fmt: skip
-    out = {k: np.asarray(v) for k, v in out.items()}
+    args = (b, owner, ends, Q, forces, c, f, active, problem.obstacles, obstacle, target,
+            weights, R, fmax, fcmax)  # fmt: skip
+    t0 = time.perf_counter()
+    program = _cache.compiled(_refine_many, args, {})
+    t1 = time.perf_counter()
+    out = {k: np.asarray(v) for k, v in program(*args).items()}
+    out["compile_s"], out["solve_s"] = t1 - t0, time.perf_counter() - t1
     K = c.shape[1]
     x = out["x"]
     out.update(owner=owner, modules=modules, active=active, obstacle=obstacle,
@@ -914,3 +924,23 @@ def refined_of(out: dict, i: int) -> Refined:
         min_gap=float(out["min_gap"][i]),
         in_bounds=bool(out["in_bounds"][i]),
     )
+
+
+def prefetch_starts(problem, n_starts: int) -> None:
+    """Start compiling :func:`refine_starts`'s program for ``n_starts`` starts of ``problem``
+    in the background (:func:`smoothcurve._compile.cache.prefetch`)."""
+    b = problem.segment
+    if b.follower_force or not problem.obstacles.count:
+        return
+    M, K = body.n_modules(b), problem.n_contacts
+    P = M + K
+    f64, i32 = jnp.float64, jnp.int32
+    shape = jax.ShapeDtypeStruct
+    args = (
+        b, shape((n_starts, P), i32), shape((n_starts, K), i32),
+        shape((n_starts, M, b.n_modes + 1), f64), shape((n_starts, M, 2), f64),
+        shape((n_starts, K), f64), shape((n_starts, K), f64), shape((n_starts, K), jnp.bool_),
+        problem.obstacles, shape((n_starts, K), i32), shape((3,), f64), shape((3,), f64),
+        shape((), f64), shape((M,), f64), shape((), f64),
+    )  # fmt: skip
+    _cache.prefetch(_refine_many, args, {})

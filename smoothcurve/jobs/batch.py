@@ -42,12 +42,14 @@ PER_LINE_SETTINGS = ("starts", "seed")  # set for the whole batch by --starts an
 @dataclasses.dataclass(frozen=True)
 class Line:
     """One input line: its 1-based number, its id (None when none can be read), and either the
-    parsed problem or the error that makes it invalid."""
+    parsed problem with its model (``[solver] model``, None: the default) or the error that
+    makes it invalid."""
 
     number: int
     id: object
     problem: object = None
     error: str | None = None
+    model: str | None = None
 
     @property
     def done_key(self):
@@ -95,12 +97,12 @@ def parse_line(number: int, text: str) -> Line:
                     error=f"solver.{key}: set for the whole batch (--{key}), not per line",
                 )
     try:
-        problem, _ = parse_problem(data)
+        problem, settings = parse_problem(data)
     except (ValueError, TypeError) as err:  # ConfigError is a ValueError
         return Line(number, pid, error=one_line(err))
     except Exception as err:  # noqa: BLE001 (one odd line must not stop the batch)
         return Line(number, pid, error=f"unexpected {type(err).__name__}: {one_line(err)}")
-    return Line(number, pid, problem=problem)
+    return Line(number, pid, problem=problem, model=settings["model"])
 
 
 def read_done(out: Path) -> set:
@@ -259,12 +261,11 @@ def run_batch(
         writer.close()
 
 
-def _plan_call(problems, keys, n_starts, devices):
-    """One compiled call of the batch (verified plans)."""
+def _plan_call(problems, keys, n_starts, devices, model=None):
+    """One compiled call of the batch (verified plans), in ``model`` (None: the default)."""
     from ..planning.plan import plan_batch
 
-    # the global model: the contact-adapted refinement runs one problem after another
-    return plan_batch(problems, keys, n_starts, devices=devices, model="global")
+    return plan_batch(problems, keys, n_starts, devices=devices, model=model)
 
 
 def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, progress):
@@ -289,7 +290,7 @@ def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, prog
     writer.sync()
     groups: dict = {}
     for line in todo:
-        groups.setdefault(line.problem.key, []).append(line)
+        groups.setdefault((line.problem.key, line.model), []).append(line)
     bar = _Progress(len(todo)) if progress and todo else None
     planned = solved = calls = 0
     compile_s = 0.0
@@ -300,7 +301,8 @@ def _plan_lines(texts, done, writer, n_starts, chunk, seed, share, devices, prog
             part = lines[start : start + size]
             padded = part + [part[0]] * (size - len(part))  # one program a shape
             keys = [_key_of(seed, line.id) for line in padded]
-            results = _plan_call([line.problem for line in padded], keys, n_starts, devices)
+            results = _plan_call([line.problem for line in padded], keys, n_starts, devices,
+                                 part[0].model)  # fmt: skip
             compile_s += results[0].compile_s
             for line, result in zip(part, results, strict=False):
                 writer.write({"id": line.id, "line": line.number, **result.to_dict()})

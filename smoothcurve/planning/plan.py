@@ -141,7 +141,7 @@ def plan(
         # refinement, the statics last
         _prefetch_planner(problem, static)
         if model == _adapted.MODEL and contact:
-            _adapted.prefetch(problem)
+            _adapted.prefetch_starts(problem, n_starts)
         if verify:
             prefetch_verify(problem)
     (z0s,), seed_compile_s, seed_s = _timed_starts([problem], [key], n_starts, contact)
@@ -213,8 +213,8 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = V
     (its ``status``, ``cost``, ``n_solved``) counts the answers of the adapted model; the
     global verdicts stay as ``starts["global_status"]``. With ``verify``, the cheapest solved
     starts are checked with the adapted statics (:func:`verify_adapted`), at most ``tries``,
-    until one holds. The refinement's time (its compile included, on a first call) is
-    ``refine_s``, within ``solve_s``."""
+    until one holds. The refinement's time is ``refine_s``, within ``solve_s``; its program's
+    build (or load) joins ``compile_s``."""
     problem = result.problem
     seg = problem.segment
     L0 = float(body.length_scale(seg))
@@ -222,7 +222,7 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = V
     out = _adapted.refine_starts(problem, result.starts)
     refs = [_adapted.refined_of(out, i) for i in range(result.n_starts)]
     judged = [adapted_status(problem, ref, tol) for ref in refs]
-    refine_s = time.perf_counter() - t0
+    refine_s = time.perf_counter() - t0 - out["compile_s"]
     starts = dict(result.starts)
     starts["global_status"] = starts["status"]
     starts["status"] = np.asarray([int(j[0]) for j in judged], dtype=starts["status"].dtype)
@@ -253,7 +253,8 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = V
         err = starts["position_error"][pool] / L0 + starts["heading_error"][pool]
         k = int(pool[np.argmin(np.where(np.isfinite(err), err, np.inf))])
         answer = _adapted_plan(result, starts, out, k, refs[k], judged[k])
-    timing = dict(solve_s=result.solve_s + refine_s, verify_s=verify_s, refine_s=refine_s)
+    timing = dict(solve_s=result.solve_s + refine_s, verify_s=verify_s, refine_s=refine_s,
+                  compile_s=result.compile_s + out["compile_s"])  # fmt: skip
     answer = dataclasses.replace(answer, **timing)
     return _with_exact_rod(answer, exact) if answer.verification is not None else answer
 
