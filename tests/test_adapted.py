@@ -190,12 +190,6 @@ def test_adapted_plan_json_carries_model_pieces_and_backbone(on_the_rod):
     assert g.min() > -1e-9
 
 
-def test_plan_jacobian_refuses_a_contact_adapted_plan(on_the_rod):
-    _, r = on_the_rod
-    with pytest.raises(NotImplementedError, match="model='global'"):
-        sc.plan_jacobian(r, "target")
-
-
 def test_the_global_model_cannot_plan_the_rods_target(on_the_rod):
     problem, _ = on_the_rod
     r = sc.plan(problem, jax.random.key(0), 16, model="global")

@@ -399,12 +399,11 @@ def _contact_inputs(contacts):
     return modules, c, f, idx
 
 
-@quick
-def _evaluate(b, lay, x, obstacles, idx, fmax, fcmax, n_dense=1001):
-    """Forces, the pieces' Q and arcs, the tip, each contact's repulsion F . n_out [N] and the
-    smallest gap [m] on n_dense points per piece, for one x (one program)."""
-    forces, arm, Q, s, f_N, (lo, hi) = _shape(b, lay, x, fmax, fcmax)
-    frames = chain._frames(arm, Q)
+def _repulsions(arm, Q, frames, s, f_N, idx, obstacles):
+    """Each contact's repulsion F . n_out [N]: its force along the backbone normal, against
+    the outward normal of its obstacle ``idx`` at arm coordinate ``s``, (K,)."""
+    if not idx.shape[0]:
+        return jnp.zeros((0,))
 
     def repulsion(si, fi, k):
         p = chain._point(arm, Q, si, frames)
@@ -412,7 +411,16 @@ def _evaluate(b, lay, x, obstacles, idx, fmax, fcmax, n_dense=1001):
             backbone_normal(chain._heading(arm, Q, si, frames)), normal_of(obstacles, k, p)
         )
 
-    rep = jax.vmap(repulsion)(s, f_N, idx) if idx.shape[0] else jnp.zeros((0,))
+    return jax.vmap(repulsion)(s, f_N, idx)
+
+
+@quick
+def _evaluate(b, lay, x, obstacles, idx, fmax, fcmax, n_dense=1001):
+    """Forces, the pieces' Q and arcs, the tip, each contact's repulsion F . n_out [N] and the
+    smallest gap [m] on n_dense points per piece, for one x (one program)."""
+    forces, arm, Q, s, f_N, (lo, hi) = _shape(b, lay, x, fmax, fcmax)
+    frames = chain._frames(arm, Q)
+    rep = _repulsions(arm, Q, frames, s, f_N, idx, obstacles)
     P = Q.shape[0]
     t = jnp.linspace(0.0, 1.0, n_dense)
     s_dense = (jnp.arange(P)[:, None] + t[None, :]).ravel()
@@ -481,22 +489,17 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
     lay = _structure(M, modules)
     x0 = _cache.call(start_vector, b, lay, Q_global, forces, c, f, fmax, fcmax)
-    free = np.ones(x0.shape[0], bool)
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
-    for _ in range(2 * M + 1):
+
+    def solve(start, free):
         x, res, _ = _run(
-            _solve_kernel, b, lay, x0, free, problem.obstacles, idx,
+            _solve_kernel, b, lay, start, free, problem.obstacles, idx,
             problem.target, weights, fmax, fcmax,
         )  # fmt: skip
-        x = np.asarray(x)
-        u = x[: 2 * M]
-        out = free[: 2 * M] & ((u < 0.0) | (u > 1.0))
-        if not out.any():
-            return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, True)
-        free[: 2 * M] &= ~out
-        x0 = np.array(x0)
-        x0[: 2 * M] = np.where(out, np.clip(u, 0.0, 1.0), x0[: 2 * M])
-    return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, False)
+        return np.asarray(x), res
+
+    x, res, in_bounds = _bound_rounds(2 * M, x0, solve)
+    return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, in_bounds)
 
 
 def refine_statics(b, forces, obstacles, Q_global, contacts) -> Refined:
@@ -641,14 +644,7 @@ def warm_check(b, lay, x, x_statics, obstacles, obstacle_idx, fmax, fcmax, n_den
     nu = 2 * M
     forces, arm, Q, s, f_N, (lo, hi) = _shape(b, lay, x, fmax, fcmax)
     frames = chain._frames(arm, Q)
-
-    def repulsion(si, fi, k):
-        p = chain._point(arm, Q, si, frames)
-        return fi * jnp.dot(
-            backbone_normal(chain._heading(arm, Q, si, frames)), normal_of(obstacles, k, p)
-        )
-
-    rep = jax.vmap(repulsion)(s, f_N, obstacle_idx) if s.shape[0] else jnp.zeros((0,))
+    rep = _repulsions(arm, Q, frames, s, f_N, obstacle_idx, obstacles)
 
     def rows(y):
         return _equalities(
@@ -762,8 +758,7 @@ def _refine_one(b, lay, Q_global, forces, c, f_N, active, obstacles, obstacle_id
         return _masked_equalities(x, b, lay, obstacles, obstacle_idx, fmax, fcmax, active, c)
 
     e_fn = lambda x: _objective(x, b, lay, target, weights, fmax, fcmax)  # noqa: E731
-    free0 = jnp.ones(x0.shape[0], bool).at[nu : nu + K].set(active)
-    free0 = free0.at[nu + K : nu + 2 * K].set(active)
+    free0 = jnp.ones(x0.shape[0], bool)  # a plain split's c and f are held by its rows
 
     def cond(state):
         r, _, _, _, done = state

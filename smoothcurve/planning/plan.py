@@ -58,6 +58,7 @@ from .result import (  # noqa: F401 (re-exported)
     _summarise,
     _summarise_as,
     _verified,
+    contacts_of,
 )
 from .solve import (
     START_CHUNK,
@@ -263,11 +264,6 @@ def _adapted_plan(result, starts, adapted, k: int, ref, judged) -> PlanResult:
     """Start ``k`` of the adapted starts as the plan's answer."""
     seg = result.problem.segment
     status, pos, head = judged
-    contacts = [
-        Contact(float(c), float(f), int(o), int(j))
-        for j, c, f, o in zip(ref.contact_module, ref.contact_sigma, ref.contact_force,
-                              ref.contact_obstacle, strict=True)
-    ]  # fmt: skip
     return dataclasses.replace(
         result,
         status=status,
@@ -277,7 +273,7 @@ def _adapted_plan(result, starts, adapted, k: int, ref, judged) -> PlanResult:
         n_solved=int(np.sum(starts["status"] == PlanStatus.SOLVED)),
         forces=ref.forces if body.is_arm(seg) else ref.forces[0],
         q=ref.global_q(seg),
-        contacts=contacts,
+        contacts=contacts_of(ref),
         tip_pose=ref.tip_pose,
         position_error=pos,
         heading_error=head,

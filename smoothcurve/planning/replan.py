@@ -55,7 +55,7 @@ from ..statics.solve import StaticsSolution
 from ..statics.status import StaticsStatus
 from .plan import _with_exact_rod, adapted_status, plan
 from .problem import PlanningProblem, PlanStatus
-from .result import Contact, PlanResult
+from .result import PlanResult, contacts_of
 from .verify import Verification, verify_adapted
 
 
@@ -316,13 +316,6 @@ class Replanner:
     def _answer(self, problem, base: PlanResult, ref, status, pos, head) -> PlanResult:
         """The warm answer as a :class:`PlanResult` (numpy only: no program runs)."""
         b = problem.segment
-        contacts = [
-            Contact(float(c), float(f), int(o), int(j))
-            for j, c, f, o in zip(
-                ref.contact_module, ref.contact_sigma, ref.contact_force, ref.contact_obstacle,
-                strict=True,
-            )
-        ]  # fmt: skip
         return dataclasses.replace(
             base,
             problem=problem,
@@ -330,7 +323,7 @@ class Replanner:
             best=0,
             forces=ref.forces if body.is_arm(b) else ref.forces[0],
             q=ref.global_q(b),
-            contacts=contacts,
+            contacts=contacts_of(ref),
             tip_pose=ref.tip_pose,
             position_error=pos,
             heading_error=head,

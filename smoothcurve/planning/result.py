@@ -31,6 +31,18 @@ class Contact:
         return self.module + self.sigma
 
 
+def contacts_of(ref) -> list:
+    """The active contacts of a contact-adapted equilibrium
+    (:class:`smoothcurve.contact.adapted.Refined`), as :class:`Contact` objects."""
+    return [
+        Contact(float(c), float(f), int(o), int(j))
+        for j, c, f, o in zip(
+            ref.contact_module, ref.contact_sigma, ref.contact_force, ref.contact_obstacle,
+            strict=True,
+        )
+    ]  # fmt: skip
+
+
 @dataclasses.dataclass(frozen=True)
 class PlanResult:
     """The outcome of :func:`plan`.

@@ -32,12 +32,11 @@ from ..contact import adapted as _adapted
 from ..model import body
 from ..planning.plan import adapted_status
 from ..planning.problem import PlanningProblem, PlanStatus
-from ..planning.result import Contact
+from ..planning.result import contacts_of
 from ..planning.verify import exact_rod_at
 from ..statics.describe import locate
 from ..statics.status import StaticsStatus
-from .executability import follow, prefetch_follow
-from .result import TrajectoryVerification
+from .executability import follow, prefetch_follow, verification_of
 
 BACKBONE_SAMPLES = 41  # per module, for the deviation between two shapes
 
@@ -45,16 +44,6 @@ BACKBONE_SAMPLES = 41  # per module, for the deviation between two shapes
 def _inputs(contacts) -> list:
     """(module, sigma, force [N], obstacle) of each :class:`Contact`."""
     return [(c.module, c.sigma, c.force, c.obstacle) for c in contacts]
-
-
-def _contacts_of(ref) -> list:
-    return [
-        Contact(float(c), float(f), int(o), int(j))
-        for j, c, f, o in zip(
-            ref.contact_module, ref.contact_sigma, ref.contact_force, ref.contact_obstacle,
-            strict=True,
-        )
-    ]  # fmt: skip
 
 
 def _holds(problem, ref, tol: Tolerances) -> str:
@@ -120,7 +109,7 @@ def adapt_schedule(
     out = dict(
         forces=corrected,
         refined=steps,
-        contacts=[_contacts_of(r) for r in steps],
+        contacts=[contacts_of(r) for r in steps],
         position_error=pos,
         heading_error=head,
         verification=None,
@@ -167,34 +156,15 @@ def follow_adapted(problem, forces, steps, tolerances: Tolerances, n_check: int 
     L0 = float(body.length_scale(seg))
     tol_m = tolerances.verify_position * L0
     starts = [r.global_q(seg) for r in steps[:-1]]
-    dev, stable, names = [], [], []
+    dev, solved, stable, names = [], [], [], []
     for k, (sol, ref) in enumerate(_adapted_statics(problem, forces[1:], starts, n_check), 1):
         ok = sol.status == StaticsStatus.SOLVED and ref.residual <= tolerances.equilibrium
         dev.append(_deviation(seg, ref.pieces, steps[k].pieces) if ok else np.inf)
-        stable.append(bool(ok and sol.stable))
-        names.append(sol.status.name.lower() if ok or sol.status != StaticsStatus.SOLVED
-                     else "not_converged")  # fmt: skip
-    dev, stable = np.asarray(dev), np.asarray(stable)
-    solved = np.asarray([n == "solved" for n in names])
-    bad = ~solved | (dev > tol_m) | ~stable
-    first = int(np.argmax(bad)) + 1 if bad.any() else None
-    if first is None:
-        failure = ""
-    elif not solved[first - 1]:
-        failure = "statics failed"
-    elif dev[first - 1] > tol_m:
-        failure = "jumped"
-    else:
-        failure = "unstable"
-    return TrajectoryVerification(
-        deviation=dev,
-        stable=stable,
-        statics_status=names,
-        tolerance=tol_m,
-        executable=first is None,
-        first_failure=first,
-        failure=failure,
-    )
+        solved.append(ok)
+        stable.append(bool(sol.stable))
+        names.append("not_converged" if sol.status == StaticsStatus.SOLVED and not ok
+                     else sol.status.name.lower())  # fmt: skip
+    return verification_of(dev, solved, stable, names, tol_m)
 
 
 def exact_rod_steps(problem, forces, q, contacts, tips) -> dict:

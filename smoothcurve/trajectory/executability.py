@@ -168,6 +168,15 @@ def check_executable(
     dev = shape_deviations(seg, np.stack([np.asarray(s.q) for s in sols]), q[1:])
     solved = np.array([s.status == StaticsStatus.SOLVED for s in sols])
     stable = np.array([bool(s.stable) for s in sols])
+    return verification_of(dev, solved, stable, [s.status.name.lower() for s in sols], tol_m)
+
+
+def verification_of(dev, solved, stable, names, tol_m: float) -> TrajectoryVerification:
+    """The verdict of a schedule's forward statics: per step k = 1..K its deviation [m] from
+    the planned shape, whether the statics solved and found it stable, the statuses' names;
+    the first step that fails, and how ("statics failed", "jumped" beyond ``tol_m`` [m], or
+    "unstable")."""
+    dev, solved, stable = np.asarray(dev), np.asarray(solved), np.asarray(stable)
     bad = ~solved | (dev > tol_m) | ~stable
     first = int(np.argmax(bad)) + 1 if bad.any() else None
     if first is None:
@@ -181,7 +190,7 @@ def check_executable(
     return TrajectoryVerification(
         deviation=dev,
         stable=stable & solved,
-        statics_status=[s.status.name.lower() for s in sols],
+        statics_status=list(names),
         tolerance=tol_m,
         executable=first is None,
         first_failure=first,
