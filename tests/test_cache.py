@@ -519,9 +519,9 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
     """``plan`` asks the background for its planner before the starts exist
     (``_prefetch_planner``, from the problem's shape alone); that must be the very program
     ``_run`` then asks for, so the planner is built once per shape, not once more beside it.
-    So must the refinement's kernels, which the background builds for the contacts' number
-    alone (``_adapted.prefetch``), an arm's too: the arm's contact lies beyond its first module,
-    not where the prefetched layout puts it."""
+    So must the refinement of every start in the adapted model, which the background builds for
+    the starts' and the contacts' number alone (``_adapted.prefetch_starts``), an arm's too: the
+    arm's contact lies beyond its first module, not where a fixed layout would put it."""
     import threading
 
     import jax
@@ -546,9 +546,9 @@ def test_the_prefetched_planner_is_the_program_the_plan_runs(monkeypatch):
         result = _planning.plan(problem, jax.random.key(0), 16, verify=False)
         names = [fn for fn, _ in built]
         assert names.count("_plan_batch") == 1, (name, built)
-        kernels = [main for fn, main in built if fn in ("_solve_kernel", "_evaluate")]
-        assert names.count("_solve_kernel") == names.count("_evaluate") == 1, (name, built)
-        assert kernels == [False, False], (name, built)  # each built once, in the background
+        refine = [main for fn, main in built if fn == "_refine_many"]
+        assert refine == [False], (name, built)  # built once, in the background
+        assert "_solve_kernel" not in names, (name, built)  # no start is refined one by one
         assert result.n_starts == 16 and result.model == "contact-adapted"
         modules = [k.module for k in result.contacts]  # the arm's away from its first module
         assert len(modules) == 1 and (modules[0] == 0) == (name == "on_the_rod"), (name, modules)

@@ -227,9 +227,12 @@ def test_statics_command_writes_json(tmp_path):
     assert main(argv) == 0
     assert png.stat().st_size > 5_000
     data = json.loads(out.read_text())
-    assert {"status", "segment", "forces", "q", "contacts", "tip_pose", "stable"} <= set(data)
+    assert {"status", "segment", "forces", "modules", "contacts", "tip_pose", "stable"} <= set(data)
     assert data["status"] == "solved" and len(data["contacts"]) == 1
-    assert np.isfinite(np.asarray(data["q"])).all()
+    assert data["model"] == "contact-adapted" and "q" not in data  # the default model's shape
+    (module,) = data["modules"]
+    assert len(module["pieces"]) == 2
+    assert all(np.isfinite(p["modes"]).all() and p["length"] > 0 for p in module["pieces"])
 
 
 def test_statics_command_in_contact_lands_on_the_exact_rod(tmp_path, capsys):
