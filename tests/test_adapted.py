@@ -294,3 +294,20 @@ def test_adapted_statics_without_contact_is_the_exact_arc(obstacles):
     assert ref.residual < 1e-12 and len(ref.pieces.module) == 1 and not ref.contacts
     np.testing.assert_allclose(ref.tip_pose, arc, atol=1e-12)
     np.testing.assert_allclose(sol.tip_pose, arc, atol=1e-12)
+
+
+def test_a_contact_free_answer_has_no_break_but_its_contacts():
+    """A target that a free arc reaches, beside a far obstacle: every contact slot is unused,
+    and the answer's pieces are its modules alone (the plain splits of the slots merged and
+    the plan solved again), the tip that arc's (closed form, model.md §7)."""
+    seg = sc.Segment()
+    F = np.array([5.0, 30.0])
+    L = seg.L0 + F.sum() / seg.k_axial
+    t = seg.d * (F[1] - F[0]) * L / seg.EI  # the arc's turn [rad]
+    target = (L * np.sin(t) / t, L * (1 - np.cos(t)) / t, t)
+    problem = sc.PlanningProblem(seg, target, [((-1.0, -1.0), 0.2)])
+    r = sc.plan(problem, 0, 8)
+    assert r.status == sc.PlanStatus.SOLVED and r.model == "contact-adapted"
+    assert r.contacts == [] and r.pieces.module.tolist() == [0]
+    assert np.linalg.norm(np.asarray(r.tip_pose)[:2] - np.asarray(target[:2])) < 1e-8
+    np.testing.assert_allclose(r.forces, F, atol=1e-5)

@@ -490,15 +490,9 @@ def refine_plan(problem, Q_global, forces, contacts) -> Refined:
     lay = _structure(M, modules)
     x0 = _cache.call(start_vector, b, lay, Q_global, forces, c, f, fmax, fcmax)
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
-
-    def solve(start, free):
-        x, res, _ = _run(
-            _solve_kernel, b, lay, start, free, problem.obstacles, idx,
-            problem.target, weights, fmax, fcmax,
-        )  # fmt: skip
-        return np.asarray(x), res
-
-    x, res, in_bounds = _bound_rounds(2 * M, x0, solve)
+    x, res, in_bounds = resolve(
+        b, modules, x0, problem.obstacles, idx, problem.target, weights, fmax, fcmax
+    )
     return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, in_bounds)
 
 
@@ -939,3 +933,25 @@ def prefetch_starts(problem, n_starts: int) -> None:
         shape((), f64), shape((M,), f64), shape((), f64),
     )  # fmt: skip
     _cache.prefetch(_refine_many, args, {})
+
+
+def answer_of(problem, out: dict, i: int) -> Refined:
+    """Start ``i`` of :func:`refine_starts` as a plan's answer: its :class:`Refined`, with the
+    plain splits of its unused contact slots removed. Those pieces are merged
+    (:func:`drop_breaks`) and the plan is solved again from there in the layout of its active
+    contacts alone (:func:`resolve`, a few steps), so that every break of the answer is a
+    contact."""
+    if out["active"][i].all():
+        return refined_of(out, i)
+    b = problem.segment
+    M = body.n_modules(b)
+    keep = out["active"][i]
+    modules, x0 = drop_breaks(b, layout(out["modules"][i]), out["x"][i], keep)
+    idx = np.asarray(out["obstacle"][i][keep], dtype=np.int32)
+    fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
+    fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
+    weights = np.asarray(problem.weights.Q, dtype=np.float64)
+    x, res, in_bounds = resolve(
+        b, modules, x0, problem.obstacles, idx, problem.target, weights, fmax, fcmax
+    )
+    return _finish(b, modules, x, problem.obstacles, idx, fmax, fcmax, res, in_bounds)

@@ -234,7 +234,7 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = V
     verify_s = 0.0
     answer = None
     for k in solved[: tries if verify else 1]:
-        cand = _adapted_plan(result, starts, out, int(k), refs[int(k)], judged[int(k)])
+        cand = _adapted_plan(result, starts, out, int(k), tol)
         if not verify:
             answer = cand
             break
@@ -253,17 +253,19 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = V
         pool = feasible if feasible.size else np.arange(result.n_starts)
         err = starts["position_error"][pool] / L0 + starts["heading_error"][pool]
         k = int(pool[np.argmin(np.where(np.isfinite(err), err, np.inf))])
-        answer = _adapted_plan(result, starts, out, k, refs[k], judged[k])
+        answer = _adapted_plan(result, starts, out, k, tol)
     timing = dict(solve_s=result.solve_s + refine_s, verify_s=verify_s, refine_s=refine_s,
                   compile_s=result.compile_s + out["compile_s"])  # fmt: skip
     answer = dataclasses.replace(answer, **timing)
     return _with_exact_rod(answer, exact) if answer.verification is not None else answer
 
 
-def _adapted_plan(result, starts, adapted, k: int, ref, judged) -> PlanResult:
-    """Start ``k`` of the adapted starts as the plan's answer."""
+def _adapted_plan(result, starts, adapted, k: int, tol: Tolerances) -> PlanResult:
+    """Start ``k`` of the adapted starts as the plan's answer (every break a contact:
+    :func:`smoothcurve.contact.adapted.answer_of`)."""
     seg = result.problem.segment
-    status, pos, head = judged
+    ref = _adapted.answer_of(result.problem, adapted, k)
+    status, pos, head = adapted_status(result.problem, ref, tol)
     return dataclasses.replace(
         result,
         status=status,

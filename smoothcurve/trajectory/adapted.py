@@ -46,20 +46,6 @@ def _inputs(contacts) -> list:
     return [(c.module, c.sigma, c.force, c.obstacle) for c in contacts]
 
 
-def _holds(problem, ref, tol: Tolerances) -> str:
-    """Why the adapted equilibrium ``ref`` fails the plan's conditions ("" when it holds)."""
-    L0 = float(body.length_scale(problem.segment))
-    if not (np.isfinite(ref.residual) and np.all(np.isfinite(ref.tip_pose))):
-        return "not finite"
-    if ref.residual > tol.equilibrium:
-        return f"not in equilibrium (residual {ref.residual:.2g})"
-    if ref.min_gap < -tol.penetration * L0:
-        return f"penetrates an obstacle by {-ref.min_gap:.3g} m"
-    if not ref.repulsion_ok:
-        return "a contact pulls"
-    return ""
-
-
 def _deviation(b, a, c) -> float:
     """The largest distance [m] between the backbones of two :class:`Pieces`."""
     pa = _adapted.points(b, a, BACKBONE_SAMPLES)
@@ -104,7 +90,8 @@ def adapt_schedule(
     start = _adapted.refine_statics(
         seg, corrected[0].reshape(-1, 2), problem.obstacles, q[0], _inputs(contacts[0])
     )
-    middle = _adapted_statics(problem, corrected[1:K], q[1:K], n_check)
+    # steps 1..K - 1, and K too (unused): K rows, the program that the check runs as well
+    middle = _adapted_statics(problem, corrected[1:], q[1:], n_check)[:-1]
     steps = [start, *(ref for _, ref in middle), last]
     out = dict(
         forces=corrected,
@@ -115,7 +102,8 @@ def adapt_schedule(
         verification=None,
     )
     for k, ref in enumerate(steps):
-        why = _holds(problem, ref, tolerances)
+        held = adapted_status(problem, ref, tolerances)[0]
+        why = "" if held in (PlanStatus.SOLVED, PlanStatus.NOT_REACHED) else held.message
         if 0 < k < K and middle[k - 1][0].status != StaticsStatus.SOLVED:
             why = f"the statics of its forces fails ({middle[k - 1][0].reason})"
         if why:
