@@ -247,12 +247,12 @@ def _gauss_newton(h_fn, e_fn, x0, free, n_proximal: int):
     return x
 
 
-def _run(fn, *args):
-    """``fn(*args)`` compiled once per shape (``args`` = (body, the layout's arrays, ...): every
-    layout of as many breaks shares it, :func:`_structure`), kept in memory and in the
-    package's compile cache (:func:`smoothcurve._compile.cache.compiled`), so that a repeat run in a
-    fresh process neither traces nor compiles it again."""
-    return _cache.compiled(fn, args, {})(*args)
+def _run(fn, *args, **static):
+    """``fn(*args, **static)`` compiled once per shape (``args`` = (body, the layout's arrays,
+    ...): every layout of as many breaks shares it, :func:`_structure`), kept in memory and in
+    the package's compile cache (:func:`smoothcurve._compile.cache.compiled`), so that a repeat
+    run in a fresh process neither traces nor compiles it again."""
+    return _cache.compiled(fn, args, static)(*args)
 
 
 # --- from the global model ------------------------------------------------------------------
@@ -579,10 +579,6 @@ def _bound_rounds(n_forces: int, x0, solve):
     return x, res, False
 
 
-def _call(fn, *args, **static):
-    return _cache.compiled(fn, args, static)(*args)
-
-
 def resolve(b, modules, x0, obstacles, obstacle_idx, target, weights, fmax, fcmax, run=None):
     """:func:`refine_plan` from an x of this layout (a previous answer) instead of a shape of
     the global model: the same compiled kernel, the same bounds. ``modules``: the break
@@ -590,7 +586,7 @@ def resolve(b, modules, x0, obstacles, obstacle_idx, target, weights, fmax, fcma
     ``fcmax`` [N]; ``run``: a :class:`Programs` (default: the package's cache, looked up at
     every call). Returns (x, residual, in_bounds), numpy."""
     lay = _structure(body.n_modules(b), modules)
-    run = _call if run is None else run
+    run = _run if run is None else run
 
     def solve(start, free):
         x, res, _ = run(
@@ -609,7 +605,7 @@ def statics_from(b, modules, x_start, u, obstacles, obstacle_idx, fmax, fcmax, r
     pieces rather than from global modes. ``run`` as in :func:`resolve`. Returns (x,
     residual), numpy."""
     M = body.n_modules(b)
-    run = _call if run is None else run
+    run = _run if run is None else run
     lay = _structure(M, modules)
     x0 = np.array(x_start, dtype=np.float64)
     x0[: 2 * M] = u
@@ -670,7 +666,7 @@ def judged(b, modules, x, x_statics, obstacles, obstacle_idx, fmax, fcmax, resid
     M, K = body.n_modules(b), len(modules)
     lay = _structure(M, modules)
     args = (b, lay, x, x_statics, obstacles, obstacle_idx, fmax, fcmax)
-    run = _call if run is None else run
+    run = _run if run is None else run
     out = {k: np.asarray(v) for k, v in run(warm_check, *args, n_dense=n_dense).items()}
     Q = out["Q"]
     pieces = Pieces(

@@ -263,25 +263,36 @@ def _adapted_answer(result, tol: Tolerances, verify: bool, exact, tries: int = V
 def _adapted_plan(result, starts, adapted, k: int, tol: Tolerances) -> PlanResult:
     """Start ``k`` of the adapted starts as the plan's answer (every break a contact:
     :func:`smoothcurve.contact.adapted.answer_of`)."""
-    seg = result.problem.segment
     ref = _adapted.answer_of(result.problem, adapted, k)
-    status, pos, head = adapted_status(result.problem, ref, tol)
-    return dataclasses.replace(
+    return with_refined(
         result,
-        status=status,
+        ref,
+        *adapted_status(result.problem, ref, tol),
         best=k,
         starts=starts,
         adapted_starts=adapted,
         n_solved=int(np.sum(starts["status"] == PlanStatus.SOLVED)),
+    )
+
+
+def with_refined(result, ref, status, position_error, heading_error, **fields) -> PlanResult:
+    """``result`` answered by the contact-adapted equilibrium ``ref``
+    (:class:`smoothcurve.contact.adapted.Refined`) with its verdict (status, position error
+    [m], heading error [rad]), unverified; ``fields`` replace the rest."""
+    seg = result.problem.segment if "problem" not in fields else fields["problem"].segment
+    return dataclasses.replace(
+        result,
+        status=status,
         forces=ref.forces if body.is_arm(seg) else ref.forces[0],
         q=ref.global_q(seg),
         contacts=contacts_of(ref),
         tip_pose=ref.tip_pose,
-        position_error=pos,
-        heading_error=head,
+        position_error=position_error,
+        heading_error=heading_error,
         model=_adapted.MODEL,
         pieces=ref.pieces,
         verification=None,
+        **fields,
     )
 
 

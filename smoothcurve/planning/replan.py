@@ -53,9 +53,9 @@ from ..model import body
 from ..solver import SolverOptions
 from ..statics.solve import StaticsSolution
 from ..statics.status import StaticsStatus
-from .plan import _with_exact_rod, adapted_status, plan
+from .plan import _with_exact_rod, adapted_status, plan, with_refined
 from .problem import PlanningProblem, PlanStatus
-from .result import PlanResult, contacts_of
+from .result import PlanResult
 from .verify import Verification, verify_adapted
 
 
@@ -315,26 +315,19 @@ class Replanner:
 
     def _answer(self, problem, base: PlanResult, ref, status, pos, head) -> PlanResult:
         """The warm answer as a :class:`PlanResult` (numpy only: no program runs)."""
-        b = problem.segment
-        return dataclasses.replace(
+        return with_refined(
             base,
+            ref,
+            status,
+            pos,
+            head,
             problem=problem,
-            status=status,
             best=0,
-            forces=ref.forces if body.is_arm(b) else ref.forces[0],
-            q=ref.global_q(b),
-            contacts=contacts_of(ref),
-            tip_pose=ref.tip_pose,
-            position_error=pos,
-            heading_error=head,
             n_starts=0,
             n_solved=0,
             starts={k: np.asarray(v)[:0] for k, v in base.starts.items()},
             adapted_starts=None,
-            model=_adapted.MODEL,
-            pieces=ref.pieces,
             model_note="",
-            verification=None,
             warm=True,
         )
 
