@@ -176,10 +176,8 @@ def main():
             for r in range(args.runs):  # the builds in turn: drift hits both alike
                 for name, cli in builds.items():
                     cache = tmp / f"cache-{name.replace(' ', '_')}-{case}-{r}"
-                    extra = (
-                        dict([args.against_env.split("=", 1)]) if name != "this checkout" else {}
-                    )
-                    extra = extra if args.against_env else {}
+                    use_env = args.against_env and name != "this checkout"
+                    extra = dict([args.against_env.split("=", 1)]) if use_env else {}
                     results[name].append(runs_of(cli, plan_args, cache, home, extra))
                     print(case, name, results[name][-1], flush=True)
             for name, runs in results.items():
