@@ -84,6 +84,7 @@ class Circle:
 
     center: jax.Array
     radius: jax.Array
+    friction: float | None = None  # Coulomb coefficient; None: the list's default
 
     def _row(self, what="circle"):
         return (
@@ -102,6 +103,7 @@ class HalfPlane:
 
     point: jax.Array
     normal: jax.Array
+    friction: float | None = None  # Coulomb coefficient; None: the list's default
 
     def _row(self, what="halfplane"):
         n = _vec2(self.normal, f"{what} normal")
@@ -121,6 +123,7 @@ class Box:
     size: jax.Array
     angle: float = 0.0
     rounding: float = 0.0
+    friction: float | None = None  # Coulomb coefficient; None: the list's default
 
     def _row(self, what="box"):
         size = np.asarray(self.size, dtype=float)
@@ -145,6 +148,7 @@ class Polygon:
 
     vertices: jax.Array
     rounding: float = 0.0
+    friction: float | None = None  # Coulomb coefficient; None: the list's default
 
     def _row(self, what="polygon"):
         v = _convex_ccw(self.vertices, what)
@@ -160,6 +164,7 @@ class Capsule:
     a: jax.Array
     b: jax.Array
     radius: float
+    friction: float | None = None  # Coulomb coefficient; None: the list's default
 
     def _row(self, what="capsule"):
         a, b = _vec2(self.a, f"{what} a"), _vec2(self.b, f"{what} b")
@@ -181,6 +186,17 @@ for _shape in SHAPES.values():
     jax.tree_util.register_dataclass(
         _shape, data_fields=[f.name for f in dataclasses.fields(_shape)], meta_fields=[]
     )
+
+
+def _friction(value, what: str) -> float:
+    """A Coulomb coefficient: a finite number >= 0."""
+    try:
+        mu = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: friction must be a number >= 0, got {value!r}") from None
+    if not np.isfinite(mu) or mu < 0.0:
+        raise ValueError(f"{what}: friction must be a finite number >= 0, got {value!r}")
+    return mu
 
 
 def _shape_of(item, i: int):
@@ -223,6 +239,8 @@ class Obstacles:
             padded by repeating the last one; a circle has one vertex at 0. Default: circles.
         normals: (k, 2): a half-plane's unit normal to the free side; 0 for bounded shapes.
         kinds: (k,) float codes into ``KINDS`` (data, so that a mix compiles once).
+        friction: (k,) Coulomb friction coefficients mu >= 0 (dimensionless): a contact's
+            tangential force obeys |f_t| <= mu f_n (docs/friction.md). Default 0: frictionless.
 
     ``Obstacles(centers, radii)`` are circles. Build a mix with :meth:`from_list`.
     """
@@ -232,6 +250,7 @@ class Obstacles:
     vertices: jax.Array = None
     normals: jax.Array = None
     kinds: jax.Array = None
+    friction: jax.Array = None
 
     def __post_init__(self):
         k = jnp.shape(self.radii)[0]
@@ -241,13 +260,21 @@ class Obstacles:
             object.__setattr__(self, "normals", jnp.zeros((k, 2)))
         if self.kinds is None:
             object.__setattr__(self, "kinds", jnp.zeros((k,)))
+        if self.friction is None:
+            object.__setattr__(self, "friction", jnp.zeros((k,)))
 
     @classmethod
-    def from_list(cls, items) -> Obstacles:
+    def from_list(cls, items, friction: float = 0.0) -> Obstacles:
         """Build from shapes (:class:`Circle`, :class:`HalfPlane`, :class:`Box`,
         :class:`Polygon`, :class:`Capsule`), ``(center, radius)`` pairs (circles), or dicts
-        with a ``type`` key and the shape's fields (no ``type``: a circle)."""
-        rows = [_shape_of(item, i)._row(f"obstacle {i}") for i, item in enumerate(items)]
+        with a ``type`` key and the shape's fields (no ``type``: a circle). ``friction`` is
+        the Coulomb coefficient of every shape that does not give its own."""
+        shapes = [_shape_of(item, i) for i, item in enumerate(items)]
+        rows = [shape._row(f"obstacle {i}") for i, shape in enumerate(shapes)]
+        mu = [
+            _friction(friction if s.friction is None else s.friction, f"obstacle {i}")
+            for i, s in enumerate(shapes)
+        ]
         V = max([1] + [0 if r[2] is None else len(r[2]) for r in rows])
         verts = np.zeros((len(rows), V, 2))
         normals = np.zeros((len(rows), 2))
@@ -263,6 +290,7 @@ class Obstacles:
             device_array(verts),
             device_array(normals),
             device_array([_CODE[r[0]] for r in rows], np.float64),
+            device_array(mu, np.float64),
         )
 
     @property
@@ -301,12 +329,20 @@ class Obstacles:
             else:
                 _, first = np.unique(v[i], axis=0, return_index=True)
                 d = {"vertices": (c[i] + v[i][np.sort(first)]).tolist(), "rounding": float(r[i])}
-            out.append({"type": kind, **d})
+            mu = float(np.asarray(self.friction)[i])
+            out.append({"type": kind, **d, **({"friction": mu} if mu else {})})
         return out
+
+    @property
+    def frictional(self) -> bool:
+        """Whether any obstacle has friction (concrete obstacles only)."""
+        return bool(np.any(np.asarray(self.friction) > 0.0))
 
 
 jax.tree_util.register_dataclass(
-    Obstacles, data_fields=["centers", "radii", "vertices", "normals", "kinds"], meta_fields=[]
+    Obstacles,
+    data_fields=["centers", "radii", "vertices", "normals", "kinds", "friction"],
+    meta_fields=[],
 )
 
 

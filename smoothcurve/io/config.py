@@ -50,6 +50,7 @@ _SCHEMA = {
         "force_max": (False, "pos"),
         "points": (False, "int+"),
         "n_contacts": (False, "int+"),  # another name for points
+        "friction": (False, "nonneg"),  # the obstacles' default Coulomb coefficient
     },
     "target": {"pose": (True, "vec3")},
     "solver": {
@@ -80,6 +81,8 @@ _OBSTACLES = {  # [[obstacles]] type -> its keys (model.md §9)
     "polygon": {"vertices": (True, "points"), "rounding": (False, "nonneg")},
     "capsule": {"a": (True, "vec2"), "b": (True, "vec2"), "radius": (True, "pos")},
 }
+for _keys in _OBSTACLES.values():
+    _keys["friction"] = (False, "nonneg")  # Coulomb coefficient (default: [contact] friction)
 _PRESSURE_UNITS = {"psi": 6894.757293168, "kPa": 1e3, "Pa": 1.0}  # Pa per unit
 DEFAULTS = {
     "force_max": 60.0,
@@ -216,11 +219,11 @@ def _obstacle(data, where: str) -> dict:
     return {"type": kind, **_section(data, "obstacles", _OBSTACLES[kind], where)}
 
 
-def _obstacles(shapes: list) -> Obstacles:
-    """The obstacles of the file; a shape's own check (a clockwise polygon, a zero normal, ...)
-    names the obstacle and the key."""
+def _obstacles(shapes: list, friction: float) -> Obstacles:
+    """The obstacles of the file, ``friction`` the default Coulomb coefficient; a shape's own
+    check (a clockwise polygon, a zero normal, ...) names the obstacle and the key."""
     try:
-        return Obstacles.from_list(shapes)
+        return Obstacles.from_list(shapes, friction=friction)
     except ValueError as err:
         raise ConfigError(f"obstacles: {one_line(err)}") from None
 
@@ -294,7 +297,7 @@ def parse_problem(
         problem = PlanningProblem(
             segment=segment,
             target=target,
-            obstacles=_obstacles(shapes),
+            obstacles=_obstacles(shapes, con.get("friction", 0.0)),
             force_max=act.get("force_max", DEFAULTS["force_max"]),
             contact_force_max=con.get("force_max", DEFAULTS["contact_force_max"]),
             n_contacts=_n_contacts(con),
