@@ -24,13 +24,28 @@ class Contact(NamedTuple):
 
     Attributes:
         s: arc position of the contact from the base [m].
-        force: magnitude of the contact force [N], >= 0 at a solution; the force on the rod is
-            ``force * normal``.
+        force: magnitude f_n of the normal contact force [N], >= 0 at a solution; the force on
+            the rod is ``force * normal + friction_force * tangent``.
         obstacle: index of the obstacle in the ``obstacles`` argument.
         point: the contact point on the rod [m], shape (2,).
         heading: the rod's heading at the contact [rad].
         normal: the obstacle's outward unit normal at ``point``, shape (2,).
         at_tip: True for a contact at the rod's free end (no tangency required there).
+        friction_force: the tangential force f_t [N] along ``tangent``; |f_t| <= mu f_n, and
+            f_t > 0 pushes the rod towards its tip. 0 without friction.
+        state: ``"stick"`` (no slip over the load step) or ``"slip"`` (f_t = -mu f_n sign(slip));
+            a frictionless contact reports ``"slip"``.
+        tangent: the obstacle's unit tangent t_obs at ``point``, oriented so that
+            ``t_obs . t_rod > 0`` (t_rod the rod's tangent), shape (2,).
+        surface: the contact point's coordinate u along the obstacle's surface [m], positive
+            along ``tangent`` (a circle of radius r: r times the polar angle in (-pi, pi],
+            signed by the tangent's sense; a half-plane: ``tangent . (point - its point)``).
+        arc_fraction: sigma = s / L_total of the contact (1 at the tip) [-].
+        slip: the slip delta = Delta u - L_bar Delta sigma over the load step [m], measured from
+            ``anchor``; 0 for a sticking contact and without friction.
+        anchor: ``(u_0 [m], sigma_0 [-])``, where the step's slip is measured from: the previous
+            equilibrium's contact point, or the touchdown point of a contact new in the step;
+            None without friction.
     """
 
     s: float
@@ -40,6 +55,13 @@ class Contact(NamedTuple):
     heading: float
     normal: np.ndarray
     at_tip: bool
+    friction_force: float = 0.0
+    state: str = "slip"
+    tangent: np.ndarray | None = None
+    surface: float = math.nan
+    arc_fraction: float = math.nan
+    slip: float = 0.0
+    anchor: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -63,6 +85,11 @@ class RodSolution:
         converged: True when the shooting converged, no contact pulls (force >= 0) and the rod
             does not penetrate (min_gap >= -1e-9 L_total).
         message: how the solve ended.
+        lengths: the module lengths it was solved for [m], shape (M,).
+        EI: the modules' bending stiffnesses [N m^2], shape (M,).
+        couples: the modules' actuator couples it was solved for [N m], shape (M,).
+        loads: the dead loads it was solved for, a tuple of ``(s [m], [Fx, Fy] [N])``.
+        friction: the friction coefficient mu [-] of each obstacle, shape (O,).
     """
 
     s: np.ndarray
@@ -76,6 +103,11 @@ class RodSolution:
     residual: float
     converged: bool
     message: str = ""
+    lengths: np.ndarray | None = None
+    EI: np.ndarray | None = None
+    couples: np.ndarray | None = None
+    loads: tuple = ()
+    friction: np.ndarray | None = None
 
 
 _ORDER = 28  # Taylor order of the piece integrator
@@ -98,8 +130,10 @@ class _Rod:
     couples: np.ndarray  # (M,)
     load_s: np.ndarray  # (K,)
     load_F: np.ndarray  # (K, 2)
-    centres: np.ndarray  # (O, 2)
-    radii: np.ndarray  # (O,)
+    centres: np.ndarray  # (O, 2): a circle's centre, a half-plane's point [m]
+    radii: np.ndarray  # (O,): a circle's radius [m], 0 for a half-plane
+    kinds: tuple = ()  # (O,): "circle" or "halfplane"
+    normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (O, 2) half-planes
     shots: list = field(default_factory=lambda: [0], compare=False)  # a mutable counter
 
     @property
@@ -146,24 +180,27 @@ def _make_rod(lengths, EI, couples, obstacles, loads) -> _Rod:
     bounds = np.concatenate([[0.0], np.cumsum(L)])
     total = float(bounds[-1])
 
-    centres, radii = [], []
+    centres, radii, kinds, normals = [], [], [], []
     for k, ob in enumerate(obstacles):
-        try:
-            centre, radius = ob
-            centre = np.asarray(centre, dtype=float)
-            radius = float(radius)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"obstacle {k} must be (centre (2,), radius), got {ob!r}") from err
-        if centre.shape != (2,):
-            raise ValueError(f"obstacle {k}: centre must have shape (2,), got {centre.shape}")
-        if not (np.all(np.isfinite(centre)) and np.isfinite(radius)):
-            raise ValueError(f"obstacle {k}: centre and radius must be finite, got {ob!r}")
-        if radius <= 0:
-            raise ValueError(f"obstacle {k}: radius must be > 0 [m], got {radius}")
-        if np.hypot(*centre) - radius <= 0:
-            raise ValueError(f"obstacle {k} contains (or touches) the clamped base at the origin")
-        centres.append(centre)
-        radii.append(radius)
+        kind, a, b = _obstacle(ob, k)
+        if kind == "circle":
+            if np.hypot(*a) - b <= 0:
+                raise ValueError(
+                    f"obstacle {k} contains (or touches) the clamped base at the origin"
+                )
+            centres.append(a)
+            radii.append(b)
+            normals.append(np.full(2, np.nan))
+        else:
+            if float(b @ (np.zeros(2) - a)) <= 0:
+                raise ValueError(
+                    f"obstacle {k} (a half-plane) contains (or touches) the clamped base at "
+                    "the origin"
+                )
+            centres.append(a)
+            radii.append(0.0)
+            normals.append(b)
+        kinds.append(kind)
 
     load_s, load_F = [], []
     for k, ld in enumerate(loads):
@@ -190,7 +227,132 @@ def _make_rod(lengths, EI, couples, obstacles, loads) -> _Rod:
         load_F=np.asarray(load_F, dtype=float).reshape(-1, 2),
         centres=np.asarray(centres, dtype=float).reshape(-1, 2),
         radii=np.asarray(radii, dtype=float),
+        kinds=tuple(kinds),
+        normals=np.asarray(normals, dtype=float).reshape(-1, 2),
     )
+
+
+def _vector2(value, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{what} must be [x, y], got {value!r}") from err
+    if arr.shape != (2,):
+        raise ValueError(f"{what} must have shape (2,), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return arr
+
+
+def _obstacle(ob, k: int):
+    """One obstacle as ``("circle", centre [m], radius [m])`` or ``("halfplane", point [m],
+    unit normal to the free side)``, from ``(centre, radius)``, a dict with ``"type"``
+    (``"circle"``: ``"center"``/``"centre"``, ``"radius"``; ``"halfplane"``: ``"point"``,
+    ``"normal"``) or an object with attributes ``center``/``centre`` and ``radius``, or
+    ``point`` and ``normal``."""
+    if isinstance(ob, dict):
+        kind = ob.get("type")
+        get = ob.get
+    elif hasattr(ob, "normal") and hasattr(ob, "point"):
+        kind = "halfplane"
+
+        def get(name, _ob=ob):
+            return getattr(_ob, name, None)
+    elif hasattr(ob, "radius") and (hasattr(ob, "center") or hasattr(ob, "centre")):
+        kind = "circle"
+
+        def get(name, _ob=ob):
+            return getattr(_ob, name, None)
+    else:
+        try:
+            centre, radius = ob
+        except (TypeError, ValueError) as err:
+            raise ValueError(
+                f"obstacle {k} must be (centre (2,), radius), a half-plane "
+                f"{{'type': 'halfplane', 'point': [x, y], 'normal': [nx, ny]}} or a circle "
+                f"{{'type': 'circle', 'center': [x, y], 'radius': r}}, got {ob!r}"
+            ) from err
+        kind = "circle"
+        pair = {"center": centre, "radius": radius}
+        get = pair.get
+    if kind == "circle":
+        centre = get("center")
+        if centre is None:
+            centre = get("centre")
+        if centre is None or get("radius") is None:
+            raise ValueError(f"obstacle {k}: a circle needs a centre and a radius, got {ob!r}")
+        centre = _vector2(centre, f"obstacle {k}: centre")
+        try:
+            radius = float(get("radius"))
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"obstacle {k}: radius must be a number, got {ob!r}") from err
+        if not np.isfinite(radius):
+            raise ValueError(f"obstacle {k}: centre and radius must be finite, got {ob!r}")
+        if radius <= 0:
+            raise ValueError(f"obstacle {k}: radius must be > 0 [m], got {radius}")
+        return "circle", centre, radius
+    if kind == "halfplane":
+        if get("point") is None or get("normal") is None:
+            raise ValueError(f"obstacle {k}: a half-plane needs a point and a normal, got {ob!r}")
+        point = _vector2(get("point"), f"obstacle {k}: point")
+        normal = _vector2(get("normal"), f"obstacle {k}: normal")
+        size = float(np.hypot(*normal))
+        if size <= 0:
+            raise ValueError(f"obstacle {k}: the half-plane's normal must be nonzero")
+        return "halfplane", point, normal / size
+    raise ValueError(
+        f"obstacle {k}: unknown type {kind!r} (use 'circle' or 'halfplane'), got {ob!r}"
+    )
+
+
+# ---- obstacle geometry: a surface parameter psi per contact ---------------------------------
+# A circle's psi is the polar angle of the contact point [rad]; a half-plane's is the point's
+# coordinate along its line, along (-n_y, n_x) from its point [m].
+
+
+def _surface(rod: _Rod, k: int, psi: float):
+    """Point [m], outward unit normal and counter-clockwise unit tangent of obstacle ``k`` at
+    its surface parameter ``psi``."""
+    if rod.kinds[k] == "circle":
+        c, s = math.cos(psi), math.sin(psi)
+        r = rod.radii[k]
+        return (rod.centres[k, 0] + r * c, rod.centres[k, 1] + r * s), (c, s), (-s, c)
+    nx, ny = float(rod.normals[k, 0]), float(rod.normals[k, 1])
+    x0, y0 = float(rod.centres[k, 0]), float(rod.centres[k, 1])
+    return (x0 - psi * ny, y0 + psi * nx), (nx, ny), (-ny, nx)
+
+
+def _param_of(rod: _Rod, k: int, p) -> float:
+    """The surface parameter psi of obstacle ``k`` nearest the point ``p`` [m]."""
+    rel = np.asarray(p, dtype=float) - rod.centres[k]
+    if rod.kinds[k] == "circle":
+        return math.atan2(rel[1], rel[0])
+    return float(-rel[0] * rod.normals[k, 1] + rel[1] * rod.normals[k, 0])
+
+
+def _surface_distance(rod: _Rod, k: int, psi1: float, psi0: float) -> float:
+    """The distance [m] along obstacle ``k``'s surface from psi0 to psi1, counter-clockwise
+    positive (a circle: the shorter way round)."""
+    if rod.kinds[k] == "circle":
+        return float(rod.radii[k] * math.remainder(psi1 - psi0, 2 * math.pi))
+    return float(psi1 - psi0)
+
+
+def _gap_of(rod: _Rod, k: int, px, py):
+    """Signed distance [m] of the points (px, py) from obstacle ``k`` (negative inside)."""
+    if rod.kinds[k] == "circle":
+        return np.hypot(px - rod.centres[k, 0], py - rod.centres[k, 1]) - rod.radii[k]
+    return (px - rod.centres[k, 0]) * rod.normals[k, 0] + (py - rod.centres[k, 1]) * rod.normals[
+        k, 1
+    ]
+
+
+def _outward_normal(rod: _Rod, k: int, p) -> np.ndarray:
+    """Obstacle ``k``'s outward unit normal at its nearest point to ``p`` [m]."""
+    if rod.kinds[k] == "circle":
+        rel = np.asarray(p, dtype=float) - rod.centres[k]
+        return rel / np.hypot(*rel)
+    return rod.normals[k].copy()
 
 
 # ---- integration of one piece: constant N, EI and couple ------------------------------------
@@ -268,12 +430,34 @@ def _piece_dop853(state, s0, s1, a, b, nx, ny, dense):
 
 
 def _forces(rod: _Rod, lam: float, contacts):
-    """(s, F) of the loads (scaled by lam) and of the contacts (from their unknowns)."""
+    """(s, F) of the loads (scaled by lam) and of the contacts (from their unknowns): f_n along
+    the outward normal and, for a contact with friction, f_t along t_obs."""
     out = [(float(s), lam * F) for s, F in zip(rod.load_s, rod.load_F, strict=True)]
     for c in contacts:
-        u = np.array([math.cos(c["psi"]), math.sin(c["psi"])])
-        out.append((rod.length if c["at_tip"] else c["s"], c["f"] * u))
+        if rod.kinds[c["obstacle"]] == "circle":
+            u = np.array([math.cos(c["psi"]), math.sin(c["psi"])])
+            force = c["f"] * u
+            tangent = (-u[1], u[0])
+        else:
+            _, normal, tangent = _surface(rod, c["obstacle"], c["psi"])
+            force = c["f"] * np.asarray(normal)
+        if "fr" in c:
+            o = c["fr"]["orient"]
+            force = force + c["ft"] * o * np.asarray(tangent)
+        out.append((rod.length if c["at_tip"] else c["s"], force))
     return out
+
+
+def _slip(rod: _Rod, c) -> float:
+    """The slip delta = Delta u - L_bar Delta sigma [m] of a contact with friction since its
+    anchor (a tip contact: delta = Delta u)."""
+    fr = c["fr"]
+    psi_a, sigma_a = fr["anchor"]
+    du = fr["orient"] * _surface_distance(rod, c["obstacle"], c["psi"], psi_a)
+    if c["at_tip"]:
+        return du
+    lbar = 0.5 * (fr["length"] + rod.length)
+    return du - lbar * (c["s"] / rod.length - sigma_a)
 
 
 def _integrate(rod: _Rod, lam: float, mf0: float, forces, method: str, dense: bool = False):
@@ -324,17 +508,26 @@ def _state_at(at, s):
 
 
 def _unpack(rod: _Rod, z, spec):
+    """Unknowns -> (m_F(0), contacts). A contact's ``spec`` entry is ``(obstacle, at_tip)``,
+    or ``(obstacle, at_tip, fr)`` with friction: then f_t is an unknown too and ``fr`` (its
+    law: mode, slip direction, mu, t_obs's sense, anchor) rides along in the contact."""
     lt, ei = rod.length, rod.ei_ref
     mf0 = z[0] * ei / lt
     contacts, i = [], 1
-    for k, at_tip in spec:
+    for entry in spec:
+        k, at_tip = entry[0], entry[1]
+        scale = 1.0 if rod.kinds[k] == "circle" else lt
         if at_tip:
-            psi, f = z[i], z[i + 1]
+            psi, f = z[i] * scale, z[i + 1]
             s, i = lt, i + 2
         else:
-            s, psi, f = z[i] * lt, z[i + 1], z[i + 2]
+            s, psi, f = z[i] * lt, z[i + 1] * scale, z[i + 2]
             i += 3
-        contacts.append({"obstacle": k, "at_tip": at_tip, "s": s, "psi": psi, "f": f * ei / lt**2})
+        c = {"obstacle": k, "at_tip": at_tip, "s": s, "psi": psi, "f": f * ei / lt**2}
+        if len(entry) > 2:
+            c["fr"], c["ft"] = entry[2], z[i] * ei / lt**2
+            i += 1
+        contacts.append(c)
     return mf0, contacts
 
 
@@ -342,11 +535,23 @@ def _pack(rod: _Rod, mf0, contacts):
     lt, ei = rod.length, rod.ei_ref
     z = [mf0 * lt / ei]
     for c in contacts:
-        psi = math.remainder(c["psi"], 2 * math.pi)
+        if rod.kinds[c["obstacle"]] == "circle":
+            psi = math.remainder(c["psi"], 2 * math.pi)
+        else:
+            psi = c["psi"] / lt
         if not c["at_tip"]:
             z.append(c["s"] / lt)
         z += [psi, c["f"] * lt**2 / ei]
+        if "fr" in c:
+            z.append(c["ft"] * lt**2 / ei)
     return np.asarray(z, dtype=float)
+
+
+def _spec(contacts):
+    return [
+        (c["obstacle"], c["at_tip"], c["fr"]) if "fr" in c else (c["obstacle"], c["at_tip"])
+        for c in contacts
+    ]
 
 
 def _residual(z, rod: _Rod, lam, spec, method):
@@ -360,11 +565,22 @@ def _residual(z, rod: _Rod, lam, spec, method):
     for c in contacts:
         th, _, x, y = _state_at(at, c["s"])
         k = c["obstacle"]
-        u = (math.cos(c["psi"]), math.sin(c["psi"]))
-        res.append((x - rod.centres[k, 0] - rod.radii[k] * u[0]) / lt)
-        res.append((y - rod.centres[k, 1] - rod.radii[k] * u[1]) / lt)
+        if rod.kinds[k] == "circle":
+            u = (math.cos(c["psi"]), math.sin(c["psi"]))
+            res.append((x - rod.centres[k, 0] - rod.radii[k] * u[0]) / lt)
+            res.append((y - rod.centres[k, 1] - rod.radii[k] * u[1]) / lt)
+        else:
+            q, u, _ = _surface(rod, k, c["psi"])
+            res.append((x - q[0]) / lt)
+            res.append((y - q[1]) / lt)
         if not c["at_tip"]:
             res.append(math.cos(th) * u[0] + math.sin(th) * u[1])
+        if "fr" in c:
+            fr = c["fr"]
+            if fr["mode"] == "stick":  # no slip since the anchor
+                res.append(_slip(rod, c) / lt)
+            else:  # on the cone's edge, against the slip
+                res.append((c["ft"] + fr["dir"] * fr["mu"] * c["f"]) * lt**2 / ei)
     return np.asarray(res)
 
 
@@ -425,7 +641,7 @@ def _root(rod: _Rod, lam, mf0, contacts, method):
 
     Newton's method first (:func:`_newton`); where it does not reach the tolerance, SciPy's
     MINPACK hybrd from the same start and then Levenberg-Marquardt from the best point."""
-    spec = [(c["obstacle"], c["at_tip"]) for c in contacts]
+    spec = _spec(contacts)
     z0 = _pack(rod, mf0, contacts)
 
     def fun(z):

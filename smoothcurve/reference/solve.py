@@ -17,12 +17,17 @@ from .rod import (
     Contact,
     RodSolution,
     _forces,
+    _gap_of,
     _integrate,
     _make_rod,
     _OutOfShots,
+    _outward_normal,
+    _param_of,
     _Rod,
     _root,
+    _slip,
     _state_at,
+    _surface,
 )
 
 # ---- dense evaluation and the gap -----------------------------------------------------------
@@ -77,14 +82,12 @@ def _gap_minima(rod: _Rod, dense: _Dense, n: int):
     _, _, x, y = dense(s)
     found = []
     for k in range(rod.radii.size):
-        cx, cy = rod.centres[k]
-        r = rod.radii[k]
 
-        def gap(v, cx=cx, cy=cy, r=r):
+        def gap(v, k=k):
             _, _, px, py = dense(v)
-            return np.hypot(px - cx, py - cy) - r
+            return _gap_of(rod, k, px, py)
 
-        g = np.hypot(x - cx, y - cy) - r
+        g = _gap_of(rod, k, x, y)
         gp = np.concatenate([[np.inf], g, [np.inf]])
         loc = np.nonzero((gp[1:-1] <= gp[:-2]) & (gp[1:-1] <= gp[2:]))[0]
         minima = []
@@ -127,7 +130,7 @@ def _penetrations(rod: _Rod, dense: _Dense, contacts, n: int):
             if same:
                 continue  # a numerical artefact next to an existing contact
             _, _, px, py = dense(sm)
-            psi = math.atan2(py[0] - rod.centres[k, 1], px[0] - rod.centres[k, 0])
+            psi = _param_of(rod, k, (px[0], py[0]))
             s_new = lt if at_end else sm
             new.append(
                 {"obstacle": k, "at_tip": at_end, "s": s_new, "psi": psi, "f": 0.0, "gap": gm}
@@ -195,10 +198,13 @@ def _inflate(rod: _Rod, lam, mf0, contacts, depths, method, n_check, depth):
     lt = rod.length
 
     def grown(tau):
-        radii = rod.radii.copy()
+        radii, centres = rod.radii.copy(), rod.centres.copy()
         for k, d in depths.items():
-            radii[k] = max(radii[k] - (1 - tau) * (d + _PEN_TOL * lt), 0.05 * radii[k])
-        return replace(rod, radii=radii, shots=rod.shots)
+            if rod.kinds[k] == "circle":
+                radii[k] = max(radii[k] - (1 - tau) * (d + _PEN_TOL * lt), 0.05 * radii[k])
+            else:  # a half-plane's boundary moves back into the obstacle
+                centres[k] = centres[k] - (1 - tau) * (d + _PEN_TOL * lt) * rod.normals[k]
+        return replace(rod, radii=radii, centres=centres, shots=rod.shots)
 
     tau, dtau, state = 0.0, 0.25, (mf0, contacts)
     out = (False, mf0, contacts, math.nan, "")
@@ -268,13 +274,12 @@ def _solve(rod: _Rod, guess, method, n_check):
         for c in guess.contacts:
             if not 0 <= c.obstacle < rod.radii.size:
                 continue
-            rel = np.asarray(c.point) - rod.centres[c.obstacle]
             start.append(
                 {
                     "obstacle": int(c.obstacle),
                     "at_tip": bool(c.at_tip),
                     "s": float(min(c.s, lt)),
-                    "psi": math.atan2(rel[1], rel[0]),
+                    "psi": _param_of(rod, c.obstacle, c.point),
                     "f": float(c.force),
                 }
             )
@@ -291,67 +296,11 @@ def _solve(rod: _Rod, guess, method, n_check):
     return alt if alt[0] else out
 
 
-def exact_rod(
-    lengths,
-    EI,
-    couples,
-    obstacles=(),
-    loads=(),
-    n_samples: int = 2001,
-    guess: RodSolution | None = None,
-    method: str = "taylor",
-) -> RodSolution:
-    """Equilibrium of the exact inextensible Kirchhoff rod with frictionless contact (§11).
-
-    The rod is clamped at the origin heading +x. See the docstring of
-    :mod:`smoothcurve.reference` for the model and the method.
-
-    Args:
-        lengths: module lengths L_j [m], base to tip: a number (one module) or a sequence.
-        EI: bending stiffness EI_j [N m^2] of each module (a number applies to all modules).
-        couples: actuator couple M_a,j [N m] of each module, acting within that module
-            (between its base and its tip plate); positive bends counter-clockwise (+y).
-        obstacles: circles, a sequence of ``(centre (2,) [m], radius [m])``. None may contain
-            or touch the base.
-        loads: dead point loads, a sequence of ``(s [m] from the base, [Fx, Fy] [N])``.
-        n_samples: number of uniform samples of the returned shape (>= 2).
-        guess: a previous :class:`RodSolution` to start from (its base moment and contacts),
-            e.g. for a nearby problem; without it the solve starts from the contact-free rod.
-        method: ``"taylor"`` (default) or ``"dop853"``: the integrator of the pieces of
-            constant internal force (see :mod:`smoothcurve.reference`).
-
-    Returns:
-        A :class:`RodSolution`. Check ``converged``: False means the shooting or the active
-        set failed, or that the result pulls or penetrates.
-
-    Raises:
-        ValueError: for non-positive or non-finite lengths or EI, non-finite couples, loads
-            off the rod, malformed obstacles or loads, an obstacle that contains the base,
-            n_samples < 2 or an unknown method.
-    """
-    rod = _make_rod(lengths, EI, couples, obstacles, loads)
-    if method not in ("taylor", "dop853"):
-        raise ValueError(f"method must be 'taylor' or 'dop853', got {method!r}")
-    if isinstance(n_samples, bool) or int(n_samples) != n_samples or n_samples < 2:
-        raise ValueError(f"n_samples must be an integer >= 2, got {n_samples!r}")
-    n_samples = int(n_samples)
-    n_check = max(n_samples, 2001)
+def _solution(rod: _Rod, out, method, n_samples: int, n_check: int, mu) -> RodSolution:
+    """The :class:`RodSolution` of a solved (or failed) rod: dense samples, contacts, checks
+    and what it was solved for."""
+    ok, mf0, contacts, res, msg = out
     lt = rod.length
-
-    if guess is not None and not isinstance(guess, RodSolution):
-        raise ValueError(f"guess must be a RodSolution or None, got {type(guess).__name__}")
-    try:
-        ok, mf0, contacts, res, msg = _solve(rod, guess, method, n_check)
-    except _OutOfShots:
-        ok, mf0, contacts, res = False, 0.0, [], math.nan
-        msg = f"gave up after {_MAX_SHOTS} shots (the contact-free shape is returned)"
-        if rod.load_F.size:
-            rod.shots[0] = 0
-            try:
-                _, mf0, _ = _free_solution(rod, method)
-            except _OutOfShots:  # pragma: no cover
-                mf0 = 0.0
-
     forces = _forces(rod, 1.0, contacts)
     at, _, pieces = _integrate(rod, 1.0, mf0, forces, method, dense=True)
     dense = _Dense(pieces, lt)
@@ -360,21 +309,7 @@ def exact_rod(
     th_l, _, x_l, y_l = at[lt]
     out_contacts = []
     for c in sorted(contacts, key=lambda c: c["s"]):
-        k = c["obstacle"]
-        thc, _, xc, yc = _state_at(at, c["s"])
-        p = np.array([xc, yc])
-        rel = p - rod.centres[k]
-        out_contacts.append(
-            Contact(
-                float(c["s"]),
-                float(c["f"]),
-                int(k),
-                p,
-                float(thc),
-                rel / np.hypot(*rel),
-                bool(c["at_tip"]),
-            )
-        )
+        out_contacts.append(_contact(rod, at, c))
     min_gap = _min_gap(rod, dense, n_check)
     pulls = any(c.force < -_F_TOL * rod.ei_ref / lt**2 for c in out_contacts)
     if ok and pulls:
@@ -393,4 +328,193 @@ def exact_rod(
         residual=float(res),
         converged=bool(ok),
         message=msg,
+        lengths=np.diff(rod.bounds),
+        EI=rod.EI.copy(),
+        couples=rod.couples.copy(),
+        loads=tuple((float(a), F.copy()) for a, F in zip(rod.load_s, rod.load_F, strict=True)),
+        friction=np.asarray(mu, dtype=float).copy(),
     )
+
+
+def _contact(rod: _Rod, at, c) -> Contact:
+    """A solved contact (a dict of the shooting's unknowns) as a :class:`Contact`."""
+    k = c["obstacle"]
+    thc, _, xc, yc = _state_at(at, c["s"])
+    p = np.array([xc, yc])
+    if rod.kinds[k] == "circle":
+        rel = p - rod.centres[k]
+        normal = rel / np.hypot(*rel)
+    else:
+        normal = _outward_normal(rod, k, p)
+    _, _, ccw = _surface(rod, k, c["psi"])
+    ccw = np.asarray(ccw)
+    fr = c.get("fr")
+    if fr is not None:
+        o = fr["orient"]
+    else:
+        o = 1.0 if math.cos(thc) * ccw[0] + math.sin(thc) * ccw[1] >= 0 else -1.0
+    lt = rod.length
+
+    def coordinate(psi):
+        if rod.kinds[k] == "circle":
+            return float(o * rod.radii[k] * math.remainder(psi, 2 * math.pi))
+        return float(o * psi)
+
+    sigma = 1.0 if c["at_tip"] else float(c["s"]) / lt
+    extra = {}
+    if fr is not None:
+        psi0, sigma0, length0 = fr["start"]
+        start = dict(c, fr=dict(fr, anchor=(psi0, sigma0), length=length0))
+        extra = {
+            "friction_force": float(c["ft"]),
+            "state": "stick" if fr["mode"] == "stick" else "slip",
+            "slip": float(_slip(rod, start)),
+            "anchor": (coordinate(psi0), float(sigma0)),
+        }
+    return Contact(
+        float(c["s"]),
+        float(c["f"]),
+        int(k),
+        p,
+        float(thc),
+        normal,
+        bool(c["at_tip"]),
+        tangent=o * ccw,
+        surface=coordinate(c["psi"]),
+        arc_fraction=sigma,
+        **extra,
+    )
+
+
+def friction_array(friction, n_obstacles: int) -> np.ndarray:
+    """The friction coefficient mu [-] of each obstacle, shape (n_obstacles,), from a number or
+    one per obstacle; mu must be finite and >= 0."""
+    try:
+        mu = np.asarray(friction, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(
+            f"friction must be a number or one per obstacle, got {friction!r}"
+        ) from err
+    if mu.ndim > 1:
+        raise ValueError(f"friction must be a number or a 1-D sequence, got shape {mu.shape}")
+    if mu.ndim == 1 and mu.size != n_obstacles:
+        raise ValueError(
+            f"friction needs one coefficient per obstacle ({n_obstacles}), got {mu.size}"
+        )
+    if not np.all(np.isfinite(mu)):
+        raise ValueError(f"friction must be finite, got {friction!r}")
+    if np.any(mu < 0):
+        raise ValueError(f"friction coefficients must be >= 0, got {friction!r}")
+    return np.broadcast_to(mu, (n_obstacles,)).astype(float)
+
+
+def check_samples(n_samples) -> int:
+    if isinstance(n_samples, bool) or int(n_samples) != n_samples or n_samples < 2:
+        raise ValueError(f"n_samples must be an integer >= 2, got {n_samples!r}")
+    return int(n_samples)
+
+
+def check_steps(steps) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    return int(steps)
+
+
+def check_method(method) -> None:
+    if method not in ("taylor", "dop853"):
+        raise ValueError(f"method must be 'taylor' or 'dop853', got {method!r}")
+
+
+def solve_or_give_up(solve, rod: _Rod, method: str):
+    """Run ``solve()`` (returning (ok, mf0, contacts, res, msg)); when it runs out of shots,
+    the contact-free shape instead."""
+    try:
+        return solve()
+    except _OutOfShots:
+        ok, mf0, contacts, res = False, 0.0, [], math.nan
+        msg = f"gave up after {_MAX_SHOTS} shots (the contact-free shape is returned)"
+        if rod.load_F.size:
+            rod.shots[0] = 0
+            try:
+                _, mf0, _ = _free_solution(rod, method)
+            except _OutOfShots:  # pragma: no cover
+                mf0 = 0.0
+        return ok, mf0, contacts, res, msg
+
+
+def exact_rod(
+    lengths,
+    EI,
+    couples,
+    obstacles=(),
+    loads=(),
+    n_samples: int = 2001,
+    guess: RodSolution | None = None,
+    method: str = "taylor",
+    friction=0.0,
+    previous: RodSolution | None = None,
+    steps: int = 20,
+) -> RodSolution:
+    """Equilibrium of the exact inextensible Kirchhoff rod with contact (model.md §11), without
+    or with Coulomb friction.
+
+    The rod is clamped at the origin heading +x. See the docstring of
+    :mod:`smoothcurve.reference` for the model, the contact law and the method.
+
+    Args:
+        lengths: module lengths L_j [m], base to tip: a number (one module) or a sequence.
+        EI: bending stiffness EI_j [N m^2] of each module (a number applies to all modules).
+        couples: actuator couple M_a,j [N m] of each module, acting within that module
+            (between its base and its tip plate); positive bends counter-clockwise (+y).
+        obstacles: a sequence of circles, ``(centre (2,) [m], radius [m])``, a dict
+            ``{"type": "circle", "center": [x, y], "radius": r}`` or an object with ``center``
+            and ``radius``; and half-planes (walls), ``{"type": "halfplane", "point": [x, y],
+            "normal": [nx, ny]}`` or an object with ``point`` [m] and ``normal`` (towards the
+            free side, normalised here). None may contain or touch the base.
+        loads: dead point loads, a sequence of ``(s [m] from the base, [Fx, Fy] [N])``.
+        n_samples: number of uniform samples of the returned shape (>= 2).
+        guess: a previous :class:`RodSolution` to start from (its base moment and contacts),
+            e.g. for a nearby problem; without it the solve starts from the contact-free rod.
+            Unused with friction (the load path's equilibria are the starts there).
+        method: ``"taylor"`` (default) or ``"dop853"``: the integrator of the pieces of
+            constant internal force (see :mod:`smoothcurve.reference`).
+        friction: the Coulomb coefficient mu >= 0 [-], one number for all obstacles or one
+            per obstacle. With mu = 0 everywhere the solve is the frictionless one.
+        previous: with friction, the :class:`RodSolution` of the previous load step (solved
+            for the same obstacles): this call is one load step from it, along the linear
+            interpolation of lengths, couples and loads. Without it, the load path is the
+            ramp from rest (couples and loads scaled by lambda from 0 to 1, lengths fixed) in
+            ``steps`` equal steps. Without friction it only serves as ``guess``.
+        steps: the number of equal steps of the ramp from rest (>= 1), with friction and no
+            ``previous``.
+
+    Returns:
+        A :class:`RodSolution`. Check ``converged``: False means the shooting, the active set
+        or the stick/slip pattern failed, or that the result pulls or penetrates.
+
+    Raises:
+        ValueError: for non-positive or non-finite lengths or EI, non-finite couples, loads
+            off the rod, malformed obstacles or loads, an obstacle that contains the base,
+            n_samples < 2, an unknown method, a negative, non-finite or miscounted friction,
+            steps < 1 or a ``previous`` that does not fit the rod.
+    """
+    rod = _make_rod(lengths, EI, couples, obstacles, loads)
+    check_method(method)
+    n_samples = check_samples(n_samples)
+    steps = check_steps(steps)
+    mu = friction_array(friction, rod.radii.size)
+    n_check = max(n_samples, 2001)
+
+    if guess is not None and not isinstance(guess, RodSolution):
+        raise ValueError(f"guess must be a RodSolution or None, got {type(guess).__name__}")
+    if previous is not None and not isinstance(previous, RodSolution):
+        raise ValueError(f"previous must be a RodSolution or None, got {type(previous).__name__}")
+    if np.any(mu > 0):
+        from .friction import friction_solve
+
+        out = friction_solve(rod, mu, previous, steps, method, n_check)
+    else:
+        if guess is None and previous is not None:
+            guess = previous
+        out = solve_or_give_up(lambda: _solve(rod, guess, method, n_check), rod, method)
+    return _solution(rod, out, method, n_samples, n_check, mu)
