@@ -361,6 +361,8 @@ def _cmd_statics(args) -> int:
     f = np.asarray(args.forces, dtype=float).reshape(force_shape(seg))
     n_check = max(problem.n_check, 40)
     model = model_for(args.model or settings["model"], seg.follower_force)
+    if args.from_state or problem.obstacles.frictional:
+        return _frictional_statics(args, problem, f, model, area)
     if model == "global":
         sol, ref = solve_statics(seg, f, problem.obstacles, n_check=n_check), None
     else:
@@ -413,6 +415,64 @@ def _cmd_statics(args) -> int:
 
         _figure(draw, args.plot)
     return EXIT_SOLVED if sol.status == StaticsStatus.SOLVED else EXIT_NOT_SOLVED
+
+
+def _frictional_statics(args, problem, f, model: str, area) -> int:
+    """``smoothcurve statics`` with friction: the load path from rest, or from ``--from``."""
+    from .contact.friction import FrictionalEquilibrium
+    from .io.files import read_text
+    from .model.body import n_modules
+    from .statics.describe import frictional_json, shape_lines
+    from .statics.solve import solve_statics
+
+    seg = problem.segment
+    if model == "global" or seg.follower_force:
+        raise UsageError(
+            "friction is modelled in the contact-adapted model without the follower force; "
+            "drop --model global (or [solver] model) and follower_force"
+        )
+    previous = None
+    if args.from_state:
+        try:
+            data = json.loads(read_text(args.from_state))
+            previous = FrictionalEquilibrium.from_json(data, seg, problem.obstacles)
+        except (OSError, ValueError) as err:
+            raise UsageError(f"--from {args.from_state}: {one_line(err)}") from None
+    eq = solve_statics(seg, f, problem.obstacles, previous=previous)
+    _checkpoint()
+    M, tip = n_modules(seg), eq.tip_pose
+    start = f"from {args.from_state}" if previous is not None else "from rest"
+    lines = [
+        f"status: {eq.status.name.lower()} ({eq.message})" + (f": {eq.reason}" * bool(eq.reason)),
+        *shape_lines(seg, None, f, eq.pieces),
+        f"tip pose: [{tip[0]:.6f} m, {tip[1]:.6f} m, {tip[2]:.6f} rad]",
+        f"load path: {start}, {eq.steps} steps; model: contact-adapted with friction",
+    ]
+    for c in eq.contacts:
+        where = f"s = {c.module + c.sigma:.4f}" if M > 1 else f"sigma = {c.sigma:.4f}"
+        lines.append(
+            f"contact: {where}, force = {c.force:.4f} N, friction force = {c.friction_force:.4f}"
+            f" N ({c.state}, {100 * c.friction_used:.0f}% of the cone), obstacle {c.obstacle}"
+        )
+    out = frictional_json(seg, eq)
+    out["obstacles"] = problem.obstacles.to_json()
+    if area is not None:
+        more, out["pressures"] = _pressures(f, area, args.units, M)
+        lines += more
+    print("\n".join(lines))
+    if args.json:
+        _write_json(args.json, out)
+    if args.plot:
+
+        def draw(plt, size):
+            from .plotting import plot_frictional
+
+            fig, ax = plt.subplots(figsize=size)
+            plot_frictional(seg, eq, problem.obstacles, ax)
+            return fig
+
+        _figure(draw, args.plot)
+    return EXIT_SOLVED if eq.status.successful else EXIT_NOT_SOLVED
 
 
 def _cmd_batch(args) -> int:
@@ -697,6 +757,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="module calibration (JSON): one file for all modules or one per module",
     )
     _model_option(s)
+    s.add_argument(
+        "--from",
+        dest="from_state",
+        metavar="STATE.json",
+        help="load on from this earlier equilibrium (a --json of statics with friction): its "
+        "contacts' stick states and material points; default: from rest",
+    )
     s.add_argument("--json", metavar="OUT.json", help="write the result as JSON")
     s.add_argument("--plot", metavar="OUT.png", help="draw the equilibrium")
     s.set_defaults(func=_cmd_statics)

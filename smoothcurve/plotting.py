@@ -201,6 +201,34 @@ def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201
     return ax
 
 
+_STATE_COLOURS = {"stick": "tab:green", "slip": "tab:red"}
+
+
+def plot_frictional(segment, eq, obstacles, ax=None, title=None, n_points=201):
+    """A frictional equilibrium (:class:`smoothcurve.contact.friction.FrictionalEquilibrium`):
+    its pieces' backbone, the obstacles, and at each contact the total force F = f_n n + f_t t
+    as an arrow coloured by the contact's state (green stick, red slip)."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 5))
+    _draw_backbone(ax, segment, None, n_points, lw=2, pieces=eq.pieces)
+    _draw_obstacles(ax, obstacles)
+    L0 = float(body.length_scale(segment))
+    scale = max([abs(c.force) + abs(c.friction_force) for c in eq.active] + [1e-300])
+    for c in eq.active:
+        phi = c.heading
+        F = c.force * np.array([np.sin(phi), -np.cos(phi)])
+        F = F + c.friction_force * np.array([np.cos(phi), np.sin(phi)])
+        vec = F / scale * 0.3 * L0
+        colour = _STATE_COLOURS[c.state]
+        ax.plot(*c.point, "o", color=colour, ms=5, label=c.state)
+        ax.annotate(
+            "", xy=c.point, xytext=c.point - vec,
+            arrowprops=dict(arrowstyle="->", color=colour, lw=1.5),
+        )  # fmt: skip
+    _setup(ax, title or f"statics with friction: {eq.status.name.lower()}")
+    return ax
+
+
 def _module_sigma(seg, s):
     j = min(int(s), body.n_modules(seg) - 1)
     return j, s - j

@@ -160,6 +160,26 @@ def _report(b, lay, x, obstacles, idx, fmax, fcmax, anchor):
     )  # fmt: skip
 
 
+@quick
+def _tip_jacobian(b, lay, x, obstacles, idx, fmax, fcmax, codes, mu, anchor):
+    """d tip / d (forces / fmax) at x by the implicit function theorem on :func:`_equalities`."""
+    M, K, _, _ = _adapted._sizes(b, lay)
+    nu = 2 * M
+
+    def h(u, y):
+        z = jnp.concatenate([u, y])
+        return _equalities(z, b, lay, obstacles, idx, fmax, fcmax, codes, mu, anchor)
+
+    def tip(u, y):
+        z = jnp.concatenate([u, y])
+        _, arm, Q, _, _, _ = _adapted._shape(b, lay, z[: z.shape[0] - K], fmax, fcmax)
+        return chain._tip_pose(arm, Q)
+
+    u, y = x[:nu], x[nu:]
+    dy = -jnp.linalg.solve(jax.jacfwd(h, 1)(u, y), jax.jacfwd(h, 0)(u, y))
+    return jax.jacfwd(tip, 0)(u, y) + jax.jacfwd(tip, 1)(u, y) @ dy
+
+
 # --- the state of one equilibrium -------------------------------------------------------------
 
 
@@ -248,27 +268,54 @@ class FrictionalEquilibrium:
         """The contacts that touch (stick or slip)."""
         return [c for c in self.contacts if c.state != SEPARATED]
 
-    def to_json(self, b) -> dict:
-        """The result's keys (docs/json.md): status, shape (pieces), contacts with their
-        friction forces and states, tip pose."""
-        from ..statics.describe import body_json, shape_json
+    @classmethod
+    def from_json(cls, data: dict, b, obstacles: Obstacles) -> FrictionalEquilibrium:
+        """The equilibrium of a result's JSON (``statics.describe.frictional_json``, its
+        ``friction_state``), to load on from: the CLI's ``statics --from``. The body and the
+        obstacles are the problem's."""
+        obstacles = _as_obstacles(obstacles)
+        try:
+            state = data["friction_state"]
+            K = len(state["layout"])
+            st = _Step(
+                modules=tuple(int(m) for m in state["layout"]),
+                x=np.asarray(state["x"], dtype=np.float64),
+                codes=np.asarray(state["codes"], dtype=np.int32).reshape(K),
+                idx=np.asarray(state["obstacles"], dtype=np.int32).reshape(K),
+                mu=np.asarray(state["friction"], dtype=np.float64).reshape(K),
+                anchor=(
+                    np.asarray(state["anchor"]["points"], dtype=np.float64).reshape(K, 2),
+                    np.asarray(state["anchor"]["headings"], dtype=np.float64).reshape(K),
+                    np.asarray(state["anchor"]["sigma"], dtype=np.float64).reshape(K),
+                    np.asarray(state["anchor"]["lengths"], dtype=np.float64).reshape(K),
+                ),
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(
+                "not the JSON of a frictional equilibrium (no valid friction_state: "
+                f"{type(err).__name__}: {err})"
+            ) from None
+        ctx = _Context(b, obstacles)
+        M, n = ctx.M, _adapted.piece_modes(b)
+        if st.x.shape != (2 * M + (M + K) * n + 4 * K,) or not np.all(np.isfinite(st.x)):
+            raise ValueError(
+                "the friction_state does not fit this problem's body (its layout and unknowns "
+                f"have {st.x.size} values, the body needs {2 * M + (M + K) * n + 4 * K})"
+            )
+        if K and (st.idx.max() >= obstacles.count or st.idx.min() < 0):
+            raise ValueError("the friction_state names an obstacle this problem does not have")
+        st = dataclasses.replace(st, mu=np.asarray(obstacles.friction)[st.idx].astype(float))
+        return _result(ctx, st, [], 0)
 
-        M = body.n_modules(b)
-        triples = [(c.module + c.sigma if M > 1 else c.sigma, c.force, c.obstacle)
-                   for c in self.active]  # fmt: skip
-        out = {
-            "status": self.status.name.lower(),
-            "message": self.message,
-            "reason": self.reason,
-            **body_json(b),
-            **shape_json(b, None, self.forces if M > 1 else self.forces[0], triples, self.pieces),
-            "tip_pose": [float(v) for v in self.tip_pose],
-            "residuals": {"adapted": self.residual},
-            "near_active_set_change": bool(self.near_active_set_change),
-            "load_steps": self.steps,
-        }
-        out["contacts"] = [c.to_json(M) for c in self.contacts]
-        return out
+    def tip_jacobian(self, b, obstacles) -> np.ndarray:
+        """d tip_pose / d forces, (3, 2 M) [m/N, m/N, rad/N]: implicit, through the equalities of
+        this stick/slip pattern with its anchors and contacts held (valid until the pattern
+        changes: ``near_active_set_change``)."""
+        ctx = _Context(b, _as_obstacles(obstacles))
+        st = self._step
+        args = (b, ctx.lay(st.modules), st.x, ctx.obstacles, st.idx, ctx.fmax, ctx.fcmax,
+                st.codes, st.mu, st.anchor)  # fmt: skip
+        return np.asarray(_adapted._run(_tip_jacobian, *args))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -283,6 +330,34 @@ class _Step:
     mu: np.ndarray
     anchor: tuple  # (points (K, 2) [m], headings (K,) [rad], sigma (K,), lengths (K,) [m])
     report: dict = None
+
+
+def state_json(eq: FrictionalEquilibrium) -> dict:
+    """What loading on from ``eq`` needs, as JSON (:meth:`FrictionalEquilibrium.from_json`)."""
+    return _state_json(eq._step)
+
+
+def _state_json(st: _Step) -> dict:
+    """What loading on needs, as JSON: the break layout, the unknowns x (scaled), the codes,
+    the contacts' obstacles and friction coefficients, and their anchors."""
+    points, headings, sigma, lengths = st.anchor
+    return {
+        "layout": [int(m) for m in st.modules],
+        "x": [float(v) for v in st.x],
+        "codes": [int(v) for v in st.codes],
+        "obstacles": [int(v) for v in st.idx],
+        "friction": [float(v) for v in st.mu],
+        "anchor": {
+            "points": np.asarray(points, dtype=float).tolist(),
+            "headings": [float(v) for v in headings],
+            "sigma": [float(v) for v in sigma],
+            "lengths": [float(v) for v in lengths],
+        },
+    }
+
+
+def _as_obstacles(obstacles) -> Obstacles:
+    return obstacles if isinstance(obstacles, Obstacles) else Obstacles.from_list(obstacles)
 
 
 def _empty_anchor():
@@ -536,11 +611,7 @@ def _result(ctx: _Context, st: _Step, released: list, steps: int, reason: str = 
     elif K and (np.any(f_n < -ftol) or np.any(np.abs(f_t) > st.mu * f_n * (1 + CONE_TOL) + ftol)):
         status = RESULTS.CONTACT_INVALID
         reason = "a contact pulls or its friction force leaves the cone"
-    margin = NEAR * float(ctx.fcmax)
-    near = bool(
-        K and (np.any(np.abs(f_n) < margin)
-               or np.any((st.mu > 0) & (np.abs(np.abs(f_t) - st.mu * f_n) < NEAR * st.mu * f_n)))
-    ) or _near_touch(rep, st, L0)  # fmt: skip
+    near = _near_change(ctx, st, rep)
     return FrictionalEquilibrium(
         forces=rep["forces"].reshape(ctx.M, 2),
         pieces=pieces,
@@ -556,12 +627,24 @@ def _result(ctx: _Context, st: _Step, released: list, steps: int, reason: str = 
     )
 
 
-def _near_touch(rep: dict, st: _Step, L0: float) -> bool:
-    """An obstacle not touched comes within NEAR L0 of the backbone."""
+def _near_change(ctx: _Context, st: _Step, rep: dict) -> bool:
+    """Whether the stick/slip pattern or the contact set is within NEAR of a change: a normal
+    force near 0, a sticking contact near its cone's edge, a slipping one that almost stops,
+    or an obstacle not touched within NEAR L0 of the backbone."""
     touched = set(int(k) for k in st.idx)
     dense = rep["dense"]
-    return any(
-        float(np.min(dense[:, :, k])) < NEAR * L0 for k in range(dense.shape[2]) if k not in touched
+    if any(float(np.min(dense[:, :, k])) < NEAR * ctx.L0
+           for k in range(dense.shape[2]) if k not in touched):  # fmt: skip
+        return True
+    if not len(st.modules):
+        return False
+    f_n, f_t, slip = rep["normal"], rep["tangential"], rep["slip"]
+    stick = st.codes == _STICK
+    moving = (st.codes == _FORWARD) | (st.codes == _BACKWARD)
+    return bool(
+        np.any(np.abs(f_n) < NEAR * float(ctx.fcmax))
+        or np.any(stick & (st.mu * f_n - np.abs(f_t) < NEAR * st.mu * f_n))
+        or np.any(moving & (np.abs(slip) < NEAR * ctx.L0))
     )
 
 
@@ -574,8 +657,7 @@ def solve_frictional(b, forces, obstacles, previous=None, steps: int | None = No
     1 from ``previous``); a step halves where it does not converge and breaks where a contact
     touches down. Returns a :class:`FrictionalEquilibrium`; a failed path is reported in its
     status and reason, not raised."""
-    obstacles = obstacles if isinstance(obstacles, Obstacles) else Obstacles.from_list(obstacles)
-    ctx = _Context(b, obstacles)
+    ctx = _Context(b, _as_obstacles(obstacles))
     F = np.asarray(forces, dtype=np.float64).reshape(ctx.M, 2)
     if previous is None:
         st, n = _rest(b), DEFAULT_STEPS if steps is None else steps

@@ -154,3 +154,31 @@ def shape_json(b, q, forces, contacts, pieces=None) -> dict:
     else:
         out["backbone"] = _adapted.points(b, pieces, BACKBONE_POINTS).tolist()
     return out
+
+
+def frictional_json(b, eq) -> dict:
+    """The JSON of a frictional equilibrium
+    (:class:`smoothcurve.contact.friction.FrictionalEquilibrium`): status, shape (its pieces),
+    contacts with ``force`` (the signed normal force [N], as without friction),
+    ``friction_force`` [N] (along the backbone's tangent, positive towards the tip), ``state``
+    and ``friction_used``, the tip pose, and ``friction_state`` (what ``statics --from``
+    loads on from)."""
+    from ..contact.friction import state_json
+
+    M = body.n_modules(b)
+    active = [(c.module + c.sigma if M > 1 else c.sigma, c.force, c.obstacle) for c in eq.active]
+    forces = eq.forces if M > 1 else eq.forces[0]
+    out = {
+        "status": eq.status.name.lower(),
+        "message": eq.message,
+        "reason": eq.reason,
+        **body_json(b),
+        **shape_json(b, None, forces, active, eq.pieces),
+        "tip_pose": [float(v) for v in eq.tip_pose],
+        "residuals": {"adapted": eq.residual},
+        "near_active_set_change": bool(eq.near_active_set_change),
+        "load_steps": eq.steps,
+    }
+    out["contacts"] = [c.to_json(M) for c in eq.contacts]
+    out["friction_state"] = state_json(eq)
+    return out

@@ -51,6 +51,7 @@ import numpy as np
 
 from .._core.jit import device_array, jit, quick
 from .._core.validate import check_q, is_concrete
+from ..contact.friction import solve_frictional
 from ..contact.shapes import (
     Obstacles,
     check_base_outside,
@@ -193,7 +194,7 @@ jax.tree_util.register_dataclass(
 def _traced_inputs(segment, forces, obstacles, loads, q0):
     """:func:`_check_inputs` for traced input: shapes only (values are not known)."""
     segment = body.check_body(segment)
-    shape = body.force_shape(segment)
+    shape = body.body.force_shape(segment)
     forces = jnp.asarray(forces, dtype=float)
     if body.is_arm(segment) and forces.shape == (2 * segment.M,):
         forces = forces.reshape(shape)
@@ -223,7 +224,7 @@ def _traced_inputs(segment, forces, obstacles, loads, q0):
 def check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False):
     segment = body.check_body(segment)
     forces = np.asarray(forces, dtype=float)
-    shape = body.force_shape(segment)
+    shape = body.body.force_shape(segment)
     flat_ndim = 2 if batched else 1
     if body.is_arm(segment) and forces.ndim == flat_ndim and forces.shape[-1] == 2 * segment.M:
         forces = forces.reshape(forces.shape[:-1] + shape)  # flat (N_a1, N_a2) per module
@@ -337,9 +338,24 @@ def to_solution(out, i=None) -> StaticsSolution:
 
 
 def solve_statics(
-    segment: Segment, forces, obstacles=(), loads=None, q0=None, n_check: int = 40
+    segment: Segment,
+    forces,
+    obstacles=(),
+    loads=None,
+    q0=None,
+    n_check: int = 40,
+    previous=None,
+    steps: int | None = None,
 ) -> StaticsSolution:
     """The static equilibrium of actuator forces ``(N_a1, N_a2)`` [N] among circular obstacles.
+
+    With friction (an obstacle's ``friction`` > 0) or a ``previous`` equilibrium, the answer
+    depends on the load path, and is that of :func:`smoothcurve.contact.friction.solve_frictional`
+    in the contact-adapted model: a :class:`~smoothcurve.contact.friction.FrictionalEquilibrium`
+    reached from ``previous`` (its contacts' stick states and material points) in ``steps``
+    steps (default 1), or from rest (no force) in ``steps`` steps (default 20); every contact
+    then carries its friction force and its state (docs/friction.md). Loads, ``q0`` and the
+    follower force are not taken on that path.
 
     Args:
         segment: the :class:`Segment`.
@@ -370,6 +386,10 @@ def solve_statics(
     traced = not is_concrete((segment, forces, loads, q0)) or (
         isinstance(obstacles, Obstacles) and not is_concrete(obstacles)
     )
+    if previous is not None or (not traced and _frictional(obstacles)):
+        return _frictional_statics(segment, forces, obstacles, loads, q0, previous, steps)
+    if steps is not None:
+        raise ValueError("steps is the load path's: it needs friction or a previous equilibrium")
     if traced:
         if not isinstance(n_check, int) or isinstance(n_check, bool) or n_check < 2:
             raise ValueError(f"n_check must be an integer >= 2, got {n_check!r}")
@@ -397,6 +417,32 @@ def solve_statics(
     leaves, treedef = jax.tree.flatten((segment, forces, obs, ls, lf, alpha0))
     out = _solve(treedef, n_check, leaves)
     return _solution(out, segment.follower_force)
+
+
+def _frictional(obstacles) -> bool:
+    obs = obstacles if isinstance(obstacles, Obstacles) else Obstacles.from_list(obstacles)
+    return obs.frictional
+
+
+def _frictional_statics(segment, forces, obstacles, loads, q0, previous, steps):
+    """:func:`solve_statics` along a load path with friction (its docstring)."""
+    if not is_concrete((segment, forces)):
+        raise TypeError(
+            "the frictional statics follows a load path in Python and cannot be traced (jit, "
+            "vmap, grad); FrictionalEquilibrium.tip_jacobian gives its derivatives"
+        )
+    if loads is not None or q0 is not None:
+        raise ValueError("loads and q0 are not taken by the frictional statics (a load path)")
+    if getattr(segment, "follower_force", False):
+        raise ValueError("follower_force=True is not modelled with friction")
+    obs = obstacles if isinstance(obstacles, Obstacles) else Obstacles.from_list(obstacles)
+    forces = np.asarray(forces, dtype=np.float64)
+    shape = body.force_shape(segment)
+    if forces.shape != shape or not np.all(np.isfinite(forces)):
+        raise ValueError(f"forces must be finite, of shape {shape} [N], got {forces.tolist()}")
+    if np.any(forces < 0.0):
+        raise ValueError(f"actuator forces must be >= 0 [N], got {forces.tolist()}")
+    return solve_frictional(segment, forces, obs, previous=previous, steps=steps)
 
 
 def _compliance(seg, forces, obs, ls, lf, out):
