@@ -194,7 +194,7 @@ jax.tree_util.register_dataclass(
 def _traced_inputs(segment, forces, obstacles, loads, q0):
     """:func:`_check_inputs` for traced input: shapes only (values are not known)."""
     segment = body.check_body(segment)
-    shape = body.body.force_shape(segment)
+    shape = body.force_shape(segment)
     forces = jnp.asarray(forces, dtype=float)
     if body.is_arm(segment) and forces.shape == (2 * segment.M,):
         forces = forces.reshape(shape)
@@ -224,7 +224,7 @@ def _traced_inputs(segment, forces, obstacles, loads, q0):
 def check_inputs(segment, forces, obstacles, loads, q0, n_check, batched=False):
     segment = body.check_body(segment)
     forces = np.asarray(forces, dtype=float)
-    shape = body.body.force_shape(segment)
+    shape = body.force_shape(segment)
     flat_ndim = 2 if batched else 1
     if body.is_arm(segment) and forces.ndim == flat_ndim and forces.shape[-1] == 2 * segment.M:
         forces = forces.reshape(forces.shape[:-1] + shape)  # flat (N_a1, N_a2) per module
