@@ -121,15 +121,36 @@ def _orient(rod: _Rod, k: int, psi: float, heading: float) -> float:
     return 1.0 if math.cos(heading) * ccw[0] + math.sin(heading) * ccw[1] >= 0 else -1.0
 
 
-def _pattern(rod: _Rod, mf0, contacts, method, allow_slip: bool = True):
-    """Solve for a fixed set of contacts with the stick/slip active set; a contact that pulls
+def _continued_root(rod_at, t: float, t_base: float, mf0, contacts, method):
+    """:func:`_root` at ``rod_at(t)`` from the start (mf0, contacts) of the sub-step at
+    ``t_base``; where it does not converge, the same equations (the same anchors and laws)
+    solved at 2, 4, ... points of the sub-step in turn, each from the last, as a continuation.
+    Returns (ok, mf0, contacts, residual)."""
+    ok, m, cs, res = _root(rod_at(t), 1.0, mf0, contacts, method)
+    if ok or t == t_base:
+        return ok, m, cs, res
+    for n in (2, 4, 8, 16):
+        m_, cs_ = mf0, contacts
+        for i in range(1, n + 1):
+            ok, m_, cs_, r_ = _root(rod_at(t_base + (t - t_base) * i / n), 1.0, m_, cs_, method)
+            if not ok:
+                break
+        if ok:
+            return True, m_, cs_, r_
+    return False, m, cs, res
+
+
+def _pattern(rod_at, t, t_base, mf0, contacts, method, allow_slip: bool = True):
+    """Solve at ``rod_at(t)``, from the start (mf0, contacts) of the sub-step at ``t_base``,
+    for a fixed set of contacts with the stick/slip active set; a contact that pulls
     separates. Returns (ok, mf0, contacts, residual, message)."""
+    rod = rod_at(t)
     lt, ei = rod.length, rod.ei_ref
     contacts = [dict(c) for c in contacts]
     seen = set()
     res = math.nan
     for _ in range(_PATTERN_ITER):
-        ok, m, cs, res = _root(rod, 1.0, mf0, contacts, method)
+        ok, m, cs, res = _continued_root(rod_at, t, t_base, mf0, contacts, method)
         if not ok:
             return False, mf0, contacts, res, f"shooting did not converge (residual {res:.2e})"
         changed = False
@@ -209,7 +230,7 @@ def _step(r0: _Rod, r1: _Rod, mf0, contacts, mu, method, n_check, allow_slip=Tru
     try:
         for _ in range(_MAX_TOUCHDOWNS):
             end = rod_at(1.0)
-            out = _pattern(end, mf0, contacts, method, allow_slip)
+            out = _pattern(rod_at, 1.0, base_t, mf0, contacts, method, allow_slip)
             if not out[0]:
                 return out
             gap, _ = _nearest(end, out[1], out[2], method, n_check)
@@ -217,9 +238,9 @@ def _step(r0: _Rod, r1: _Rod, mf0, contacts, mu, method, n_check, allow_slip=Tru
                 return out
             cache = {}
 
-            def g(t, mf0=mf0, contacts=contacts, cache=cache):
+            def g(t, mf0=mf0, contacts=contacts, cache=cache, base_t=base_t):
                 r = rod_at(t)
-                o = _pattern(r, mf0, contacts, method, allow_slip)
+                o = _pattern(rod_at, t, base_t, mf0, contacts, method, allow_slip)
                 if not o[0]:
                     raise _Failed(o)
                 cache[t] = (r, o, _nearest(r, o[1], o[2], method, n_check))
