@@ -14,10 +14,11 @@ written in plain NumPy/SciPy and sharing no code with the model:
   actuators are internal to their module), so it adds a constant bending moment M_a,j over
   module j's span only, and the moment at the tip is the last module's couple;
 * dead point loads [Fx, Fy] at given arc positions;
-* frictionless contact with circular obstacles, with complementarity: at a contact the gap is
-  0, the rod is tangent to the circle (or, at the free end, merely touches it), and the force
-  acts along the obstacle's outward normal with a magnitude >= 0; elsewhere there is no
-  force and the gap is >= 0.
+* contact with circles and half-planes (walls: gap n . (p - p0)), with complementarity: at a
+  contact the gap is 0, the rod is tangent to the obstacle (or, at the free end, merely
+  touches it), and the normal force f_n >= 0 acts along the obstacle's outward normal;
+  elsewhere there is no force and the gap is >= 0;
+* optionally Coulomb friction (below).
 
 With the bending moment m(s) = M_a(s) + m_F(s), where M_a(s) is the couple of the module
 that holds s, the state obeys
@@ -56,6 +57,28 @@ to their full radii, solving as they grow; as a last resort loads, couples and c
 ramped together from zero. Non-penetration is checked at the end on a dense sampling (at
 least 2001 points) with each local gap minimum refined by resampling to 1e-13 L:
 ``RodSolution.min_gap`` reports it, and ``converged`` requires it >= -1e-9 L.
+
+**Friction.** With a coefficient mu > 0 the force at a contact is F = f_n n_out + f_t t_obs,
+t_obs the obstacle's unit tangent with t_obs . t_rod > 0 (t_rod = t_obs at an interior
+contact), |f_t| <= mu f_n, f_t > 0 pushing the rod towards its tip. The law is incremental,
+over a load step from the previous equilibrium: the slip is delta = Delta u - L_bar Delta
+sigma [m] (u the contact point's distance along the obstacle's surface, positive along t_obs;
+sigma = s / L; L_bar the mean of the step's two total lengths; a tip contact has delta =
+Delta u). A sticking contact has delta = 0 (the unknown f_t joins the shooting with this
+condition), a slipping one f_t = -mu f_n sign(delta). Per step an active set finds the
+pattern: each contact starts in its previous state (a new one sticking); a sticking contact
+with |f_t| > mu f_n slips, against its trial f_t; a slipping one whose delta runs with f_t (or
+is 0) sticks; until consistent. A contact that pulls separates. A contact new in a step
+touches down inside it: the load at which the rod first reaches the obstacle is bracketed on
+the step's linear interpolation (lengths, stiffnesses, couples and loads) by Brent's method to
+1e-12 of the step, the touchdown point becomes its anchor, and the step goes on from that
+equilibrium. Where Newton does not converge over a step, the same equations (the same
+anchors) are solved at points inside the step in turn, as a continuation. With ``previous``
+one call is one load step; without it the load path is the ramp from rest (couples and loads
+scaled from 0 to 1) in ``steps`` steps. :func:`slip_onset` brackets the load factor at which
+a contact first reaches |f_t| = mu f_n. :mod:`smoothcurve.reference.collocation` solves a rod
+whose tip sticks on or slides along a wall by collocation (SciPy's solve_bvp), as an
+independent check. With mu = 0 nothing of this runs: the solve is the frictionless one.
 
 **Limits.** Contacts are points. A rod bent more tightly than an obstacle it lies on (its
 curvature above 1/r there) wraps onto it with a distributed contact, which this does not
