@@ -88,8 +88,8 @@ end with ``converged=False`` after a bounded number of shots.
 
 from .elastica import ELASTICA_TABLE as ELASTICA_TABLE
 from .elastica import elastica_tip as elastica_tip
+from .exact import exact_rod as exact_rod
 from .friction import SlipOnset as SlipOnset
 from .friction import slip_onset as slip_onset
 from .rod import Contact as Contact
 from .rod import RodSolution as RodSolution
-from .solve import exact_rod as exact_rod
