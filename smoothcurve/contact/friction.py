@@ -688,3 +688,151 @@ def solve_frictional(b, forces, obstacles, previous=None, steps: int | None = No
             return _result(ctx, st, released, taken, str(err))
         taken += m
     return _result(ctx, st, released, taken)
+
+
+# --- plans: the forces that reach a target, with friction -----------------------------------
+
+
+def _anchor_of(b, lay, xb, fmax, fcmax, obstacles, idx):
+    """The anchor a step from the equilibrium xb (base part) measures its slip from."""
+    _, _, _, _, _, pts, th, _, L, _ = _contact_frame(b, lay, xb, fmax, fcmax, obstacles, idx)
+    M, K = body.n_modules(b), lay[1].shape[0]
+    return pts, th, xb[2 * M : 2 * M + K], L
+
+
+@quick
+def _plan_kernel(b, lay, x0, free, obstacles, idx, target, weights, fmax, fcmax, codes, mu,
+                 anchor):  # fmt: skip
+    """The frictional equalities with the forces free and the planner's tip objective (a
+    Gauss–Newton SQP as in :mod:`~smoothcurve.contact.adapted`). Returns (x, max |h|, |e|^2)."""
+    M, K, _, _ = _adapted._sizes(b, lay)
+    h_fn = lambda x: _equalities(x, b, lay, obstacles, idx, fmax, fcmax, codes, mu, anchor)  # noqa: E731
+
+    def e_fn(x):
+        return _adapted._objective(x[: x.shape[0] - K], b, lay, target, weights, fmax, fcmax)
+
+    x = _adapted._gauss_newton(h_fn, e_fn, x0, free, 2 * M + 2 * K)
+    return x, jnp.max(jnp.abs(h_fn(x)), initial=0.0), jnp.sum(e_fn(x) ** 2)
+
+
+def _phases(z, nu: int, nf: int):
+    """The two equilibria of a two-leg schedule from z = [u_G, u_F, rest_G, rest_F]."""
+    rest = nf - nu
+    xg = jnp.concatenate([z[:nu], z[2 * nu : 2 * nu + rest]])
+    xf = jnp.concatenate([z[nu : 2 * nu], z[2 * nu + rest :]])
+    return xg, xf
+
+
+@quick
+def _two_leg_kernel(b, lay, z0, free, obstacles, idx, target, weights, fmax, fcmax, codes_g,
+                    codes_f, mu):  # fmt: skip
+    """A schedule of two legs, rest -> G -> F: the equilibrium at G in the pattern that the
+    ramp from rest ends in (``codes_g``, slipping or frictionless contacts), and the one at F
+    in ``codes_f``, whose sticking contacts are anchored where they rest at G. Both forces free,
+    the tip of F drawn to the target. Returns (z, max |h|, |e|^2)."""
+    M, K, _, _ = _adapted._sizes(b, lay)
+    nu, nf = 2 * M, z0.shape[0] // 2
+
+    def h_fn(z):
+        xg, xf = _phases(z, nu, nf)
+        anchor = _anchor_of(b, lay, xg[: nf - K], fmax, fcmax, obstacles, idx)
+        args = (b, lay, obstacles, idx, fmax, fcmax)
+        hg = _equalities(xg, *args, codes_g, mu, anchor)  # no STICK in codes_g: anchor unused
+        return jnp.concatenate([hg, _equalities(xf, *args, codes_f, mu, anchor)])
+
+    def e_fn(z):
+        xf = _phases(z, nu, nf)[1]
+        return _adapted._objective(xf[: nf - K], b, lay, target, weights, fmax, fcmax)
+
+    z = _adapted._gauss_newton(h_fn, e_fn, z0, free, 2 * nu)
+    return z, jnp.max(jnp.abs(h_fn(z)), initial=0.0), jnp.sum(e_fn(z) ** 2)
+
+
+def _rescaled(x, M: int, K: int, force_from, force_to, fc_from: float, fc_to: float):
+    """x of one scaling of the forces (actuators by force_from (M,), contacts by fc_from [N])
+    in another."""
+    x = np.array(x, dtype=np.float64)
+    x[: 2 * M] *= np.repeat(np.asarray(force_from, float) / np.asarray(force_to, float), 2)
+    x[2 * M + K : 2 * M + 2 * K] *= fc_from / fc_to
+    x[x.shape[0] - K :] *= fc_from / fc_to
+    return x
+
+
+@dataclasses.dataclass(frozen=True)
+class FrictionalPlan:
+    """A frictional plan of :func:`plan_schedule`: the schedule's waypoints from rest
+    (``schedule``, (legs, M, 2) forces [N]; the last is the plan's forces), the equilibrium the
+    model plans at the end (``planned``, a :class:`FrictionalEquilibrium` of the planned x),
+    the tip's objective |e|^2 (``cost``) and the max residual (``residual``)."""
+
+    schedule: np.ndarray
+    planned: FrictionalEquilibrium
+    cost: float
+    residual: float
+    in_bounds: bool
+
+
+def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int) -> FrictionalPlan | None:
+    """The forces that bring the tip to ``problem.target`` from the frictional equilibrium
+    ``ramp`` (a ramp from rest, whose contact layout and end pattern the plan keeps): with
+    ``legs`` = 1 the ramp's own pattern at new forces (slipping contacts stay slipping), with
+    ``legs`` = 2 a ramp to G in that pattern then a leg to F on which every contact with
+    friction sticks where it rested at G. The actuators' bounds are kept as in
+    :func:`smoothcurve.contact.adapted.resolve`. None where the ramp's pattern has a sticking
+    contact (legs = 2 needs a slipping start)."""
+    b, obstacles = problem.segment, problem.obstacles
+    ctx = _Context(b, obstacles)
+    st = ramp._step
+    M, K = ctx.M, len(st.modules)
+    fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
+    fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
+    x = _rescaled(st.x, M, K, ctx.fmax, fmax, float(ctx.fcmax), float(fcmax))
+    lay = ctx.lay(st.modules)
+    weights = np.asarray(problem.weights.Q, dtype=np.float64)
+    target = np.asarray(problem.target, dtype=np.float64)
+    common = (obstacles, st.idx, target, weights, fmax, fcmax)
+    if legs == 1:
+
+        def solve(start, free):
+            out = _adapted._run(_plan_kernel, b, lay, start, free, *common, st.codes, st.mu,
+                                st.anchor)  # fmt: skip
+            return np.asarray(out[0]), (float(out[1]), float(out[2]))
+
+        n_forces = 2 * M
+        z0 = x
+    else:
+        if np.any(st.codes == _STICK):
+            return None
+        codes_f = np.where(st.mu > 0.0, _STICK, _FREE).astype(np.int32)
+
+        def solve(start, free):
+            out = _adapted._run(_two_leg_kernel, b, lay, start, free, *common, st.codes,
+                                codes_f, st.mu)  # fmt: skip
+            return np.asarray(out[0]), (float(out[1]), float(out[2]))
+
+        n_forces = 4 * M
+        nu = 2 * M
+        z0 = np.concatenate([x[:nu], x[:nu], x[nu:], x[nu:]])
+    z, (res, cost), in_bounds = _adapted._bound_rounds(n_forces, z0, solve)
+    if legs == 1:
+        xs, codes, anchor, schedule = [z], [st.codes], [st.anchor], [z[: 2 * M]]
+    else:
+        nu, nf = 2 * M, z.shape[0] // 2
+        xg, xf = (np.asarray(v) for v in _phases(jnp.asarray(z), nu, nf))
+        pts, th, c, L = (
+            np.asarray(v)
+            for v in _adapted._run(_anchor_of_run, b, lay, xg, fmax, fcmax, obstacles, st.idx)
+        )
+        xs, codes, schedule = [xf], [codes_f], [xg[:nu], xf[:nu]]
+        anchor = [(pts, th, c, L)]
+    x_end = _rescaled(xs[0], M, K, fmax, ctx.fmax, float(fcmax), float(ctx.fcmax))
+    end = dataclasses.replace(st, x=x_end, codes=codes[0], anchor=anchor[0], report=None)
+    planned = _result(ctx, end, [], 0)
+    forces = np.stack([np.reshape(u * np.repeat(fmax, 2), (M, 2)) for u in schedule])
+    return FrictionalPlan(forces, planned, cost, res, bool(in_bounds))
+
+
+@quick
+def _anchor_of_run(b, lay, x, fmax, fcmax, obstacles, idx):
+    K = lay[1].shape[0]
+    return _anchor_of(b, lay, x[: x.shape[0] - K], fmax, fcmax, obstacles, idx)

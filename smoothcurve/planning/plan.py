@@ -49,6 +49,7 @@ from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..model import body
 from ..solver import SolverOptions
+from .friction import frictional_answer
 from .problem import PlanningProblem, PlanStatus, Weights  # noqa: F401 (re-exported)
 from .result import (  # noqa: F401 (re-exported)
     VERIFY_TRIES,
@@ -152,6 +153,8 @@ def plan(
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
+    if model == _adapted.MODEL and contact and problem.obstacles.frictional:
+        return frictional_answer(result, tolerances, verify)
     if model == _adapted.MODEL and contact:
         return _adapted_answer(result, tolerances, verify, exact)
     if model == _adapted.MODEL:

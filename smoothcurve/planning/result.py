@@ -25,6 +25,9 @@ class Contact:
     force: float
     obstacle: int
     module: int = 0
+    friction_force: float = 0.0  # f_t [N] along the backbone's tangent, + towards the tip
+    state: str = ""  # with friction: "stick" or "slip" (docs/friction.md)
+    friction_used: float = 0.0  # |f_t| / (mu f_n)
 
     @property
     def s(self) -> float:
@@ -87,6 +90,7 @@ class PlanResult:
     refine_s: float = 0.0
     adapted_starts: dict | None = None
     warm: bool | None = None  # a Replanner's answer: True warm from its last, False cold
+    friction: dict | None = None  # with friction: the schedule from rest (planning/friction.py)
 
     @property
     def message(self) -> str:
@@ -113,14 +117,27 @@ class PlanResult:
             lines.append(f"model: global ({self.model_note})")
         for k in self.contacts:
             where = f"module {k.module + 1}, " if body.is_arm(seg) else ""
+            rubs = (
+                f", friction force = {k.friction_force:.4f} N ({k.state}, "
+                f"{100 * k.friction_used:.0f}% of the cone)"
+                if self.friction
+                else ""
+            )
             lines.append(
-                f"contact: {where}sigma = {k.sigma:.4f}, force = {k.force:.4f} N, "
+                f"contact: {where}sigma = {k.sigma:.4f}, force = {k.force:.4f} N{rubs}, "
                 f"obstacle {k.obstacle}"
             )
+        if self.friction:
+            legs = " -> ".join(
+                "[" + ", ".join(f"{v:.4f}" for v in np.ravel(w)) + "] N"
+                for w in self.friction["schedule"]
+            )
+            lines.append(f"schedule from rest: {legs}")
         v = self.verification
         if v is not None:
             lines.append(
-                f"verified by forward statics: {'holds' if v.holds else 'does not hold'} "
+                f"verified by {'the schedule' if self.friction else 'forward statics'}: "
+                f"{'holds' if v.holds else 'does not hold'} "
                 f"(tip difference {v.position_difference:.1e} m"
                 + (", stable)" if v.holds else f"): {v.reason}")
             )
@@ -163,7 +180,7 @@ class PlanResult:
     def to_dict(self) -> dict:
         seg = self.problem.segment
         contacts = [(k.s, k.force, k.obstacle) for k in self.contacts]
-        return {
+        out = {
             "status": self.status.name.lower(),
             "message": self.message,
             **body_json(seg),
@@ -189,7 +206,13 @@ class PlanResult:
             "verification": {"holds": None, "reason": self.verification_note}
             if self.verification is None
             else self.verification.to_dict(),
+            **({"friction": self.friction} if self.friction else {}),
         }
+        if self.friction:
+            for c, k in zip(out["contacts"], self.contacts, strict=True):
+                c.update(friction_force=k.friction_force, state=k.state,
+                         friction_used=k.friction_used)  # fmt: skip
+        return out
 
 
 VERIFY_TRIES = 16  # solved starts checked per problem, cheapest first (a warm check is cheap)

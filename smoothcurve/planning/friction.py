@@ -1,0 +1,216 @@
+"""Plans with Coulomb friction (docs/friction.md): forces and a schedule from rest that bring the
+tip to the target, checked by following the schedule with the frictional statics.
+
+With friction an equilibrium depends on how it was loaded, so a plan is a schedule: waypoints
+of actuator forces from rest, followed in straight legs. The frictionless multi-start of
+:func:`smoothcurve.plan` (contact-adapted) proposes the contact branches; for the closest of its
+starts, in order:
+
+1. the ramp from rest to the start's forces, followed with the frictional statics
+   (:func:`smoothcurve.contact.friction.solve_frictional`), gives the contact layout and the
+   pattern the loading ends in (a contact that slides as the arm loads slips);
+2. one leg: the forces that reach the target in that pattern (its slipping contacts at the
+   cone's edge), planned with the pattern held (``contact.friction.plan_schedule``);
+3. two legs, where one does not reach: a ramp to G in that pattern, then a leg to F on which
+   every contact with friction sticks where it rested at G. G adds the contacts' material points
+   to the unknowns, which is what lets friction reach poses that no frictionless shape reaches.
+
+A candidate is SOLVED when it reaches the target in the model and, with ``verify``, the
+schedule followed from rest with the frictional statics (each leg in steps, the stick/slip
+pattern found afresh at every step) lands on the planned shape: a frictional equilibrium that
+no load path reaches is not a plan. ``starts["status"]`` holds each tried start's frictional
+verdict (NOT_RUN for the starts not needed), the frictionless ones stay as
+``starts["frictionless_status"]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from .._core.tolerances import Tolerances
+from ..contact import adapted as _adapted
+from ..contact.friction import DEFAULT_STEPS, plan_schedule, solve_frictional
+from ..model import body
+from .problem import PlanStatus
+from .result import Contact
+
+SEEDS = 6  # frictionless starts tried, closest to the target first
+LEG_STEPS = 10  # statics steps per leg when a schedule is followed
+
+
+@dataclasses.dataclass(frozen=True)
+class FrictionVerification:
+    """The schedule followed from rest with the frictional statics.
+
+    Attributes:
+        reached: the :class:`~smoothcurve.contact.friction.FrictionalEquilibrium` it ends in.
+        position_difference: |its tip - the planned tip| [m].
+        heading_difference: |wrapped heading difference| [rad].
+        holds: it solved, every contact in the planned state, within
+            ``Tolerances.verify_position`` L0 of the planned tip.
+        reason: why it does not hold ("" when it holds).
+    """
+
+    reached: object
+    position_difference: float
+    heading_difference: float
+    holds: bool
+    reason: str
+    exact_rod: dict | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "holds": bool(self.holds),
+            "reason": self.reason,
+            "statics_status": self.reached.status.name.lower(),
+            "tip_difference": self.position_difference,
+            "heading_difference": self.heading_difference,
+            "followed": "the schedule from rest, with the frictional statics",
+            "exact_rod": self.exact_rod,
+        }
+
+
+def follow(problem, schedule, steps: int = DEFAULT_STEPS, leg_steps: int = LEG_STEPS):
+    """The frictional equilibria along ``schedule`` ((legs, M, 2) forces [N]) from rest: the
+    first leg in ``steps`` steps, each next in ``leg_steps``. Returns the list of equilibria at
+    the waypoints."""
+    b, obstacles = problem.segment, problem.obstacles
+    out = [solve_frictional(b, schedule[0], obstacles, steps=steps)]
+    for forces in schedule[1:]:
+        out.append(solve_frictional(b, forces, obstacles, previous=out[-1], steps=leg_steps))
+    return out
+
+
+def _verify(problem, plan, tol: Tolerances) -> FrictionVerification:
+    L0 = float(body.length_scale(problem.segment))
+    reached = follow(problem, plan.schedule)[-1]
+    d = reached.tip_pose - plan.planned.tip_pose
+    pos, head = float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+    planned = [c.state for c in plan.planned.active]
+    found = [c.state for c in reached.active]
+    reason = ""
+    if not reached.status.successful:
+        reason = f"the schedule's statics ended {reached.status.name.lower()}: {reached.reason}"
+    elif found != planned:
+        reason = f"the contacts end {found}, the plan has them {planned}"
+    elif pos > tol.verify_position * L0:
+        reason = f"the schedule lands {pos:.2e} m from the planned tip"
+    return FrictionVerification(reached, pos, head, not reason, reason)
+
+
+def _status(problem, plan, tol: Tolerances):
+    """(status, position error [m], heading error [rad]) of a frictional plan in the model."""
+    L0 = float(body.length_scale(problem.segment))
+    eq = plan.planned
+    d = eq.tip_pose - np.asarray(problem.target)
+    pos, head = float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+    if not (np.isfinite(plan.residual) and np.all(np.isfinite(eq.tip_pose))):
+        return PlanStatus.NONFINITE, pos, head
+    if plan.residual > tol.equilibrium or not plan.in_bounds:
+        return PlanStatus.NOT_IN_EQUILIBRIUM, pos, head
+    if eq.status != PlanStatus.SOLVED:
+        return eq.status, pos, head
+    if pos > tol.position * L0 or head > tol.heading:
+        return PlanStatus.NOT_REACHED, pos, head
+    return PlanStatus.SOLVED, pos, head
+
+
+def _contacts(eq) -> list:
+    return [
+        Contact(c.sigma, c.force, c.obstacle, c.module, c.friction_force, c.state,
+                c.friction_used)
+        for c in eq.active
+    ]  # fmt: skip
+
+
+def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS):
+    """:func:`smoothcurve.plan`'s answer with friction, from its multi-start ``result`` (module
+    docstring)."""
+    problem = result.problem
+    b = problem.segment
+    M = body.n_modules(b)
+    L0 = float(body.length_scale(b))
+    t0 = time.perf_counter()
+    out = _adapted.refine_starts(problem, result.starts)
+    tip_error = out["tip"] - np.asarray(problem.target)
+    err = np.hypot(tip_error[:, 0], tip_error[:, 1]) / L0 + np.abs(
+        np.arctan2(np.sin(tip_error[:, 2]), np.cos(tip_error[:, 2]))
+    )
+    finite = np.all(np.isfinite(np.reshape(out["forces"], (result.n_starts, -1))), axis=1)
+    err = np.where(np.isfinite(err) & finite, err, np.inf)
+    order = [int(k) for k in np.argsort(err, kind="stable") if np.isfinite(err[k])][:seeds]
+    status = np.full(result.n_starts, int(PlanStatus.NOT_RUN), dtype=result.starts["status"].dtype)
+    best, answer, verify_s, tried = None, None, 0.0, []
+    for k in order:
+        ramp = solve_frictional(b, np.reshape(out["forces"][k], (M, 2)), problem.obstacles)
+        verdict = PlanStatus.NOT_CONVERGED if not ramp.status.successful else None
+        for legs in (1, 2) if verdict is None else ():
+            plan = plan_schedule(problem, ramp, legs)
+            if plan is None:
+                continue
+            verdict, pos, head = _status(problem, plan, tol)
+            check = None
+            if verdict == PlanStatus.SOLVED and verify:
+                t1 = time.perf_counter()
+                check = _verify(problem, plan, tol)
+                verify_s += time.perf_counter() - t1
+                verdict = PlanStatus.SOLVED if check.holds else PlanStatus.VERIFICATION_FAILED
+            cand = (verdict, pos, head, plan, check, k)
+            rank = (verdict != PlanStatus.SOLVED, verdict != PlanStatus.VERIFICATION_FAILED,
+                    pos / L0 + head)  # fmt: skip
+            if best is None or rank < best[0]:
+                best = (rank, cand)
+            if verdict == PlanStatus.SOLVED:
+                break
+        status[k] = int(verdict)
+        tried.append(k)
+        if verdict == PlanStatus.SOLVED:
+            answer = best[1]
+            break
+    solve_s = time.perf_counter() - t0 - out["compile_s"] - verify_s
+    starts = dict(result.starts)
+    starts["frictionless_status"] = starts["status"]
+    starts["status"] = status
+    timing = dict(solve_s=result.solve_s + solve_s, verify_s=verify_s, refine_s=solve_s,
+                  compile_s=result.compile_s + out["compile_s"])  # fmt: skip
+    n_solved = int(np.sum(status == PlanStatus.SOLVED))
+    note = (f"friction: schedules tried from the {len(tried)} frictionless starts closest to "
+            f"the target")  # fmt: skip
+    if best is None:  # no start gave a plan (every ramp failed)
+        return dataclasses.replace(
+            result, status=PlanStatus.NOT_REACHED, starts=starts, n_solved=0,
+            adapted_starts=out, model=_adapted.MODEL, model_note=note, **timing,
+        )  # fmt: skip
+    verdict, pos, head, plan, check, k = answer if answer is not None else best[1]
+    eq = plan.planned
+    friction = {
+        "schedule": [f.tolist() for f in plan.schedule],
+        "legs": int(plan.schedule.shape[0]),
+        "friction": [float(v) for v in np.asarray(problem.obstacles.friction)],
+    }
+    forces = eq.forces if M > 1 else eq.forces[0]
+    return dataclasses.replace(
+        result,
+        status=verdict,
+        best=k,
+        forces=forces,
+        q=_adapted.Refined(
+            eq.forces, eq.pieces, *([np.zeros(0)] * 4), eq.tip_pose, 0.0, True, 0.0
+        ).global_q(b),  # fmt: skip
+        contacts=_contacts(eq),
+        tip_pose=eq.tip_pose,
+        position_error=pos,
+        heading_error=head,
+        starts=starts,
+        n_solved=n_solved,
+        adapted_starts=out,
+        model=_adapted.MODEL,
+        pieces=eq.pieces,
+        model_note=note,
+        verification=check,
+        friction=friction,
+        **timing,
+    )
