@@ -36,7 +36,7 @@ from .._core.results import RESULTS
 from ..model import body, chain
 from ..model.energy import backbone_normal
 from . import adapted as _adapted
-from .shapes import Obstacles, _refine, _rows, gaps, min_gap, normal_of
+from .shapes import Obstacles, _refine, _rows, gap_of, gaps, min_gap, normal_of
 
 STICK, SLIP, SEPARATED = "stick", "slip", "separated"
 _STICK, _FORWARD, _BACKWARD, _FREE = 0, 1, -1, 2  # the kernel's codes (module docstring)
@@ -83,30 +83,79 @@ def _slip(pts, th, c, L, anchor):
     return jnp.sum(t * (pts - p0), axis=1) - 0.5 * (L + L0) * (c - c0)
 
 
-def _equalities(x, b, lay, obstacles, idx, fmax, fcmax, codes, mu, anchor):
-    """The adapted model's equalities with the tangential forces f_t = x[-K:] fcmax, then one
-    friction row per contact (module docstring)."""
+def _sizes(b, lay, law):
+    """(M, K interior contacts, T tip contacts (0 or 1), n, P) of a layout and its law."""
     M, K, n, P = _adapted._sizes(b, lay)
-    xb, ft = x[: x.shape[0] - K], x[x.shape[0] - K :] * fcmax
-    h = _adapted._equalities(xb, b, lay, obstacles, idx, fmax, fcmax)
-    if not K:
+    return M, K, law["idx"].shape[0] - K, n, P
+
+
+def _parts(x, K: int, T: int):
+    """x = [the adapted model's unknowns, f_t / fcmax (K), tip [f_n, f_t] / fcmax (2 T)]."""
+    nb = x.shape[0] - K - 2 * T
+    return x[:nb], x[nb : nb + K], x[nb + K :]
+
+
+def _obstacle_tangent(n_out, t_rod):
+    """The obstacle's unit tangent (n_out turned by a quarter), oriented along t_rod."""
+    t = jnp.stack([-n_out[1], n_out[0]])
+    return jnp.where(jnp.dot(t, t_rod) >= 0.0, t, -t)
+
+
+def _tip_frame(b, lay, xb, fmax, fcmax, obstacles, law, K: int, T: int):
+    """Of a tip contact (T = 1): (point (T, 2) [m], heading (T,), outward normal (T, 2), the
+    obstacle's tangent along the backbone (T, 2), gap (T,) [m])."""
+    _, arm, Q, _, _, _ = _adapted._shape(b, lay, xb, fmax, fcmax)
+    tip = chain._tip_pose(arm, Q)
+    k = law["idx"][K:]
+    p = jnp.broadcast_to(tip[:2], (T, 2))
+    n_out = jax.vmap(lambda kk: normal_of(obstacles, kk, tip[:2]))(k)
+    t_rod = jnp.stack([jnp.cos(tip[2]), jnp.sin(tip[2])])
+    t_obs = jax.vmap(lambda n: _obstacle_tangent(n, t_rod))(n_out)
+    g = jax.vmap(lambda kk: gap_of(obstacles, kk, tip[:2]))(k)
+    return p, jnp.broadcast_to(tip[2], (T,)), n_out, t_obs, g
+
+
+def _law_rows(codes, mu, f_n, f_t, delta, fcmax, L0):
+    """One row per contact: stick delta / L0 = 0, slip f_t + code mu f_n = 0, free f_t = 0."""
+    slip_row = (f_t + jnp.where(codes == _FREE, 0.0, codes * mu * f_n)) / fcmax
+    return jnp.where(codes == _STICK, delta / L0, slip_row)
+
+
+def _equalities(x, b, lay, obstacles, fmax, fcmax, law):
+    """The adapted model's equalities with each interior contact's tangential force f_t and a
+    tip contact's force f_n n_out + f_t t_obs (T = 1), then one friction row per contact and
+    a tip contact's gap (module docstring; ``law``: :meth:`_Step.law`)."""
+    M, K, T, n, P = _sizes(b, lay, law)
+    xb, ft, tipv = _parts(x, K, T)
+    ft, tipv = ft * fcmax, tipv * fcmax
+    h = _adapted._equalities(xb, b, lay, obstacles, law["idx"][:K], fmax, fcmax)
+    if not K + T:
         return h
     _, arm, Q, s, _, pts, th, f_n, L, frames = _contact_frame(
-        b, lay, xb, fmax, fcmax, obstacles, idx
+        b, lay, xb, fmax, fcmax, obstacles, law["idx"][:K]
     )
     tips = chain._tip_jacobians(arm, Q)
 
-    def work(si, F):  # the tangential force's generalised force on every piece's modes [N m]
+    def work(si, F):  # a point force's generalised force on every piece's modes [N m]
         J = chain._point_jacobian(arm, Q, si, frames, tips)
         return jnp.einsum("d,dmk->mk", F, J[:, :, :-1])
 
-    tangents = jnp.stack([jnp.cos(th), jnp.sin(th)], axis=1) * ft[:, None]
-    r_t = jnp.sum(jax.vmap(work)(s, tangents), axis=0)
+    where = s
+    forces_t = jnp.stack([jnp.cos(th), jnp.sin(th)], axis=1) * ft[:, None]
+    L0 = body.length_scale(b)
+    delta = _slip(pts, th, xb[2 * M : 2 * M + K], L, law["anchor"])
+    rows = [_law_rows(law["codes"][:K], law["mu"][:K], f_n, ft, delta, fcmax, L0)]
+    if T:
+        p, _, n_out, t_obs, g = _tip_frame(b, lay, xb, fmax, fcmax, obstacles, law, K, T)
+        fn_tip, ft_tip = tipv[0::2], tipv[1::2]
+        where = jnp.concatenate([s, jnp.full((T,), float(P))])
+        forces_t = jnp.concatenate([forces_t, fn_tip[:, None] * n_out + ft_tip[:, None] * t_obs])
+        delta = jnp.sum(t_obs * (p - law["tip_anchor"]), axis=1)
+        rows += [g / L0, _law_rows(law["codes"][K:], law["mu"][K:], fn_tip, ft_tip, delta,
+                                   fcmax, L0)]  # fmt: skip
+    r_t = jnp.sum(jax.vmap(work)(where, forces_t), axis=0)
     h = h.at[: P * n].add(r_t.ravel() / body.moment_scale(b))
-    c = xb[2 * M : 2 * M + K]
-    delta = _slip(pts, th, c, L, anchor) / body.length_scale(b)
-    slip_row = (ft + jnp.where(codes == _FREE, 0.0, codes * mu * f_n)) / fcmax
-    return jnp.concatenate([h, jnp.where(codes == _STICK, delta, slip_row)])
+    return jnp.concatenate([h, *rows])
 
 
 def _no_objective(x):
@@ -114,27 +163,35 @@ def _no_objective(x):
 
 
 @quick
-def _solve_kernel(b, lay, x0, free, obstacles, idx, fmax, fcmax, codes, mu, anchor):
+def _solve_kernel(b, lay, x0, free, obstacles, fmax, fcmax, law):
     """:mod:`~smoothcurve.contact.adapted`'s Gauss–Newton on the frictional equalities, the
     entries where ``free`` is False held. Returns (x, max |h|)."""
     M, K, _, _ = _adapted._sizes(b, lay)
-    h_fn = lambda x: _equalities(x, b, lay, obstacles, idx, fmax, fcmax, codes, mu, anchor)  # noqa: E731
+    h_fn = lambda x: _equalities(x, b, lay, obstacles, fmax, fcmax, law)  # noqa: E731
     x = _adapted._gauss_newton(h_fn, _no_objective, x0, free, 2 * M + 2 * K)
     return x, jnp.max(jnp.abs(h_fn(x)), initial=0.0)
 
 
 @quick
-def _report(b, lay, x, obstacles, idx, fmax, fcmax, anchor):
+def _report(b, lay, x, obstacles, fmax, fcmax, law):
     """What a step is judged by, for one x: the forces, the pieces' Q and arcs, the tip, each
-    contact's point, heading, f_n [N], f_t [N] and slip [m] from ``anchor``, and the smallest
-    gap (refined) with where it is (piece arm coordinate, obstacle)."""
-    M, K, _, _ = _adapted._sizes(b, lay)
-    xb = x[: x.shape[0] - K]
+    contact's point, heading, f_n [N], f_t [N] and slip [m] from its anchor (interior contacts
+    first, then a tip contact), each piece's smallest gap to each obstacle (refined) and the
+    smallest of all with where it is (piece arm coordinate, obstacle)."""
+    M, K, T, _, _ = _sizes(b, lay, law)
+    xb, ft, tipv = _parts(x, K, T)
     forces, arm, Q, s, _, pts, th, f_n, L, _ = _contact_frame(
-        b, lay, xb, fmax, fcmax, obstacles, idx
+        b, lay, xb, fmax, fcmax, obstacles, law["idx"][:K]
     )
     _, _, _, _, _, (lo, hi) = _adapted._shape(b, lay, xb, fmax, fcmax)
-    c = xb[2 * M : 2 * M + K]
+    slip = _slip(pts, th, xb[2 * M : 2 * M + K], L, law["anchor"])
+    ft = ft * fcmax
+    if T:
+        p, th_t, _, t_obs, _ = _tip_frame(b, lay, xb, fmax, fcmax, obstacles, law, K, T)
+        pts, th = jnp.concatenate([pts, p]), jnp.concatenate([th, th_t])
+        f_n = jnp.concatenate([f_n, tipv[0::2] * fcmax])
+        ft = jnp.concatenate([ft, tipv[1::2] * fcmax])
+        slip = jnp.concatenate([slip, jnp.sum(t_obs * (p - law["tip_anchor"]), axis=1)])
     g, s_min, k_min = min_gap(arm, Q, obstacles, N_DENSE)
     P, frames = Q.shape[0], chain._frames(arm, Q)
     s_dense = (jnp.arange(P)[:, None] + jnp.linspace(0.0, 1.0, N_DENSE)[None, :]).ravel()
@@ -152,27 +209,26 @@ def _report(b, lay, x, obstacles, idx, fmax, fcmax, anchor):
         return _refine(arm, Q, row, p + (i - 1) * h, p + (i + 1) * h, p + i * h)
 
     local, local_s = jax.vmap(jax.vmap(refine))(pp, kk, at)
+    tip = chain._tip_pose(arm, Q)
     return dict(
-        forces=forces, Q=Q, lo=lo, hi=hi, tip=chain._tip_pose(arm, Q), points=pts, headings=th,
-        normal=f_n, tangential=x[x.shape[0] - K :] * fcmax, slip=_slip(pts, th, c, L, anchor),
-        lengths=L, min_gap=g, min_s=s_min, min_obstacle=k_min, dense=dense, local=local,
-        local_s=local_s,
+        forces=forces, Q=Q, lo=lo, hi=hi, tip=tip, points=pts, headings=th, normal=f_n,
+        tangential=ft, slip=slip, lengths=L, min_gap=g, min_s=s_min, min_obstacle=k_min,
+        dense=dense, local=local, local_s=local_s, tip_gaps=gaps(obstacles, tip[:2]),
     )  # fmt: skip
 
 
 @quick
-def _tip_jacobian(b, lay, x, obstacles, idx, fmax, fcmax, codes, mu, anchor):
+def _tip_jacobian(b, lay, x, obstacles, fmax, fcmax, law):
     """d tip / d (forces / fmax) at x by the implicit function theorem on :func:`_equalities`."""
-    M, K, _, _ = _adapted._sizes(b, lay)
+    M, K, T, _, _ = _sizes(b, lay, law)
     nu = 2 * M
 
     def h(u, y):
-        z = jnp.concatenate([u, y])
-        return _equalities(z, b, lay, obstacles, idx, fmax, fcmax, codes, mu, anchor)
+        return _equalities(jnp.concatenate([u, y]), b, lay, obstacles, fmax, fcmax, law)
 
     def tip(u, y):
-        z = jnp.concatenate([u, y])
-        _, arm, Q, _, _, _ = _adapted._shape(b, lay, z[: z.shape[0] - K], fmax, fcmax)
+        xb = _parts(jnp.concatenate([u, y]), K, T)[0]
+        _, arm, Q, _, _, _ = _adapted._shape(b, lay, xb, fmax, fcmax)
         return chain._tip_pose(arm, Q)
 
     u, y = x[:nu], x[nu:]
@@ -198,6 +254,9 @@ class FrictionContact:
         friction_used: |f_t| / (mu f_n) (0 where mu = 0 or f_n = 0).
         slip: the slip delta [m] over the last step (docs/friction.md).
         point: the contact point [m], (2,); heading: the backbone's heading there [rad].
+        at_tip: a contact at the tip end (sigma = 1 of the last module), where the backbone
+            meets the obstacle at an angle: ``force`` is then f_n along the obstacle's normal
+            and f_t acts along the obstacle's tangent, oriented towards the tip.
     """
 
     module: int
@@ -211,6 +270,7 @@ class FrictionContact:
     slip: float
     point: np.ndarray
     heading: float
+    at_tip: bool = False
 
     def to_json(self, n_modules: int) -> dict:
         return {
@@ -223,6 +283,7 @@ class FrictionContact:
             "friction_used": self.friction_used,
             "obstacle": self.obstacle,
             "point": [float(v) for v in self.point],
+            **({"at_tip": True} if self.at_tip else {}),
         }
 
 
@@ -277,19 +338,23 @@ class FrictionalEquilibrium:
         try:
             state = data["friction_state"]
             K = len(state["layout"])
+            C = len(state["codes"])
             st = _Step(
                 modules=tuple(int(m) for m in state["layout"]),
                 x=np.asarray(state["x"], dtype=np.float64),
-                codes=np.asarray(state["codes"], dtype=np.int32).reshape(K),
-                idx=np.asarray(state["obstacles"], dtype=np.int32).reshape(K),
-                mu=np.asarray(state["friction"], dtype=np.float64).reshape(K),
+                codes=np.asarray(state["codes"], dtype=np.int32).reshape(C),
+                idx=np.asarray(state["obstacles"], dtype=np.int32).reshape(C),
+                mu=np.asarray(state["friction"], dtype=np.float64).reshape(C),
                 anchor=(
                     np.asarray(state["anchor"]["points"], dtype=np.float64).reshape(K, 2),
                     np.asarray(state["anchor"]["headings"], dtype=np.float64).reshape(K),
                     np.asarray(state["anchor"]["sigma"], dtype=np.float64).reshape(K),
                     np.asarray(state["anchor"]["lengths"], dtype=np.float64).reshape(K),
                 ),
+                tip_anchor=np.asarray(state["tip_anchor"], dtype=np.float64).reshape(C - K, 2),
             )
+            if C - K not in (0, 1):
+                raise ValueError(f"{C - K} tip contacts (0 or 1)")
         except (KeyError, TypeError, ValueError) as err:
             raise ValueError(
                 "not the JSON of a frictional equilibrium (no valid friction_state: "
@@ -297,12 +362,13 @@ class FrictionalEquilibrium:
             ) from None
         ctx = _Context(b, obstacles)
         M, n = ctx.M, _adapted.piece_modes(b)
-        if st.x.shape != (2 * M + (M + K) * n + 4 * K,) or not np.all(np.isfinite(st.x)):
+        size = 2 * M + (M + K) * n + 4 * K + 2 * st.T
+        if st.x.shape != (size,) or not np.all(np.isfinite(st.x)):
             raise ValueError(
                 "the friction_state does not fit this problem's body (its layout and unknowns "
-                f"have {st.x.size} values, the body needs {2 * M + (M + K) * n + 4 * K})"
+                f"have {st.x.size} values, the body needs {size})"
             )
-        if K and (st.idx.max() >= obstacles.count or st.idx.min() < 0):
+        if C and (st.idx.max() >= obstacles.count or st.idx.min() < 0):
             raise ValueError("the friction_state names an obstacle this problem does not have")
         st = dataclasses.replace(st, mu=np.asarray(obstacles.friction)[st.idx].astype(float))
         return _result(ctx, st, [], 0)
@@ -313,15 +379,15 @@ class FrictionalEquilibrium:
         changes: ``near_active_set_change``)."""
         ctx = _Context(b, _as_obstacles(obstacles))
         st = self._step
-        args = (b, ctx.lay(st.modules), st.x, ctx.obstacles, st.idx, ctx.fmax, ctx.fcmax,
-                st.codes, st.mu, st.anchor)  # fmt: skip
+        args = (b, ctx.lay(st.modules), st.x, ctx.obstacles, ctx.fmax, ctx.fcmax, st.law())
         return np.asarray(_adapted._run(_tip_jacobian, *args))
 
 
 @dataclasses.dataclass(frozen=True)
 class _Step:
-    """The kernel's view of an equilibrium: the break layout, x, the codes and the contacts'
-    obstacles, mu and anchors (where each contact's slip of the next step is measured from)."""
+    """The kernel's view of an equilibrium: the break layout (K interior contacts), x, and per
+    contact (the K interior ones, then a tip contact where T = 1) its code, obstacle and mu, and
+    the anchors each contact's slip of the next step is measured from."""
 
     modules: tuple
     x: np.ndarray
@@ -329,7 +395,21 @@ class _Step:
     idx: np.ndarray
     mu: np.ndarray
     anchor: tuple  # (points (K, 2) [m], headings (K,) [rad], sigma (K,), lengths (K,) [m])
+    tip_anchor: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
     report: dict = None
+
+    @property
+    def K(self) -> int:
+        return len(self.modules)
+
+    @property
+    def T(self) -> int:
+        return len(self.codes) - len(self.modules)
+
+    def law(self) -> dict:
+        """The kernels' view of the contacts' law (:func:`_equalities`)."""
+        return dict(idx=self.idx, codes=self.codes, mu=self.mu, anchor=self.anchor,
+                    tip_anchor=self.tip_anchor)  # fmt: skip
 
 
 def state_json(eq: FrictionalEquilibrium) -> dict:
@@ -343,6 +423,7 @@ def _state_json(st: _Step) -> dict:
     points, headings, sigma, lengths = st.anchor
     return {
         "layout": [int(m) for m in st.modules],
+        "tip_anchor": np.asarray(st.tip_anchor, dtype=float).tolist(),
         "x": [float(v) for v in st.x],
         "codes": [int(v) for v in st.codes],
         "obstacles": [int(v) for v in st.idx],
@@ -391,37 +472,41 @@ class _Context:
         x0 = np.array(st.x, dtype=np.float64)
         x0[: 2 * self.M] = u
         free = np.arange(x0.shape[0]) >= 2 * self.M
-        args = (self.b, self.lay(st.modules), x0, free, self.obstacles, st.idx, self.fmax,
-                self.fcmax, st.codes, st.mu, st.anchor)  # fmt: skip
+        args = (self.b, self.lay(st.modules), x0, free, self.obstacles, self.fmax, self.fcmax,
+                st.law())  # fmt: skip
         x, res = _adapted._run(_solve_kernel, *args)
         x, res = np.asarray(x), float(res)
         ok = bool(np.all(np.isfinite(x))) and res <= RESIDUAL_TOL
         return dataclasses.replace(st, x=x, report=None), (res if ok else np.inf)
 
     def report(self, st: _Step) -> dict:
-        args = (self.b, self.lay(st.modules), st.x, self.obstacles, st.idx, self.fmax,
-                self.fcmax, st.anchor)  # fmt: skip
+        args = (self.b, self.lay(st.modules), st.x, self.obstacles, self.fmax, self.fcmax,
+                st.law())  # fmt: skip
         return {k: np.asarray(v) for k, v in _adapted._run(_report, *args).items()}
 
 
 def _drop(ctx: _Context, st: _Step, i: int) -> _Step:
-    """st without contact i: its two pieces merged (``adapted.drop_breaks``)."""
-    K = len(st.modules)
-    keep = np.arange(K) != i
-    modules, xb = _adapted.drop_breaks(ctx.b, st.modules, st.x[: st.x.shape[0] - K], keep)
-    x = np.concatenate([xb, st.x[st.x.shape[0] - K :][keep]])
-    anchor = tuple(a[keep] for a in st.anchor)
-    return _Step(modules, x, st.codes[keep], st.idx[keep], st.mu[keep], anchor)
+    """st without contact i: an interior one's two pieces merged (``adapted.drop_breaks``)."""
+    K, T = st.K, st.T
+    keep = np.arange(K + T) != i
+    xb, ft, tipv = _parts(st.x, K, T)
+    if i >= K:  # the tip contact
+        return _Step(st.modules, np.concatenate([xb, ft]), st.codes[keep], st.idx[keep],
+                     st.mu[keep], st.anchor)  # fmt: skip
+    modules, xb = _adapted.drop_breaks(ctx.b, st.modules, xb, keep[:K])
+    x = np.concatenate([xb, ft[keep[:K]], tipv])
+    anchor = tuple(a[keep[:K]] for a in st.anchor)
+    return _Step(modules, x, st.codes[keep], st.idx[keep], st.mu[keep], anchor, st.tip_anchor)
 
 
 def _insert(ctx: _Context, st: _Step, module: int, sigma: float, obstacle: int) -> _Step:
-    """st with a new contact (f = 0, f_t = 0, code FREE) at ``sigma`` of ``module``: the piece
-    that holds it split in two with the same curvature (a polynomial restricted to a sub-arc
-    keeps its degree, so the split is exact)."""
-    b, M, K = ctx.b, ctx.M, len(st.modules)
+    """st with a new interior contact (f = 0, f_t = 0, code FREE) at ``sigma`` of ``module``:
+    the piece that holds it split in two with the same curvature (a polynomial restricted to a
+    sub-arc keeps its degree, so the split is exact)."""
+    b, M, K = ctx.b, ctx.M, st.K
     lay = ctx.lay(st.modules)
-    u, c, f, alpha, mu = _adapted._unpack(b, lay, st.x[: st.x.shape[0] - K])
-    ft = st.x[st.x.shape[0] - K :]
+    xb, ft, tipv = _parts(st.x, K, st.T)
+    u, c, f, alpha, mu = _adapted._unpack(b, lay, xb)
     owner, lo, hi = _adapted._arcs(M, st.modules, c)
     p = int(np.flatnonzero((owner == module) & (lo <= sigma))[-1])
     tau = (sigma - lo[p]) / (hi[p] - lo[p])
@@ -436,22 +521,32 @@ def _insert(ctx: _Context, st: _Step, module: int, sigma: float, obstacle: int) 
     ins = lambda a, v: np.insert(np.asarray(a), i, v, axis=0)  # noqa: E731
     modules = tuple(int(m) for m in ins(np.asarray(st.modules, dtype=int), module))
     x = np.concatenate([u, ins(c, sigma), ins(f, 0.0), new_alpha.ravel(), ins(mu, 0.0),
-                        ins(ft, 0.0)])  # fmt: skip
+                        ins(ft, 0.0), tipv])  # fmt: skip
     anchor = tuple(ins(a, 0.0) for a in st.anchor)
     codes = ins(st.codes, _FREE).astype(np.int32)
     return _Step(modules, x, codes, ins(st.idx, obstacle).astype(np.int32),
-                 ins(st.mu, ctx.mu_of[obstacle]), anchor)  # fmt: skip
+                 ins(st.mu, ctx.mu_of[obstacle]), anchor, st.tip_anchor)  # fmt: skip
+
+
+def _insert_tip(ctx: _Context, st: _Step, obstacle: int) -> _Step:
+    """st with a contact at the tip end (f_n = f_t = 0, code FREE) on ``obstacle``."""
+    if st.T:
+        raise _Failed("a second contact at the tip end")
+    x = np.concatenate([st.x, [0.0, 0.0]])
+    return _Step(st.modules, x, np.append(st.codes, _FREE).astype(np.int32),
+                 np.append(st.idx, obstacle).astype(np.int32),
+                 np.append(st.mu, ctx.mu_of[obstacle]), st.anchor, np.zeros((1, 2)))  # fmt: skip
 
 
 def _anchored(ctx: _Context, st: _Step) -> _Step:
     """st (solved, with its report) with every contact's anchor moved to where it is now, the
     start of the next step, and a touchdown's code FREE turned into STICK where there is
     friction."""
-    rep, K = st.report, len(st.modules)
+    rep, K = st.report, st.K
     c = st.x[2 * ctx.M : 2 * ctx.M + K]
-    anchor = (rep["points"], rep["headings"], np.array(c), rep["lengths"])
+    anchor = (rep["points"][:K], rep["headings"][:K], np.array(c), rep["lengths"])
     codes = np.where((st.codes == _FREE) & (st.mu > 0.0), _STICK, st.codes).astype(np.int32)
-    return dataclasses.replace(st, anchor=anchor, codes=codes)
+    return dataclasses.replace(st, anchor=anchor, codes=codes, tip_anchor=rep["points"][K:])
 
 
 class _Failed(Exception):
@@ -471,7 +566,7 @@ def _settle(ctx: _Context, st: _Step, u, released: list) -> _Step:
         rep = ctx.report(st)
         rep["residual"] = res
         st = dataclasses.replace(st, report=rep)
-        if not len(st.modules):
+        if not len(st.codes):
             return st
         f_n, f_t, slip = rep["normal"], rep["tangential"], rep["slip"]
         codes = st.codes.copy()
@@ -512,15 +607,24 @@ def _touchdown(ctx: _Context, st: _Step, u_a, u_b, rep_b: dict, released: list):
     P = rep_b["Q"].shape[0]
     piece = int(min(np.floor(rep_b["min_s"]), P - 1))
     k = int(rep_b["min_obstacle"])
-    g_a = _gap_near(st.report, piece, k)[0]
-    g_b = _gap_near(rep_b, piece, k)[0]
+    # the tip end touches where it is deeper in than the last piece's inner minimum
+    at_tip = bool(rep_b["tip_gaps"][k] < -PENETRATION_TOL * ctx.L0) and (
+        piece != P - 1 or rep_b["tip_gaps"][k] <= _gap_near(rep_b, P - 1, k)[0]
+    )
+    if at_tip:
+        piece = P - 1
+
+    def gap(rep):
+        return (float(rep["tip_gaps"][k]), 1.0) if at_tip else _gap_near(rep, piece, k)
+
+    g_a, g_b = gap(st.report)[0], gap(rep_b)[0]
     t_a, t_b, side, best = 0.0, 1.0, 0, None
     for _ in range(60):
         t = t_b - g_b * (t_b - t_a) / (g_b - g_a) if g_b != g_a else 0.5 * (t_a + t_b)
         trial = _settle(ctx, st, u_a + t * (u_b - u_a), released)
-        if len(trial.modules) != len(st.modules):  # a contact released on the way: step there
+        if len(trial.codes) != len(st.codes):  # a contact released on the way: step there
             return trial, u_a + t * (u_b - u_a), False
-        g, where = _gap_near(trial.report, piece, k)
+        g, where = gap(trial.report)
         best = (trial, t, where)
         if abs(g) <= 1e-12 * ctx.L0 or (t_b - t_a) <= 1e-13:
             break
@@ -536,12 +640,12 @@ def _touchdown(ctx: _Context, st: _Step, u_a, u_b, rep_b: dict, released: list):
     owner = ctx.lay(trial.modules)[0]
     lo, hi = trial.report["lo"][piece], trial.report["hi"][piece]
     module, sigma = int(owner[piece]), float(lo + where * (hi - lo))
-    if module == ctx.M - 1 and sigma > 1.0 - 2.0 / (N_DENSE - 1):
-        raise _Failed(
-            "the tip end touches an obstacle: a contact at the free end is not modelled in the "
-            "frictional statics"
-        )
-    new = _insert(ctx, trial, module, sigma, k)
+    if at_tip:
+        new = _insert_tip(ctx, trial, k)
+    elif module == ctx.M - 1 and sigma > 1.0 - 2.0 / (N_DENSE - 1):
+        raise _Failed("a contact slid onto the tip end")
+    else:
+        new = _insert(ctx, trial, module, sigma, k)
     u_t = u_a + t * (u_b - u_a)
     new = _settle(ctx, new, u_t, released)
     return new, u_t, True
@@ -570,18 +674,19 @@ def _advance(ctx: _Context, st: _Step, u_a, u_b, released: list, depth=0, touchd
 
 
 def _contact(ctx: _Context, st: _Step, i: int, state: str | None = None) -> FrictionContact:
-    rep, K = st.report, len(st.modules)
+    rep, K = st.report, st.K
     f_n, f_t = float(rep["normal"][i]), float(rep["tangential"][i])
     mu = float(st.mu[i])
     if state is None:
         state = STICK if st.codes[i] == _STICK else SLIP
     zero = state == SEPARATED
     used = abs(f_t) / (mu * f_n) if (mu > 0.0 and f_n > 0.0 and not zero) else 0.0
+    tip = i >= K  # the contact at the tip end: f_n along the obstacle's normal
     return FrictionContact(
-        module=int(st.modules[i]),
-        sigma=float(st.x[2 * ctx.M + i]),
+        module=ctx.M - 1 if tip else int(st.modules[i]),
+        sigma=1.0 if tip else float(st.x[2 * ctx.M + i]),
         obstacle=int(st.idx[i]),
-        force=0.0 if zero else float(st.x[2 * ctx.M + K + i] * ctx.fcmax),
+        force=0.0 if zero else (f_n if tip else float(st.x[2 * ctx.M + K + i] * ctx.fcmax)),
         normal_force=0.0 if zero else f_n,
         friction_force=0.0 if zero else f_t,
         state=state,
@@ -589,14 +694,15 @@ def _contact(ctx: _Context, st: _Step, i: int, state: str | None = None) -> Fric
         slip=float(rep["slip"][i]),
         point=np.asarray(rep["points"][i]),
         heading=float(rep["headings"][i]),
+        at_tip=tip,
     )
 
 
 def _result(ctx: _Context, st: _Step, released: list, steps: int, reason: str = ""):
     rep = st.report if st.report is not None else ctx.report(st)
     st = dataclasses.replace(st, report=rep)
-    K, L0, ftol = len(st.modules), ctx.L0, FORCE_TOL * float(ctx.fcmax)
-    contacts = [_contact(ctx, st, i) for i in range(K)] + released
+    C, L0, ftol = len(st.codes), ctx.L0, FORCE_TOL * float(ctx.fcmax)
+    contacts = [_contact(ctx, st, i) for i in range(C)] + released
     Q = rep["Q"]
     pieces = _adapted.Pieces(
         module=ctx.lay(st.modules)[0], sigma=np.stack([rep["lo"], rep["hi"]], axis=1),
@@ -608,7 +714,7 @@ def _result(ctx: _Context, st: _Step, released: list, steps: int, reason: str = 
         status = RESULTS.NOT_CONVERGED
     elif rep["min_gap"] < -PENETRATION_TOL * L0:
         status, reason = RESULTS.PENETRATION, "the backbone penetrates an obstacle"
-    elif K and (np.any(f_n < -ftol) or np.any(np.abs(f_t) > st.mu * f_n * (1 + CONE_TOL) + ftol)):
+    elif C and (np.any(f_n < -ftol) or np.any(np.abs(f_t) > st.mu * f_n * (1 + CONE_TOL) + ftol)):
         status = RESULTS.CONTACT_INVALID
         reason = "a contact pulls or its friction force leaves the cone"
     near = _near_change(ctx, st, rep)
@@ -636,7 +742,7 @@ def _near_change(ctx: _Context, st: _Step, rep: dict) -> bool:
     if any(float(np.min(dense[:, :, k])) < NEAR * ctx.L0
            for k in range(dense.shape[2]) if k not in touched):  # fmt: skip
         return True
-    if not len(st.modules):
+    if not len(st.codes):
         return False
     f_n, f_t, slip = rep["normal"], rep["tangential"], rep["slip"]
     stick = st.codes == _STICK
@@ -693,23 +799,28 @@ def solve_frictional(b, forces, obstacles, previous=None, steps: int | None = No
 # --- plans: the forces that reach a target, with friction -----------------------------------
 
 
-def _anchor_of(b, lay, xb, fmax, fcmax, obstacles, idx):
-    """The anchor a step from the equilibrium xb (base part) measures its slip from."""
-    _, _, _, _, _, pts, th, _, L, _ = _contact_frame(b, lay, xb, fmax, fcmax, obstacles, idx)
-    M, K = body.n_modules(b), lay[1].shape[0]
-    return pts, th, xb[2 * M : 2 * M + K], L
+@quick
+def _anchor_of(b, lay, x, fmax, fcmax, obstacles, law):
+    """The anchors a step from the equilibrium x measures its slips from: the interior
+    contacts' (points, headings, arc fractions, module lengths) and a tip contact's point."""
+    M, K, T, _, _ = _sizes(b, lay, law)
+    xb = _parts(x, K, T)[0]
+    _, _, _, _, _, pts, th, _, L, _ = _contact_frame(
+        b, lay, xb, fmax, fcmax, obstacles, law["idx"][:K]
+    )
+    tip = jnp.broadcast_to(_tip_frame(b, lay, xb, fmax, fcmax, obstacles, law, K, T)[0], (T, 2))
+    return (pts, th, xb[2 * M : 2 * M + K], L), tip
 
 
 @quick
-def _plan_kernel(b, lay, x0, free, obstacles, idx, target, weights, fmax, fcmax, codes, mu,
-                 anchor):  # fmt: skip
+def _plan_kernel(b, lay, x0, free, obstacles, target, weights, fmax, fcmax, law):
     """The frictional equalities with the forces free and the planner's tip objective (a
     Gauss–Newton SQP as in :mod:`~smoothcurve.contact.adapted`). Returns (x, max |h|, |e|^2)."""
-    M, K, _, _ = _adapted._sizes(b, lay)
-    h_fn = lambda x: _equalities(x, b, lay, obstacles, idx, fmax, fcmax, codes, mu, anchor)  # noqa: E731
+    M, K, T, _, _ = _sizes(b, lay, law)
+    h_fn = lambda x: _equalities(x, b, lay, obstacles, fmax, fcmax, law)  # noqa: E731
 
     def e_fn(x):
-        return _adapted._objective(x[: x.shape[0] - K], b, lay, target, weights, fmax, fcmax)
+        return _adapted._objective(_parts(x, K, T)[0], b, lay, target, weights, fmax, fcmax)
 
     x = _adapted._gauss_newton(h_fn, e_fn, x0, free, 2 * M + 2 * K)
     return x, jnp.max(jnp.abs(h_fn(x)), initial=0.0), jnp.sum(e_fn(x) ** 2)
@@ -724,37 +835,37 @@ def _phases(z, nu: int, nf: int):
 
 
 @quick
-def _two_leg_kernel(b, lay, z0, free, obstacles, idx, target, weights, fmax, fcmax, codes_g,
-                    codes_f, mu):  # fmt: skip
+def _two_leg_kernel(b, lay, z0, free, obstacles, target, weights, fmax, fcmax, law_g, codes_f):
     """A schedule of two legs, rest -> G -> F: the equilibrium at G in the pattern that the
-    ramp from rest ends in (``codes_g``, slipping or frictionless contacts), and the one at F
-    in ``codes_f``, whose sticking contacts are anchored where they rest at G. Both forces free,
+    ramp from rest ends in (``law_g``: slipping or frictionless contacts), and the one at F in
+    ``codes_f``, whose sticking contacts are anchored where they rest at G. Both forces free,
     the tip of F drawn to the target. Returns (z, max |h|, |e|^2)."""
-    M, K, _, _ = _adapted._sizes(b, lay)
+    M, K, T, _, _ = _sizes(b, lay, law_g)
     nu, nf = 2 * M, z0.shape[0] // 2
 
     def h_fn(z):
         xg, xf = _phases(z, nu, nf)
-        anchor = _anchor_of(b, lay, xg[: nf - K], fmax, fcmax, obstacles, idx)
-        args = (b, lay, obstacles, idx, fmax, fcmax)
-        hg = _equalities(xg, *args, codes_g, mu, anchor)  # no STICK in codes_g: anchor unused
-        return jnp.concatenate([hg, _equalities(xf, *args, codes_f, mu, anchor)])
+        anchor, tip = _anchor_of(b, lay, xg, fmax, fcmax, obstacles, law_g)
+        law_f = dict(law_g, codes=codes_f, anchor=anchor, tip_anchor=tip)
+        args = (b, lay, obstacles, fmax, fcmax)
+        hg = _equalities(xg, *args, law_g)  # no STICK in law_g: its anchors are not used
+        return jnp.concatenate([hg, _equalities(xf, *args, law_f)])
 
     def e_fn(z):
-        xf = _phases(z, nu, nf)[1]
-        return _adapted._objective(xf[: nf - K], b, lay, target, weights, fmax, fcmax)
+        xb = _parts(_phases(z, nu, nf)[1], K, T)[0]
+        return _adapted._objective(xb, b, lay, target, weights, fmax, fcmax)
 
     z = _adapted._gauss_newton(h_fn, e_fn, z0, free, 2 * nu)
     return z, jnp.max(jnp.abs(h_fn(z)), initial=0.0), jnp.sum(e_fn(z) ** 2)
 
 
-def _rescaled(x, M: int, K: int, force_from, force_to, fc_from: float, fc_to: float):
+def _rescaled(x, M: int, K: int, T: int, force_from, force_to, fc_from: float, fc_to: float):
     """x of one scaling of the forces (actuators by force_from (M,), contacts by fc_from [N])
     in another."""
     x = np.array(x, dtype=np.float64)
     x[: 2 * M] *= np.repeat(np.asarray(force_from, float) / np.asarray(force_to, float), 2)
     x[2 * M + K : 2 * M + 2 * K] *= fc_from / fc_to
-    x[x.shape[0] - K :] *= fc_from / fc_to
+    x[x.shape[0] - K - 2 * T :] *= fc_from / fc_to
     return x
 
 
@@ -783,56 +894,120 @@ def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int) -> Frictional
     b, obstacles = problem.segment, problem.obstacles
     ctx = _Context(b, obstacles)
     st = ramp._step
-    M, K = ctx.M, len(st.modules)
+    M, K, T = ctx.M, st.K, st.T
     fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
     fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
-    x = _rescaled(st.x, M, K, ctx.fmax, fmax, float(ctx.fcmax), float(fcmax))
+    x = _rescaled(st.x, M, K, T, ctx.fmax, fmax, float(ctx.fcmax), float(fcmax))
     lay = ctx.lay(st.modules)
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
     target = np.asarray(problem.target, dtype=np.float64)
-    common = (obstacles, st.idx, target, weights, fmax, fcmax)
+    common = (obstacles, target, weights, fmax, fcmax)
+    law = st.law()
     if legs == 1:
 
         def solve(start, free):
-            out = _adapted._run(_plan_kernel, b, lay, start, free, *common, st.codes, st.mu,
-                                st.anchor)  # fmt: skip
+            out = _adapted._run(_plan_kernel, b, lay, start, free, *common, law)
             return np.asarray(out[0]), (float(out[1]), float(out[2]))
 
-        n_forces = 2 * M
-        z0 = x
+        n_forces, z0 = 2 * M, x
     else:
         if np.any(st.codes == _STICK):
             return None
         codes_f = np.where(st.mu > 0.0, _STICK, _FREE).astype(np.int32)
 
         def solve(start, free):
-            out = _adapted._run(_two_leg_kernel, b, lay, start, free, *common, st.codes,
-                                codes_f, st.mu)  # fmt: skip
+            out = _adapted._run(_two_leg_kernel, b, lay, start, free, *common, law, codes_f)
             return np.asarray(out[0]), (float(out[1]), float(out[2]))
 
-        n_forces = 4 * M
         nu = 2 * M
-        z0 = np.concatenate([x[:nu], x[:nu], x[nu:], x[nu:]])
+        n_forces, z0 = 4 * M, np.concatenate([x[:nu], x[:nu], x[nu:], x[nu:]])
     z, (res, cost), in_bounds = _adapted._bound_rounds(n_forces, z0, solve)
     if legs == 1:
-        xs, codes, anchor, schedule = [z], [st.codes], [st.anchor], [z[: 2 * M]]
+        end, schedule = dataclasses.replace(st, x=z, report=None), [z[: 2 * M]]
     else:
         nu, nf = 2 * M, z.shape[0] // 2
         xg, xf = (np.asarray(v) for v in _phases(jnp.asarray(z), nu, nf))
-        pts, th, c, L = (
-            np.asarray(v)
-            for v in _adapted._run(_anchor_of_run, b, lay, xg, fmax, fcmax, obstacles, st.idx)
-        )
-        xs, codes, schedule = [xf], [codes_f], [xg[:nu], xf[:nu]]
-        anchor = [(pts, th, c, L)]
-    x_end = _rescaled(xs[0], M, K, fmax, ctx.fmax, float(fcmax), float(ctx.fcmax))
-    end = dataclasses.replace(st, x=x_end, codes=codes[0], anchor=anchor[0], report=None)
+        anchor, tip = _adapted._run(_anchor_of, b, lay, xg, fmax, fcmax, obstacles, law)
+        anchor = tuple(np.asarray(a) for a in anchor)
+        end = dataclasses.replace(st, x=xf, codes=codes_f, anchor=anchor,
+                                  tip_anchor=np.asarray(tip), report=None)  # fmt: skip
+        schedule = [xg[:nu], xf[:nu]]
+    # the anchors are positions and arc fractions: the same in both scalings
+    end = dataclasses.replace(end, x=_rescaled(end.x, M, K, T, fmax, ctx.fmax, float(fcmax),
+                                               float(ctx.fcmax)))  # fmt: skip
     planned = _result(ctx, end, [], 0)
     forces = np.stack([np.reshape(u * np.repeat(fmax, 2), (M, 2)) for u in schedule])
     return FrictionalPlan(forces, planned, cost, res, bool(in_bounds))
 
 
-@quick
-def _anchor_of_run(b, lay, x, fmax, fcmax, obstacles, idx):
-    K = lay[1].shape[0]
-    return _anchor_of(b, lay, x[: x.shape[0] - K], fmax, fcmax, obstacles, idx)
+@dataclasses.dataclass(frozen=True)
+class SlipOnset:
+    """Where a contact first slips along the ramp from rest (:func:`slip_onset`).
+
+    Attributes:
+        load_factor: lambda in (0, 1]: the forces lambda * forces [N] at the onset, or None
+            when no contact slips by lambda = 1.
+        contact: the contact that reaches its cone's edge first (a :class:`FrictionContact`).
+        equilibrium: the :class:`FrictionalEquilibrium` at the onset, every contact sticking.
+    """
+
+    load_factor: float | None
+    contact: FrictionContact | None
+    equilibrium: FrictionalEquilibrium | None
+
+
+def slip_onset(b, forces, obstacles, steps: int = DEFAULT_STEPS, rtol: float = 1e-9) -> SlipOnset:
+    """The load factor lambda at which a sticking contact first reaches |f_t| = mu f_n as the
+    actuator forces ramp from rest to ``forces`` [N] ((M, 2), or (2,) for a segment): the ramp
+    in ``steps`` steps finds the first step whose end slips, and the Illinois rule finds lambda
+    within it to ``rtol``, each trial solved from the last all-stick equilibrium with every
+    contact held sticking."""
+    ctx = _Context(b, _as_obstacles(obstacles))
+    u_to = np.asarray(forces, dtype=np.float64).reshape(ctx.M, 2).ravel()
+    st, released = _rest(b), []
+    lam_a = 0.0
+    for k in range(1, int(steps) + 1):
+        lam_b = k / steps
+        new, _ = _advance(ctx, st, lam_a * u_to, lam_b * u_to, released)
+        if np.any((new.codes == _FORWARD) | (new.codes == _BACKWARD)) and np.any(
+            st.codes == _STICK
+        ):
+            break
+        st, lam_a = new, lam_b
+    else:
+        return SlipOnset(None, None, None)
+    sticking = st.codes == _STICK
+
+    def excess(lam):
+        trial, res = ctx.solve(st, lam * u_to)
+        if not np.isfinite(res):
+            raise _Failed("the all-stick equilibrium did not converge within the onset's step")
+        rep = ctx.report(trial)
+        rep["residual"] = res
+        ratio = np.abs(rep["tangential"]) / np.maximum(trial.mu * rep["normal"], 1e-300)
+        return float(np.max(np.where(sticking, ratio, -np.inf))) - 1.0, (
+            dataclasses.replace(trial, report=rep)
+        )
+
+    a, b_ = lam_a, lam_b
+    f_a, _ = excess(a) if a > 0 else (-1.0, None)
+    f_b, trial = excess(b_)
+    side = 0
+    for _ in range(100):
+        lam = b_ - f_b * (b_ - a) / (f_b - f_a)
+        f, trial = excess(lam)
+        if abs(f) < 1e-13 or abs(b_ - a) <= rtol * lam:
+            break
+        if f > 0.0:
+            b_, f_b = lam, f
+            f_a = f_a / 2.0 if side == 1 else f_a
+            side = 1
+        else:
+            a, f_a = lam, f
+            f_b = f_b / 2.0 if side == -1 else f_b
+            side = -1
+    eq = _result(ctx, trial, [], k)
+    rep = trial.report
+    ratio = np.abs(rep["tangential"]) / np.maximum(trial.mu * rep["normal"], 1e-300)
+    i = int(np.argmax(np.where(sticking, ratio, -np.inf)))
+    return SlipOnset(float(lam), eq.contacts[i], eq)
