@@ -883,14 +883,24 @@ class FrictionalPlan:
     in_bounds: bool
 
 
-def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int) -> FrictionalPlan | None:
+def patterns(ramp: FrictionalEquilibrium) -> list:
+    """The patterns a ramp from rest may end in near ``ramp``: its own, and where a contact
+    sticks, each slip direction for all its sticking contacts (kernel codes, one array each)."""
+    codes = ramp._step.codes
+    out = [codes]
+    if np.any(codes == _STICK):
+        out += [np.where(codes == _STICK, d, codes).astype(np.int32) for d in (_FORWARD, _BACKWARD)]
+    return out
+
+
+def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int, codes=None):
     """The forces that bring the tip to ``problem.target`` from the frictional equilibrium
-    ``ramp`` (a ramp from rest, whose contact layout and end pattern the plan keeps): with
-    ``legs`` = 1 the ramp's own pattern at new forces (slipping contacts stay slipping), with
-    ``legs`` = 2 a ramp to G in that pattern then a leg to F on which every contact with
-    friction sticks where it rested at G. The actuators' bounds are kept as in
-    :func:`smoothcurve.contact.adapted.resolve`. None where the ramp's pattern has a sticking
-    contact (legs = 2 needs a slipping start)."""
+    ``ramp`` (a ramp from rest, whose contact layout the plan keeps) in the pattern ``codes``
+    (default: the ramp's, :func:`patterns`): with ``legs`` = 1 the ramp to the forces ends in
+    that pattern, with ``legs`` = 2 a ramp to G ends in it and a leg to F follows on which every
+    contact with friction sticks where it rested at G. The actuators' bounds are kept as in
+    :func:`smoothcurve.contact.adapted.resolve`. Returns a :class:`FrictionalPlan`, or None
+    where ``legs`` = 2 and the pattern has a sticking contact (G must end slipping)."""
     b, obstacles = problem.segment, problem.obstacles
     ctx = _Context(b, obstacles)
     st = ramp._step
@@ -902,6 +912,8 @@ def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int) -> Frictional
     weights = np.asarray(problem.weights.Q, dtype=np.float64)
     target = np.asarray(problem.target, dtype=np.float64)
     common = (obstacles, target, weights, fmax, fcmax)
+    if codes is not None:
+        st = dataclasses.replace(st, codes=np.asarray(codes, dtype=np.int32))
     law = st.law()
     if legs == 1:
 

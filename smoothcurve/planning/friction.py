@@ -32,7 +32,7 @@ import numpy as np
 
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
-from ..contact.friction import DEFAULT_STEPS, plan_schedule, solve_frictional
+from ..contact.friction import DEFAULT_STEPS, patterns, plan_schedule, solve_frictional
 from ..model import body
 from .problem import PlanStatus
 from .result import Contact
@@ -147,8 +147,9 @@ def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS)
     for k in order:
         ramp = solve_frictional(b, np.reshape(out["forces"][k], (M, 2)), problem.obstacles)
         verdict = PlanStatus.NOT_CONVERGED if not ramp.status.successful else None
-        for legs in (1, 2) if verdict is None else ():
-            plan = plan_schedule(problem, ramp, legs)
+        pats = patterns(ramp) if verdict is None else []
+        for legs, codes in [(1, c) for c in pats] + [(2, c) for c in pats]:
+            plan = plan_schedule(problem, ramp, legs, codes)
             if plan is None:
                 continue
             verdict, pos, head = _status(problem, plan, tol)
