@@ -160,3 +160,71 @@ def test_friction_input_is_checked():
     )
     np.testing.assert_array_equal(np.asarray(mixed.friction), [0.4, 0.4])
     assert mixed.to_json()[1]["friction"] == 0.4
+
+
+# --- a tip on a wall: the exact rod's wall case (tests/test_exact_rod_friction.py) ----------
+
+WALL_TOUCH = 2.0  # N m: the base module's couple at which the free tip touches the wall
+_A = WALL_TOUCH * 0.5
+WALL_POINT = [np.sin(_A) / WALL_TOUCH + 0.5 * np.cos(_A), (1 - np.cos(_A)) / WALL_TOUCH
+              + 0.5 * np.sin(_A)]  # fmt: skip
+WALL_NORMAL = [np.cos(np.radians(-70.0)), np.sin(np.radians(-70.0))]
+D = 0.05  # m: the moment arm, so the base couple is D N_a2
+# a stiff axial spring: the modules keep their 0.5 m (to 4e-11 m), as the inextensible rod does
+ARM = sc.Arm.uniform(sc.Segment(EI=1.0, k_axial=1e12, L0=0.5, d=D, n_modes=3), 2)
+
+
+def _wall(mu):
+    return [{"type": "halfplane", "point": WALL_POINT, "normal": WALL_NORMAL, "friction": mu}]
+
+
+def _couple(m):
+    return np.array([[0.0, m / D], [0.0, 0.0]])
+
+
+def test_a_tip_on_a_wall_sticks_pinned_then_slips_where_the_exact_rod_does():
+    from smoothcurve.contact.friction import slip_onset
+    from smoothcurve.reference import exact_rod
+    from smoothcurve.reference import slip_onset as rod_onset
+
+    before = sc.solve_statics(ARM, _couple(2.3), _wall(0.3), steps=6)
+    (c,) = before.contacts
+    assert c.at_tip and c.state == "stick"
+    stuck = sc.solve_statics(ARM, _couple(2.6), _wall(0.3), previous=before)
+    (c,) = stuck.contacts
+    assert c.state == "stick" and abs(c.friction_force) < 0.3 * c.normal_force
+    np.testing.assert_allclose(stuck.tip_pose[:2], before.tip_pose[:2], atol=1e-12)  # pinned
+    rod = exact_rod([0.5, 0.5], 1.0, [2.6, 0.0], _wall(0.0), friction=0.3)
+    (r,) = rod.contacts
+    assert r.state == "stick"
+    assert c.normal_force == pytest.approx(r.force, rel=1e-6)  # measured 1.4e-9
+    assert c.friction_force == pytest.approx(r.friction_force, rel=1e-6)  # 3e-8
+    ours = slip_onset(ARM, _couple(3.5), _wall(0.3))
+    theirs = rod_onset([0.5, 0.5], 1.0, [3.5, 0.0], _wall(0.0), 0.3)
+    assert ours.contact.at_tip
+    assert ours.load_factor == pytest.approx(theirs.load_factor, rel=1e-6)  # measured 2.6e-8
+    slid = sc.solve_statics(ARM, _couple(3.3), _wall(0.3), previous=stuck)
+    (c,) = slid.contacts
+    assert c.state == "slip" and c.friction_force == pytest.approx(0.3 * c.normal_force)
+    assert c.slip < 0.0  # against the friction force
+    (c,) = solve_frictional(ARM, _couple(3.3), _wall(0.0), steps=4).contacts
+    assert c.state == "slip" and c.friction_force == 0.0
+
+
+@pytest.mark.slow
+def test_a_frictional_plan_is_a_schedule_the_statics_follows_from_rest(loaded):
+    """The target is where the example's forces, ramped onto the post with friction, rest: the
+    plan's schedule, followed from rest, lands there; its contacts carry their friction."""
+    problem = sc.PlanningProblem(segment=SEG, target=loaded.tip_pose, obstacles=_post(MU))
+    result = sc.plan(problem, 0, 16)
+    assert result.status == sc.PlanStatus.SOLVED, result.summary()
+    assert result.position_error < 1e-6
+    assert result.verification.holds
+    from smoothcurve.planning.friction import follow
+
+    reached = follow(problem, np.asarray(result.friction["schedule"]))[-1]
+    assert np.linalg.norm(reached.tip_pose[:2] - loaded.tip_pose[:2]) < 1e-6
+    (c,) = result.contacts
+    assert c.state == "slip" and c.friction_force == pytest.approx(-MU * c.force, rel=1e-9)
+    out = result.to_dict()
+    assert out["contacts"][0]["state"] == "slip" and "schedule" in out["friction"]
