@@ -51,6 +51,9 @@ NEAR = 1e-6  # margins of near_active_set_change (L0, EI / L0^2, relative cone)
 MAX_ROUNDS = 12  # stick/slip/release rounds of one step
 MAX_HALVINGS = 6  # a step that does not converge is halved at most this often
 MAX_TOUCHDOWNS = 8  # new contacts one step may make
+# the compiled kernels, called with their leaves as they are: a load path calls them hundreds
+# of times, and each call would otherwise put every input on the device afresh
+_PROGRAMS = _adapted.Programs()
 
 
 # --- the kernel -----------------------------------------------------------------------------
@@ -162,17 +165,18 @@ def _no_objective(x):
     return jnp.zeros((1,))
 
 
-@quick
 def _solve_kernel(b, lay, x0, free, obstacles, fmax, fcmax, law):
     """:mod:`~smoothcurve.contact.adapted`'s Gauss–Newton on the frictional equalities, the
-    entries where ``free`` is False held. Returns (x, max |h|)."""
+    entries where ``free`` is False held. Returns (x, max |h|).
+
+    Compiled with the package's full optimisation (not :func:`quick`), as is :func:`_report`:
+    a load path runs both at every step, where the quick build runs several times slower."""
     M, K, _, _ = _adapted._sizes(b, lay)
     h_fn = lambda x: _equalities(x, b, lay, obstacles, fmax, fcmax, law)  # noqa: E731
     x = _adapted._gauss_newton(h_fn, _no_objective, x0, free, 2 * M + 2 * K)
     return x, jnp.max(jnp.abs(h_fn(x)), initial=0.0)
 
 
-@quick
 def _report(b, lay, x, obstacles, fmax, fcmax, law):
     """What a step is judged by, for one x: the forces, the pieces' Q and arcs, the tip, each
     contact's point, heading, f_n [N], f_t [N] and slip [m] from its anchor (interior contacts
@@ -474,7 +478,7 @@ class _Context:
         free = np.arange(x0.shape[0]) >= 2 * self.M
         args = (self.b, self.lay(st.modules), x0, free, self.obstacles, self.fmax, self.fcmax,
                 st.law())  # fmt: skip
-        x, res = _adapted._run(_solve_kernel, *args)
+        x, res = _PROGRAMS(_solve_kernel, *args)
         x, res = np.asarray(x), float(res)
         ok = bool(np.all(np.isfinite(x))) and res <= RESIDUAL_TOL
         return dataclasses.replace(st, x=x, report=None), (res if ok else np.inf)
@@ -482,7 +486,7 @@ class _Context:
     def report(self, st: _Step) -> dict:
         args = (self.b, self.lay(st.modules), st.x, self.obstacles, self.fmax, self.fcmax,
                 st.law())  # fmt: skip
-        return {k: np.asarray(v) for k, v in _adapted._run(_report, *args).items()}
+        return {k: np.asarray(v) for k, v in _PROGRAMS(_report, *args).items()}
 
 
 def _drop(ctx: _Context, st: _Step, i: int) -> _Step:
@@ -918,7 +922,7 @@ def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int, codes=None):
     if legs == 1:
 
         def solve(start, free):
-            out = _adapted._run(_plan_kernel, b, lay, start, free, *common, law)
+            out = _PROGRAMS(_plan_kernel, b, lay, start, free, *common, law)
             return np.asarray(out[0]), (float(out[1]), float(out[2]))
 
         n_forces, z0 = 2 * M, x
@@ -928,7 +932,7 @@ def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int, codes=None):
         codes_f = np.where(st.mu > 0.0, _STICK, _FREE).astype(np.int32)
 
         def solve(start, free):
-            out = _adapted._run(_two_leg_kernel, b, lay, start, free, *common, law, codes_f)
+            out = _PROGRAMS(_two_leg_kernel, b, lay, start, free, *common, law, codes_f)
             return np.asarray(out[0]), (float(out[1]), float(out[2]))
 
         nu = 2 * M
