@@ -279,7 +279,13 @@ def _cmd_trajectory(args) -> int:
     _progress(
         f"trajectory {args.problem}: {steps} steps, {starts} starts, seed {seed}, rate "
         + ("unlimited" if rate is None else f"{rate:g} N per actuator a step")
-        + f", {dwell_s:g} s a step (first run compiles; cache in {cache})"
+        + f", {dwell_s:g} s a step"
+        + (
+            ", Coulomb friction: the frictional plan's schedule, followed step by step"
+            if problem.obstacles.frictional
+            else ""
+        )
+        + f" (first run compiles; cache in {cache})"
     )
     model = args.model if args.model is not None else settings["model"]
     result = plan_trajectory(

@@ -241,9 +241,41 @@ def _contact_arrows(ax, seg, q, contacts, fmax, L0, color="tab:blue"):
         ax.annotate("", xy=p, xytext=p - vec, arrowprops=dict(arrowstyle="->", color=color, lw=1.5))
 
 
+def _state_legend(ax):
+    """Legend entries of the contacts' states (the colours of :data:`_STATE_COLOURS`)."""
+    for state, colour in _STATE_COLOURS.items():
+        ax.plot([], [], "o", color=colour, ms=5, label=f"contact: {state} ({colour[4:]})")
+
+
+def _frictional_contacts(ax, eq, scale, L0, ms=4):
+    """A frictional step's touching contacts: a dot at each and the total force
+    F = f_n n + f_t t [N] as an arrow, coloured by the contact's state."""
+    for c in eq.active:
+        phi = c.heading
+        F = c.force * np.array([np.sin(phi), -np.cos(phi)])
+        F = F + c.friction_force * np.array([np.cos(phi), np.sin(phi)])
+        vec = F / scale * 0.3 * L0
+        colour = _STATE_COLOURS[c.state]
+        ax.plot(*c.point, "o", color=colour, ms=ms)
+        ax.annotate(
+            "", xy=c.point, xytext=c.point - vec,
+            arrowprops=dict(arrowstyle="->", color=colour, lw=1.2),
+        )  # fmt: skip
+
+
+def _frictional_backbones(result, n_points):
+    """Every step's backbone [m] of a frictional trajectory, from its pieces: (K + 1, N, 2)."""
+    seg = result.problem.segment
+    n = max(2, n_points // body.n_modules(seg))
+    return np.stack([_adapted.points(seg, p, n).reshape(-1, 2) for p in result.pieces])
+
+
 def plot_trajectory(result, ax=None, title=None, n_points=101, every=1):
     """A filmstrip of a :class:`TrajectoryResult`: every ``every``-th step's backbone coloured
-    by step (viridis, start dark), the obstacles, each step's contact forces and the target."""
+    by step (viridis, start dark), the obstacles, each step's contact forces and the target.
+    With friction (``result.equilibria``) the backbones are the steps' pieces and each
+    contact's dot and total force (normal and friction) are coloured by its state: green
+    stick, red slip (said so in the legend)."""
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     problem = result.problem
@@ -252,14 +284,25 @@ def plot_trajectory(result, ax=None, title=None, n_points=101, every=1):
     _draw_obstacles(ax, problem.obstacles)
     K = result.n_steps
     steps = sorted(set(range(0, K + 1, every)) | {K})
-    s = jnp.linspace(0.0, body.span(seg), n_points)
-    pts = np.asarray(_backbones(seg, jnp.asarray(result.q[steps]), s))
+    frictional = getattr(result, "equilibria", None) is not None
+    if frictional:
+        pts = _frictional_backbones(result, n_points)[steps]
+        scale = max([abs(c.force) + abs(c.friction_force)
+                     for k in steps for c in result.equilibria[k].active] + [1e-300])  # fmt: skip
+    else:
+        s = jnp.linspace(0.0, body.span(seg), n_points)
+        pts = np.asarray(_backbones(seg, jnp.asarray(result.q[steps]), s))
     cmap = plt.get_cmap("viridis")
     for k, p in zip(steps, pts, strict=True):
         color = cmap(k / max(K, 1))
         ax.plot(p[:, 0], p[:, 1], color=color, lw=2.2 if k == K else 1.0)
+        if frictional:
+            _frictional_contacts(ax, result.equilibria[k], scale, L0)
+            continue
         _contact_arrows(ax, seg, jnp.asarray(result.q[k]), result.contacts[k],
                         float(problem.contact_force_max), L0, color=color)  # fmt: skip
+    if frictional:
+        _state_legend(ax)
     ax.plot([0], [0], "ks", ms=6)
     _pose_arrow(ax, problem.target, 0.15 * L0, color="tab:red")
     ax.plot(*np.asarray(problem.target[:2]), "o", color="tab:red", ms=7, mfc="none", label="target")
@@ -297,14 +340,19 @@ def plot_schedule(result, ax=None, area=None, units="psi"):
 
 
 def animation_frames(result, n_points=101) -> np.ndarray:
-    """Every step's backbone [m]: (K + 1, n_points, 2), the frames of the animation."""
+    """Every step's backbone [m]: (K + 1, n_points, 2), the frames of the animation (with
+    friction, the steps' pieces: about n_points points)."""
+    if getattr(result, "equilibria", None) is not None:
+        return _frictional_backbones(result, n_points)
     seg = result.problem.segment
     s = jnp.linspace(0.0, body.span(seg), n_points)
     return np.asarray(_backbones(seg, jnp.asarray(result.q), s))
 
 
 def animate_trajectory(result, path, fps=4, n_points=101):
-    """Write a GIF of the steps (matplotlib's FuncAnimation with the Pillow writer)."""
+    """Write a GIF of the steps (matplotlib's FuncAnimation with the Pillow writer). With
+    friction each frame also shows the step's contacts, coloured by state (green stick, red
+    slip, said so in the legend), and names their states in the title."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     from .io.files import check_writable
@@ -325,12 +373,25 @@ def animate_trajectory(result, path, fps=4, n_points=101):
     ax.grid(True, alpha=0.3)
     (line,) = ax.plot([], [], color="black", lw=2.5)
     text = ax.set_title("")
+    eqs = getattr(result, "equilibria", None)
+    if eqs is not None:
+        dots = ax.scatter(np.zeros(0), np.zeros(0), s=30, zorder=3)
+        _state_legend(ax)
+        ax.legend(loc="best", fontsize=8)
 
     def draw(k):
         line.set_data(frames[k, :, 0], frames[k, :, 1])
         f = np.ravel(result.forces[k])
-        text.set_text(f"step {k}: forces " + ", ".join(f"{v:.1f}" for v in f) + " N")
-        return line, text
+        label = f"step {k}: forces " + ", ".join(f"{v:.1f}" for v in f) + " N"
+        if eqs is None:
+            text.set_text(label)
+            return line, text
+        active = eqs[k].active
+        dots.set_offsets(np.reshape([c.point for c in active], (-1, 2)))
+        dots.set_color([_STATE_COLOURS[c.state] for c in active])
+        text.set_text(label + "\n" + ("contacts: " + ", ".join(c.state for c in active)
+                                      if active else "no contact"))  # fmt: skip
+        return line, text, dots
 
     anim = FuncAnimation(fig, draw, frames=frames.shape[0], blit=False)
     anim.save(str(path), writer=PillowWriter(fps=fps))

@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 
 from .._core.results import RESULTS
+from ..contact.friction import state_json
 from ..model import body
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
@@ -113,6 +114,14 @@ class TrajectoryResult:
         model_note: why the global model answers where the adapted one was asked for.
         adapted: the schedules carried into the adapted model: ``tried`` and ``held`` (their
             every step holds there), or None.
+        friction: with friction (:mod:`smoothcurve.trajectory.friction`): the frictional
+            plan's ``schedule`` (waypoints [N]) and ``legs``, ``leg_steps`` (the steps of each
+            leg), ``planned_steps``, the obstacles' ``friction`` coefficients, the plan's
+            ``plan_status`` and the ``largest_force_step`` [N]; else None.
+        equilibria: with friction, each step's
+            :class:`~smoothcurve.contact.friction.FrictionalEquilibrium` (step 0 the arm at
+            rest; pass one as ``previous`` to load on from it); its ``contacts`` carry each
+            contact's ``friction_force`` [N], ``state`` and ``friction_used``.
     """
 
     problem: PlanningProblem
@@ -139,6 +148,8 @@ class TrajectoryResult:
     pieces: list | None = None
     model_note: str = ""
     adapted: dict | None = None
+    friction: dict | None = None
+    equilibria: list | None = None
 
     @property
     def n_steps(self) -> int:
@@ -173,16 +184,28 @@ class TrajectoryResult:
                 if self.max_force_step is None
                 else f", at most {self.max_force_step:g} N per actuator a step"
             ),
-            f"starts: {self.n_solved} of {self.n_run} solved hold in the global model "
-            f"({self.n_starts} in all), {self.n_checked} checked with the statics",
-            self._model_line(),
+            *(
+                self._friction_lines()
+                if self.friction is not None
+                else [
+                    f"starts: {self.n_solved} of {self.n_run} solved hold in the global model "
+                    f"({self.n_starts} in all), {self.n_checked} checked with the statics",
+                    self._model_line(),
+                ]
+            ),
             f"last step tip pose: [{self.tip_pose[-1, 0]:.6f} m, {self.tip_pose[-1, 1]:.6f} m, "
             f"{self.tip_pose[-1, 2]:.6f} rad]",
             f"tip error: position {self.position_error:.3e} m, "
             f"heading {self.heading_error:.3e} rad",
         ]
         v = self.verification
-        if v is not None:
+        if v is not None and self.friction is not None:
+            lines.append(
+                "followed with the frictional statics, step by step from rest: "
+                + ("executable" if v.executable else f"not executable: {v.reason}")
+                + f" (last step {v.tip_difference:.1e} m from the plan's tip)"
+            )
+        elif v is not None:
             lines.append(
                 "verified by forward statics: "
                 + ("executable" if v.executable else f"not executable: {v.reason}")
@@ -206,6 +229,34 @@ class TrajectoryResult:
         )
         return "\n".join(lines)
 
+    def _friction_lines(self) -> list:
+        """The summary's lines of a frictional trajectory: the schedule, the model, each
+        step's stick/slip states (runs of equal steps merged) and the last step's contacts."""
+        fr = self.friction
+        legs = " -> ".join(
+            "[" + ", ".join(f"{v:.4f}" for v in np.ravel(w)) + "] N" for w in fr["schedule"]
+        )
+        mu = ", ".join(f"{v:g}" for v in fr["friction"])
+        lines = [
+            f"friction: the plan's schedule from rest ({fr['plan_status']}): {legs or 'none'}",
+            f"legs cut into {' + '.join(str(n) for n in fr['leg_steps']) or '0'} steps "
+            f"(largest force step {fr['largest_force_step']:.4g} N)",
+            f"model: {self.model} with Coulomb friction (mu = {mu})"
+            + (f"; {self.model_note}" if self.model_note else ""),
+        ]
+        if self.equilibria is not None and len(self.equilibria) > 1:
+            lines.append(f"contacts per step: {states_line(self.equilibria)}")
+            where = body.is_arm(self.problem.segment)
+            for c in self.equilibria[-1].contacts:
+                lines.append(
+                    "last step contact: "
+                    + (f"module {c.module + 1}, " if where else "")
+                    + f"sigma = {c.sigma:.4f}, force = {c.force:.4f} N, friction force = "
+                    f"{c.friction_force:.4f} N ({c.state}, {100 * c.friction_used:.0f}% of the "
+                    f"cone), obstacle {c.obstacle}"
+                )
+        return lines
+
     def _model_line(self) -> str:
         if self.model != "global":
             a = self.adapted
@@ -225,9 +276,7 @@ class TrajectoryResult:
                     "step": k,
                     **({} if dwell_s is None else {"time_s": k * float(dwell_s)}),
                     "modules": modules_json(seg, self.q[k], self.forces[k], pieces),
-                    "contacts": [
-                        contact_json(seg, c.s, c.force, c.obstacle) for c in self.contacts[k]
-                    ],
+                    "contacts": self._contacts_json(k),
                     "tip_pose": [float(v) for v in self.tip_pose[k]],
                 }
             )
@@ -264,5 +313,43 @@ class TrajectoryResult:
             }
             if v is None
             else v.to_dict(),
+            **self._friction_json(),
             "steps": steps,
         }
+
+    def _contacts_json(self, k: int) -> list:
+        """Step k's contacts; with friction every contact of its equilibrium (separated ones
+        too) with ``force``, ``friction_force`` [N], ``state`` and ``friction_used``."""
+        seg = self.problem.segment
+        if self.equilibria is None:
+            return [contact_json(seg, c.s, c.force, c.obstacle) for c in self.contacts[k]]
+        M = body.n_modules(seg)
+        return [c.to_json(M) for c in self.equilibria[k].contacts]
+
+    def _friction_json(self) -> dict:
+        """``friction`` (the schedule, the legs' steps, mu) and the last step's
+        ``friction_state`` (what ``statics --from`` loads on from), with friction."""
+        if self.friction is None:
+            return {}
+        out = {"friction": dict(self.friction)}
+        if self.equilibria:
+            out["friction_state"] = state_json(self.equilibria[-1])
+        return out
+
+
+def contact_states(eq) -> str:
+    """A step's contacts' states, base to tip, joined by "+" ("none" without contact)."""
+    states = [c.state for c in eq.contacts]
+    return "+".join(states) if states else "none"
+
+
+def states_line(eqs) -> str:
+    """Each step's contact states, runs of equal steps merged: "1-6 none, 7-20 slip"."""
+    runs: list = []
+    for k, e in enumerate(eqs[1:], 1):
+        label = contact_states(e)
+        if runs and runs[-1][2] == label:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k, label])
+    return ", ".join(f"{a}" + (f"-{z}" if z > a else "") + f" {label}" for a, z, label in runs)

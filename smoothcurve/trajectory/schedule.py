@@ -71,6 +71,7 @@ from .executability import (
     _start_state,
     check_executable,
 )
+from .friction import frictional_trajectory
 from .result import TrajectoryResult, TrajectoryStatus
 from .steps import TRAJECTORY_OPTIONS, _both_ways, _reference_paths, _schedules, _z_of
 
@@ -168,7 +169,15 @@ def plan_trajectory(
             whole-module modes throughout.
         exact: apply every step's forces to the exact elastic rod
             (``verification.exact_rod``: the largest tip deviation and its step); None
-            (default) does so when SciPy is installed and the obstacles are circles.
+            (default) does so when SciPy is installed and the obstacles are circles (not
+            with friction).
+
+    With friction (an obstacle's ``friction`` > 0) in the contact-adapted model, the
+    trajectory is the frictional plan's schedule cut into steps (the first leg into at least
+    ``n_steps``, every step within ``max_force_step``) and followed from rest with the
+    frictional statics (:mod:`smoothcurve.trajectory.friction`): ``start`` must be None,
+    ``n_starts`` and ``key`` go to the plan, and the result's ``friction`` and
+    ``equilibria`` hold the schedule and each step's stick/slip states.
 
     Returns:
         A :class:`TrajectoryResult`; SOLVED only when its schedule is executable.
@@ -189,6 +198,9 @@ def plan_trajectory(
     model = check_model(model, problem)
     seg = problem.segment
     key = prng_key(key) if isinstance(key, int) else key
+    if model == _adapted.MODEL and problem.obstacles.count and problem.obstacles.frictional:
+        return _with_friction(problem, key, n_starts, n_steps, start, rate, tolerances,
+                              plan_result, chunk, exact)  # fmt: skip
     f_start, q_start, c_start = _start_state(problem, start, n_check)
     contact = problem.obstacles.count > 0
     adapted = contact and model == _adapted.MODEL
@@ -245,6 +257,9 @@ def plan_trajectory(
             TrajectoryStatus.SOLVED if verification.executable else TrajectoryStatus.NOT_EXECUTABLE
         )
     forces, q, contacts = _schedule_of(seg, out, best, start_state)
+    note = "no contact: its arcs are exact" if model == _adapted.MODEL else ""
+    if not note and contact and problem.obstacles.frictional:
+        note = "friction ignored: the global model is frictionless"
     tips = np.concatenate([np.asarray(body.tip_pose(seg, jnp.asarray(q_start)))[None],
                            out["tip"][best]])  # fmt: skip
     result = TrajectoryResult(
@@ -269,7 +284,7 @@ def plan_trajectory(
         solve_s=solve_s,
         verify_s=verify_s,
         model="global",
-        model_note="no contact: its arcs are exact" if model == _adapted.MODEL else "",
+        model_note=note,
     )
     if adapted:
         return _in_adapted_model(result, out, start_state, check, exact)
@@ -282,6 +297,28 @@ def plan_trajectory(
         verification=dataclasses.replace(verification, exact_rod=rod),
         verify_s=result.verify_s + time.perf_counter() - t0,
     )
+
+
+def _with_friction(
+    problem, key, n_starts, n_steps, start, rate, tolerances, plan_result, chunk, exact
+) -> TrajectoryResult:
+    """:func:`plan_trajectory` with Coulomb friction: the frictional plan's schedule, cut into
+    steps and followed from rest (:mod:`smoothcurve.trajectory.friction`)."""
+    if start is not None:
+        raise ValueError(
+            "with friction a trajectory starts from rest: the frictional plan's schedule is "
+            "followed from the unpressurised arm (start=None)"
+        )
+    if exact:
+        raise NotImplementedError("the exact rod is not applied along a frictional trajectory")
+    if plan_result is None:
+        plan_result = plan(problem, key, n_starts, tolerances=tolerances, chunk=chunk,
+                           model=_adapted.MODEL)  # fmt: skip
+    elif not isinstance(plan_result, PlanResult):
+        raise TypeError("plan_result must be a PlanResult")
+    elif plan_result.model != _adapted.MODEL:
+        raise ValueError("with friction plan_result must be a contact-adapted frictional plan")
+    return frictional_trajectory(problem, plan_result, n_steps, rate, tolerances)
 
 
 def _schedule_of(seg, out, i, start_state):
