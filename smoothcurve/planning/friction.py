@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from .._compile import cache as _cache
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..contact.friction import DEFAULT_STEPS, patterns, plan_schedule, solve_frictional
@@ -118,6 +119,11 @@ def _status(problem, plan, tol: Tolerances):
     return PlanStatus.SOLVED, pos, head
 
 
+def _compiled_s() -> float:
+    """Seconds the package has spent building its programs so far."""
+    return sum(_cache.seconds.values())
+
+
 def _contacts(eq) -> list:
     return [
         Contact(c.sigma, c.force, c.obstacle, c.module, c.friction_force, c.state,
@@ -135,6 +141,7 @@ def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS)
     L0 = float(body.length_scale(b))
     t0 = time.perf_counter()
     out = _adapted.refine_starts(problem, result.starts)
+    t_fr, c0 = time.perf_counter(), _compiled_s()
     tip_error = out["tip"] - np.asarray(problem.target)
     err = np.hypot(tip_error[:, 0], tip_error[:, 1]) / L0 + np.abs(
         np.arctan2(np.sin(tip_error[:, 2]), np.cos(tip_error[:, 2]))
@@ -155,9 +162,9 @@ def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS)
             verdict, pos, head = _status(problem, plan, tol)
             check = None
             if verdict == PlanStatus.SOLVED and verify:
-                t1 = time.perf_counter()
+                t1, c1 = time.perf_counter(), _compiled_s()
                 check = _verify(problem, plan, tol)
-                verify_s += time.perf_counter() - t1
+                verify_s += time.perf_counter() - t1 - (_compiled_s() - c1)
                 verdict = PlanStatus.SOLVED if check.holds else PlanStatus.VERIFICATION_FAILED
             cand = (verdict, pos, head, plan, check, k)
             rank = (verdict != PlanStatus.SOLVED, verdict != PlanStatus.VERIFICATION_FAILED,
@@ -171,12 +178,16 @@ def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS)
         if verdict == PlanStatus.SOLVED:
             answer = best[1]
             break
-    solve_s = time.perf_counter() - t0 - out["compile_s"] - verify_s
+    # the frictional kernels' builds (or loads); background builds may overlap, so at most
+    # the time the frictional part took
+    compile_s = min(_compiled_s() - c0, time.perf_counter() - t_fr - verify_s)
+    compile_s += out["compile_s"]
+    solve_s = time.perf_counter() - t0 - compile_s - verify_s
     starts = dict(result.starts)
     starts["frictionless_status"] = starts["status"]
     starts["status"] = status
     timing = dict(solve_s=result.solve_s + solve_s, verify_s=verify_s, refine_s=solve_s,
-                  compile_s=result.compile_s + out["compile_s"])  # fmt: skip
+                  compile_s=result.compile_s + compile_s)  # fmt: skip
     n_solved = int(np.sum(status == PlanStatus.SOLVED))
     note = (f"friction: schedules tried from the {len(tried)} frictionless starts closest to "
             f"the target")  # fmt: skip
