@@ -55,6 +55,7 @@ MU_SUITE = 0.5
 STICK_RANGE = (0.3, 0.9)  # |f_t| / (mu f_n) of a suite target's sticking contact
 ROD_LEG_STEPS = 10  # exact-rod steps per leg after the first (which is a ramp of 20)
 SECTIONS = ("mu0", "onset", "suite")
+LEG = (2.0, 10.0)  # N: the length of the witness's leg G -> F
 
 
 def timed(fun, *args, **kwargs):
@@ -433,40 +434,57 @@ def _suite_segment():
     return sc.Segment(EI=EI, k_axial=K_AXIAL, L0=1.0, d=D, n_modes=3)
 
 
-def draw_targets(n, seed, max_draws=400):
+def draw_targets(n, seed, starts, off_reach=0.0, max_draws=600):
     """Witness schedules [G, F] on a post, each checked in the model and on the exact rod:
     the contact slides on the ramp to G and sticks on the leg to F with |f_t| / (mu f_n) in
-    STICK_RANGE at F (both). The target is the exact rod's tip at F."""
+    STICK_RANGE at F (both). The target is the exact rod's tip at F; with ``off_reach`` > 0
+    kept only where the frictionless planner's best (``sc.plan(problem with mu = 0, 0,
+    starts)``) misses it by more than ``off_reach`` times the plan's tolerances."""
     seg = _suite_segment()
     rng = np.random.default_rng(seed)
     out, draws = [], 0
+    why = dict.fromkeys(["scene", "G not one slipping contact", "F not one sticking contact",
+                         "stick outside the range or f_n > 20 N", "exact rod differs",
+                         "frictionless planner reaches it"], 0)  # fmt: skip
     while len(out) < n and draws < max_draws:
         draws += 1
         center = np.array([0.2237, 0.2236]) + rng.uniform(-0.06, 0.06, 2)
         radius = float(rng.uniform(0.12, 0.22))
         if center[1] - radius < 0.02 or np.linalg.norm(center) < 1.1 * radius:
+            why["scene"] += 1
             continue
         G = np.array([rng.uniform(0.0, 5.0), rng.uniform(35.0, 58.0)])
         ang = rng.uniform(0, 2 * np.pi)
-        F = np.clip(G + rng.uniform(2.0, 10.0) * np.array([np.cos(ang), np.sin(ang)]), 0, 60)
+        F = np.clip(G + rng.uniform(*LEG) * np.array([np.cos(ang), np.sin(ang)]), 0, 60)
         obs = sc.Obstacles.from_list([sc.Circle(tuple(center), radius, friction=MU_SUITE)])
         eq_g = solve_frictional(seg, G, obs)
         if not eq_g.status.successful or [c.state for c in eq_g.active] != ["slip"]:
+            why["G not one slipping contact"] += 1
             continue
         eq_f = solve_frictional(seg, F, obs, previous=eq_g, steps=10)
         if not eq_f.status.successful or [c.state for c in eq_f.active] != ["stick"]:
+            why["F not one sticking contact"] += 1
             continue
         used = eq_f.active[0].friction_used
         if not STICK_RANGE[0] <= used <= STICK_RANGE[1] or eq_f.active[0].normal_force > 20:
+            why["stick outside the range or f_n > 20 N"] += 1
             continue
         rods = [(tuple(center), radius)]
         sol_g, sol_f = rod_follow(1.0, rods, [G, F], MU_SUITE)
         if sol_f is None or len(sol_f.contacts) != 1 or sol_f.contacts[0].state != "stick":
+            why["exact rod differs"] += 1
             continue
         rc = sol_f.contacts[0]
         rod_used = abs(rc.friction_force) / (MU_SUITE * rc.force)
         if not STICK_RANGE[0] <= rod_used <= STICK_RANGE[1]:
+            why["exact rod differs"] += 1
             continue
+        t = dict(center=center.tolist(), radius=radius, target=sol_f.tip_pose.tolist())
+        if off_reach > 0:
+            free = sc.plan(_problem(t, 0.0), 0, starts)
+            if free.position_error <= off_reach * 1e-3 and free.heading_error <= off_reach * 1e-2:
+                why["frictionless planner reaches it"] += 1
+                continue
         out.append(
             dict(
                 center=center.tolist(), radius=radius, G=G.tolist(), F=F.tolist(),
@@ -478,17 +496,19 @@ def draw_targets(n, seed, max_draws=400):
         )  # fmt: skip
         print(f"target {len(out) - 1} (draw {draws}): used {used:.2f} (rod {rod_used:.2f})",
               flush=True)  # fmt: skip
-    return out, draws
+    return out, (draws, why)
 
 
-def load_or_draw(n, seed):
-    path = HERE / "data" / f"friction_suite_seed{seed}_n{n}.json"
+def load_or_draw(n, seed, starts, off_reach=0.0):
+    tag = "" if off_reach == 0 else f"_off{off_reach:g}_starts{starts}"
+    path = HERE / "data" / f"friction_suite{tag}_seed{seed}_n{n}.json"
     if path.exists():
         data = json.loads(path.read_text())
-        return data["targets"], data["draws"], path, 0.0
+        return data["targets"], (data["draws"], data["rejected"]), path, 0.0
     t0 = time.perf_counter()
-    targets, draws = draw_targets(n, seed)
-    path.write_text(json.dumps({"targets": targets, "draws": draws}, indent=1))
+    targets, (draws, why) = draw_targets(n, seed, starts, off_reach)
+    path.write_text(json.dumps({"targets": targets, "draws": draws, "rejected": why}, indent=1))
+    draws = (draws, why)
     return targets, draws, path, time.perf_counter() - t0
 
 
@@ -499,7 +519,14 @@ def _problem(t, mu):
 
 def section_suite(args) -> list:
     n = args.targets
-    targets, draws, path, build_s = load_or_draw(n, args.seed)
+    targets, (draws, why), path, build_s = load_or_draw(n, args.seed, args.starts, args.off_reach)
+    rejected = "; ".join(f"{k}: {v}" for k, v in why.items() if v)
+    if not targets:
+        return [
+            "## 3. A planted suite of targets that need friction",
+            "",
+            f"No target kept of {draws} draws (rejected: {rejected}).",
+        ]
     print(f"{len(targets)} targets from {draws} draws ({path}), built in {build_s:.0f} s")
     rows, first = [], {}
     for i, t in enumerate(targets):
@@ -539,22 +566,35 @@ def section_suite(args) -> list:
         "## 3. A planted suite of targets that need friction",
         "",
         f"Command: `python benchmarks/friction.py --only suite --targets {n} --starts "
-        f"{args.starts} --seed {args.seed}`. Machine: {machine()}.",
+        f"{args.starts} --seed {args.seed}"
+        + ("" if args.off_reach == 0 else f" --off-reach {args.off_reach:g}")
+        + f"`. Machine: {machine()}.",
         "",
         f"Scenes: one 1 m module (EI = {EI} N m^2, d = {D} m, k_axial = {K_AXIAL:g} N/m, 3 "
         "modes), a post drawn around the example's (centre (0.2237, 0.2236) +- 0.06 m, r in "
         f"[0.12, 0.22] m), mu = {MU_SUITE}. Witness: forces ramped from rest to G (N_a1 in "
-        "[0, 5] N, N_a2 in [35, 58] N; the contact must slide), then a leg to F = G + 2..10 N "
-        "in a random direction, on which it must stick with |f_t| / (mu f_n) in "
+        f"[0, 5] N, N_a2 in [35, 58] N; the contact must slide), then a leg to F = G + "
+        f"{LEG[0]:g}..{LEG[1]:g} N in a random direction, on which it must stick with "
+        "|f_t| / (mu f_n) in "
         f"{list(STICK_RANGE)} at F, in the model (`solve_frictional`) and on the exact rod "
         "(the ramp in 20 steps, the leg in 10, the model's lengths), f_n <= 20 N. Target: "
-        f"the exact rod's tip at F. {len(targets)} targets kept of {draws} draws (seed "
+        "the exact rod's tip at F"
+        + (
+            ""
+            if args.off_reach == 0
+            else f", kept only where the frictionless planner's best (`sc.plan(problem with "
+            f"mu = 0, 0, {args.starts})`) misses it by more than {args.off_reach:g} x its "
+            "tolerance (position or heading): the frictionless column's not_reached is by "
+            "construction"
+        )
+        + f". {len(targets)} targets kept of {draws} draws (rejected: {rejected}; seed "
         f"{args.seed}, `{path.relative_to(HERE.parent)}`). Plans: `sc.plan(problem, 0, "
         f"{args.starts})` with the post's friction 0 (frictionless) and {MU_SUITE} "
         "(frictional), defaults otherwise (contact-adapted, verified, tolerance 1e-3 L0 and "
         "1e-2 rad). Exact rod: the frictional plan's schedule followed from rest (20 steps, "
         "then 10 a leg), its tip against the target. Times: wall clock of `sc.plan` (target "
-        "0 planned twice, the second counted; its first call in the notes).",
+        "0 planned twice, the second counted; its first call in the table: compile included "
+        "unless the suite was drawn in the same run, which compiles the frictionless planner).",
         "",
         "| measure | frictionless (mu = 0) | frictional (mu = 0.5) |",
         "| --- | --- | --- |",
@@ -624,6 +664,12 @@ def main():
     ap.add_argument("--targets", type=int, default=10)
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--off-reach",
+        type=float,
+        default=0.0,
+        help="keep only suite targets the frictionless planner misses by this many tolerances",
+    )
     ap.add_argument("--cache", action="store_true", help="JAX's persistent compilation cache")
     args = ap.parse_args()
     if args.quick:
