@@ -308,3 +308,21 @@ def test_bad_previous_raises():
 def test_slip_onset_bad_input_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
         slip_onset(1.0, EI, 1.0, POST, **kwargs)
+
+
+def test_a_contact_that_would_pull_when_stuck_slips_instead_of_separating():
+    """The example's post with the model's lengths L = L0 + N_a / k_axial: in the step after the
+    contact touches down, holding it stuck needs a pulling force; it slips instead (and lands
+    where the contact-adapted model's frictional statics puts it: f_n = 0.528053 N, f_t =
+    -0.158416 N, tests/test_friction.py's scene)."""
+    F = np.array([0.164, 51.444])
+    length = lambda f: [1.0 + f.sum() / 300.0]  # noqa: E731
+    couple = lambda f: [0.05 * (f[1] - f[0])]  # noqa: E731
+    post = [((0.223671, 0.223591), 0.179477)]
+    first = exact_rod(length(0.5 * F), 1.0, couple(0.5 * F), post, friction=0.3, steps=10)
+    sol = exact_rod(length(0.55 * F), 1.0, couple(0.55 * F), post, friction=0.3, previous=first)
+    assert sol.converged, sol.message
+    (c,) = sol.contacts
+    assert c.state == "slip"
+    assert c.force == pytest.approx(0.528053, rel=1e-5)
+    assert c.friction_force == pytest.approx(-0.3 * c.force, rel=1e-12)

@@ -162,7 +162,13 @@ def _pattern(rod_at, t, t_base, mf0, contacts, method, allow_slip: bool = True):
         if changed:
             mf0, contacts = m, kept
             continue
-        pulls = [c for c in cs if c["f"] < -_F_TOL * ei / lt**2]
+        # a sticking contact that pulls is outside its cone: it slips first (below), and
+        # separates only if it still pulls when slipping
+        pulls = [
+            c for c in cs
+            if c["f"] < -_F_TOL * ei / lt**2
+            and not (allow_slip and c["fr"]["mu"] > 0.0 and c["fr"]["mode"] == "stick")
+        ]  # fmt: skip
         if pulls:  # it separates: f_n = f_t = 0
             worst = min(pulls, key=lambda c: c["f"])
             mf0, contacts = m, [c for c in cs if c is not worst]
