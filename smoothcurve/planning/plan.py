@@ -372,7 +372,12 @@ def plan_batch(
         for i, p in enumerate(problems)
     ]
     if model == _adapted.MODEL and contact:
-        return [_adapted_answer(r, tolerances, verify, exact=False) for r in results]
+        return [
+            frictional_answer(r, tolerances, verify)
+            if r.problem.obstacles.frictional
+            else _adapted_answer(r, tolerances, verify, exact=False)
+            for r in results
+        ]
     return _verified(results, tolerances) if verify else results
 
 

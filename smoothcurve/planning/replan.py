@@ -88,7 +88,8 @@ class Replanner:
         problem: the :class:`PlanningProblem` of the first plan: its arm, bounds, weights and
             static shape serve every later plan.
         model: as in :func:`smoothcurve.plan`; "contact-adapted" (the default) plans warm.
-            "global" plans every call cold (a multi-start of the global model).
+            "global" plans every call cold (a multi-start of the global model), and so do
+            obstacles with friction (a frictional plan is a schedule from rest).
         tolerances: what counts as solved, warm and cold.
         options: the solver settings of the cold plans (:func:`smoothcurve.plan`).
         n_starts: starts of a cold plan.
@@ -153,6 +154,8 @@ class Replanner:
         result = None
         if self.model != _adapted.MODEL:
             reason = "the global model plans cold"
+        elif problem.obstacles.frictional:  # the warm kernels are frictionless
+            reason = "with friction every plan is a schedule from rest: planned cold"
         elif self._last is not None:
             try:
                 result, reason = self._warm(problem)

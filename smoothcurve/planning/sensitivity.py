@@ -132,6 +132,11 @@ def plan_jacobian(result, wrt: str, *, start: str | None = None) -> dict:
     among its plans, so there the derivative depends on ``start`` at first order. It holds
     for the plan's active set and breaks, and jumps where they change.
     """
+    if getattr(result, "friction", None):
+        raise NotImplementedError(
+            "plan_jacobian differentiates a frictionless plan; a plan with friction is a "
+            "schedule (its end's FrictionalEquilibrium.tip_jacobian gives d tip / d forces)"
+        )
     if wrt not in WRT:
         raise ValueError(f"wrt must be one of {WRT}, got {wrt!r}")
     if result.status not in (PlanStatus.SOLVED, PlanStatus.VERIFICATION_FAILED):

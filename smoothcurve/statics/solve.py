@@ -485,6 +485,11 @@ def compliance(segment, Q, forces, obstacles=(), loads=None, n_check: int = 40) 
             from Q, and refused when the statics does not stay there.
         forces, obstacles, loads, n_check: as in :func:`solve_statics`.
     """
+    if _frictional(obstacles):
+        raise NotImplementedError(
+            "compliance holds a frictionless contact set; with friction use "
+            "FrictionalEquilibrium.tip_jacobian (d tip / d forces within a stick/slip pattern)"
+        )
     sol = solve_statics(segment, forces, obstacles, loads=loads, q0=Q, n_check=n_check)
     Q = np.asarray(Q, dtype=float)
     moved = float(np.max(np.abs(np.asarray(sol.q) - Q.reshape(np.shape(sol.q)))))
