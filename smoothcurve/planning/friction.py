@@ -102,6 +102,70 @@ def _verify(problem, plan, tol: Tolerances) -> FrictionVerification:
     return FrictionVerification(reached, pos, head, not reason, reason)
 
 
+RAMP_STEPS_ROD = 20  # exact-rod steps of the first leg, from rest
+
+
+def _rod_obstacles(obstacles):
+    """The obstacles as the exact rod takes them (circles and half-planes), or None."""
+    out = []
+    c, r, n = (np.asarray(v) for v in (obstacles.centers, obstacles.radii, obstacles.normals))
+    for k in range(obstacles.count):
+        kind = obstacles.kind(k)
+        if kind == "circle":
+            out.append((c[k], float(r[k])))
+        elif kind == "halfplane":
+            out.append({"type": "halfplane", "point": c[k].tolist(), "normal": n[k].tolist()})
+        else:
+            return None
+    return out
+
+
+def exact_rod_schedule(problem, schedule, planned_tip, leg_steps: int = LEG_STEPS) -> dict | None:
+    """The schedule ((legs, M, 2) waypoints [N]) followed from rest on the exact rod with
+    friction (:func:`smoothcurve.reference.exact_rod`): each step's module lengths L0 + N_a /
+    k_axial and couples d (N_a2 - N_a1) as in the model, the first leg in RAMP_STEPS_ROD steps,
+    each next in ``leg_steps``. Returns {"tip_deviation_m" (from the target), "heading_deviation_
+    rad", "plan_difference_m" (from the planned tip), "contacts" (sigma, force, friction_force,
+    state), "converged"}, or None where an obstacle is not a circle or a half-plane."""
+    from ..reference import exact_rod
+
+    rods = _rod_obstacles(problem.obstacles)
+    if rods is None:
+        return None
+    b = problem.segment
+    M = body.n_modules(b)
+    L0, k, d, EI = (np.broadcast_to(np.atleast_1d(np.asarray(getattr(b, f), float)), (M,))
+                    for f in ("L0", "k_axial", "d", "EI"))  # fmt: skip
+    mu = np.asarray(problem.obstacles.friction, dtype=float)
+    sol, start = None, np.zeros((M, 2))
+    for j, w in enumerate(np.asarray(schedule, dtype=float)):
+        n = RAMP_STEPS_ROD if j == 0 else leg_steps
+        for i in range(1, n + 1):
+            f = start + i / n * (w - start)
+            sol = exact_rod(L0 + f.sum(1) / k, EI, d * (f[:, 1] - f[:, 0]), rods, friction=mu,
+                            previous=sol, steps=1)  # fmt: skip
+            if not sol.converged:
+                return {"converged": False, "error": sol.message}
+        start = w
+    tip, target = sol.tip_pose, np.asarray(problem.target)
+    head = float(np.arctan2(np.sin(tip[2] - target[2]), np.cos(tip[2] - target[2])))
+    return {
+        "tip_deviation_m": float(np.hypot(*(tip[:2] - target[:2]))),
+        "heading_deviation_rad": abs(head),
+        "plan_difference_m": float(np.hypot(*(tip[:2] - np.asarray(planned_tip)[:2]))),
+        "contacts": [
+            {
+                "s_m": float(c.s),
+                "force": float(c.force),
+                "friction_force": float(c.friction_force),
+                "state": c.state,
+            }
+            for c in sol.contacts
+        ],  # fmt: skip
+        "converged": True,
+    }
+
+
 def _status(problem, plan, tol: Tolerances):
     """(status, position error [m], heading error [rad]) of a frictional plan in the model."""
     L0 = float(body.length_scale(problem.segment))
@@ -132,9 +196,11 @@ def _contacts(eq) -> list:
     ]  # fmt: skip
 
 
-def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS):
+def frictional_answer(result, tol: Tolerances, verify: bool, exact=None, seeds: int = SEEDS):
     """:func:`smoothcurve.plan`'s answer with friction, from its multi-start ``result`` (module
-    docstring)."""
+    docstring). With ``verify`` and ``exact`` (None: when SciPy is installed), the answer's
+    schedule is also followed on the exact rod with friction (:func:`exact_rod_schedule`,
+    ``verification.exact_rod``)."""
     problem = result.problem
     b = problem.segment
     M = body.n_modules(b)
@@ -197,6 +263,17 @@ def frictional_answer(result, tol: Tolerances, verify: bool, seeds: int = SEEDS)
             adapted_starts=out, model=_adapted.MODEL, model_note=note, **timing,
         )  # fmt: skip
     verdict, pos, head, plan, check, k = answer if answer is not None else best[1]
+    if check is not None and exact is not False:
+        t1 = time.perf_counter()
+        try:
+            rod = exact_rod_schedule(problem, plan.schedule, plan.planned.tip_pose)
+        except ImportError:
+            if exact:
+                raise
+            rod = None
+        check = dataclasses.replace(check, exact_rod=rod)
+        verify_s += time.perf_counter() - t1
+        timing["verify_s"] = verify_s
     eq = plan.planned
     friction = {
         "schedule": [f.tolist() for f in plan.schedule],

@@ -154,7 +154,7 @@ def plan(
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
     if model == _adapted.MODEL and contact and problem.obstacles.frictional:
-        return frictional_answer(result, tolerances, verify)
+        return frictional_answer(result, tolerances, verify, exact)
     if model == _adapted.MODEL and contact:
         return _adapted_answer(result, tolerances, verify, exact)
     if model == _adapted.MODEL:

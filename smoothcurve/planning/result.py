@@ -102,6 +102,7 @@ class PlanResult:
             f"status: {self.status.name.lower()} ({self.message})",
             f"starts: {self.n_solved} of {self.n_starts} solved"
             + (f" in the {self.model} model" if self.pieces is not None else "")
+            + (self._friction_starts() if self.friction else "")
             + ("" if self.contact_enabled else " (contact disabled)"),
             *shape_lines(seg, self.q, self.forces, self.pieces),
         ]
@@ -165,6 +166,13 @@ class PlanResult:
             + f", verify {self.verify_s:.2f} s"
         )
         return "\n".join(lines)
+
+    def _friction_starts(self) -> str:
+        status = np.asarray(self.starts["status"])
+        tried = int(np.sum(status != PlanStatus.NOT_RUN))
+        free = int(np.sum(np.asarray(self.starts["frictionless_status"]) == PlanStatus.SOLVED))
+        return (f" with friction ({tried} tried, the closest first; {free} solved without "
+                "friction)")  # fmt: skip
 
     @property
     def verification_note(self) -> str:
