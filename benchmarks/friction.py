@@ -49,6 +49,8 @@ from smoothcurve.statics.adapted import solve_statics_adapted
 
 HERE = Path(__file__).parent
 K_AXIAL = 1e8  # N/m: lengths L0 + (N_a1 + N_a2) / K_AXIAL, within 1e-6 of L0
+# N/m: the tip-on-a-wall cases, whose pinned tip is stiff: a length 1e-6 off moves f_t by 3e-4
+K_AXIAL_WALL = 1e12
 EI, D = 1.0, 0.05  # N m^2, m
 BISECT_TOL = 1e-7  # the onset's load factor
 MU_SUITE = 0.5
@@ -266,7 +268,7 @@ def _wall_case():
 
 
 def _arm(M, L0):
-    return sc.Arm.uniform(sc.Segment(EI=EI, k_axial=K_AXIAL, L0=L0, d=D, n_modes=3), M)
+    return sc.Arm.uniform(sc.Segment(EI=EI, k_axial=K_AXIAL_WALL, L0=L0, d=D, n_modes=3), M)
 
 
 def onset_by_ramp(label, M, L0, final_couples, obstacle, mu):
@@ -377,7 +379,8 @@ def section_onset(args) -> list:
         "",
         f"Command: `python benchmarks/friction.py --only onset`. Machine: {machine()}.",
         "",
-        f"Modules: EI = {EI} N m^2, d = {D} m, k_axial = {K_AXIAL:g} N/m, 3 modes; actuator "
+        f"Modules: EI = {EI} N m^2, d = {D} m, k_axial = {K_AXIAL_WALL:g} N/m ((a), (c)) and "
+        f"{K_AXIAL:g} N/m ((b)), 3 modes; actuator "
         "forces N = [0, M_a / d]. The onset's load factor lambda to 1e-7 in both (the "
         "model's `slip_onset(rtol=1e-7)` and the rod's `slip_onset(rtol=1e-7)`; in (b) "
         "bisection on the contact's state after one load step from G, to 1e-7 in lambda, "
@@ -533,10 +536,10 @@ def section_suite(args) -> list:
         row = dict(i=i)
         for name, mu in (("free", 0.0), ("friction", MU_SUITE)):
             problem = _problem(t, mu)
-            r, wall = timed(sc.plan, problem, 0, args.starts)
+            r, wall = timed(sc.plan, problem, 0, args.starts, tolerances=args.tol)
             if i == 0:
                 first[name] = (wall, r.compile_s)
-                r, wall = timed(sc.plan, problem, 0, args.starts)
+                r, wall = timed(sc.plan, problem, 0, args.starts, tolerances=args.tol)
             row[name] = (r, wall)
         r = row["friction"][0]
         rod_d = math.nan
@@ -568,6 +571,8 @@ def section_suite(args) -> list:
         f"Command: `python benchmarks/friction.py --only suite --targets {n} --starts "
         f"{args.starts} --seed {args.seed}"
         + ("" if args.off_reach == 0 else f" --off-reach {args.off_reach:g}")
+        + ("" if args.position_tol is None else f" --position-tol {args.position_tol:g}")
+        + ("" if args.heading_tol is None else f" --heading-tol {args.heading_tol:g}")
         + f"`. Machine: {machine()}.",
         "",
         f"Scenes: one 1 m module (EI = {EI} N m^2, d = {D} m, k_axial = {K_AXIAL:g} N/m, 3 "
@@ -590,8 +595,9 @@ def section_suite(args) -> list:
         + f". {len(targets)} targets kept of {draws} draws (rejected: {rejected}; seed "
         f"{args.seed}, `{path.relative_to(HERE.parent)}`). Plans: `sc.plan(problem, 0, "
         f"{args.starts})` with the post's friction 0 (frictionless) and {MU_SUITE} "
-        "(frictional), defaults otherwise (contact-adapted, verified, tolerance 1e-3 L0 and "
-        "1e-2 rad). Exact rod: the frictional plan's schedule followed from rest (20 steps, "
+        f"(frictional), defaults otherwise (contact-adapted, verified), tolerances "
+        f"{args.tol.position:g} L0 and {args.tol.heading:g} rad. Exact rod: the frictional "
+        "plan's schedule followed from rest (20 steps, "
         "then 10 a leg), its tip against the target. Times: wall clock of `sc.plan` (target "
         "0 planned twice, the second counted; its first call in the table: compile included "
         "unless the suite was drawn in the same run, which compiles the frictionless planner).",
@@ -671,7 +677,25 @@ def main():
         help="keep only suite targets the frictionless planner misses by this many tolerances",
     )
     ap.add_argument("--cache", action="store_true", help="JAX's persistent compilation cache")
+    ap.add_argument(
+        "--position-tol",
+        type=float,
+        default=None,
+        help="the suite's plan tolerance in L0 (default Tolerances().position)",
+    )
+    ap.add_argument(
+        "--heading-tol",
+        type=float,
+        default=None,
+        help="the suite's plan tolerance in rad (default Tolerances().heading)",
+    )
     args = ap.parse_args()
+    tol = sc.Tolerances()
+    args.tol = dataclasses.replace(
+        tol,
+        position=tol.position if args.position_tol is None else args.position_tol,
+        heading=tol.heading if args.heading_tol is None else args.heading_tol,
+    )
     if args.quick:
         args.mu0_scenarios, args.targets = 3, 3
     if args.cache:
