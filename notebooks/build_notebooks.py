@@ -29,6 +29,8 @@ import numpy as np
 import smoothcurve as sc
 from smoothcurve.reference import elastica_tip
 
+sc.enable_compilation_cache()  # the compiled statics are kept on disk for the next run
+
 def shape_axes(ax, title):
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
@@ -797,7 +799,7 @@ state = opt.init(p)
 value_and_grad = jax.value_and_grad(loss, has_aux=True)
 history = []
 t0 = time.perf_counter()
-for step in range(240):
+for step in range(120):
     (value, q0s), g = value_and_grad(p, q0s)
     updates, state = opt.update(g, state)
     p = optax.apply_updates(p, updates)
@@ -898,7 +900,7 @@ opt = optax.adam(1e-2, b1=0.5)
 state = opt.init(c)
 path, prediction_errors, previous = [], [], None
 t0 = time.perf_counter()
-for step in range(60):
+for step in range(30):
     r = sc.plan(peg_problem(c), 0, 32, tolerances=any_heading, exact=False, model="global")
     if r.status != sc.PlanStatus.SOLVED:
         print(f"step {step}: {r.status.name} at c = {np.asarray(c)}; keeping the last design")
@@ -949,7 +951,7 @@ plt.show()"""),
 ("md", """Leaning on a well-placed peg, the contact force does much of the bending that the
 actuators would otherwise do, so the effort falls far below the free arc's. The descent moves
 the peg down and towards the base along a valley in which the contact force grows; it has not
-settled after 60 steps, and with more it would run into the mounting box, which then decides
+settled after 30 steps, and with more it would run into the mounting box, which then decides
 the design. The first-order predictions of each re-planned force agree to a fraction of a
 newton at steps of up to a centimetre (the error is second order in the step); they would not
 across a change of active set, which is why each step re-plans."""),

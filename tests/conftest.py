@@ -57,10 +57,48 @@ SHARED_WORKER = {
     "test_statics.py": "arms-and-pieces",
     "test_cache.py": "arms-and-pieces",
     "test_replan.py": "arms-and-pieces",  # the examples' plans of test_adapted and test_arm_plan
+    # the adapted plans of on_the_rod and three_modules at 16 starts, as test_adapted's
+    "test_plan_jacobian.py": "arms-and-pieces",
+    # behind_obstacle at 16 starts, contact on and off (test_replan's and notebook 03's); with
+    # --slow only (SLOW_TIER_ONLY)
+    "test_planning.py": "arms-and-pieces",
     "test_shapes.py": "boxes",
     "test_two_contacts.py": "boxes",
     "test_statics_grad.py": "boxes",
 }
+# Notebooks that plan what a group's tests plan run in that group, after its test files: their
+# kernels inherit the worker's cache folder and load those programs instead of compiling them.
+# 03 plans the examples behind_obstacle (global, 16 starts, contact on and off) as test_planning
+# does and on_the_rod (global and adapted, 16 starts) as test_adapted does: run alone, after
+# those two files, in 18 s instead of 96 s (one busy 2-core machine, 2026-12-25). 05 plans
+# test_trajectory's scenes (16 starts, 12 steps, 6 N a step): 52 s after it instead of 158 s.
+# 01 (its three-module arm, free and under a tip load) and 06 (the default segment leaning on a
+# circle, with and without a tip load, and its gradients) solve the statics of
+# test_statics_grad: 06's first two cells took 8 s after it instead of 44 s, 01's arm 5 s
+# instead of 18 s. The other notebooks are one group, "notebooks".
+NOTEBOOK_GROUP = {
+    "03_planning_behind_an_obstacle": "arms-and-pieces",
+    "05_trajectories": "arms-and-pieces",
+    "01_model_tour": "boxes",
+    "06_differentiable_statics": "boxes",
+}
+# With --slow, the groups that start first (the longest, in this order); then the others, in
+# collection order. xdist hands the next group to whichever worker runs low on work.
+FIRST_GROUPS = ("arms-and-pieces", "boxes", "notebooks")
+# Files that join their group only with --slow: the fast tier keeps the grouping it was timed
+# with (the notebooks' file first, then the groups, then the other files).
+SLOW_TIER_ONLY = {"test_planning.py"}
+
+
+def _group(item, slow: bool) -> str:
+    file = item.path.name
+    if file == "test_notebooks.py":
+        callspec = getattr(item, "callspec", None)
+        name = callspec.id if callspec is not None else ""
+        return NOTEBOOK_GROUP.get(name, "notebooks")
+    if not slow and file in SLOW_TIER_ONLY:
+        return file
+    return SHARED_WORKER.get(file, file)
 
 
 def pytest_addoption(parser):
@@ -78,22 +116,35 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Leave out the slow tier unless ``--slow`` is given; then run the notebooks first, then
-    the groups of :data:`SHARED_WORKER`, then the other files (each in collection order): xdist
-    hands a group to one worker, in the order its first test comes, so the longest units start
-    first and the short files fill in at the end."""
-    if not config.getoption("--slow"):
+    """Leave out the slow tier unless ``--slow`` is given; then order the groups (xdist hands a
+    group to one worker, in the order its first test comes, so the longest units start first and
+    the short files fill in at the end). With ``--slow``: those of :data:`FIRST_GROUPS` first, in
+    that order, then the others (each in collection order), and within a group its notebooks
+    last, after the tests whose programs they load. Without: the notebooks' file, then the
+    groups of :data:`SHARED_WORKER`, then the other files."""
+    run_slow = config.getoption("--slow")
+    if not run_slow:
         slow = [item for item in items if item.get_closest_marker("slow")]
         if slow:
             config.hook.pytest_deselected(items=slow)
             items[:] = [item for item in items if not item.get_closest_marker("slow")]
+    groups = {}
     for item in items:
-        file = item.path.name
-        item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(file, file)))
+        groups[item] = _group(item, run_slow)
+        item.add_marker(pytest.mark.xdist_group(groups[item]))
+    if not run_slow:
+        items.sort(
+            key=lambda item: (
+                item.path.name != "test_notebooks.py",
+                groups[item] == item.path.name,
+            )
+        )
+        return
+    first = {name: rank for rank, name in enumerate(FIRST_GROUPS)}
     items.sort(
         key=lambda item: (
-            item.path.name != "test_notebooks.py",
-            item.path.name not in SHARED_WORKER,
+            first.get(groups[item], len(first)),
+            item.path.name == "test_notebooks.py",
         )
     )
 

@@ -1,4 +1,4 @@
-"""The planner at more curvature modes than the report's three (n_modes = 4, 6, 8).
+"""The planner at more curvature modes than the report's three (n_modes = 6 and 8).
 
 A target is only reachable in the model that can reach it: with one contact on a fixed
 obstacle the equilibria that touch it form a two-parameter family (the actuator forces, once
@@ -83,7 +83,10 @@ def test_example_target_planted_at_three_modes_is_out_of_reach_at_six():
     assert float(result.forces[0]) <= 1e-6 * float(result.problem.force_max)
 
 
-@pytest.mark.parametrize("n_modes", [4, 8])
+# n_modes = 6: the program of the example scene's tests above (the same PlanningProblem.key and
+# start count), so it checks planted targets at a second n_modes without a compile of its own;
+# n_modes = 4 (a third compile of the 64-start planner, ~45 s on 2 cores) added little to 6 and 8
+@pytest.mark.parametrize("n_modes", [6, 8])
 def test_planted_targets_solve(n_modes):
     suite = planted_suite(N_PLANTED, seed=0, segment=sc.Segment(n_modes=n_modes))
     for i, scenario in enumerate(suite):
