@@ -1055,6 +1055,109 @@ for k, ax in enumerate(axes.ravel()):
 fig.tight_layout(); plt.show()"""),
 ]
 
+friction = [
+("md", """# 07 · Friction: what leaning with friction adds to the reach
+
+With a frictionless contact the arm's reachable tip poses form a 2-D set in the 3-D pose space:
+two actuator forces, and a contact that must sit on the obstacle, tangent to it. A Coulomb
+contact (|f_t| ≤ μ f_n) adds the tangential force, and with it the load path: a contact sticks
+until its friction force reaches the cone's edge, then slips (docs/friction.md).
+
+This notebook takes the built-in example's segment and post with μ = 0.5. It draws the
+frictionless reach, loads and unloads the arm with friction, and measures how far the
+equilibria that friction holds lie from everything the frictionless arm can reach. Lengths in
+m, forces in N, angles in rad."""),
+("code", """import matplotlib.pyplot as plt
+import numpy as np
+
+import smoothcurve as sc
+from smoothcurve.statics.adapted import solve_statics_adapted
+
+seg = sc.Segment(EI=1.0, k_axial=300.0, L0=1.0, d=0.05, n_modes=3)
+CENTER, RADIUS, MU = (0.223671, 0.223591), 0.179477, 0.5
+post = [sc.Circle(CENTER, RADIUS, friction=MU)]
+frictionless = sc.Obstacles.from_list([sc.Circle(CENTER, RADIUS)])"""),
+("md", """## The frictionless reach
+Every (N_a1, N_a2) on a grid, solved in the contact-adapted statics: the tip poses with the arm
+on the post. Each row of fixed N_a1 is a curve; together they sweep the 2-D set."""),
+("code", """N1s = np.linspace(0.0, 2.0, 7)
+N2s = np.linspace(28.0, 56.0, 15)
+reach = np.array([[solve_statics_adapted(seg, [n1, n2], frictionless)[1].tip_pose for n2 in N2s]
+                  for n1 in N1s])  # (N_a1, N_a2, [x, y, heading])
+fig, ax = plt.subplots(figsize=(5.5, 4.5))
+for i, n1 in enumerate(N1s):
+    ax.plot(reach[i, :, 0], reach[i, :, 1], color=plt.cm.cividis(i / (len(N1s) - 1)), lw=1)
+ax.set_xlabel("tip x [m]"); ax.set_ylabel("tip y [m]")
+ax.set_title("frictionless reach: one curve per N_a1 (0 to 2 N)")
+ax.set_aspect("equal", adjustable="datalim"); ax.grid(alpha=0.3); plt.show()"""),
+("md", """## A load cycle with friction
+N_a1 = 0.164 N; N_a2 ramps from rest to 54 N, then back down to 30 N and up again, one load
+step at a time, each from the last (`sc.solve_statics(..., previous=...)`). The plot shows each
+state's heading less the frictionless heading at the same forces: loading and unloading follow
+different curves. Just after each reversal the contact sticks (finer steps there): the friction
+force turns from one edge of the cone to the other while the contact stays put."""),
+("code", """N1 = 0.164
+cycle = np.concatenate([np.linspace(28.0, 54.0, 14), 54.0 - 0.02 * np.arange(1, 11), np.linspace(52.0, 30.0, 12),
+                        30.0 + 0.02 * np.arange(1, 11), np.linspace(32.0, 54.0, 12)])
+eq = sc.solve_statics(seg, [N1, cycle[0]], post)
+states = []
+for n2 in cycle:
+    eq = sc.solve_statics(seg, [N1, n2], post, previous=eq)
+    c = eq.active[0]
+    states.append((n2, eq.tip_pose, c.state, c.friction_used))
+free_cycle = np.array([solve_statics_adapted(seg, [N1, n2], frictionless)[1].tip_pose for n2 in cycle])
+dtheta = np.array([p[2] for _, p, _, _ in states]) - free_cycle[:, 2]
+stick = np.array([s == "stick" for _, _, s, _ in states])
+fig, ax = plt.subplots(figsize=(6, 4))
+ax.plot(cycle, 1e3 * dtheta, "-", color="0.6", lw=1)
+ax.plot(cycle[~stick], 1e3 * dtheta[~stick], "r.", label="slip")
+ax.plot(cycle[stick], 1e3 * dtheta[stick], "g.", label="stick")
+ax.set_xlabel("N_a2 [N]"); ax.set_ylabel("heading − frictionless heading [mrad]")
+ax.set_title(f"a load cycle with μ = {MU}"); ax.legend(); ax.grid(alpha=0.3); plt.show()"""),
+("md", """## How far friction takes the tip beyond the frictionless reach
+Sticking states, from each of several loaded states unloaded in small steps until the contact
+slips back. For each, the frictionless poses with the same tip heading form a curve (one point
+per N_a1 row of the grid, interpolated in N_a2); the distance to that curve is the part of the
+pose that no frictionless equilibrium of the grid reaches."""),
+("code", """def distance_to_reach(pose):
+    pts = []
+    for i in range(len(N1s)):
+        h = reach[i, :, 2]
+        if h.min() <= pose[2] <= h.max():
+            o = np.argsort(h)
+            pts.append([np.interp(pose[2], h[o], reach[i, o, 0]), np.interp(pose[2], h[o], reach[i, o, 1])])
+    pts = np.array(pts)
+    if len(pts) < 2:
+        return np.nan
+    a, b = pts[:-1], pts[1:]
+    t = np.clip(np.sum((pose[:2] - a) * (b - a), 1) / np.sum((b - a) ** 2, 1), 0, 1)
+    return np.min(np.hypot(*(a + t[:, None] * (b - a) - pose[:2]).T))
+
+rows = []
+for n2 in np.linspace(36.0, 54.0, 4):
+    eq = sc.solve_statics(seg, [N1, n2], post)
+    for k in range(1, 60):
+        eq = sc.solve_statics(seg, [N1, n2 - 0.02 * k], post, previous=eq)
+        c = eq.active[0]
+        if c.state != "stick":
+            break
+        rows.append((n2, c.friction_used, distance_to_reach(eq.tip_pose)))
+rows = np.array(rows)
+ok = np.isfinite(rows[:, 2])
+fig, ax = plt.subplots(figsize=(5.5, 3.8))
+pts = ax.scatter(rows[ok, 1], 1e3 * rows[ok, 2], c=rows[ok, 0], cmap="viridis", s=12)
+fig.colorbar(pts, ax=ax, label="loaded to N_a2 [N]")
+ax.set_xlabel("|f_t| / (μ f_n)"); ax.set_ylabel("distance from the frictionless reach [mm]")
+ax.set_title("sticking states outside the frictionless reach")
+ax.grid(alpha=0.3); plt.tight_layout(); plt.show()
+print(f"{ok.sum()} sticking states; largest distance {1e3 * np.nanmax(rows[:, 2]):.3f} mm")"""),
+("md", """The frictionless reach is a surface in the pose space; with friction the sticking states
+leave it, further the more of the cone they use. A planner with friction (`sc.plan` on obstacles
+with `friction`) answers with a schedule from rest (a ramp, then a leg on which the contact
+sticks), checked by following it with the frictional statics; docs/friction.md describes it and
+`benchmarks/friction.py` measures it against the exact rod."""),
+]
+
 NOTEBOOKS = {
     "01_model_tour": tour,
     "02_gradient_checks": grad,
@@ -1062,6 +1165,7 @@ NOTEBOOKS = {
     "04_batch_and_sweep": batch,
     "05_trajectories": trajectories,
     "06_differentiable_statics": diff,
+    "07_friction": friction,
 }
 which = sys.argv[1:] or list(NOTEBOOKS)
 unknown = sorted(set(which) - set(NOTEBOOKS))

@@ -65,6 +65,10 @@ SHARED_WORKER = {
     "test_shapes.py": "boxes",
     "test_two_contacts.py": "boxes",
     "test_statics_grad.py": "boxes",
+    # the frictional kernels of the example's segment on its post (and notebook 07's)
+    "test_friction.py": "friction",
+    "test_trajectory_friction.py": "friction",
+    "test_exact_rod_friction.py": "friction",
 }
 # Notebooks that plan what a group's tests plan run in that group, after its test files: their
 # kernels inherit the worker's cache folder and load those programs instead of compiling them.
@@ -81,10 +85,11 @@ NOTEBOOK_GROUP = {
     "05_trajectories": "arms-and-pieces",
     "01_model_tour": "boxes",
     "06_differentiable_statics": "boxes",
+    "07_friction": "friction",
 }
 # With --slow, the groups that start first (the longest, in this order); then the others, in
 # collection order. xdist hands the next group to whichever worker runs low on work.
-FIRST_GROUPS = ("arms-and-pieces", "boxes", "notebooks")
+FIRST_GROUPS = ("arms-and-pieces", "boxes", "friction", "notebooks")
 # Files that join their group only with --slow: the fast tier keeps the grouping it was timed
 # with (the notebooks' file first, then the groups, then the other files).
 SLOW_TIER_ONLY = {"test_planning.py"}
