@@ -1071,19 +1071,29 @@ m, forces in N, angles in rad."""),
 import numpy as np
 
 import smoothcurve as sc
-from smoothcurve.statics.adapted import solve_statics_adapted
+from smoothcurve.contact.friction import solve_frictional
 
 seg = sc.Segment(EI=1.0, k_axial=300.0, L0=1.0, d=0.05, n_modes=3)
 CENTER, RADIUS, MU = (0.223671, 0.223591), 0.179477, 0.5
 post = [sc.Circle(CENTER, RADIUS, friction=MU)]
-frictionless = sc.Obstacles.from_list([sc.Circle(CENTER, RADIUS)])"""),
+frictionless = [sc.Circle(CENTER, RADIUS)]
+
+
+def frictionless_tips(forces):
+    # the frictionless equilibria along a path of forces, each step from the last (without
+    # friction the answer does not depend on the path), in the contact-adapted model
+    eq, tips = None, []
+    for f in forces:
+        eq = solve_frictional(seg, f, frictionless, previous=eq)
+        tips.append(eq.tip_pose)
+    return np.array(tips)"""),
 ("md", """## The frictionless reach
-Every (N_a1, N_a2) on a grid, solved in the contact-adapted statics: the tip poses with the arm
-on the post. Each row of fixed N_a1 is a curve; together they sweep the 2-D set."""),
-("code", """N1s = np.linspace(0.0, 2.0, 7)
+Every (N_a1, N_a2) on a grid, solved in the contact-adapted statics without friction: the tip
+poses with the arm on the post. Each row of fixed N_a1 is a curve; together they sweep the 2-D
+set."""),
+("code", """N1s = np.linspace(0.0, 2.0, 6)
 N2s = np.linspace(28.0, 56.0, 15)
-reach = np.array([[solve_statics_adapted(seg, [n1, n2], frictionless)[1].tip_pose for n2 in N2s]
-                  for n1 in N1s])  # (N_a1, N_a2, [x, y, heading])
+reach = np.array([frictionless_tips([[n1, n2] for n2 in N2s]) for n1 in N1s])  # (N_a1, N_a2, pose)
 fig, ax = plt.subplots(figsize=(5.5, 4.5))
 for i, n1 in enumerate(N1s):
     ax.plot(reach[i, :, 0], reach[i, :, 1], color=plt.cm.cividis(i / (len(N1s) - 1)), lw=1)
@@ -1105,7 +1115,7 @@ for n2 in cycle:
     eq = sc.solve_statics(seg, [N1, n2], post, previous=eq)
     c = eq.active[0]
     states.append((n2, eq.tip_pose, c.state, c.friction_used))
-free_cycle = np.array([solve_statics_adapted(seg, [N1, n2], frictionless)[1].tip_pose for n2 in cycle])
+free_cycle = frictionless_tips([[N1, n2] for n2 in cycle])
 dtheta = np.array([p[2] for _, p, _, _ in states]) - free_cycle[:, 2]
 stick = np.array([s == "stick" for _, _, s, _ in states])
 fig, ax = plt.subplots(figsize=(6, 4))
@@ -1134,7 +1144,7 @@ pose that no frictionless equilibrium of the grid reaches."""),
     return np.min(np.hypot(*(a + t[:, None] * (b - a) - pose[:2]).T))
 
 rows = []
-for n2 in np.linspace(36.0, 54.0, 4):
+for n2 in np.linspace(40.0, 54.0, 3):
     eq = sc.solve_statics(seg, [N1, n2], post)
     for k in range(1, 60):
         eq = sc.solve_statics(seg, [N1, n2 - 0.02 * k], post, previous=eq)
