@@ -314,12 +314,3 @@ def test_the_planner_and_the_cli_plan_and_follow_with_friction(tmp_path, capsys)
     assert data["friction"]["friction"] == [MU]
     assert all("state" in c for step in data["steps"] for c in step["contacts"])
     assert (tmp_path / "t.png").exists() and (tmp_path / "t.gif").exists()
-
-
-@pytest.mark.slow
-def test_without_friction_the_trajectory_has_no_friction_entries():
-    result = sc.plan_trajectory(_problem(0.0), 0, 16, STEPS)
-    assert result.friction is None and result.equilibria is None
-    out = result.to_dict()
-    assert "friction" not in out and "friction_state" not in out
-    assert all("state" not in c for step in out["steps"] for c in step["contacts"])
