@@ -43,6 +43,8 @@ _EXPORTS = {
     "Capsule": ("contact.shapes", "Capsule"),
     "signed_distance": ("contact.shapes", "signed_distance"),
     "outward_normal": ("contact.shapes", "outward_normal"),
+    "FrictionalEquilibrium": ("contact.friction", "FrictionalEquilibrium"),
+    "slip_onset": ("contact.friction", "slip_onset"),
     "plan": ("planning.plan", "plan"),
     "plan_batch": ("planning.plan", "plan_batch"),
     "PlanningProblem": ("planning.problem", "PlanningProblem"),
@@ -83,6 +85,8 @@ if TYPE_CHECKING:  # the same names, for static tools and IDEs (tests/test_layer
     from ._core.results import RESULTS as RESULTS
     from ._core.results import status_message as status_message
     from ._core.tolerances import Tolerances as Tolerances
+    from .contact.friction import FrictionalEquilibrium as FrictionalEquilibrium
+    from .contact.friction import slip_onset as slip_onset
     from .contact.shapes import Box as Box
     from .contact.shapes import Capsule as Capsule
     from .contact.shapes import Circle as Circle
