@@ -17,9 +17,9 @@ import pytest
 
 import smoothcurve as sc
 from smoothcurve.cli import main
+from smoothcurve.contact import adapted as _adapted
 from smoothcurve.contact.friction import FrictionalEquilibrium, solve_frictional
 from smoothcurve.io.config import ConfigError, example_path, parse_problem
-from smoothcurve.statics.adapted import solve_statics_adapted
 from smoothcurve.statics.describe import frictional_json
 
 FORCES = np.array([0.164, 51.444])  # model.md §11: the example's forces [N]
@@ -40,13 +40,18 @@ def loaded():
 
 
 def test_without_friction_the_load_path_lands_on_the_frictionless_equilibrium():
+    """The frictionless contact-adapted statics (its own kernel, started from the load path's
+    answer projected onto the global modes) stays where the load path with mu = 0 ends."""
     obstacles = sc.Obstacles.from_list(_post(0.0))
-    assert isinstance(sc.solve_statics(SEG, FORCES, obstacles), sc.StaticsSolution)
     eq = solve_frictional(SEG, FORCES, obstacles)
-    _, ref = solve_statics_adapted(SEG, FORCES, obstacles)
+    (c,) = eq.contacts
+    start = _adapted.Refined(eq.forces, eq.pieces, *([np.zeros(0)] * 4), eq.tip_pose, 0.0,
+                             True, 0.0).global_q(SEG)  # fmt: skip
+    ref = _adapted.refine_statics(SEG, FORCES[None], obstacles, start,
+                                  [(0, c.sigma, c.force, 0)])  # fmt: skip
+    assert ref.residual < 1e-12
     assert eq.status == sc.PlanStatus.SOLVED
     np.testing.assert_allclose(eq.tip_pose, ref.tip_pose, rtol=0, atol=1e-10)
-    (c,) = eq.contacts
     assert c.friction_force == 0.0 and c.state == "slip"
     assert abs(c.sigma - ref.contact_sigma[0]) < 1e-10
     assert abs(c.force - ref.contact_force[0]) < 1e-9
@@ -60,8 +65,8 @@ def test_a_contact_that_slides_as_it_loads_slips_at_the_cones_edge_against_its_s
     assert c.friction_force == pytest.approx(-MU * c.normal_force, rel=1e-12)
     assert c.friction_used == pytest.approx(1.0, rel=1e-12)
     # friction changes where the arm rests, by more than the model's resolution
-    _, ref = solve_statics_adapted(SEG, FORCES, sc.Obstacles.from_list(_post(0.0)))
-    assert np.linalg.norm(loaded.tip_pose[:2] - ref.tip_pose[:2]) > 1e-4
+    free = solve_frictional(SEG, FORCES, sc.Obstacles.from_list(_post(0.0)))
+    assert np.linalg.norm(loaded.tip_pose[:2] - free.tip_pose[:2]) > 1e-4
 
 
 def test_unloading_first_sticks_then_slips_back(loaded):
@@ -83,6 +88,7 @@ def test_unloading_first_sticks_then_slips_back(loaded):
     assert np.linalg.norm(fresh.tip_pose[:2] - back.tip_pose[:2]) > 1e-3
 
 
+@pytest.mark.slow
 def test_the_tip_jacobian_within_a_pattern_matches_finite_differences(loaded):
     F = FORCES * 0.99
     base = sc.solve_statics(SEG, F, _post(MU), previous=loaded)

@@ -262,6 +262,7 @@ def _stub_plan():
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_plot_and_animation_colour_the_contacts_by_state(unloading, tmp_path):
     import matplotlib
 
