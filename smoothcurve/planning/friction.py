@@ -88,8 +88,7 @@ def follow(problem, schedule, steps: int = DEFAULT_STEPS, leg_steps: int = LEG_S
 def _verify(problem, plan, tol: Tolerances) -> FrictionVerification:
     L0 = float(body.length_scale(problem.segment))
     reached = follow(problem, plan.schedule)[-1]
-    d = reached.tip_pose - plan.planned.tip_pose
-    pos, head = float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+    pos, head = pose_error(reached.tip_pose, plan.planned.tip_pose)
     planned = [c.state for c in plan.planned.active]
     found = [c.state for c in reached.active]
     reason = ""
@@ -170,8 +169,7 @@ def _status(problem, plan, tol: Tolerances):
     """(status, position error [m], heading error [rad]) of a frictional plan in the model."""
     L0 = float(body.length_scale(problem.segment))
     eq = plan.planned
-    d = eq.tip_pose - np.asarray(problem.target)
-    pos, head = float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+    pos, head = pose_error(eq.tip_pose, problem.target)
     if not (np.isfinite(plan.residual) and np.all(np.isfinite(eq.tip_pose))):
         return PlanStatus.NONFINITE, pos, head
     if plan.residual > tol.equilibrium or not plan.in_bounds:
@@ -188,12 +186,19 @@ def _compiled_s() -> float:
     return sum(_cache.seconds.values())
 
 
-def _contacts(eq) -> list:
+def contacts_of(eq) -> list:
+    """The touching contacts of a frictional equilibrium as :class:`Contact` objects."""
     return [
         Contact(c.sigma, c.force, c.obstacle, c.module, c.friction_force, c.state,
                 c.friction_used)
         for c in eq.active
     ]  # fmt: skip
+
+
+def pose_error(tip, target) -> tuple[float, float]:
+    """(position error [m], wrapped heading error [rad]) of a tip pose against a target."""
+    d = np.asarray(tip, dtype=float) - np.asarray(target, dtype=float)
+    return float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
 
 
 def frictional_answer(result, tol: Tolerances, verify: bool, exact=None, seeds: int = SEEDS):
@@ -289,7 +294,7 @@ def frictional_answer(result, tol: Tolerances, verify: bool, exact=None, seeds: 
         q=_adapted.Refined(
             eq.forces, eq.pieces, *([np.zeros(0)] * 4), eq.tip_pose, 0.0, True, 0.0
         ).global_q(b),  # fmt: skip
-        contacts=_contacts(eq),
+        contacts=contacts_of(eq),
         tip_pose=eq.tip_pose,
         position_error=pos,
         heading_error=head,

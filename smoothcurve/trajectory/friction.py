@@ -35,7 +35,8 @@ from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..contact.friction import solve_frictional
 from ..model import body
-from ..planning.result import Contact, PlanResult
+from ..planning.friction import contacts_of, pose_error
+from ..planning.result import PlanResult
 from .result import TrajectoryResult
 
 RATE_SLACK = 1e-9  # relative: a step's force change within this above the rate keeps it
@@ -185,20 +186,6 @@ def _global_q(b, pieces) -> np.ndarray:
     return q if body.is_arm(b) else q[0]
 
 
-def _pose_error(tip, target) -> tuple[float, float]:
-    d = np.asarray(tip, dtype=float) - np.asarray(target, dtype=float)
-    return float(np.hypot(d[0], d[1])), float(abs(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
-
-
-def _contacts(eq) -> list:
-    """The touching contacts of a frictional equilibrium as :class:`Contact` objects."""
-    return [
-        Contact(c.sigma, c.force, c.obstacle, c.module, c.friction_force, c.state,
-                c.friction_used)
-        for c in eq.active
-    ]  # fmt: skip
-
-
 def _deviation(b, a, c) -> float:
     pa = _adapted.points(b, a, 41)
     pc = _adapted.points(b, c, 41)
@@ -215,8 +202,8 @@ def verify_steps(problem, eqs, plan_result: PlanResult, tolerances: Tolerances):
     states = [[c.state for c in e.contacts] for e in followed]
     used = [[c.friction_used for c in e.contacts] for e in followed]
     last = eqs[-1]
-    pos, head = _pose_error(last.tip_pose, problem.target)
-    tip_diff, _ = _pose_error(last.tip_pose, plan_result.tip_pose)
+    pos, head = pose_error(last.tip_pose, problem.target)
+    tip_diff, _ = pose_error(last.tip_pose, plan_result.tip_pose)
     planned = plan_result.pieces
     dev = _deviation(b, last.pieces, planned) if planned is not None else tip_diff
     reached = pos <= tolerances.position * L0 and head <= tolerances.heading
@@ -291,7 +278,7 @@ def frictional_trajectory(
     K = len(eqs) - 1
     q = np.stack([_global_q(b, e.pieces) for e in eqs])
     tips = np.stack([np.asarray(e.tip_pose, dtype=float) for e in eqs])
-    pos, head = _pose_error(tips[-1], problem.target)
+    pos, head = pose_error(tips[-1], problem.target)
     if K == 0:
         verification = None
         status = RESULTS(int(plan_result.status))
@@ -330,7 +317,7 @@ def frictional_trajectory(
         status=status,
         forces=forces,
         q=q,
-        contacts=[_contacts(e) for e in eqs],
+        contacts=[contacts_of(e) for e in eqs],
         tip_pose=tips,
         position_error=pos,
         heading_error=head,
