@@ -42,10 +42,10 @@ import numpy as np
 from _machine import RESULTS, machine, write_result
 
 import smoothcurve as sc
-from smoothcurve.contact.friction import slip_onset, solve_frictional
 from smoothcurve.reference import exact_rod
 from smoothcurve.reference import slip_onset as rod_slip_onset
 from smoothcurve.statics.adapted import solve_statics_adapted
+from smoothcurve.statics.friction import slip_onset, solve_frictional
 
 HERE = Path(__file__).parent
 K_AXIAL = 1e8  # N/m: lengths L0 + (N_a1 + N_a2) / K_AXIAL, within 1e-6 of L0

@@ -5,7 +5,8 @@
 For the built-in example's forces (leaning on its obstacle) and for a free arc: the solve
 (`solve_statics`), a forward-mode Jacobian of the tip pose with respect to the two forces
 (`jacfwd`), a reverse-mode one (`jacrev`), the gradient of the tip x with respect to the
-module parameters (`grad`, EI, k_axial, L0, d) and the 3 x 3 tip compliance. Each is called
+module parameters (`grad`, EI, k_axial, L0, d) and the 3 x 3 tip compliance in both models
+(and, after the table, its error against the exact rod). Each is called
 once to compile, then timed as the median of ``--repeats`` calls. The derivatives are implicit
 (the KKT system at the solution), so each costs the solve plus a few small linear solves.
 Writes ``benchmarks/results/gradients.md``.
@@ -58,11 +59,60 @@ def cases(forces, obstacles):
         "jacfwd (tip wrt forces, 3 x 2)": lambda: jax.jacfwd(tip)(forces),
         "jacrev (tip wrt forces, 3 x 2)": lambda: jax.jacrev(tip)(forces),
         "grad (tip x wrt EI, k_axial, L0, d)": lambda: jax.grad(tip_x)(v0),
-        "compliance (3 x 3)": lambda: sc.compliance(SEG, q0, forces, obstacles),
+        "compliance (3 x 3, contact-adapted: the default)": lambda: sc.compliance(
+            SEG, q0, forces, obstacles
+        ),
+        "compliance (3 x 3, global model)": lambda: sc.compliance(
+            SEG, q0, forces, obstacles, model="global"
+        ),
         "jit(solve)": lambda: jit_solve(forces),
         "jit(jacrev) (tip wrt forces)": lambda: jit_rev(forces),
         "jit(grad) (tip x wrt module parameters)": lambda: jit_grad(v0),
     }
+
+
+def compliance_on_the_rod(h: float = 1e-3) -> list[str]:
+    """Both models' tip compliance of the leaning example against central differences (step
+    ``h`` [N]) of the exact rod under a dead tip force: the force columns only (the rod takes
+    no tip couple)."""
+    import numpy as np
+
+    from smoothcurve.reference import exact_rod
+
+    forces, obstacles = LEANING
+    sol = sc.solve_statics(SEG, forces, obstacles)
+    L, couple = float(sol.q[-1]), float(SEG.d) * float(forces[1] - forces[0])
+    circle = [(np.asarray(obstacles.centers[0]), float(obstacles.radii[0]))]
+    base = exact_rod(L, float(SEG.EI), couple, obstacles=circle)
+    cols = []
+    for i in range(2):
+        tips = []
+        for sgn in (1.0, -1.0):
+            load = np.zeros(2)
+            load[i] = sgn * h
+            rod = exact_rod(L, float(SEG.EI), couple, circle, loads=[(L, load)], guess=base)
+            tips.append(np.asarray(rod.tip_pose))
+        cols.append((tips[0] - tips[1]) / (2 * h))
+    fd = np.stack(cols, axis=1)
+    lines = [
+        "",
+        "## The tip compliance against the exact rod",
+        "",
+        f"The leaning example's d(tip pose)/d(Fx, Fy) against central differences (h = {h} N) "
+        "of the exact rod (`reference.exact_rod`) under a dead tip force; the largest entry's "
+        "error relative to the largest entry, and the asymmetry max |C - C^T| / max |C| of the "
+        "3 x 3 matrix.",
+        "",
+        "| model | error against the rod | asymmetry |",
+        "|---|---|---|",
+    ]
+    for model in ("contact-adapted", "global"):
+        C = sc.compliance(SEG, sol.q, forces, obstacles, model=model)
+        err = np.abs(C[:, :2] - fd).max() / np.abs(fd).max()
+        asym = np.abs(C - C.T).max() / np.abs(C).max()
+        lines.append(f"| {model} | {err:.1e} | {asym:.1e} |")
+        print(lines[-1], flush=True)
+    return lines
 
 
 def main():
@@ -90,6 +140,7 @@ def main():
             base = med if base is None else base
             lines.append(f"| {scene} | {name} | {first:.2f} | {med * 1e3:.2f} | {med / base:.2f} |")
             print(lines[-1], flush=True)
+    lines += compliance_on_the_rod()
     write_result("gradients.md", lines)
 
 

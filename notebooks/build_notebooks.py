@@ -958,8 +958,10 @@ across a change of active set, which is why each step re-plans."""),
 ("md", """## 3 · Compliance: a free arc against the same forces leaning on a peg
 
 `sc.compliance` is d(tip pose)/d(tip wrench) at an equilibrium with its contacts held, for a
-dead tip force (Fx, Fy) and a tip couple Mz. Leaning on the peg, the backbone is held at the
-contact: the tip is stiffer, most of all across the arm."""),
+dead tip force (Fx, Fy) and a tip couple Mz, in the contact-adapted model (the default: the
+module split at its contact, which the exact rod confirms to about 1e-5; `model="global"` gives
+the report's whole-module model). Leaning on the peg, the backbone is held at the contact: the
+tip is stiffer, most of all across the arm."""),
 ("code", """free = sc.solve_statics(seg, forces)  # the same forces, the peg taken away
 C_free = sc.compliance(seg, free.q, forces)
 C_lean = sc.compliance(seg, leaning.q, forces, peg)
@@ -1071,7 +1073,7 @@ m, forces in N, angles in rad."""),
 import numpy as np
 
 import smoothcurve as sc
-from smoothcurve.contact.friction import solve_frictional
+from smoothcurve.statics.friction import solve_frictional
 
 seg = sc.Segment(EI=1.0, k_axial=300.0, L0=1.0, d=0.05, n_modes=3)
 CENTER, RADIUS, MU = (0.223671, 0.223591), 0.179477, 0.5

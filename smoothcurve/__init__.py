@@ -22,18 +22,19 @@ _EXPORTS = {
     "actuators": ("actuators", None),
     "analytic": ("model.analytic", None),
     "Arm": ("model.arm", "Arm"),
+    "Model": ("_core.names", "Model"),
     "enable_compilation_cache": ("_compile.cache", "enable_compilation_cache"),
     "clear_programs": ("_compile.cache", "clear_programs"),
-    "backbone": ("model.chain", "backbone"),
-    "curvature": ("model.chain", "curvature"),
-    "equilibrium_residual": ("model.chain", "equilibrium_residual"),
-    "heading": ("model.chain", "heading"),
-    "length_residual": ("model.chain", "length_residual"),
-    "point": ("model.chain", "point"),
-    "point_jacobian": ("model.chain", "point_jacobian"),
-    "potential_energy": ("model.chain", "potential_energy"),
-    "tip_jacobian": ("model.chain", "tip_jacobian"),
-    "tip_pose": ("model.chain", "tip_pose"),
+    "backbone": ("model.functions", "backbone"),
+    "curvature": ("model.functions", "curvature"),
+    "equilibrium_residual": ("model.functions", "equilibrium_residual"),
+    "heading": ("model.functions", "heading"),
+    "length_residual": ("model.functions", "length_residual"),
+    "point": ("model.functions", "point"),
+    "point_jacobian": ("model.functions", "point_jacobian"),
+    "potential_energy": ("model.functions", "potential_energy"),
+    "tip_jacobian": ("model.functions", "tip_jacobian"),
+    "tip_pose": ("model.functions", "tip_pose"),
     "load_problem": ("io.config", "load_problem"),
     "Obstacles": ("contact.shapes", "Obstacles"),
     "Circle": ("contact.shapes", "Circle"),
@@ -43,8 +44,6 @@ _EXPORTS = {
     "Capsule": ("contact.shapes", "Capsule"),
     "signed_distance": ("contact.shapes", "signed_distance"),
     "outward_normal": ("contact.shapes", "outward_normal"),
-    "FrictionalEquilibrium": ("contact.friction", "FrictionalEquilibrium"),
-    "slip_onset": ("contact.friction", "slip_onset"),
     "plan": ("planning.plan", "plan"),
     "plan_batch": ("planning.plan", "plan_batch"),
     "PlanningProblem": ("planning.problem", "PlanningProblem"),
@@ -63,11 +62,13 @@ _EXPORTS = {
     "solve_constrained": ("solver.augmented_lagrangian", "solve_constrained"),
     "status_message": ("_core.results", "status_message"),
     "StaticsSolution": ("statics.solve", "StaticsSolution"),
-    "compliance": ("statics.solve", "compliance"),
+    "compliance": ("statics.compliance", "compliance"),
     "StaticsStatus": ("statics.solve", "StaticsStatus"),
     "solve_statics": ("statics.solve", "solve_statics"),
     "solve_statics_batch": ("statics.solve", "solve_statics_batch"),
     "solve_statics_adapted": ("statics.adapted", "solve_statics_adapted"),
+    "FrictionalEquilibrium": ("statics.friction", "FrictionalEquilibrium"),
+    "slip_onset": ("statics.friction", "slip_onset"),
     "Tolerances": ("_core.tolerances", "Tolerances"),
     "plan_trajectory": ("trajectory.schedule", "plan_trajectory"),
     "TrajectoryResult": ("trajectory.result", "TrajectoryResult"),
@@ -82,11 +83,10 @@ if TYPE_CHECKING:  # the same names, for static tools and IDEs (tests/test_layer
     from . import actuators as actuators
     from ._compile.cache import clear_programs as clear_programs
     from ._compile.cache import enable_compilation_cache as enable_compilation_cache
+    from ._core.names import Model as Model
     from ._core.results import RESULTS as RESULTS
     from ._core.results import status_message as status_message
     from ._core.tolerances import Tolerances as Tolerances
-    from .contact.friction import FrictionalEquilibrium as FrictionalEquilibrium
-    from .contact.friction import slip_onset as slip_onset
     from .contact.shapes import Box as Box
     from .contact.shapes import Capsule as Capsule
     from .contact.shapes import Circle as Circle
@@ -98,16 +98,16 @@ if TYPE_CHECKING:  # the same names, for static tools and IDEs (tests/test_layer
     from .io.config import load_problem as load_problem
     from .model import analytic as analytic
     from .model.arm import Arm as Arm
-    from .model.chain import backbone as backbone
-    from .model.chain import curvature as curvature
-    from .model.chain import equilibrium_residual as equilibrium_residual
-    from .model.chain import heading as heading
-    from .model.chain import length_residual as length_residual
-    from .model.chain import point as point
-    from .model.chain import point_jacobian as point_jacobian
-    from .model.chain import potential_energy as potential_energy
-    from .model.chain import tip_jacobian as tip_jacobian
-    from .model.chain import tip_pose as tip_pose
+    from .model.functions import backbone as backbone
+    from .model.functions import curvature as curvature
+    from .model.functions import equilibrium_residual as equilibrium_residual
+    from .model.functions import heading as heading
+    from .model.functions import length_residual as length_residual
+    from .model.functions import point as point
+    from .model.functions import point_jacobian as point_jacobian
+    from .model.functions import potential_energy as potential_energy
+    from .model.functions import tip_jacobian as tip_jacobian
+    from .model.functions import tip_pose as tip_pose
     from .model.segment import Segment as Segment
     from .planning.plan import plan as plan
     from .planning.plan import plan_batch as plan_batch
@@ -127,9 +127,11 @@ if TYPE_CHECKING:  # the same names, for static tools and IDEs (tests/test_layer
     from .solver.solution import Solution as Solution
     from .solver.solution import Stats as Stats
     from .statics.adapted import solve_statics_adapted as solve_statics_adapted
+    from .statics.compliance import compliance as compliance
+    from .statics.friction import FrictionalEquilibrium as FrictionalEquilibrium
+    from .statics.friction import slip_onset as slip_onset
     from .statics.solve import StaticsSolution as StaticsSolution
     from .statics.solve import StaticsStatus as StaticsStatus
-    from .statics.solve import compliance as compliance
     from .statics.solve import solve_statics as solve_statics
     from .statics.solve import solve_statics_batch as solve_statics_batch
     from .trajectory.executability import check_executable as check_executable

@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 
-from ._core.names import MODELS, model_for, one_line
+from ._core.names import MODELS, Model, model_for, one_line
 from .io.files import EXAMPLES, FileError, check_writable, save_figure, write_text
 
 EXIT_SOLVED, EXIT_NOT_SOLVED, EXIT_BAD_INPUT, EXIT_NOT_HELD = 0, 1, 2, 3
@@ -359,6 +359,7 @@ def _cmd_statics(args) -> int:
         _progress(f"pressures {args.pressures} {args.units} -> forces {args.forces} N")
 
     from ._compile.cache import enable_compilation_cache
+    from .model.shape import shape_of
     from .statics.describe import shape_json, shape_lines
     from .statics.solve import solve_statics
     from .statics.status import StaticsStatus
@@ -369,7 +370,7 @@ def _cmd_statics(args) -> int:
     model = model_for(args.model or settings["model"], seg.follower_force)
     if args.from_state or problem.obstacles.frictional:
         return _frictional_statics(args, problem, f, model, area)
-    if model == "global":
+    if model is Model.GLOBAL:
         sol, ref = solve_statics(seg, f, problem.obstacles, n_check=n_check), None
     else:
         from .statics.adapted import solve_statics_adapted
@@ -381,7 +382,7 @@ def _cmd_statics(args) -> int:
     )  # fmt: skip
     lines = [
         f"status: {sol.status.name.lower()} ({sol.message})",
-        *shape_lines(seg, q, f, None if ref is None else ref.pieces),
+        *shape_lines(shape_of(seg, q, None if ref is None else ref.pieces), f),
     ]
     lines += [
         f"tip pose: [{tip[0]:.6f} m, {tip[1]:.6f} m, {tip[2]:.6f} rad]",
@@ -400,7 +401,7 @@ def _cmd_statics(args) -> int:
     out = sol.to_dict(seg, f)
     if ref is not None:  # the adapted shape replaces the global one
         out.pop("q", None)
-        out.update(shape_json(seg, q, f, contacts, ref.pieces))
+        out.update(shape_json(shape_of(seg, pieces=ref.pieces), f, contacts))
         out["tip_pose"] = [float(v) for v in tip]
         out["residuals"]["adapted"] = ref.residual
     out["obstacles"] = problem.obstacles.to_json()
@@ -423,16 +424,17 @@ def _cmd_statics(args) -> int:
     return EXIT_SOLVED if sol.status == StaticsStatus.SOLVED else EXIT_NOT_SOLVED
 
 
-def _frictional_statics(args, problem, f, model: str, area) -> int:
+def _frictional_statics(args, problem, f, model: Model, area) -> int:
     """``smoothcurve statics`` with friction: the load path from rest, or from ``--from``."""
-    from .contact.friction import FrictionalEquilibrium
     from .io.files import read_text
     from .model.body import n_modules
+    from .model.shape import shape_of
     from .statics.describe import frictional_json, shape_lines
+    from .statics.friction import FrictionalEquilibrium
     from .statics.solve import solve_statics
 
     seg = problem.segment
-    if model == "global" or seg.follower_force:
+    if model is Model.GLOBAL or seg.follower_force:
         raise UsageError(
             "friction is modelled in the contact-adapted model without the follower force; "
             "drop --model global (or [solver] model) and follower_force"
@@ -450,7 +452,7 @@ def _frictional_statics(args, problem, f, model: str, area) -> int:
     start = f"from {args.from_state}" if previous is not None else "from rest"
     lines = [
         f"status: {eq.status.name.lower()} ({eq.message})" + (f": {eq.reason}" * bool(eq.reason)),
-        *shape_lines(seg, None, f, eq.pieces),
+        *shape_lines(shape_of(seg, pieces=eq.pieces), f),
         f"tip pose: [{tip[0]:.6f} m, {tip[1]:.6f} m, {tip[2]:.6f} rad]",
         f"load path: {start}, {eq.steps} steps; model: contact-adapted with friction",
     ]

@@ -9,27 +9,22 @@ import numpy as np
 from matplotlib.patches import Polygon as MplPolygon
 
 from ._core.jit import jit
-from .contact import adapted as _adapted
 from .contact.shapes import gaps, obstacle_size
 from .model import body
+from .model.shape import shape_of
 
-_points = jit(body.points)
 _backbones = jit(jax.vmap(body.points, in_axes=(None, 0, None)))
 _point_heading = jit(lambda b, q, s: (body.point(b, q, s), body.heading(b, q, s)))
 _gaps_at = jit(jax.vmap(gaps, in_axes=(None, 0)))
 _SHADES = ("black", "0.45")  # modules alternate between these, base to tip
 
 
-def _draw_backbone(ax, seg, q, n_points, lw=2.5, label="backbone", pieces=None):
-    """The backbone, each module in its shade, the couplings marked by short bars; with
-    ``pieces``, the contact-adapted shape (:mod:`smoothcurve.contact.adapted`) instead of q's."""
+def _draw_backbone(ax, shape, n_points, lw=2.5, label="backbone"):
+    """The backbone of a :class:`smoothcurve.model.shape.Shape`, each module in its shade, the
+    couplings marked by short bars."""
+    seg = shape.body
     M = body.n_modules(seg)
-    if pieces is None:
-        sig = np.linspace(0.0, 1.0, n_points)
-        s = np.concatenate([j + sig for j in range(M)])
-        pts = np.asarray(_points(seg, q, jnp.asarray(s))).reshape(M, n_points, 2)
-    else:
-        pts = _adapted.points(seg, pieces, n_points)
+    pts = shape.backbone(n_points)
     for j in range(M):
         ax.plot(
             pts[j, :, 0],
@@ -96,18 +91,14 @@ def plot_plan(result, ax=None, title=None, n_points=201):
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     problem = result.problem
-    seg, q = problem.segment, jnp.asarray(result.q)
+    seg, shape = problem.segment, result.shape
     L0 = float(body.length_scale(seg))
-    pieces = getattr(result, "pieces", None)  # the contact-adapted shape, when planned so
     _draw_obstacles(ax, problem.obstacles)
-    _draw_backbone(ax, seg, q, n_points, pieces=pieces)
+    _draw_backbone(ax, shape, n_points)
     ax.plot([0], [0], "ks", ms=6)
     fmax = float(problem.contact_force_max)
     for k in result.contacts:
-        if pieces is None:
-            p, phi = (np.asarray(v) for v in _point_heading(seg, q, k.s))
-        else:
-            p, phi = _adapted.break_pose(seg, pieces, k.module, k.sigma)
+        p, phi = shape.pose(k.module, k.sigma)
         vec = k.force * np.array([np.sin(phi), -np.cos(phi)]) / fmax * 0.3 * L0
         ax.annotate(
             "", xy=p, xytext=p - vec, arrowprops=dict(arrowstyle="->", color="tab:blue", lw=2)
@@ -155,10 +146,10 @@ def plot_starts(result, ax=None, n_points=101):
     _draw_obstacles(ax, problem.obstacles)
     adapted = getattr(result, "adapted_starts", None)
     if adapted is not None:  # the starts of the contact-adapted model: their pieces
-        from .contact.adapted import points, refined_of
+        from .contact.adapted import refined_of
 
         n = max(2, n_points // body.n_modules(seg))
-        pts = [points(seg, refined_of(adapted, i).pieces, n).reshape(-1, 2)
+        pts = [shape_of(seg, pieces=refined_of(adapted, i).pieces).backbone(n).reshape(-1, 2)
                for i in range(result.n_starts)]  # fmt: skip
     else:
         qs = jnp.asarray(result.starts["q"])
@@ -186,17 +177,11 @@ def plot_statics(segment, solution, obstacles, ax=None, title=None, n_points=201
     (the contact-adapted :class:`smoothcurve.contact.adapted.Refined`), its shape instead."""
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
-    q = jnp.asarray(solution.q)
-    pieces = None if adapted is None else adapted.pieces
-    _draw_backbone(ax, segment, q, n_points, lw=2, pieces=pieces)
+    shape = shape_of(segment, solution.q, None if adapted is None else adapted.pieces)
+    _draw_backbone(ax, shape, n_points, lw=2)
     _draw_obstacles(ax, obstacles)
     for s, _, _ in solution.contacts if adapted is None else adapted.contacts:
-        p = (
-            _point_heading(segment, q, s)[0]
-            if adapted is None
-            else _adapted.break_pose(segment, pieces, *_module_sigma(segment, s))[0]
-        )
-        ax.plot(*np.asarray(p), "o", color="tab:blue", ms=5)
+        ax.plot(*shape.pose(*_module_sigma(segment, s))[0], "o", color="tab:blue", ms=5)
     _setup(ax, title or f"statics: {solution.status.name.lower()}")
     return ax
 
@@ -205,12 +190,12 @@ _STATE_COLOURS = {"stick": "tab:green", "slip": "tab:red"}
 
 
 def plot_frictional(segment, eq, obstacles, ax=None, title=None, n_points=201):
-    """A frictional equilibrium (:class:`smoothcurve.contact.friction.FrictionalEquilibrium`):
+    """A frictional equilibrium (:class:`smoothcurve.statics.friction.FrictionalEquilibrium`):
     its pieces' backbone, the obstacles, and at each contact the total force F = f_n n + f_t t
     as an arrow coloured by the contact's state (green stick, red slip)."""
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
-    _draw_backbone(ax, segment, None, n_points, lw=2, pieces=eq.pieces)
+    _draw_backbone(ax, shape_of(segment, pieces=eq.pieces), n_points, lw=2)
     _draw_obstacles(ax, obstacles)
     L0 = float(body.length_scale(segment))
     scale = max([abs(c.force) + abs(c.friction_force) for c in eq.active] + [1e-300])
@@ -267,7 +252,7 @@ def _frictional_backbones(result, n_points):
     """Every step's backbone [m] of a frictional trajectory, from its pieces: (K + 1, N, 2)."""
     seg = result.problem.segment
     n = max(2, n_points // body.n_modules(seg))
-    return np.stack([_adapted.points(seg, p, n).reshape(-1, 2) for p in result.pieces])
+    return np.stack([shape_of(seg, pieces=p).backbone(n).reshape(-1, 2) for p in result.pieces])
 
 
 def plot_trajectory(result, ax=None, title=None, n_points=101, every=1):

@@ -19,6 +19,7 @@ from smoothcurve.cli import main
 from smoothcurve.contact import adapted as _adapted
 from smoothcurve.contact.shapes import gaps
 from smoothcurve.io.config import ConfigError, example_path, load_problem, parse_problem
+from smoothcurve.model.pieces import structure
 from smoothcurve.planning import plan as _planning
 
 pytest.importorskip("scipy")
@@ -104,7 +105,7 @@ def _pieces_of(seg, lay, x, fmax, fcmax):
     """The piece arm and the pieces' Q of x (:func:`smoothcurve.contact.adapted._shape`), one
     program
     instead of one per eager operation."""
-    _, arm, Q, _, _, _ = _adapted._shape(seg, lay, x, fmax, fcmax)
+    _, arm, Q, _, _, _ = _adapted.configuration(seg, lay, x, fmax, fcmax)
     return arm, Q
 
 
@@ -112,7 +113,7 @@ def test_the_initial_pieces_reproduce_the_global_curvature():
     """Each piece starts with its share of the global polynomial, which is exact."""
     seg = sc.Segment()
     q = np.array([2.6, 0.8, -0.9, 1.17])
-    lay, c = _adapted._structure(1, (0,)), np.array([0.3])
+    lay, c = structure(1, (0,)), np.array([0.3])
     x = _adapted.start_vector(seg, lay, q, FORCES, c, np.array([1.0]), np.ones(1), 1.0)
     arm, Q = _pieces_of(seg, lay, x, np.ones(1), 1.0)
     Q = np.array(Q)

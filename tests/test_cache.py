@@ -344,17 +344,17 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     from smoothcurve.planning import solve as _solve
     from smoothcurve.planning import starts as _starts
     from smoothcurve.planning import verify as _verify
+    from smoothcurve.statics import compliance as _compliance
     from smoothcurve.statics import derivatives as _derivatives
     from smoothcurve.statics import kernel as _kernel
-    from smoothcurve.statics import solve as _statics
     from smoothcurve.trajectory import executability as _executability
 
     assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
     assert "xla_backend_optimization_level" not in COMPILER_OPTIONS
     for fn in (
         _starts._random_starts,
-        _adapted._solve_kernel,
-        _adapted._evaluate,
+        _adapted.solve_kernel,
+        _adapted.evaluate,
         _executability._follow_map,
     ):
         assert compiler_options(fn) == QUICK_OPTIONS, fn.__name__
@@ -364,7 +364,7 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     for once in (
         _sensitivity._jacobian_jit,
         _derivatives._implicit_tangents_jit,
-        _statics._compliance_jit,
+        _compliance._compliance_jit,
     ):
         assert once.compiler_options == QUICK_OPTIONS, once.__name__
     # a forward statics solve keeps the full optimisation: in contact a solve runs about three

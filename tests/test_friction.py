@@ -18,9 +18,9 @@ import pytest
 import smoothcurve as sc
 from smoothcurve.cli import main
 from smoothcurve.contact import adapted as _adapted
-from smoothcurve.contact.friction import FrictionalEquilibrium, solve_frictional
 from smoothcurve.io.config import ConfigError, example_path, parse_problem
 from smoothcurve.statics.describe import frictional_json
+from smoothcurve.statics.friction import FrictionalEquilibrium, solve_frictional
 
 FORCES = np.array([0.164, 51.444])  # model.md §11: the example's forces [N]
 CENTER, RADIUS = (0.223671, 0.223591), 0.179477
@@ -189,9 +189,9 @@ def _couple(m):
 
 
 def test_a_tip_on_a_wall_sticks_pinned_then_slips_where_the_exact_rod_does():
-    from smoothcurve.contact.friction import slip_onset
     from smoothcurve.reference import exact_rod
     from smoothcurve.reference import slip_onset as rod_onset
+    from smoothcurve.statics.friction import slip_onset
 
     before = sc.solve_statics(ARM, _couple(2.3), _wall(0.3), steps=6)
     (c,) = before.contacts

@@ -12,8 +12,8 @@ from helpers import programs_built
 
 import smoothcurve as sc
 from smoothcurve.cli import main
-from smoothcurve.contact import adapted as _adapted
 from smoothcurve.io.config import example_path, load_problem
+from smoothcurve.model.pieces import points as pieces_points
 from smoothcurve.planning.verify import exact_rod_check
 
 N_STARTS = 16  # the example's planner compile is shared with tests/test_planning.py
@@ -62,7 +62,7 @@ def _independent_checks(result):
     if result.pieces is None:  # a contact-free plan of the global model: its arcs are exact
         pts = np.asarray(sc.backbone(problem.segment, result.q, 4001))
     else:
-        pts = _adapted.points(problem.segment, result.pieces, 4001).reshape(-1, 2)
+        pts = pieces_points(problem.segment, result.pieces, 4001).reshape(-1, 2)
     centers, radii = np.asarray(problem.obstacles.centers), np.asarray(problem.obstacles.radii)
     g = np.linalg.norm(pts[:, None, :] - centers[None], axis=-1) - radii  # circles only
     assert g.min() >= -1e-9 * L0

@@ -215,7 +215,7 @@ def _fd_compliance(seg, forces, obstacles, q0, h=1e-5):
 
 def test_compliance_of_a_free_arc_matches_the_closed_form_moment_column():
     sol = sc.solve_statics(SEG, FREE_FORCES)
-    C = sc.compliance(SEG, sol.q, FREE_FORCES)
+    C = sc.compliance(SEG, sol.q, FREE_FORCES, model="global")
     L, t = float(sol.q[-1]), float(sol.tip_pose[2])
     # an arc under a tip moment stays an arc: heading t = M L / EI, tip (L sin t/t, L(1-cos t)/t)
     dt = L / SEG.EI
@@ -228,11 +228,11 @@ def test_compliance_of_a_free_arc_matches_the_closed_form_moment_column():
 
 @pytest.mark.slow
 def test_compliance_in_contact_matches_finite_differences_and_is_stiffer(leaning):
-    C = sc.compliance(SEG, leaning.q, FORCES, OBSTACLE)
+    C = sc.compliance(SEG, leaning.q, FORCES, OBSTACLE, model="global")
     fd = _fd_compliance(SEG, FORCES, OBSTACLE, leaning.q)
     _close(C, fd)
     free = sc.solve_statics(SEG, FORCES)  # the same forces with the obstacle taken away
-    assert np.linalg.norm(C) < np.linalg.norm(sc.compliance(SEG, free.q, FORCES))
+    assert np.linalg.norm(C) < np.linalg.norm(sc.compliance(SEG, free.q, FORCES, model="global"))
     # conservative loads, contacts held: the compliance of work-conjugate pairs is symmetric
     np.testing.assert_allclose(C, C.T, rtol=0, atol=1e-9 * np.abs(C).max())
 
@@ -242,7 +242,7 @@ def test_compliance_of_an_arm_matches_finite_differences_of_tip_forces():
     arm = sc.Arm.uniform(sc.Segment(L0=1.0 / 3, k_axial=900.0), 3)
     forces = np.array([[0.0, 10.0], [5.0, 0.0], [0.0, 20.0]])
     sol = sc.solve_statics(arm, forces)
-    C = sc.compliance(arm, sol.q, forces)
+    C = sc.compliance(arm, sol.q, forces, model="global")
     h = 1e-5
     for i in range(2):
         load = np.zeros(2)
@@ -250,6 +250,55 @@ def test_compliance_of_an_arm_matches_finite_differences_of_tip_forces():
         up = sc.solve_statics(arm, forces, loads=([3.0], [load]), q0=sol.q).tip_pose
         down = sc.solve_statics(arm, forces, loads=([3.0], [-load]), q0=sol.q).tip_pose
         _close(C[:, i], (np.asarray(up) - np.asarray(down)) / (2 * h))
+
+
+@pytest.mark.parametrize("model", ["global", "contact-adapted"])
+def test_compliance_of_the_straight_rod_is_the_cantilevers(model):
+    # no actuation: the rod is straight, and a clamped inextensible cantilever of length L
+    # deflects by F L^3/(3 EI) and M L^2/(2 EI), and turns by F L^2/(2 EI) and M L/EI
+    zero = jnp.zeros(2)
+    sol = sc.solve_statics(SEG, zero)
+    L, EI = float(sol.q[-1]), float(SEG.EI)
+    expected = np.array(
+        [[0.0, 0.0, 0.0], [0.0, L**3 / (3 * EI), L**2 / (2 * EI)], [0.0, L**2 / (2 * EI), L / EI]]
+    )
+    C = sc.compliance(SEG, sol.q, zero, model=model)
+    np.testing.assert_allclose(C, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.slow
+def test_adapted_compliance_in_contact_is_the_exact_rods(leaning):
+    """The default (contact-adapted) compliance of the example leaning on its obstacle against
+    central differences of the exact rod under a dead tip force; the global model's is off by
+    several per cent there."""
+    from smoothcurve.reference import exact_rod
+
+    C = sc.compliance(SEG, leaning.q, FORCES, OBSTACLE)
+    L = float(leaning.q[-1])
+    couple = float(SEG.d) * float(FORCES[1] - FORCES[0])
+    circle = [(np.asarray(OBSTACLE.centers[0]), float(OBSTACLE.radii[0]))]
+    base = exact_rod(L, float(SEG.EI), couple, obstacles=circle)
+    h, cols = 1e-3, []
+    for i in range(2):
+        tips = []
+        for sgn in (1.0, -1.0):
+            load = np.zeros(2)
+            load[i] = sgn * h
+            rod = exact_rod(L, float(SEG.EI), couple, circle, loads=[(L, load)], guess=base)
+            tips.append(np.asarray(rod.tip_pose))
+        cols.append((tips[0] - tips[1]) / (2 * h))
+    fd = np.stack(cols, axis=1)
+    scale = np.abs(fd).max()
+    np.testing.assert_allclose(C[:, :2], fd, rtol=0, atol=2e-5 * scale)  # measured 3.2e-6
+    C_global = sc.compliance(SEG, leaning.q, FORCES, OBSTACLE, model="global")
+    assert np.abs(C_global[:, :2] - fd).max() > 1e-2 * scale  # measured 4.5e-2
+    np.testing.assert_allclose(C, C.T, rtol=0, atol=1e-5 * np.abs(C).max())  # measured 8.5e-7
+
+
+def test_adapted_compliance_refuses_loads():
+    sol = sc.solve_statics(SEG, FREE_FORCES)
+    with pytest.raises(ValueError, match="model='global'"):
+        sc.compliance(SEG, sol.q, FREE_FORCES, loads=([1.0], [[0.0, 0.1]]))
 
 
 def test_compliance_refuses_a_shape_that_is_not_an_equilibrium():

@@ -146,7 +146,7 @@ def test_adapted_schedule_holds_step_by_step_on_the_adapted_statics_and_the_rod(
     """The default trajectory: every step an equilibrium of the contact-adapted model. The
     test's own adapted statics follows it from each step to the next, and the exact elastic rod
     (an independent shooting solve) under each step's forces lands on each step's tip."""
-    from smoothcurve.contact.adapted import points
+    from smoothcurve.model.pieces import points
     from smoothcurve.reference import exact_rod
 
     problem, result = behind_adapted

@@ -21,10 +21,10 @@ import pytest
 import smoothcurve as sc
 import smoothcurve.trajectory.friction as traj_friction
 from smoothcurve.cli import main
-from smoothcurve.contact import adapted
-from smoothcurve.contact.friction import FrictionalEquilibrium
 from smoothcurve.io.config import example_path, parse_problem
+from smoothcurve.model import pieces
 from smoothcurve.planning.result import PlanResult
+from smoothcurve.statics.friction import FrictionalEquilibrium
 from smoothcurve.trajectory import schedule as traj_schedule
 from smoothcurve.trajectory.friction import cut_schedule
 
@@ -59,7 +59,7 @@ def _plan_of(problem, schedule, status=sc.PlanStatus.SOLVED) -> PlanResult:
         problem=problem, status=status, best=0, forces=eq.forces[0], q=None, contacts=[],
         tip_pose=eq.tip_pose, position_error=float(np.hypot(d[0], d[1])),
         heading_error=float(abs(d[2])), n_starts=1, n_solved=1, starts={}, compile_s=0.0,
-        solve_s=0.0, contact_enabled=True, model=adapted.MODEL, pieces=eq.pieces,
+        solve_s=0.0, contact_enabled=True, model=sc.Model.CONTACT_ADAPTED, pieces=eq.pieces,
         friction={"schedule": [np.asarray(w).tolist() for w in schedule], "legs": len(schedule),
                   "friction": [MU]},
     )  # fmt: skip
@@ -102,7 +102,7 @@ def _check_law(eq):
         assert abs(c.friction_force) <= MU * c.normal_force * (1 + 1e-9) + 1e-12
         if c.state == "slip":
             assert abs(c.friction_force) == pytest.approx(MU * c.normal_force, rel=1e-9)
-    pts = adapted.points(_problem(MU).segment, eq.pieces, 2001).reshape(-1, 2)
+    pts = pieces.points(_problem(MU).segment, eq.pieces, 2001).reshape(-1, 2)
     gap = np.linalg.norm(pts - CENTER, axis=1) - RADIUS
     assert gap.min() > -1e-8
 
@@ -258,7 +258,7 @@ def _stub_plan():
         problem=problem, status=sc.PlanStatus.SOLVED, best=0, forces=FORCES, q=None,
         contacts=[], tip_pose=np.zeros(3), position_error=0.0, heading_error=0.0, n_starts=1,
         n_solved=1, starts={}, compile_s=0.0, solve_s=0.0, contact_enabled=True,
-        model=adapted.MODEL,
+        model=sc.Model.CONTACT_ADAPTED,
     )  # fmt: skip
 
 

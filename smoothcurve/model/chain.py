@@ -1,5 +1,5 @@
-"""The chain of modules (model.md §8): kinematics, energy and equilibrium of an :class:`Arm`,
-and the public model functions, which take a :class:`Segment` or an :class:`Arm`.
+"""The chain of modules (model.md §8): kinematics, energy and equilibrium of an :class:`Arm`
+(kernels, and the checks at the public boundary of :mod:`smoothcurve.model.functions`).
 
 An arm's configuration is Q (M, n + 1), row j = [alpha_j1 .. alpha_jn, L_j] in module j's own
 frame; s in [0, M] names a point, s = j + sigma (0-based module j, arc fraction sigma). Module j
@@ -16,12 +16,10 @@ import numpy as np
 
 from .._core.jit import device_array, jit
 from .._core.validate import check_finite, is_concrete
-from . import energy as seg_energy
 from . import kinematics as seg_kin
 from .arm import Arm, proto
 from .basis import bending_weights
 from .energy import backbone_normal
-from .segment import Segment
 
 # --- kernels (one configuration, no checks) -------------------------------------------------
 
@@ -243,126 +241,3 @@ def _as_points(arm: Arm, pairs, what: str, width: int | None):
         )
     check_finite(what, value)
     return s, value
-
-
-# --- the public model functions: a Segment or an Arm ------------------------------------------
-
-
-def _require_body(body):
-    if not isinstance(body, (Segment, Arm)):
-        raise TypeError(f"expected a Segment or an Arm, got {type(body).__name__}")
-    return isinstance(body, Arm)
-
-
-def heading(body, q, s):
-    """Heading [rad] of the backbone tangent at s (a scalar or array).
-
-    Segment: s is the arc fraction sigma in [0, 1] and q = [alpha_1 .. alpha_n, L];
-    phi(0) = 0 and phi(1) = alpha_1. Arm: s in [0, M] and Q (M, n + 1); the heading is the sum
-    of the turns alpha_i1 of the modules before plus phi of the module at s.
-    """
-    if not _require_body(body):
-        return seg_kin.heading(body, q, s)
-    s = check_s(body, s)
-    return _heading_jit(body, check_Q(body, q), s.ravel()).reshape(s.shape)
-
-
-def curvature(body, q, s):
-    """Curvature [1/m] at s (a scalar or array): (1/L) sum_k alpha_k P~_{k-1}(sigma) of the
-    module at s. At a joint of an arm (integer s) it is the distal module's value."""
-    if not _require_body(body):
-        return seg_kin.curvature(body, q, s)
-    s = check_s(body, s)
-    return _curvature_jit(body, check_Q(body, q), s.ravel()).reshape(s.shape)
-
-
-def point(body, q, s):
-    """Backbone point (x, y) [m] at a scalar s, base at the origin heading +x.
-
-    Segment: s = sigma in [0, 1]. Arm: s in [0, M].
-    """
-    if not _require_body(body):
-        return seg_kin.point(body, q, s)
-    s = check_s(body, s)
-    if s.ndim != 0:
-        raise ValueError(f"point takes a scalar s; use backbone for many, got {s.shape}")
-    return _point_jit(body, check_Q(body, q), s)
-
-
-def backbone(body, q, n: int = 101):
-    """n >= 2 backbone points [m] from base to tip, shape (n, 2).
-
-    Segment: equally spaced in arc length. Arm: equally spaced in s over [0, M], so each module
-    gets the same number of points, equally spaced along it.
-    """
-    if not _require_body(body):
-        return seg_kin.backbone(body, q, n)
-    if not isinstance(n, int) or n < 2:
-        raise ValueError(f"backbone needs an integer n >= 2 points, got {n!r}")
-    return _points_jit(body, check_Q(body, q), jnp.linspace(0.0, body.M, n))
-
-
-def tip_pose(body, q):
-    """Tip pose [x (m), y (m), heading (rad)]; the heading is alpha_1 summed over the modules."""
-    if not _require_body(body):
-        return seg_kin.tip_pose(body, q)
-    return _tip_pose_jit(body, check_Q(body, q))
-
-
-def point_jacobian(body, q, s):
-    """dP(s)/dq at a scalar s [m/rad and m/m].
-
-    Segment: shape (2, n + 1). Arm: shape (2, M (n + 1)), the columns of module j at
-    j (n + 1) .. (j + 1)(n + 1) - 1, by the chain rule of model.md §8.
-    """
-    if not _require_body(body):
-        return seg_kin.point_jacobian(body, q, s)
-    s = check_s(body, s)
-    if s.ndim != 0:
-        raise ValueError(f"point_jacobian takes a scalar s, got shape {s.shape}")
-    return _point_jacobian_jit(body, check_Q(body, q), s).reshape(2, -1)
-
-
-def tip_jacobian(body, q):
-    """d[x, y, heading]_tip / dq by autodiff: (3, n + 1) for a Segment, (3, M (n + 1)) for an
-    Arm (columns ordered as Q.ravel())."""
-    if not _require_body(body):
-        return seg_kin.tip_jacobian(body, q)
-    return _tip_jacobian_jit(body, check_Q(body, q)).reshape(3, -1)
-
-
-def potential_energy(body, q):
-    """V = sum over modules of EI/(2L) sum_k alpha_k^2/(2k-1) + k_axial/2 (L - L0)^2  [J]."""
-    if not _require_body(body):
-        return seg_energy.potential_energy(body, q)
-    return _potential_energy_jit(body, check_Q(body, q))
-
-
-def equilibrium_residual(body, q, forces, contacts=None, loads=None):
-    """The bending equilibrium rows [N m]: (n,) for a Segment, (M, n) for an Arm.
-
-    r_j = -dV/dalpha_j + M_a,j e_1 + sum_i (dP_i/dalpha_j)^T F_i, summed over the contacts and
-    loads i; a force on a module nearer the base does no work on module j.
-
-    Args:
-        body: a :class:`Segment` or an :class:`Arm`.
-        q: q (n + 1,) or Q (M, n + 1).
-        forces: actuator forces [N], (N_a1, N_a2) per module: (2,) or (M, 2).
-        contacts: None or (s (m,), f (m,)): forces F = f [sin phi, -cos phi] [N] normal to the
-            backbone at s (sigma for a Segment, s in [0, M] for an Arm), f of either sign.
-        loads: None or (s (p,), F (p, 2)): fixed-direction point loads [Fx, Fy] [N].
-    """
-    if not _require_body(body):
-        return seg_energy.equilibrium_residual(body, q, forces, contacts, loads)
-    Q = check_Q(body, q)
-    cs, cf = _as_points(body, contacts, "contacts", None)
-    ls, lf = _as_points(body, loads, "loads", 2)
-    return _equilibrium_residual_jit(body, Q, check_forces(body, forces), cs, cf, ls, lf)
-
-
-def length_residual(body, q, forces):
-    """The length condition L - L0 - N_a / k_axial [m] of every module: a scalar for a
-    Segment, (M,) for an Arm."""
-    if not _require_body(body):
-        return seg_energy.length_residual(body, q, forces)
-    return _length_residual_jit(body, check_Q(body, q), check_forces(body, forces))

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.jit import device_array, jit
-from .._core.validate import check_finite, check_q, check_sigma
+from .._core.validate import check_finite, check_sigma
 from .basis import bending_weights
 from .kinematics import _point_jacobian_closed, heading_unchecked
 from .segment import Segment
@@ -115,34 +115,3 @@ def as_loads(loads):
         )
     check_finite("load", force)
     return sigma, force
-
-
-def potential_energy(seg: Segment, q):
-    """V = EI/(2L) sum_k alpha_k^2/(2k-1) + k_axial/2 (L - L0)^2  [J]."""
-    return _potential_energy_jit(seg, check_q(seg, q))
-
-
-def equilibrium_residual(seg: Segment, q, forces, contacts=None, loads=None):
-    """The bending equilibrium (report eq. 1, alpha rows), shape (n_modes,) [N m].
-
-    r = -dV/dalpha + M_a dphi(1)/dalpha + sum_i J_i^T F_i + sum_j J_j^T F_j, J = dP(c)/dalpha.
-
-    Args:
-        seg: the segment.
-        q: [alpha_1 .. alpha_n, L].
-        forces: actuator forces (N_a1, N_a2) [N]; M_a = d (N_a2 - N_a1).
-        contacts: None or (sigma (m,), f (m,)): contact forces F = f [sin phi, -cos phi] [N]
-            normal to the backbone at arc fractions sigma, f of either sign.
-        loads: None or (sigma (p,), F (p, 2)): fixed-direction point loads [Fx, Fy] [N].
-
-    With ``seg.follower_force`` the net actuator force also acts along the tip tangent.
-    """
-    q = check_q(seg, q)
-    cs, cf = as_contacts(contacts)
-    ls, lf = as_loads(loads)
-    return _equilibrium_residual_jit(seg, q, _check_forces(forces), cs, cf, ls, lf)
-
-
-def length_residual(seg: Segment, q, forces):
-    """The length condition L - L0 - N_a / k_axial [m], N_a = N_a1 + N_a2."""
-    return _length_residual_jit(seg, check_q(seg, q), _check_forces(forces))

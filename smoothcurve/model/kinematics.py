@@ -14,7 +14,6 @@ import jax.numpy as jnp
 
 from .._core.jit import jit
 from .._core.trig import sincos
-from .._core.validate import check_q, check_sigma
 from .basis import gauss_legendre01, heading_basis, legendre
 from .segment import Segment
 
@@ -163,55 +162,3 @@ tip_pose_unchecked_jit = jit(tip_pose_unchecked)
 backbone_jit = jit(_backbone)
 _point_jacobian_jit = jit(_point_jacobian)
 _tip_jacobian_jit = jit(_tip_jacobian)
-
-
-# --- public API -------------------------------------------------------------------------------
-
-
-def heading(seg: Segment, q, sigma):
-    """Heading phi(sigma) [rad] of the backbone tangent at arc fraction sigma (scalar or array).
-
-    phi = sum_k alpha_k b_k(sigma); phi(0) = 0 and phi(1) = alpha_1.
-    """
-    return _heading_jit(seg, check_q(seg, q), check_sigma(sigma))
-
-
-def curvature(seg: Segment, q, sigma):
-    """Curvature kappa(sigma) = (1/L) sum_k alpha_k P~_{k-1}(sigma) [1/m]."""
-    return _curvature_jit(seg, check_q(seg, q), check_sigma(sigma))
-
-
-def point(seg: Segment, q, sigma):
-    """Backbone point (x, y) [m] at arc fraction sigma (a scalar), base at the origin along +x.
-
-    Gauss–Legendre quadrature with ``seg.n_nodes`` nodes on [0, sigma].
-    """
-    sigma = check_sigma(sigma)
-    if sigma.ndim != 0:
-        raise ValueError(f"point takes a scalar sigma; use backbone for many, got {sigma.shape}")
-    return _point_jit(seg, check_q(seg, q), sigma)
-
-
-def backbone(seg: Segment, q, n: int = 101):
-    """n >= 2 backbone points [m] from base to tip, equally spaced in arc length, shape (n, 2)."""
-    if not isinstance(n, int) or n < 2:
-        raise ValueError(f"backbone needs an integer n >= 2 points, got {n!r}")
-    return backbone_jit(seg, check_q(seg, q), jnp.linspace(0.0, 1.0, n))
-
-
-def tip_pose(seg: Segment, q):
-    """Tip pose [x (m), y (m), heading (rad)]; the tip heading is exactly alpha_1."""
-    return tip_pose_unchecked_jit(seg, check_q(seg, q))
-
-
-def point_jacobian(seg: Segment, q, sigma):
-    """dP(sigma)/dq by forward-mode autodiff, shape (2, n_modes + 1) [m/rad and m/m]."""
-    sigma = check_sigma(sigma)
-    if sigma.ndim != 0:
-        raise ValueError(f"point_jacobian takes a scalar sigma, got shape {sigma.shape}")
-    return _point_jacobian_jit(seg, check_q(seg, q), sigma)
-
-
-def tip_jacobian(seg: Segment, q):
-    """d[x, y, heading]_tip / dq by autodiff, shape (3, n_modes + 1)."""
-    return _tip_jacobian_jit(seg, check_q(seg, q))

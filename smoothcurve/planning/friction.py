@@ -7,10 +7,10 @@ of actuator forces from rest, followed in straight legs. The frictionless multi-
 starts, in order:
 
 1. the ramp from rest to the start's forces, followed with the frictional statics
-   (:func:`smoothcurve.contact.friction.solve_frictional`), gives the contact layout and the
+   (:func:`smoothcurve.statics.friction.solve_frictional`), gives the contact layout and the
    pattern the loading ends in (a contact that slides as the arm loads slips);
 2. one leg: the forces that reach the target in that pattern (its slipping contacts at the
-   cone's edge), planned with the pattern held (``contact.friction.plan_schedule``);
+   cone's edge), planned with the pattern held (:func:`plan_schedule`);
 3. two legs, where one does not reach: a ramp to G in that pattern, then a leg to F on which
    every contact with friction sticks where it rested at G. G adds the contacts' material points
    to the unknowns, which is what lets friction reach poses that no frictionless shape reaches.
@@ -28,13 +28,33 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import jax.numpy as jnp
 import numpy as np
 
 from .._compile import cache as _cache
+from .._core.names import Model
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
-from ..contact.friction import DEFAULT_STEPS, patterns, plan_schedule, solve_frictional
+from ..contact.friction import (
+    CODE_BACKWARD,
+    CODE_FORWARD,
+    CODE_FREE,
+    CODE_STICK,
+    PROGRAMS,
+    Context,
+    anchor_of,
+    phases,
+    plan_kernel,
+    rescaled,
+    two_leg_kernel,
+)
 from ..model import body
+from ..statics.friction import (
+    DEFAULT_STEPS,
+    FrictionalEquilibrium,
+    equilibrium_of,
+    solve_frictional,
+)
 from .problem import PlanStatus
 from .result import Contact
 
@@ -43,11 +63,97 @@ LEG_STEPS = 10  # statics steps per leg when a schedule is followed
 
 
 @dataclasses.dataclass(frozen=True)
+class FrictionalPlan:
+    """A frictional plan of :func:`plan_schedule`: the schedule's waypoints from rest
+    (``schedule``, (legs, M, 2) forces [N]; the last is the plan's forces), the equilibrium the
+    model plans at the end (``planned``, a :class:`FrictionalEquilibrium` of the planned x),
+    the tip's objective |e|^2 (``cost``) and the max residual (``residual``)."""
+
+    schedule: np.ndarray
+    planned: FrictionalEquilibrium
+    cost: float
+    residual: float
+    in_bounds: bool
+
+
+def patterns(ramp: FrictionalEquilibrium) -> list:
+    """The patterns a ramp from rest may end in near ``ramp``: its own, and where a contact
+    sticks, each slip direction for all its sticking contacts (kernel codes, one array each)."""
+    codes = ramp._step.codes
+    out = [codes]
+    if np.any(codes == CODE_STICK):
+        out += [
+            np.where(codes == CODE_STICK, d, codes).astype(np.int32)
+            for d in (CODE_FORWARD, CODE_BACKWARD)
+        ]
+    return out
+
+
+def plan_schedule(problem, ramp: FrictionalEquilibrium, legs: int, codes=None):
+    """The forces that bring the tip to ``problem.target`` from the frictional equilibrium
+    ``ramp`` (a ramp from rest, whose contact layout the plan keeps) in the pattern ``codes``
+    (default: the ramp's, :func:`patterns`): with ``legs`` = 1 the ramp to the forces ends in
+    that pattern, with ``legs`` = 2 a ramp to G ends in it and a leg to F follows on which every
+    contact with friction sticks where it rested at G. The actuators' bounds are kept as in
+    :func:`smoothcurve.contact.adapted.resolve`. Returns a :class:`FrictionalPlan`, or None
+    where ``legs`` = 2 and the pattern has a sticking contact (G must end slipping)."""
+    b, obstacles = problem.segment, problem.obstacles
+    ctx = Context(b, obstacles)
+    st = ramp._step
+    M, K, T = ctx.M, st.K, st.T
+    fmax = np.broadcast_to(np.asarray(problem.force_max, dtype=np.float64), (M,))
+    fcmax = np.asarray(problem.contact_force_max, dtype=np.float64)
+    x = rescaled(st.x, M, K, T, ctx.fmax, fmax, float(ctx.fcmax), float(fcmax))
+    lay = ctx.lay(st.modules)
+    weights = np.asarray(problem.weights.Q, dtype=np.float64)
+    target = np.asarray(problem.target, dtype=np.float64)
+    common = (obstacles, target, weights, fmax, fcmax)
+    if codes is not None:
+        st = dataclasses.replace(st, codes=np.asarray(codes, dtype=np.int32))
+    law = st.law()
+    if legs == 1:
+
+        def solve(start, free):
+            out = PROGRAMS(plan_kernel, b, lay, start, free, *common, law)
+            return np.asarray(out[0]), (float(out[1]), float(out[2]))
+
+        n_forces, z0 = 2 * M, x
+    else:
+        if np.any(st.codes == CODE_STICK):
+            return None
+        codes_f = np.where(st.mu > 0.0, CODE_STICK, CODE_FREE).astype(np.int32)
+
+        def solve(start, free):
+            out = PROGRAMS(two_leg_kernel, b, lay, start, free, *common, law, codes_f)
+            return np.asarray(out[0]), (float(out[1]), float(out[2]))
+
+        nu = 2 * M
+        n_forces, z0 = 4 * M, np.concatenate([x[:nu], x[:nu], x[nu:], x[nu:]])
+    z, (res, cost), in_bounds = _adapted.bound_rounds(n_forces, z0, solve)
+    if legs == 1:
+        end, schedule = dataclasses.replace(st, x=z, report=None), [z[: 2 * M]]
+    else:
+        nu, nf = 2 * M, z.shape[0] // 2
+        xg, xf = (np.asarray(v) for v in phases(jnp.asarray(z), nu, nf))
+        anchor, tip = _adapted.run_program(anchor_of, b, lay, xg, fmax, fcmax, obstacles, law)
+        anchor = tuple(np.asarray(a) for a in anchor)
+        end = dataclasses.replace(st, x=xf, codes=codes_f, anchor=anchor,
+                                  tip_anchor=np.asarray(tip), report=None)  # fmt: skip
+        schedule = [xg[:nu], xf[:nu]]
+    # the anchors are positions and arc fractions: the same in both scalings
+    end = dataclasses.replace(end, x=rescaled(end.x, M, K, T, fmax, ctx.fmax, float(fcmax),
+                                              float(ctx.fcmax)))  # fmt: skip
+    planned = equilibrium_of(ctx, end, [], 0)
+    forces = np.stack([np.reshape(u * np.repeat(fmax, 2), (M, 2)) for u in schedule])
+    return FrictionalPlan(forces, planned, cost, res, bool(in_bounds))
+
+
+@dataclasses.dataclass(frozen=True)
 class FrictionVerification:
     """The schedule followed from rest with the frictional statics.
 
     Attributes:
-        reached: the :class:`~smoothcurve.contact.friction.FrictionalEquilibrium` it ends in.
+        reached: the :class:`~smoothcurve.statics.friction.FrictionalEquilibrium` it ends in.
         position_difference: |its tip - the planned tip| [m].
         heading_difference: |wrapped heading difference| [rad].
         holds: it solved, every contact in the planned state, within
@@ -265,7 +371,7 @@ def frictional_answer(result, tol: Tolerances, verify: bool, exact=None, seeds: 
     if best is None:  # no start gave a plan (every ramp failed)
         return dataclasses.replace(
             result, status=PlanStatus.NOT_REACHED, starts=starts, n_solved=0,
-            adapted_starts=out, model=_adapted.MODEL, model_note=note, **timing,
+            adapted_starts=out, model=Model.CONTACT_ADAPTED, model_note=note, **timing,
         )  # fmt: skip
     verdict, pos, head, plan, check, k = answer if answer is not None else best[1]
     if check is not None and exact is not False:
@@ -301,7 +407,7 @@ def frictional_answer(result, tol: Tolerances, verify: bool, exact=None, seeds: 
         starts=starts,
         n_solved=n_solved,
         adapted_starts=out,
-        model=_adapted.MODEL,
+        model=Model.CONTACT_ADAPTED,
         pieces=eq.pieces,
         model_note=note,
         verification=check,

@@ -44,12 +44,11 @@ import numpy as np
 
 from .._compile.sharding import resolve_devices, run_sharded
 from .._core.jit import prng_key
-from .._core.names import MODELS, model_for
+from .._core.names import Model, model_for
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..model import body
 from ..solver import SolverOptions
-from .friction import frictional_answer
 from .problem import PlanningProblem, PlanStatus, Weights  # noqa: F401 (re-exported)
 from .result import (  # noqa: F401 (re-exported)
     VERIFY_TRIES,
@@ -89,7 +88,7 @@ def plan(
     chunk: int = START_CHUNK,
     exact: bool | None = None,
     devices=None,
-    model: str | None = None,
+    model: Model | str | None = None,
 ) -> PlanResult:
     """Plan forces, contacts and shape so the tip reaches ``problem.target``.
 
@@ -142,7 +141,7 @@ def plan(
         # the order it is needed: the planner while this thread makes the starts, then the
         # refinement, the statics last
         _prefetch_planner(problem, static)
-        if model == _adapted.MODEL and contact:
+        if model.splits_at_contacts and contact:
             _adapted.prefetch_starts(problem, n_starts)
         if verify:
             prefetch_verify(problem)
@@ -153,18 +152,35 @@ def plan(
         starts, compile_s, solve_s = run_sharded(_plan_batch, (problem,), z0s, static, devices)
     compile_s, solve_s = compile_s + seed_compile_s, solve_s + seed_s
     result = _summarise(problem, starts, compile_s, solve_s, contact, n_starts)
-    if model == _adapted.MODEL and contact and problem.obstacles.frictional:
-        return frictional_answer(result, tolerances, verify, exact)
-    if model == _adapted.MODEL and contact:
-        return _adapted_answer(result, tolerances, verify, exact)
-    if model == _adapted.MODEL:
-        result = dataclasses.replace(result, model_note="no contact: its arcs are exact")
+    return answers_in(model, [result], contact, tolerances, verify, exact)[0]
+
+
+def answers_in(model: Model, results: list, contact: bool, tol: Tolerances, verify: bool,
+               exact) -> list[PlanResult]:  # fmt: skip
+    """The multi-starts' ``results`` (the global model's starts) answered in ``model``, each
+    checked with the forward statics where ``verify`` (and on the exact rod as ``exact`` says):
+    in the global model as they are (their statics checked together); in the contact-adapted
+    model every start solved again there (:func:`_adapted_answer`, or
+    :func:`smoothcurve.planning.friction.frictional_answer` on frictional obstacles). Without
+    contact the two models are the same: a module's arc is one piece."""
+    if model.splits_at_contacts and contact:
+        from .friction import frictional_answer  # the friction code loads only where used
+
+        return [
+            frictional_answer(r, tol, verify, exact)
+            if r.problem.obstacles.frictional
+            else _adapted_answer(r, tol, verify, exact)
+            for r in results
+        ]
+    if model.splits_at_contacts:
+        results = [dataclasses.replace(r, model_note="no contact: its arcs are exact")
+                   for r in results]  # fmt: skip
     if not verify:
-        return result
-    result = _verified([result], tolerances)[0]
-    if result.verification is None:
-        return result
-    return _with_exact_rod(result, exact)
+        return results
+    return [
+        r if r.verification is None or exact is False else _with_exact_rod(r, exact)
+        for r in _verified(results, tol)
+    ]
 
 
 def _with_exact_rod(result, exact):
@@ -177,12 +193,10 @@ def _with_exact_rod(result, exact):
     )
 
 
-def check_model(model, problem) -> str:
+def check_model(model, problem) -> Model:
     """The model a plan uses (see :func:`plan`), or a ValueError."""
     model = model_for(model, problem.segment.follower_force)
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {', '.join(map(repr, MODELS))}, got {model!r}")
-    if model == _adapted.MODEL and problem.segment.follower_force:
+    if model.splits_at_contacts and problem.segment.follower_force:
         raise ValueError(
             "the contact-adapted model is built for the main-text actuation; a Segment with "
             "follower_force=True plans with model='global'"
@@ -292,7 +306,7 @@ def with_refined(result, ref, status, position_error, heading_error, **fields) -
         tip_pose=ref.tip_pose,
         position_error=position_error,
         heading_error=heading_error,
-        model=_adapted.MODEL,
+        model=Model.CONTACT_ADAPTED,
         pieces=ref.pieces,
         verification=None,
         **fields,
@@ -310,7 +324,7 @@ def plan_batch(
     verify: bool = True,
     chunk: int = START_CHUNK,
     devices=None,
-    model: str | None = None,
+    model: Model | str | None = None,
 ) -> list[PlanResult]:
     """Plan many problems at once: one compiled call over problems x starts (a ``vmap`` of rows).
 
@@ -371,14 +385,7 @@ def plan_batch(
         _summarise(p, {k: v[i] for k, v in out.items()}, compile_s, solve_s, contact, n_starts)
         for i, p in enumerate(problems)
     ]
-    if model == _adapted.MODEL and contact:
-        return [
-            frictional_answer(r, tolerances, verify)
-            if r.problem.obstacles.frictional
-            else _adapted_answer(r, tolerances, verify, exact=False)
-            for r in results
-        ]
-    return _verified(results, tolerances) if verify else results
+    return answers_in(model, results, contact, tolerances, verify, exact=False)
 
 
 def _problem_keys(key, n_problems: int) -> list:

@@ -45,7 +45,7 @@ import numpy as np
 
 from .._compile import cache as _cache
 from .._core.jit import device_array, prng_key
-from .._core.names import MODELS, model_for
+from .._core.names import model_for
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..contact.shapes import Obstacles
@@ -118,8 +118,6 @@ class Replanner:
         if not isinstance(problem, PlanningProblem):
             raise ValueError(f"problem must be a PlanningProblem, got {type(problem).__name__}")
         model = model_for(model, problem.segment.follower_force)
-        if model not in MODELS:
-            raise ValueError(f"model must be one of {', '.join(map(repr, MODELS))}, got {model!r}")
         self.problem = problem
         self.model = model
         self.tolerances = tolerances
@@ -152,7 +150,7 @@ class Replanner:
         problem = self._problem(target, obstacles, forces_limit)
         t0 = time.perf_counter()
         result = None
-        if self.model != _adapted.MODEL:
+        if not self.model.splits_at_contacts:
             reason = "the global model plans cold"
         elif problem.obstacles.frictional:  # the warm kernels are frictionless
             reason = "with friction every plan is a schedule from rest: planned cold"
@@ -213,9 +211,9 @@ class Replanner:
         )  # fmt: skip
         result = dataclasses.replace(result, warm=False, solve_s=result.solve_s + spent_s)
         usable = result.status == PlanStatus.SOLVED and (
-            result.model == _adapted.MODEL or not result.contacts
+            result.model.splits_at_contacts or not result.contacts
         )
-        if self.model == _adapted.MODEL and usable:  # else the last solved answer stays
+        if self.model.splits_at_contacts and usable:  # else the last solved answer stays
             clock = _Clock()
             with clock("verify"):  # the warm start's own statics: part of the answer's check
                 last = self._remember(problem, result)

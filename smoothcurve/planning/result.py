@@ -8,8 +8,10 @@ import time
 
 import numpy as np
 
+from .._core.names import Model
 from .._core.tolerances import Tolerances
 from ..model import body
+from ..model.shape import Shape, shape_of
 from ..statics.describe import body_json, locate, shape_json, shape_lines
 from .problem import PlanningProblem, PlanStatus
 from .verify import verify_many
@@ -84,7 +86,7 @@ class PlanResult:
     contact_enabled: bool
     verification: object = None
     verify_s: float = 0.0
-    model: str = "global"
+    model: Model = Model.GLOBAL
     pieces: object = None
     model_note: str = ""
     refine_s: float = 0.0
@@ -92,9 +94,17 @@ class PlanResult:
     warm: bool | None = None  # a Replanner's answer: True warm from its last, False cold
     friction: dict | None = None  # with friction: the schedule from rest (planning/friction.py)
 
+    def __post_init__(self):  # the model by its member, also where a caller gave its name
+        object.__setattr__(self, "model", Model(self.model))
+
     @property
     def message(self) -> str:
         return self.status.message
+
+    @property
+    def shape(self) -> Shape:
+        """The answer's shape in the answering model (:mod:`smoothcurve.model.shape`)."""
+        return shape_of(self.problem.segment, self.q, self.pieces)
 
     def summary(self) -> str:
         seg = self.problem.segment
@@ -104,7 +114,7 @@ class PlanResult:
             + (f" in the {self.model} model" if self.pieces is not None else "")
             + (self._friction_starts() if self.friction else "")
             + ("" if self.contact_enabled else " (contact disabled)"),
-            *shape_lines(seg, self.q, self.forces, self.pieces),
+            *shape_lines(self.shape, self.forces),
         ]
         lines += [
             f"tip pose: [{self.tip_pose[0]:.6f} m, {self.tip_pose[1]:.6f} m, "
@@ -112,7 +122,7 @@ class PlanResult:
             f"tip error: position {self.position_error:.3e} m, "
             f"heading {self.heading_error:.3e} rad",
         ]
-        if self.model != "global":
+        if self.model is not Model.GLOBAL:
             lines.append(f"model: {self.model} ({len(self.pieces.module)} pieces)")
         elif self.model_note:
             lines.append(f"model: global ({self.model_note})")
@@ -153,7 +163,8 @@ class PlanResult:
                     f"{rod['heading_deviation_rad']:.1e} rad off"
                     + ("" if rod["converged"] else " (the exact rod did not converge)")
                 )
-                if self.model == "global" and rod["tip_deviation_m"] > Tolerances().position * L0:
+                missed = rod["tip_deviation_m"] > Tolerances().position * L0
+                if self.model is Model.GLOBAL and missed:
                     lines.append(
                         "  (the contact-adapted model plans for the exact rod: --model "
                         'contact-adapted, or model="contact-adapted")'
@@ -179,7 +190,7 @@ class PlanResult:
         """Why there is no verification ("" when there is one)."""
         if self.verification is not None:
             return ""
-        if self.model != "global" and self.status != PlanStatus.SOLVED:
+        if self.model is not Model.GLOBAL and self.status != PlanStatus.SOLVED:
             return "not run: the contact-adapted plan is not solved"
         if self.n_solved == 0:
             return "not run: no start is solved"
@@ -192,7 +203,7 @@ class PlanResult:
             "status": self.status.name.lower(),
             "message": self.message,
             **body_json(seg),
-            **shape_json(seg, self.q, self.forces, contacts, self.pieces),
+            **shape_json(self.shape, self.forces, contacts),
             "tip_pose": [float(v) for v in self.tip_pose],
             "target": [float(v) for v in self.problem.target],
             "obstacles": self.problem.obstacles.to_json(),
@@ -206,7 +217,7 @@ class PlanResult:
                 "compile_s": self.compile_s,
                 "solve_s": self.solve_s,
                 "verify_s": self.verify_s,
-                **({"refine_s": self.refine_s} if self.model != "global" else {}),
+                **({"refine_s": self.refine_s} if self.model is not Model.GLOBAL else {}),
             },
             "warm": self.warm,
             **({"model_note": self.model_note} if self.model_note else {}),

@@ -39,8 +39,10 @@ import numpy as np
 
 from .._compile import cache as _cache
 from .._core.jit import jit, quick
+from .._core.names import Model
 from ..contact import adapted as _adapted
 from ..model import body, chain
+from ..model.pieces import structure
 from ..statics.kernel import force_unit, kkt_residual
 from .problem import PlanStatus
 
@@ -143,10 +145,10 @@ def plan_jacobian(result, wrt: str, *, start: str | None = None) -> dict:
         raise ValueError(
             f"plan_jacobian needs a solved plan, got status {result.status.name.lower()}"
         )
-    model = getattr(result, "model", "global")
-    if model == _adapted.MODEL and getattr(result, "pieces", None) is not None:
+    model = Model(getattr(result, "model", Model.GLOBAL))
+    if model.splits_at_contacts and getattr(result, "pieces", None) is not None:
         return _adapted_plan_jacobian(result, wrt, start)
-    if model != "global":
+    if model is not Model.GLOBAL:
         raise NotImplementedError(f"plan_jacobian has no derivative of {model} plans")
     if start is not None:
         raise ValueError("start is for contact-adapted plans (a global plan has no proximal start)")
@@ -300,7 +302,7 @@ def _adapted_plan_jacobian(result, wrt: str, start) -> dict:
         f = np.asarray([k.force for k in ks], np.float64)
         forces = np.reshape(np.asarray(result.forces, np.float64), (M, 2))
         x = _adapted.vector(forces, c, f, result.pieces.alpha, np.zeros(len(ks)), fmax, fcmax)
-    lay = _adapted._structure(M, modules)
+    lay = structure(M, modules)
     K = len(modules)
     if not np.array_equal(np.asarray(result.pieces.module), lay[0]):
         raise ValueError("the plan's pieces do not split its modules at its breaks")
@@ -324,7 +326,7 @@ def _adapted_plan_jacobian(result, wrt: str, start) -> dict:
     moved = 0.0
     if start == "plan":  # the fixed point of a re-plan warm from the plan (Replanner, resolve)
         args = (b, lay, x0, free, obstacles, idx, target, weights, fmax, fcmax)
-        solved = np.asarray(_adapted._run(_adapted._solve_kernel, *args)[0])
+        solved = np.asarray(_adapted.run_program(_adapted.solve_kernel, *args)[0])
         moved = float(np.max(np.abs((solved - x)[: x.shape[0] - K])))  # all but mu
         x = solved
     args = (b, lay, x, x0, free, active, c_split, obstacles, idx, target, weights, fmax, fcmax)
@@ -362,7 +364,7 @@ def _global_start(result, modules, fmax, fcmax):
     (:func:`smoothcurve.contact.adapted.refine_starts`' start of row ``result.best``), numpy."""
     b = result.problem.segment
     starts, k = result.starts, int(result.best)
-    m, c, f, _, _ = _adapted._start_layout(
+    m, c, f, _, _ = _adapted.start_layout(
         b, starts["contact_sigma"][k], starts["contact_force"][k], starts["contact_active"][k],
         starts["contact_obstacle"][k],
     )  # fmt: skip
@@ -392,15 +394,15 @@ def _adapted_jacobian(
                  dh/dw].
     """
     theta0, put, _ = _theta_of(b, obstacles, target)
-    M, K, _, _ = _adapted._sizes(b, lay)
+    M, K, _, _ = _adapted.sizes(b, lay)
     nx = x.shape[0]
     prox = jnp.zeros(nx).at[: 2 * M + 2 * K].set(_adapted.PROXIMAL)
     w0 = jnp.concatenate([x, theta0])
 
     def r_fn(w):
         y, (seg, tgt, obs) = w[:nx], put(w[nx:])
-        e = _adapted._objective(y, seg, lay, tgt, weights, fmax, fcmax)
-        h = _adapted._masked_equalities(y, seg, lay, obs, idx, fmax, fcmax, active, c_split)
+        e = _adapted.objective(y, seg, lay, tgt, weights, fmax, fcmax)
+        h = _adapted.masked_equalities(y, seg, lay, obs, idx, fmax, fcmax, active, c_split)
         return jnp.concatenate([e, h])
 
     def first(w):
@@ -428,11 +430,11 @@ def _adapted_jacobian(
 
     def outputs(w):
         y, (seg, _, _) = w[:nx], put(w[nx:])
-        forces, arm, Q, _, f_N, (lo, hi) = _adapted._shape(seg, lay, y, fmax, fcmax)
+        forces, arm, Q, _, f_N, (lo, hi) = _adapted.configuration(seg, lay, y, fmax, fcmax)
         return {
             "forces": forces,
             "tip_pose": chain._tip_pose(arm, Q),
-            "contact_sigma": _adapted._unpack(seg, lay, y)[1],
+            "contact_sigma": _adapted.unpack(seg, lay, y)[1],
             "contact_force": f_N,
             "pieces_alpha": Q[:, :-1],
             "pieces_length": Q[:, -1],

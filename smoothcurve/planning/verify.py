@@ -19,7 +19,7 @@ from .._core.names import one_line
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..model import body
-from ..statics.describe import contact_json, locate, module_rows
+from ..statics.describe import contact_json, locate
 from ..statics.kernel import TOL, contact_newton, force_unit, statics_kernel
 from ..statics.solve import StaticsSolution, check_inputs, solve_statics, to_solution
 from ..statics.status import StaticsStatus
@@ -179,7 +179,8 @@ def exact_rod_at(problem, forces, q, contacts, tip_pose, target) -> dict:
     from ..reference import exact_rod
 
     seg = problem.segment
-    Q, F, _ = module_rows(seg, q, forces)
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    F = np.reshape(np.asarray(forces, dtype=float), (body.n_modules(seg), 2))
     L = Q[:, -1]
     circles = [
         (np.asarray(c), float(r))
@@ -387,7 +388,7 @@ def verify_adapted(plan_result, n_check: int = 40, tolerances: Tolerances = TOL)
     if sol.status != StaticsStatus.SOLVED:
         return _verdict(sol, sol.tip_pose, plan_result, tolerances, float("nan"))
     contacts = [(*locate(seg, s), f, k) for s, f, k in sol.contacts]
-    _, F, _ = module_rows(seg, sol.q, plan_result.forces)
+    F = np.reshape(np.asarray(plan_result.forces, dtype=float), (body.n_modules(seg), 2))
     ref = _adapted.refine_statics(seg, F, problem.obstacles, sol.q, contacts)
     if not ref.residual <= tolerances.equilibrium:
         failed = f"the adapted statics did not converge (residual {ref.residual:.2g})"

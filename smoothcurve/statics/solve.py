@@ -49,9 +49,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._core.jit import device_array, jit, quick
+from .._core.jit import device_array, jit
 from .._core.validate import check_q, is_concrete
-from ..contact.friction import solve_frictional
 from ..contact.shapes import (
     Obstacles,
     check_base_outside,
@@ -60,17 +59,16 @@ from ..contact.shapes import (
 from ..model import body, chain
 from ..model.energy import as_loads
 from ..model.segment import Segment
+from ..model.shape import ModesShape
 from ..solver import status_message
-from .derivatives import _kkt_unknowns, _solve
+from .derivatives import _solve
 from .describe import body_json, shape_json
 from .kernel import (
     _follower_contact,
-    _q_of,
     _statics_batch_jit,
     _statics_jit,
     _statics_map_jit,
     arc_modes,
-    kkt_residual,
 )
 from .status import StaticsStatus
 
@@ -166,7 +164,7 @@ class StaticsSolution:
             "status": self.status.name.lower(),
             "message": self.message,
             **body_json(segment),
-            **shape_json(segment, self.q, forces, self.contacts),
+            **shape_json(ModesShape(segment, self.q), forces, self.contacts),
             "tip_pose": [float(v) for v in self.tip_pose],
             "stable": bool(self.stable),
             "reason": self.reason,
@@ -350,8 +348,8 @@ def solve_statics(
     """The static equilibrium of actuator forces ``(N_a1, N_a2)`` [N] among circular obstacles.
 
     With friction (an obstacle's ``friction`` > 0) or a ``previous`` equilibrium, the answer
-    depends on the load path, and is that of :func:`smoothcurve.contact.friction.solve_frictional`
-    in the contact-adapted model: a :class:`~smoothcurve.contact.friction.FrictionalEquilibrium`
+    depends on the load path, and is that of :func:`smoothcurve.statics.friction.solve_frictional`
+    in the contact-adapted model: a :class:`~smoothcurve.statics.friction.FrictionalEquilibrium`
     reached from ``previous`` (its contacts' stick states and material points) in ``steps``
     steps (default 1), or from rest (no force) in ``steps`` steps (default 20); every contact
     then carries its friction force and its state (docs/friction.md). Loads, ``q0`` and the
@@ -442,73 +440,9 @@ def _frictional_statics(segment, forces, obstacles, loads, q0, previous, steps):
         raise ValueError(f"forces must be finite, of shape {shape} [N], got {forces.tolist()}")
     if np.any(forces < 0.0):
         raise ValueError(f"actuator forces must be >= 0 [N], got {forces.tolist()}")
+    from .friction import solve_frictional  # on first use: a frictionless solve never needs it
+
     return solve_frictional(segment, forces, obs, previous=previous, steps=steps)
-
-
-def _compliance(seg, forces, obs, ls, lf, out):
-    n = body.n_alpha(seg)
-    active, s_star = out["active"], out["contact_sigma"]
-    x = _kkt_unknowns(seg, out)
-
-    def tip(a):
-        return body.tip_pose(seg, _q_of(seg, forces, a))
-
-    def res(x_, w):  # w = [Fx, Fy, Mz]: a dead force and a couple at the tip
-        ls_w = jnp.concatenate([ls, jnp.full((1,), float(body.span(seg)))])
-        lf_w = jnp.concatenate([lf, w[None, :2]])
-        r = kkt_residual(x_, seg, forces, obs, ls_w, lf_w, active, s_star)
-        turn = jax.grad(lambda a: tip(a)[2])(x_[:n])  # d(tip heading)/d alpha
-        return r.at[:n].add(w[2] * turn / body.moment_scale(seg))
-
-    w0 = jnp.zeros(3)
-    dx = -jnp.linalg.solve(jax.jacfwd(res)(x, w0), jax.jacfwd(res, argnums=1)(x, w0))
-    return jax.jacfwd(tip)(x[:n]) @ dx[:n]
-
-
-_compliance_jit = jit(quick(_compliance))
-EQUILIBRIUM_MATCH = 1e-6  # L0 (lengths) and rad: how close Q must be to the statics from it
-
-
-def compliance(segment, Q, forces, obstacles=(), loads=None, n_check: int = 40) -> np.ndarray:
-    """The tip compliance d(tip pose)/d(tip wrench) at the equilibrium Q, its contacts held.
-
-    The wrench is a dead force (Fx, Fy) [N] and a couple Mz [N m] at the tip; the pose is
-    (x [m], y [m], heading [rad]). Row i, column j is d pose_i / d wrench_j: m/N and m/(N m)
-    in the position rows, rad/N and rad/(N m) in the heading row. The contacts of Q stay
-    active and slide along their obstacles (the contact force adjusts; the active set is
-    held, see :func:`solve_statics`). For conservative loads the matrix is symmetric, and its
-    inverse is the tip stiffness.
-
-    Args:
-        segment: a :class:`Segment` or :class:`Arm`.
-        Q: an equilibrium of ``forces`` (say ``solve_statics(...).q``); it is solved again
-            from Q, and refused when the statics does not stay there.
-        forces, obstacles, loads, n_check: as in :func:`solve_statics`.
-    """
-    if _frictional(obstacles):
-        raise NotImplementedError(
-            "compliance holds a frictionless contact set; with friction use "
-            "FrictionalEquilibrium.tip_jacobian (d tip / d forces within a stick/slip pattern)"
-        )
-    sol = solve_statics(segment, forces, obstacles, loads=loads, q0=Q, n_check=n_check)
-    Q = np.asarray(Q, dtype=float)
-    moved = float(np.max(np.abs(np.asarray(sol.q) - Q.reshape(np.shape(sol.q)))))
-    scale = float(body.length_scale(segment))
-    if sol.status != StaticsStatus.SOLVED:
-        raise ValueError(f"Q is not an equilibrium of the forces: the statics fails, {sol.reason}")
-    if moved > EQUILIBRIUM_MATCH * max(scale, 1.0):
-        raise ValueError(
-            f"Q is not an equilibrium of these forces: the statics from Q moves by {moved:.3g} "
-            "(give Q = solve_statics(...).q)"
-        )
-    forces, obs, ls, lf, _ = check_inputs(segment, forces, obstacles, loads, Q, n_check)
-    out = {
-        "q": jnp.asarray(sol.q),
-        "active": jnp.asarray(sol.contact_active),
-        "contact_sigma": jnp.asarray(sol.contact_sigma),
-        "contact_force": jnp.asarray(sol.contact_force),
-    }
-    return np.asarray(_compliance_jit(segment, forces, obs, ls, lf, out))
 
 
 def solve_statics_batch(

@@ -30,6 +30,7 @@ from .._core.names import one_line
 from .._core.tolerances import Tolerances
 from ..contact import adapted as _adapted
 from ..model import body
+from ..model.pieces import points as pieces_points
 from ..planning.plan import adapted_status
 from ..planning.problem import PlanningProblem, PlanStatus
 from ..planning.result import contacts_of
@@ -48,8 +49,8 @@ def _inputs(contacts) -> list:
 
 def _deviation(b, a, c) -> float:
     """The largest distance [m] between the backbones of two :class:`Pieces`."""
-    pa = _adapted.points(b, a, BACKBONE_SAMPLES)
-    pc = _adapted.points(b, c, BACKBONE_SAMPLES)
+    pa = pieces_points(b, a, BACKBONE_SAMPLES)
+    pc = pieces_points(b, c, BACKBONE_SAMPLES)
     return float(np.max(np.linalg.norm(pa - pc, axis=-1)))
 
 

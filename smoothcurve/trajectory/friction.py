@@ -10,7 +10,7 @@ and follows them:
    limit needs them (|N_k - N_{k-1}| <= ``max_force_step`` for every actuator); every later leg
    takes steps of at most that size (at least one step a leg);
 3. the steps are followed from rest with the frictional statics, one load step each: step k is
-   :func:`smoothcurve.contact.friction.solve_frictional` of step k's forces from step k - 1's
+   :func:`smoothcurve.statics.friction.solve_frictional` of step k's forces from step k - 1's
    equilibrium (its contacts' stick states and material points), which finds the stick/slip
    pattern, the releases and the touchdowns afresh. Every step is then a frictional equilibrium
    reached from the one before, by construction.
@@ -30,13 +30,14 @@ import time
 
 import numpy as np
 
+from .._core.names import Model
 from .._core.results import RESULTS
 from .._core.tolerances import Tolerances
-from ..contact import adapted as _adapted
-from ..contact.friction import solve_frictional
 from ..model import body
+from ..model import pieces as _pieces
 from ..planning.friction import contacts_of, pose_error
 from ..planning.result import PlanResult
+from ..statics.friction import solve_frictional
 from .result import TrajectoryResult
 
 RATE_SLACK = 1e-9  # relative: a step's force change within this above the rate keeps it
@@ -175,20 +176,9 @@ def follow_steps(problem, forces) -> list:
     return eqs
 
 
-def _global_q(b, pieces) -> np.ndarray:
-    """The global modes nearest a contact-adapted shape, and each module's length (for
-    drawing and the CSV's rows): q (n + 1,) of a segment, Q (M, n + 1) of an arm."""
-    M = body.n_modules(b)
-    Q = _adapted.global_modes(pieces.alpha, pieces.sigma[:, 0], pieces.sigma[:, 1],
-                              pieces.module, M, b.n_modes)  # fmt: skip
-    L = np.bincount(pieces.module, weights=pieces.length, minlength=M)
-    q = np.column_stack([Q, L])
-    return q if body.is_arm(b) else q[0]
-
-
 def _deviation(b, a, c) -> float:
-    pa = _adapted.points(b, a, 41)
-    pc = _adapted.points(b, c, 41)
+    pa = _pieces.points(b, a, 41)
+    pc = _pieces.points(b, c, 41)
     return float(np.max(np.linalg.norm(pa - pc, axis=-1)))
 
 
@@ -276,7 +266,7 @@ def frictional_trajectory(
     forces = steps[: len(eqs)].reshape((len(eqs), *shape))
     follow_s = time.perf_counter() - t0
     K = len(eqs) - 1
-    q = np.stack([_global_q(b, e.pieces) for e in eqs])
+    q = np.stack([e.pieces.global_q(b) for e in eqs])
     tips = np.stack([np.asarray(e.tip_pose, dtype=float) for e in eqs])
     pos, head = pose_error(tips[-1], problem.target)
     if K == 0:
@@ -333,7 +323,7 @@ def frictional_trajectory(
         compile_s=plan_result.compile_s,
         solve_s=plan_result.solve_s,
         verify_s=plan_result.verify_s + follow_s,
-        model=_adapted.MODEL,
+        model=Model.CONTACT_ADAPTED,
         pieces=[e.pieces for e in eqs],
         model_note=plan_note,
         friction=friction,

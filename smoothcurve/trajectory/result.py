@@ -7,12 +7,14 @@ import dataclasses
 
 import numpy as np
 
+from .._core.names import Model
 from .._core.results import RESULTS
-from ..contact.friction import state_json
 from ..model import body
+from ..model.shape import Shape, shape_of
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 from ..statics.describe import SCHEMA, body_json, contact_json, modules_json
+from ..statics.friction import state_json
 
 TrajectoryStatus = RESULTS  # a trajectory's name of the package's result codes
 
@@ -119,7 +121,7 @@ class TrajectoryResult:
             leg), ``planned_steps``, the obstacles' ``friction`` coefficients, the plan's
             ``plan_status`` and the ``largest_force_step`` [N]; else None.
         equilibria: with friction, each step's
-            :class:`~smoothcurve.contact.friction.FrictionalEquilibrium` (step 0 the arm at
+            :class:`~smoothcurve.statics.friction.FrictionalEquilibrium` (step 0 the arm at
             rest; pass one as ``previous`` to load on from it); its ``contacts`` carry each
             contact's ``friction_force`` [N], ``state`` and ``friction_used``.
     """
@@ -144,12 +146,15 @@ class TrajectoryResult:
     compile_s: float
     solve_s: float
     verify_s: float
-    model: str = "global"
+    model: Model = Model.GLOBAL
     pieces: list | None = None
     model_note: str = ""
     adapted: dict | None = None
     friction: dict | None = None
     equilibria: list | None = None
+
+    def __post_init__(self):  # the model by its member, also where a caller gave its name
+        object.__setattr__(self, "model", Model(self.model))
 
     @property
     def n_steps(self) -> int:
@@ -258,7 +263,7 @@ class TrajectoryResult:
         return lines
 
     def _model_line(self) -> str:
-        if self.model != "global":
+        if self.model is not Model.GLOBAL:
             a = self.adapted
             return (
                 f"model: {self.model} (every step; {a['held']} of {a['tried']} schedules "
@@ -266,16 +271,20 @@ class TrajectoryResult:
             )
         return "model: global" + (f" ({self.model_note})" if self.model_note else "")
 
+    def shape(self, k: int) -> Shape:
+        """Step k's shape in the answering model (:mod:`smoothcurve.model.shape`)."""
+        pieces = None if self.pieces is None else self.pieces[k]
+        return shape_of(self.problem.segment, self.q[k], pieces)
+
     def to_dict(self, dwell_s: float | None = None) -> dict:
         seg = self.problem.segment
         steps = []
         for k in range(self.n_steps + 1):
-            pieces = None if self.pieces is None else self.pieces[k]
             steps.append(
                 {
                     "step": k,
                     **({} if dwell_s is None else {"time_s": k * float(dwell_s)}),
-                    "modules": modules_json(seg, self.q[k], self.forces[k], pieces),
+                    "modules": modules_json(self.shape(k), self.forces[k]),
                     "contacts": self._contacts_json(k),
                     "tip_pose": [float(v) for v in self.tip_pose[k]],
                 }

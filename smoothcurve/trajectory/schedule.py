@@ -49,8 +49,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.jit import jit, prng_key
+from .._core.names import Model
 from .._core.tolerances import Tolerances
-from ..contact import adapted as _adapted
 from ..model import body
 from ..planning.formulation import (
     force_max,
@@ -131,7 +131,7 @@ def plan_trajectory(
     n_check: int = DEFAULT_STATICS_CHECK,
     chunk: int = START_CHUNK,
     stop_early: bool = True,
-    model: str | None = None,
+    model: Model | str | None = None,
     exact: bool | None = None,
 ) -> TrajectoryResult:
     """Plan a quasi-static schedule of forces from ``start`` to ``problem.target`` (§10).
@@ -198,12 +198,12 @@ def plan_trajectory(
     model = check_model(model, problem)
     seg = problem.segment
     key = prng_key(key) if isinstance(key, int) else key
-    if model == _adapted.MODEL and problem.obstacles.count and problem.obstacles.frictional:
+    if model.splits_at_contacts and problem.obstacles.count and problem.obstacles.frictional:
         return _with_friction(problem, key, n_starts, n_steps, start, rate, tolerances,
                               plan_result, chunk, exact)  # fmt: skip
     f_start, q_start, c_start = _start_state(problem, start, n_check)
     contact = problem.obstacles.count > 0
-    adapted = contact and model == _adapted.MODEL
+    adapted = contact and model.splits_at_contacts
     if adapted:
         prefetch(problem, n_steps, n_check)
     static = dict(contact=contact, tol=tolerances, options=options or TRAJECTORY_OPTIONS,
@@ -257,7 +257,7 @@ def plan_trajectory(
             TrajectoryStatus.SOLVED if verification.executable else TrajectoryStatus.NOT_EXECUTABLE
         )
     forces, q, contacts = _schedule_of(seg, out, best, start_state)
-    note = "no contact: its arcs are exact" if model == _adapted.MODEL else ""
+    note = "no contact: its arcs are exact" if model.splits_at_contacts else ""
     if not note and contact and problem.obstacles.frictional:
         note = "friction ignored: the global model is frictionless"
     tips = np.concatenate([np.asarray(body.tip_pose(seg, jnp.asarray(q_start)))[None],
@@ -313,10 +313,10 @@ def _with_friction(
         raise NotImplementedError("the exact rod is not applied along a frictional trajectory")
     if plan_result is None:
         plan_result = plan(problem, key, n_starts, tolerances=tolerances, chunk=chunk,
-                           model=_adapted.MODEL)  # fmt: skip
+                           model=Model.CONTACT_ADAPTED)  # fmt: skip
     elif not isinstance(plan_result, PlanResult):
         raise TypeError("plan_result must be a PlanResult")
-    elif plan_result.model != _adapted.MODEL:
+    elif not Model(plan_result.model).splits_at_contacts:
         raise ValueError("with friction plan_result must be a contact-adapted frictional plan")
     return frictional_trajectory(problem, plan_result, n_steps, rate, tolerances)
 
@@ -401,7 +401,7 @@ def _in_adapted_model(result, out, start_state, check, exact) -> TrajectoryResul
         verification=dataclasses.replace(v, exact_rod=rod),
         best=i,
         verify_s=result.verify_s + time.perf_counter() - t1 + spent,
-        model=_adapted.MODEL,
+        model=Model.CONTACT_ADAPTED,
         pieces=[r.pieces for r in steps],
         model_note="",
         adapted=adapted,
