@@ -8,6 +8,14 @@ import tempfile
 # worker's folder, and `benchmarks/suite_profile.py` can tell which ones both workers compiled.
 # Set before JAX is imported, so the CLI and notebook processes that tests start inherit it.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES", "none")
+# Every program compiles with XLA's backend optimisation off: compiling is most of the suite's
+# time, and this shortens it by about a quarter. The values are the same up to rounding (LLVM
+# fuses no multiply-add then); test_cache.py's warmup test runs the command line with the options
+# users get and checks that it plans what the suite's options plan, and test_analytic.py checks
+# the sincos kernel's last bits with them too. QUICK_XLA_FLAGS is the flag those tests remove.
+QUICK_XLA_FLAGS = "--xla_backend_optimization_level=0"
+if QUICK_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {QUICK_XLA_FLAGS}".strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -5,6 +5,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -103,3 +104,12 @@ def programs_built():
     finally:
         _cache.reporters.remove(on_build)
         monitoring.unregister_event_duration_listener(on_compile)
+
+
+def user_env(**extra) -> dict:
+    """This process's environment without the suite's quick-compile XLA flag (conftest.py):
+    what a user's process compiles with, for a subprocess that checks it."""
+    flags = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0", "")
+    env = dict(os.environ, **extra)
+    env["XLA_FLAGS"] = flags.strip()
+    return env

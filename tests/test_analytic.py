@@ -4,10 +4,14 @@ the functions they differentiate, a pure arc's derivatives by hand, the report's
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import user_env
 from jax.test_util import check_grads
 from numpy.polynomial import legendre as npleg
 from scipy.integrate import quad
@@ -40,19 +44,32 @@ def random_q(n_modes, count, seed):
 # --- the shared sin/cos ----------------------------------------------------------------------
 
 
-def test_sincos_matches_libm():
-    rng = np.random.default_rng(0)
-    near_multiples = np.arange(-4000, 4001) * (np.pi / 2) + rng.uniform(-1e-9, 1e-9, 8001)
-    for x in (rng.uniform(-10, 10, 10**5), rng.uniform(-1e6, 1e6, 10**5), near_multiples):
-        s, c = jax.jit(an.sincos)(x)
-        # libm is correctly rounded here; the fdlibm kernels stay within 2 ulp of 1.
-        np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=4.5e-16)
-        np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
-    # Up to 2^49 the three-part reduction still holds to about 1e-15.
-    x = rng.uniform(-(2.0**49), 2.0**49, 10**4)
+SINCOS_CHECK = """
+import jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+from smoothcurve.model import analytic as an
+rng = np.random.default_rng(0)
+near_multiples = np.arange(-4000, 4001) * (np.pi / 2) + rng.uniform(-1e-9, 1e-9, 8001)
+for x in (rng.uniform(-10, 10, 10**5), rng.uniform(-1e6, 1e6, 10**5), near_multiples):
     s, c = jax.jit(an.sincos)(x)
-    np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=2e-15)
-    np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=2e-15)
+    # libm is correctly rounded here; the fdlibm kernels stay within 2 ulp of 1.
+    np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=4.5e-16)
+    np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
+# Up to 2^49 the three-part reduction still holds to about 1e-15.
+x = rng.uniform(-(2.0**49), 2.0**49, 10**4)
+s, c = jax.jit(an.sincos)(x)
+np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=2e-15)
+np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=2e-15)
+print("ok")
+"""
+
+
+def test_sincos_matches_libm():
+    # to the last bits as users compile it: in a process without the suite's quick-compile flag
+    # (without multiply-add fusion the kernels round a little differently)
+    out = subprocess.run([sys.executable, "-c", SINCOS_CHECK], capture_output=True, text=True,
+                         env=user_env())  # fmt: skip
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-3000:]
     # Where the reduction cannot hold, it says so.
     s, c = jax.jit(an.sincos)(np.array([1e20, -1e300]))
     assert np.all(np.isnan(s)) and np.all(np.isnan(c))

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import mappings
+from helpers import mappings, user_env
 
 SCRIPT = """
 import json, sys
@@ -82,7 +82,8 @@ def test_repeat_process_loads_and_a_corrupt_file_is_rebuilt(tmp_path):
 def test_warmup_stores_the_programs_a_first_plan_then_loads(tmp_path):
     """``smoothcurve warmup`` plans the example once into the cache; a later first ``plan`` of
     it, in a fresh process, traces no program and plans the same, to the bit."""
-    env = dict(os.environ, SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))
+    # the options users get, not the suite's quick ones (conftest.py)
+    env = user_env(SMOOTHCURVE_CACHE_DIR=str(tmp_path / "cache"))
     cli = [sys.executable, "-m", "smoothcurve.cli"]
     args = ["--example", "behind_obstacle", "--starts", "4"]
     warm = subprocess.run([*cli, "warmup", *args], capture_output=True, text=True, env=env)
@@ -91,7 +92,7 @@ def test_warmup_stores_the_programs_a_first_plan_then_loads(tmp_path):
     stored = list((tmp_path / "cache" / "programs").glob("*.bin"))
     assert stored
 
-    def plan(name):
+    def plan(name, env=env):
         out = subprocess.run(
             [*cli, "plan", *args, "--model", "global", "--json", str(tmp_path / name)],
             capture_output=True,
@@ -107,6 +108,11 @@ def test_warmup_stores_the_programs_a_first_plan_then_loads(tmp_path):
     assert f"programs: {len(stored)} loaded from the cache, 0 traced" in log, log
     _, again = plan("again.json")
     assert again == first
+    # the suite's quick compile plans the same, up to rounding
+    _, quick = plan("quick.json", dict(env, XLA_FLAGS=os.environ["XLA_FLAGS"]))
+    assert quick["status"] == first["status"]
+    np.testing.assert_allclose(quick["tip_pose"], first["tip_pose"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(quick["modules"][0]["q"], first["modules"][0]["q"], atol=1e-8)
 
 
 def test_warmup_refuses_bad_input_before_it_compiles(tmp_path, capsys):
@@ -338,6 +344,7 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     import jax.numpy as jnp
 
     from smoothcurve._compile import cache as _cache
+    from smoothcurve._core import jit as _jit
     from smoothcurve._core.jit import COMPILER_OPTIONS, QUICK_OPTIONS, compiler_options, jit, quick
     from smoothcurve.contact import adapted as _adapted
     from smoothcurve.planning import sensitivity as _sensitivity
@@ -349,6 +356,12 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
     from smoothcurve.statics import kernel as _kernel
     from smoothcurve.trajectory import executability as _executability
 
+    # the options as users get them (the suite itself compiles everything quick: conftest.py)
+    monkeypatch.setattr(_jit, "QUICK_EVERYWHERE", False)
+
+    def declared(fn):
+        return compiler_options(getattr(fn, "__wrapped__", fn))
+
     assert QUICK_OPTIONS["xla_backend_optimization_level"] == 0
     assert "xla_backend_optimization_level" not in COMPILER_OPTIONS
     for fn in (
@@ -358,7 +371,7 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
         _executability._follow_map,
     ):
         assert compiler_options(fn) == QUICK_OPTIONS, fn.__name__
-    assert _verify._statics_many_jit.compiler_options == QUICK_OPTIONS
+    assert declared(_verify._statics_many_jit) == QUICK_OPTIONS
     # straight-line derivatives and checks run once per call: plan_jacobian, the statics'
     # implicit tangents and compliance, a trajectory's forward statics along its steps
     for once in (
@@ -366,13 +379,17 @@ def test_quick_programs_compile_without_backend_optimisation_and_the_planner_wit
         _derivatives._implicit_tangents_jit,
         _compliance._compliance_jit,
     ):
-        assert once.compiler_options == QUICK_OPTIONS, once.__name__
+        assert declared(once) == QUICK_OPTIONS, once.__name__
     # a forward statics solve keeps the full optimisation: in contact a solve runs about three
     # times as long without it (benchmarks/statics_compile.py), and users call it in loops
     for fn in (_kernel._statics_jit, _kernel._statics_batch_jit, _kernel._statics_map_jit):
-        assert fn.compiler_options == COMPILER_OPTIONS, fn.__name__
-    assert compiler_options(_solve._plan_batch) == COMPILER_OPTIONS
-    assert _solve._plan_batch_jit.compiler_options == COMPILER_OPTIONS
+        assert declared(fn) == COMPILER_OPTIONS, fn.__name__
+    assert declared(_solve._plan_batch) == COMPILER_OPTIONS
+    assert declared(_solve._plan_batch_jit) == COMPILER_OPTIONS
+    # SMOOTHCURVE_QUICK_COMPILE=1: every program quick
+    monkeypatch.setattr(_jit, "QUICK_EVERYWHERE", True)
+    assert compiler_options(_solve._plan_batch) == QUICK_OPTIONS
+    monkeypatch.setattr(_jit, "QUICK_EVERYWHERE", False)
 
     seen = []
     compile_ = jax.stages.Lowered.compile

@@ -28,6 +28,7 @@ flags, so a user's own programs keep XLA's defaults; other backends ignore them.
 from __future__ import annotations
 
 import functools
+import os
 
 import jax
 import numpy as np
@@ -38,6 +39,11 @@ COMPILER_OPTIONS = {
     "xla_cpu_use_fusion_emitters": False,
 }
 QUICK_OPTIONS = {**COMPILER_OPTIONS, "xla_backend_optimization_level": 0}
+# SMOOTHCURVE_QUICK_COMPILE=1 compiles every package program with QUICK_OPTIONS: the shortest
+# compile, the planner's run several times longer, the same values up to rounding (LLVM then
+# fuses no multiply-add). The test suite runs so (tests/conftest.py), since compiling is most
+# of its time; the command line and the library default to the options above.
+QUICK_EVERYWHERE = os.environ.get("SMOOTHCURVE_QUICK_COMPILE", "") not in ("", "0")
 
 
 def quick(fun):
@@ -49,7 +55,10 @@ def quick(fun):
 
 def compiler_options(fun) -> dict:
     """The XLA options the package compiles ``fun`` with: :data:`QUICK_OPTIONS` for a
-    :func:`quick` function, else :data:`COMPILER_OPTIONS`."""
+    :func:`quick` function (and every function under ``SMOOTHCURVE_QUICK_COMPILE=1``), else
+    :data:`COMPILER_OPTIONS`."""
+    if QUICK_EVERYWHERE:
+        return QUICK_OPTIONS
     return getattr(fun, "compiler_options", COMPILER_OPTIONS)
 
 
