@@ -891,7 +891,7 @@ def peg_problem(c):
                               weights=position_only)
 
 free_plan = sc.plan(peg_problem((5.0, 5.0)), 0, 32, contact=False, tolerances=any_heading,
-                    exact=False, model="global")
+                    exact=False)
 free_effort = float(np.sum(free_plan.forces ** 2))
 print("free arc:", free_plan.status.name, "N =", free_plan.forces.round(3), f"effort {free_effort:.0f} N^2")
 
@@ -901,7 +901,7 @@ state = opt.init(c)
 path, prediction_errors, previous = [], [], None
 t0 = time.perf_counter()
 for step in range(30):
-    r = sc.plan(peg_problem(c), 0, 32, tolerances=any_heading, exact=False, model="global")
+    r = sc.plan(peg_problem(c), 0, 32, tolerances=any_heading, exact=False)
     if r.status != sc.PlanStatus.SOLVED:
         print(f"step {step}: {r.status.name} at c = {np.asarray(c)}; keeping the last design")
         break
@@ -932,7 +932,7 @@ print(f"first-order prediction of the re-planned forces, worst error over the de
 ("code", """fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
 ax = axes[0]
 for (x, y, e, r), color, name in ((path[0], "C0", "start"), (min(path, key=lambda p: p[2]), "C3", "best")):
-    pts = np.asarray(sc.backbone(seg, r.q, 201))
+    pts = r.shape.backbone(201).reshape(-1, 2)  # the answering model's shape
     ax.plot(pts[:, 0], pts[:, 1], color=color, label=f"{name}: |N|² = {e:.0f} N²")
     ax.add_patch(plt.Circle((x, y), 0.15, color=color, alpha=0.25))
 free_pts = np.asarray(sc.backbone(seg, free_plan.q, 201))

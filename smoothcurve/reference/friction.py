@@ -18,6 +18,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .obstacles import (
+    _param_of,
+    _surface,
+)
 from .rod import (
     _F_TOL,
     _PEN_TOL,
@@ -27,11 +31,9 @@ from .rod import (
     _integrate,
     _make_rod,
     _OutOfShots,
-    _param_of,
     _Rod,
     _root,
     _slip,
-    _surface,
 )
 from .solve import (
     _active_set,

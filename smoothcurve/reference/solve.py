@@ -11,6 +11,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from .obstacles import (
+    _gap_of,
+    _outward_normal,
+    _param_of,
+    _surface,
+)
 from .rod import (
     _F_TOL,
     _MAX_SHOTS,
@@ -18,16 +24,12 @@ from .rod import (
     Contact,
     RodSolution,
     _forces,
-    _gap_of,
     _integrate,
     _OutOfShots,
-    _outward_normal,
-    _param_of,
     _Rod,
     _root,
     _slip,
     _state_at,
-    _surface,
 )
 
 # ---- dense evaluation and the gap -----------------------------------------------------------
