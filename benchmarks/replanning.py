@@ -29,7 +29,11 @@ rod: "held" when the rod's tip is within 1e-4 L0 of the target (smooth) or of th
 wall of ``COLD_REPEATS`` targets of the smooth sequence, verification included), and IPOPT
 (CasADi, ``benchmarks/planning.py``'s model of the global formulation, its last stage)
 warm-started from its previous answer along the smooth sequence, judged by the planner's
-checks (skipped without CasADi). Writes ``benchmarks/results/replanning.md``.
+checks (skipped without CasADi); and IPOPT on the contact-adapted model's own equations
+(``benchmarks/ipopt_adapted.py``: the warm kernel's NLP, its layout that of the first plan),
+warm-started (x and multipliers) from its previous answer along the same sequence, judged as
+the replanner judges a warm answer, its time against the warm replan's and the warm kernel's.
+Writes ``benchmarks/results/replanning.md``.
 """
 
 from __future__ import annotations
@@ -325,6 +329,123 @@ def _global_z(problem, result):
     return np.concatenate([u, f, c, np.zeros_like(c), q[:, :-1].ravel()])
 
 
+def ipopt_adapted_warm(problem, first, targets):
+    """IPOPT (CasADi) on the contact-adapted model's own equations
+    (``benchmarks/ipopt_adapted.py``), warm-started from its previous answer (x and
+    multipliers) along ``targets``, from the warm start the Replanner took of its first, cold
+    plan ``first`` (the same layout throughout), judged as the replanner judges a warm answer.
+    Returns a dict, or a reason string."""
+    if importlib.util.find_spec("casadi") is None:
+        return "CasADi is not installed (pip install casadi): IPOPT skipped"
+    if first.status != sc.PlanStatus.SOLVED or first.pieces is None:
+        return "the first plan is not a solved contact-adapted answer: nothing to start from"
+    sys.path.insert(0, str(HERE))
+    import collections
+    import dataclasses
+
+    import ipopt_adapted as ia
+
+    tol = sc.Tolerances()
+    modules, x, idx, fmax, fcmax = ia.warm_start_of(problem, first)
+    t0 = time.perf_counter()
+    solver = ia.AdaptedIpopt(problem, modules, idx, fmax, fcmax)
+    x, first_s, _ = solver.solve(x, problem.target)  # CasADi's and IPOPT's first call
+    setup = time.perf_counter() - t0
+    times, iters, codes, solved, strict = [], [], collections.Counter(), 0, 0
+    runs, jax_times = [], []
+    for t in targets:
+        x_new, seconds, stats = solver.solve(x, t)
+        times.append(seconds)
+        iters.append(int(stats["iter_count"]))
+        runs.append(solver.state.runs)
+        jax_times.append(solver.state.seconds)
+        codes[stats["return_status"]] += 1
+        j = ia.judge(dataclasses.replace(problem, target=t), solver, x_new, x, tol)
+        solved += j["status"] == sc.PlanStatus.SOLVED and j["verified"]
+        strict += j["tip_ok"] and j["residual"] <= 1e-9
+        x = x_new
+    n = len(targets)
+    return {
+        "median": float(np.median(times)),
+        "p99": percentile(times, 99),
+        "solved": solved / n,
+        "strict": strict / n,
+        "iters": (float(np.median(iters)), max(iters)),
+        "runs": tuple(float(v) for v in np.median(np.asarray(runs), axis=0)),
+        "jax_median": float(np.median(jax_times)),
+        "codes": dict(codes),
+        "setup": setup,
+        "jax_s": solver.jax_s,
+        "casadi_s": solver.casadi_s,
+        "first_s": first_s,
+        "n": n,
+        "m": solver.m,
+        "nx": solver.nx,
+    }
+
+
+def ipopt_adapted_lines(results, rows, profiles, skipped):
+    """The results file's table of IPOPT on the contact-adapted model, and what it solves."""
+    lines = [
+        "",
+        "IPOPT warm on the contact-adapted model (smooth sequence; `benchmarks/ipopt_adapted.py`):",
+        "",
+        "| case | solves | IPOPT warm, contact-adapted model: median / p99 [ms] | solved"
+        " (planner's verdict) | tip in tolerance, max \\|h\\| <= 1e-9 | IPOPT iterations median"
+        " / max | program runs a solve, values / derivatives (median) | of which in JAX,"
+        " median [ms] | IPOPT returns | setup [s] | IPOPT / warm replan median | IPOPT / warm"
+        " kernel median |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    if skipped:
+        return lines[:-3] + ["", "Not run (--no-ipopt)."]
+    for label, ip in results.items():
+        if isinstance(ip, str):
+            lines.append(f"| {label} | {ip} |" + " |" * 10)
+            continue
+        warm = next(r for r in rows if r["case"] == label and r["sequence"] == "smooth")
+        kernel = profiles[label][0]["warm kernel (resolve)"] if label in profiles else np.nan
+        codes = "; ".join(f"{k} {v}" for k, v in sorted(ip["codes"].items()))
+        lines.append(
+            f"| {label} | {ip['n']} | {1e3 * ip['median']:.2f} / {1e3 * ip['p99']:.2f} | "
+            f"{100 * ip['solved']:.1f}% | {100 * ip['strict']:.1f}% | {ip['iters'][0]:.0f} / "
+            f"{ip['iters'][1]} | {ip['runs'][0]:.0f} / {ip['runs'][1]:.0f} | "
+            f"{1e3 * ip['jax_median']:.2f} | {codes} | {ip['setup']:.1f} (JAX compile "
+            f"{ip['jax_s']:.1f}, CasADi {ip['casadi_s']:.2f}, first solve {ip['first_s']:.2f}) | "
+            f"{1e3 * ip['median'] / warm['warm replan median ms']:.1f} | "
+            f"{1e3 * ip['median'] / kernel:.1f} |"
+        )
+    lines += [
+        "",
+        "The NLP is the warm kernel's own problem: the unknowns x = [u, c, f, alpha, mu] of the"
+        " contact-adapted model with the layout of the Replanner's first plan (its contacts'"
+        " modules and obstacles) fixed; min 0.5 |e(x)|^2 + 0.5 PROXIMAL |x_fc - x_prev,fc|^2"
+        " (e: the weighted tip-pose error; x_fc: forces and contacts, as the kernel's proximal"
+        " term) s.t. h(x) = 0 (`contact.adapted.equalities`: equilibrium, curvature continuity,"
+        " gap and tangency at each contact), 0 <= u <= 1. IPOPT: limited-memory Hessian,"
+        f" tol = constr_viol_tol = {_ipopt_tol():g}, warm start of x and of the multipliers"
+        " from its previous answer (warm_start_init_point, bound pushes 1e-9, mu_init 1e-6)."
+        " The objective, its gradient, h and its dense Jacobian are JAX programs compiled"
+        " ahead of time, called from `casadi.Callback`s (`eval_buffer`, with their Jacobians"
+        " as Callbacks); each program runs once per new point. Time: the `nlpsol` call only;"
+        " setup (JAX compile, CasADi construction, the first solve, to the file's target) apart."
+        " Solved: the replanner's verdict of a warm answer (adapted_status: residual <= 1e-8,"
+        " forces in bounds, no penetration, repulsive contacts, tip within 1e-3 L0 and 1e-2"
+        " rad) and its warm verification (the adapted statics of the answer's forces lands"
+        " within 1e-6 L0 of its tip). Warm replan = the table above's (kernel, warm statics and"
+        " dense check); warm kernel = its `resolve` part alone (the profile below), the"
+        " solve-for-solve comparison.",
+    ]
+    return lines
+
+
+def _ipopt_tol():
+    sys.path.insert(0, str(HERE))
+    import ipopt_adapted
+
+    return ipopt_adapted.TOL
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="rod,arm3")
@@ -332,7 +453,9 @@ def main():
         "--steps", type=int, default=200, help="replans in the smooth and drift sequences"
     )
     ap.add_argument("--quick", action="store_true", help="60 steps, 4 jumps, a short IPOPT run")
-    ap.add_argument("--no-ipopt", action="store_true")
+    ap.add_argument(
+        "--no-ipopt", action="store_true", help="skip both IPOPT rows (global and adapted)"
+    )
     ap.add_argument(
         "--cache",
         action="store_true",
@@ -345,7 +468,7 @@ def main():
     cache = sc.enable_compilation_cache(None if args.cache else tempfile.mkdtemp())
     print(f"compilation cache: {cache}", flush=True)
     t_all = time.perf_counter()
-    rows, baselines, ipopt, profiles = [], {}, {}, {}
+    rows, baselines, ipopt, ipopt_adapted, profiles, firsts = [], {}, {}, {}, {}, {}
     for case in args.cases.split(","):
         name, label = CASES[case]
         problem = load_problem(example_path(name))[0]
@@ -355,6 +478,7 @@ def main():
         first_wall = time.perf_counter() - t0
         targets = smooth_targets(problem, cold, steps)
         first, smooth = run_sequence(problem, [{"target": t} for t in targets])
+        firsts[label] = first
         rows.append(summarise("smooth", label, smooth, "target"))
         rows[-1]["first"] = (first_wall, first.compile_s)
         c0 = np.asarray(problem.obstacles.centers)[0]
@@ -382,6 +506,10 @@ def main():
         if not args.no_ipopt:
             print(f"{label}: IPOPT", flush=True)
             ipopt[label] = ipopt_warm(problem, targets[: 40 if args.quick else len(targets)])
+            print(f"{label}: IPOPT on the contact-adapted model", flush=True)
+            ipopt_adapted[label] = ipopt_adapted_warm(
+                problem, firsts[label], targets[: 40 if args.quick else len(targets)]
+            )
     total = time.perf_counter() - t_all
     lines = [
         "# Replanning: warm-started plans along target and obstacle sequences (issue 48)",
@@ -450,6 +578,7 @@ def main():
             f"| {label} | {1e3 * b[1][0]:.0f} ({100 * b[1][1]:.0f}%) | "
             f"{1e3 * b[N_STARTS][0]:.0f} ({100 * b[N_STARTS][1]:.0f}%) | {ip_text} |"
         )
+    lines += ipopt_adapted_lines(ipopt_adapted, rows, profiles, args.no_ipopt)
     labels = list(profiles)
     lines += [
         "",
