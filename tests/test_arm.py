@@ -247,3 +247,35 @@ def test_gradient_check_of_an_arm():
     for name, d in report.items():
         assert d["analytic_vs_autodiff"] < 1e-12 * max(1.0, d["scale"]), name
         assert d["analytic_vs_fd"] < 1e-7 * max(1.0, d["scale"]), name
+
+
+def test_arm_statics_from_its_answer_ends_stage_one_in_a_few_rounds():
+    """Started near a contact equilibrium of the three-module example (its plan's forces, and
+    its shape in global modes), stage 1 of the statics goes round a cycle (the trust box and
+    the contact's witness hopping to and fro) and ends it there, rather than at its round
+    limit; the contact Newton then finishes on an equilibrium, which it keeps when started
+    there."""
+    from smoothcurve.io.config import example_path, load_problem
+    from smoothcurve.statics import kernel as _kernel
+    from smoothcurve.statics.solve import check_inputs
+
+    problem = load_problem(example_path("three_modules"))[0]
+    forces = np.array([[19.73042737669286, 26.3490837247578],
+                       [21.37440355652466, 19.711883446183457],
+                       [36.97659080154359, 23.179483133212944]])  # fmt: skip
+    q = np.array([[-1.8067273502581214, -0.10054785543099451, 0.3304342405595222,
+                   0.3845324567793896],
+                  [-0.75121409514355, 0.9611545975319274, -0.0843650856022198, 0.378984430003009],
+                  [-0.27606155501937685, 0.0, 0.0, 0.40017308214972946]])  # fmt: skip
+    arm, obstacles = problem.segment, problem.obstacles
+    args = check_inputs(arm, forces, obstacles, None, q, 40)
+    out = _kernel._statics_jit(arm, *args, 40)
+    assert int(out["rounds"]) < 20 < _kernel.MAX_ROUNDS
+    sol = sc.solve_statics(arm, forces, obstacles, q0=q)
+    assert sol.status == sc.StaticsStatus.SOLVED and len(sol.contacts) == 1
+    again = sc.solve_statics(arm, forces, obstacles, q0=sol.q)  # from the equilibrium itself
+    np.testing.assert_allclose(np.asarray(again.q), np.asarray(sol.q), rtol=0, atol=1e-10)
+    r = sc.equilibrium_residual(
+        arm, sol.q, forces, contacts=([sol.contacts[0][0]], [sol.contacts[0][1]])
+    )
+    assert np.max(np.abs(r)) < 1e-10

@@ -37,6 +37,8 @@ TRUST_BOX = 0.05  # rad: stage-1 box around the iterate, so the search cannot tu
 
 
 MAX_ROUNDS = 150
+CYCLE = 6  # stage-1 rounds remembered to tell a cycle (one_round)
+CYCLE_RATIO = 1e-2  # a cycle: back within this fraction of the way travelled since
 
 
 MAX_STEP = 0.5  # largest Newton step entry (scaled unknowns)
@@ -264,17 +266,29 @@ def statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
         )
 
     def cond(carry):
-        _, _, k, again, _ = carry
+        _, _, k, again, _, _ = carry
         return again & (k < MAX_ROUNDS)
 
     def one_round(carry):
-        a, w, k, _, _ = carry
+        a, w, k, _, _, past = carry
         sol = stage1(a, w)
         w_new = witnesses(sol.x, w) if K else w
         at_box = jnp.any(jnp.abs(jnp.abs(sol.x - a) - TRUST_BOX) < 1e-6)
         moved = jnp.any(jnp.abs(w_new - w) > 1e-6) | jnp.any(jnp.abs(sol.x - a) > 1e-6)
-        again = (at_box | moved) & jnp.all(jnp.isfinite(sol.x))
-        return sol.x, w_new, k + 1, again, sol
+        # rounds that come back near a state of the last CYCLE rounds, after travelling far
+        # more than that, go round in a cycle (the box and a witness hopping to and fro near the
+        # answer): stage 1 is done, and the contact Newton below finishes from here
+        states, travels = past
+        state = jnp.concatenate([sol.x, w_new])
+        travel = travels[0] + jnp.max(jnp.abs(state - states[0]))
+        net = jnp.max(jnp.abs(states - state), axis=1)
+        cycled = jnp.any(net < CYCLE_RATIO * (travel - travels))  # NaN (no such round): False
+        again = (at_box | moved) & ~cycled & jnp.all(jnp.isfinite(sol.x))
+        past = (
+            jnp.roll(states, 1, axis=0).at[0].set(state),
+            jnp.roll(travels, 1).at[0].set(travel),
+        )
+        return sol.x, w_new, k + 1, again, sol, past
 
     if K:
         q0 = body.assemble(seg, alpha0, L)
@@ -285,8 +299,13 @@ def statics_kernel(seg, forces, obstacles, load_sigma, load, alpha0, n_check):
     sol0 = jax.tree_util.tree_map(
         lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(stage1, alpha0, w0)
     )
-    alpha1, w, rounds, _, sol = jax.lax.while_loop(
-        cond, one_round, (alpha0, w0, jnp.asarray(0), jnp.asarray(True), sol0)
+    start = jnp.concatenate([alpha0, w0])
+    past = (
+        jnp.full((CYCLE, start.shape[0]), jnp.nan).at[0].set(start),
+        jnp.full((CYCLE,), jnp.nan).at[0].set(0.0),
+    )
+    alpha1, w, rounds, _, sol, _ = jax.lax.while_loop(
+        cond, one_round, (alpha0, w0, jnp.asarray(0), jnp.asarray(True), sol0, past)
     )
     if K:
         sig_all = jnp.concatenate([sig, w])
