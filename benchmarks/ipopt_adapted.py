@@ -15,7 +15,9 @@ contacts, towards the warm start). The kernel holds the forces in [0, 1] by roun
 (``bound_rounds``); IPOPT takes them as bounds.
 
 JAX into IPOPT: the objective, its gradient, h and its (dense) Jacobian are jitted and
-compiled ahead of time (``jax.jit(...).lower(...).compile()``) for the layout's shapes. Two
+compiled ahead of time (``jax.jit(...).lower(...).compile()``) for the layout's shapes, as two
+programs, (f, h) and (grad f, dh/dx), each run once per new point (IPOPT asks for f and h at
+every trial point, CasADi for f again with grad f and for h with dh/dx at an accepted one). Two
 ``casadi.Callback`` objects wrap the objective and h (``eval_buffer``: the arguments and results
 are memoryviews, no DM conversion), each with ``has_jacobian`` and a second Callback as its
 Jacobian (the gradient row, the constraint Jacobian), so that CasADi's ``nlpsol`` builds IPOPT's
@@ -37,8 +39,19 @@ from smoothcurve.contact import adapted
 from smoothcurve.model import body
 from smoothcurve.model.pieces import structure
 
-TOL = 1e-10  # IPOPT's tol (its scaled NLP error) and constr_viol_tol (max |h|, unscaled)
 MAX_ITER = 1000
+# IPOPT's stopping rules, two settings: tol is its scaled NLP error (dual infeasibility,
+# constraint violation, complementarity), constr_viol_tol its max |h| (unscaled); an
+# "acceptable" exit (15 iterations within acceptable_tol = 1e-6) allows max |h| up to
+# acceptable_constr_viol_tol (IPOPT's default 1e-2).
+SETTINGS = {
+    "tol 1e-10": {"ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10},
+    "tol 1e-8, constraints 1e-10": {
+        "ipopt.tol": 1e-8,
+        "ipopt.constr_viol_tol": 1e-10,
+        "ipopt.acceptable_constr_viol_tol": 1e-10,
+    },
+}
 
 
 class _State:
@@ -115,14 +128,16 @@ class AdaptedIpopt:
     """IPOPT on the contact-adapted model of ``problem``'s body, for the break layout
     ``modules`` (:func:`smoothcurve.contact.adapted.layout`) on obstacles ``idx`` (K,), forces
     scaled by ``fmax`` (M,) and contact forces by ``fcmax`` [N], the obstacles those of
-    ``problem`` (fixed). ``options``: more (or other) CasADi/IPOPT options.
+    ``problem`` (fixed). ``settings``: a key of :data:`SETTINGS` (the stopping rules);
+    ``options``: more (or other) CasADi/IPOPT options.
     ``setup_s``: the seconds spent building it (JAX compile, CasADi and IPOPT construction);
     after a solve, ``state.runs`` counts the runs of the (values, derivatives) programs and
     ``state.seconds`` their time."""
 
     def __init__(
-        self, problem, modules, idx, fmax, fcmax, tol=TOL, max_iter=MAX_ITER, options=None
-    ):
+        self, problem, modules, idx, fmax, fcmax, settings="tol 1e-10", max_iter=MAX_ITER,
+        options=None,
+    ):  # fmt: skip
         t0 = time.perf_counter()
         b, obstacles = problem.segment, problem.obstacles
         M = body.n_modules(b)
@@ -173,8 +188,7 @@ class AdaptedIpopt:
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "ipopt.hessian_approximation": "limited-memory",
-            "ipopt.tol": tol,
-            "ipopt.constr_viol_tol": tol,
+            **SETTINGS[settings],
             "ipopt.max_iter": max_iter,
             "ipopt.warm_start_init_point": "yes",
             "ipopt.warm_start_bound_push": 1e-9,

@@ -64,6 +64,7 @@ JUMPS = 10  # round trips in the jump sequence
 COLD_REPEATS = 5
 N_STARTS = 64
 HELD = 1e-4  # [L0]
+IPOPT_SETTINGS = ("tol 1e-10", "tol 1e-8, constraints 1e-10")  # ipopt_adapted.SETTINGS' keys
 
 
 def rod_tip(problem, F, guess=None):
@@ -329,12 +330,13 @@ def _global_z(problem, result):
     return np.concatenate([u, f, c, np.zeros_like(c), q[:, :-1].ravel()])
 
 
-def ipopt_adapted_warm(problem, first, targets):
+def ipopt_adapted_warm(problem, first, targets, settings):
     """IPOPT (CasADi) on the contact-adapted model's own equations
     (``benchmarks/ipopt_adapted.py``), warm-started from its previous answer (x and
     multipliers) along ``targets``, from the warm start the Replanner took of its first, cold
-    plan ``first`` (the same layout throughout), judged as the replanner judges a warm answer.
-    Returns a dict, or a reason string."""
+    plan ``first`` (the same layout throughout), judged as the replanner judges a warm answer;
+    ``settings``: IPOPT's stopping rules (a key of ``ipopt_adapted.SETTINGS``). Returns a
+    dict, or a reason string."""
     if importlib.util.find_spec("casadi") is None:
         return "CasADi is not installed (pip install casadi): IPOPT skipped"
     if first.status != sc.PlanStatus.SOLVED or first.pieces is None:
@@ -345,15 +347,29 @@ def ipopt_adapted_warm(problem, first, targets):
 
     import ipopt_adapted as ia
 
+    from smoothcurve.contact import adapted
+
     tol = sc.Tolerances()
     modules, x, idx, fmax, fcmax = ia.warm_start_of(problem, first)
+    programs, weights = adapted.Programs(), np.asarray(problem.weights.Q, np.float64)
+
+    def kernel(x0, target):  # the replanner's warm kernel, as Replanner._warm runs it
+        return adapted.resolve(
+            problem.segment, modules, x0, problem.obstacles, idx, np.asarray(target), weights,
+            fmax, fcmax, run=programs,
+        )  # fmt: skip
+
+    kernel(x, problem.target)  # its program, compiled or loaded
     t0 = time.perf_counter()
-    solver = ia.AdaptedIpopt(problem, modules, idx, fmax, fcmax)
+    solver = ia.AdaptedIpopt(problem, modules, idx, fmax, fcmax, settings)
     x, first_s, _ = solver.solve(x, problem.target)  # CasADi's and IPOPT's first call
     setup = time.perf_counter() - t0
     times, iters, codes, solved, strict = [], [], collections.Counter(), 0, 0
-    runs, jax_times = [], []
+    runs, jax_times, paired = [], [], []
     for t in targets:
+        t1 = time.perf_counter()
+        kernel(x, t)  # from the same start, just before: the same load on the machine
+        paired.append(time.perf_counter() - t1)
         x_new, seconds, stats = solver.solve(x, t)
         times.append(seconds)
         iters.append(int(stats["iter_count"]))
@@ -374,6 +390,8 @@ def ipopt_adapted_warm(problem, first, targets):
         "runs": tuple(float(v) for v in np.median(np.asarray(runs), axis=0)),
         "jax_median": float(np.median(jax_times)),
         "codes": dict(codes),
+        "kernel": float(np.median(paired)),
+        "paired": float(np.median(np.asarray(times) / np.asarray(paired))),
         "setup": setup,
         "jax_s": solver.jax_s,
         "casadi_s": solver.casadi_s,
@@ -390,30 +408,34 @@ def ipopt_adapted_lines(results, rows, profiles, skipped):
         "",
         "IPOPT warm on the contact-adapted model (smooth sequence; `benchmarks/ipopt_adapted.py`):",
         "",
-        "| case | solves | IPOPT warm, contact-adapted model: median / p99 [ms] | solved"
+        "| case | IPOPT stopping | solves | IPOPT warm, contact-adapted model: median / p99 [ms]"
+        " | solved"
         " (planner's verdict) | tip in tolerance, max \\|h\\| <= 1e-9 | IPOPT iterations median"
         " / max | program runs a solve, values / derivatives (median) | of which in JAX,"
         " median [ms] | IPOPT returns | setup [s] | IPOPT / warm replan median | IPOPT / warm"
-        " kernel median |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        " kernel median | warm kernel, same start, paired: median [ms] | IPOPT / paired kernel"
+        " (median of ratios) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        " --- |",
     ]
     if skipped:
         return lines[:-3] + ["", "Not run (--no-ipopt)."]
-    for label, ip in results.items():
+    for (label, settings), ip in results.items():
         if isinstance(ip, str):
-            lines.append(f"| {label} | {ip} |" + " |" * 10)
+            lines.append(f"| {label} | {settings} | {ip} |" + " |" * 12)
             continue
         warm = next(r for r in rows if r["case"] == label and r["sequence"] == "smooth")
         kernel = profiles[label][0]["warm kernel (resolve)"] if label in profiles else np.nan
         codes = "; ".join(f"{k} {v}" for k, v in sorted(ip["codes"].items()))
         lines.append(
-            f"| {label} | {ip['n']} | {1e3 * ip['median']:.2f} / {1e3 * ip['p99']:.2f} | "
+            f"| {label} | {settings} | {ip['n']} | {1e3 * ip['median']:.2f} / "
+            f"{1e3 * ip['p99']:.2f} | "
             f"{100 * ip['solved']:.1f}% | {100 * ip['strict']:.1f}% | {ip['iters'][0]:.0f} / "
             f"{ip['iters'][1]} | {ip['runs'][0]:.0f} / {ip['runs'][1]:.0f} | "
             f"{1e3 * ip['jax_median']:.2f} | {codes} | {ip['setup']:.1f} (JAX compile "
             f"{ip['jax_s']:.1f}, CasADi {ip['casadi_s']:.2f}, first solve {ip['first_s']:.2f}) | "
             f"{1e3 * ip['median'] / warm['warm replan median ms']:.1f} | "
-            f"{1e3 * ip['median'] / kernel:.1f} |"
+            f"{1e3 * ip['median'] / kernel:.1f} | {1e3 * ip['kernel']:.2f} | {ip['paired']:.1f} |"
         )
     lines += [
         "",
@@ -423,8 +445,14 @@ def ipopt_adapted_lines(results, rows, profiles, skipped):
         " (e: the weighted tip-pose error; x_fc: forces and contacts, as the kernel's proximal"
         " term) s.t. h(x) = 0 (`contact.adapted.equalities`: equilibrium, curvature continuity,"
         " gap and tangency at each contact), 0 <= u <= 1. IPOPT: limited-memory Hessian,"
-        f" tol = constr_viol_tol = {_ipopt_tol():g}, warm start of x and of the multipliers"
-        " from its previous answer (warm_start_init_point, bound pushes 1e-9, mu_init 1e-6)."
+        " warm start of x and of the multipliers from its previous answer"
+        " (warm_start_init_point, bound pushes 1e-9, mu_init 1e-6), at most"
+        f" {_ipopt_max_iter()} iterations; stopping: tol 1e-10 = IPOPT's tol (its scaled NLP"
+        " error: dual infeasibility, constraint violation, complementarity) and constr_viol_tol"
+        " (max |h|) 1e-10, IPOPT's other defaults (an acceptable exit, 15 iterations within"
+        " 1e-6, lets max |h| up to 1e-2 through); tol 1e-8, constraints 1e-10 = tol 1e-8 with"
+        " constr_viol_tol and acceptable_constr_viol_tol 1e-10 (the equalities held 100 times"
+        " tighter than the planner's 1e-8, the optimality as the planner needs it)."
         " The objective, its gradient, h and its dense Jacobian are JAX programs compiled"
         " ahead of time, called from `casadi.Callback`s (`eval_buffer`, with their Jacobians"
         " as Callbacks); each program runs once per new point. Time: the `nlpsol` call only;"
@@ -434,16 +462,19 @@ def ipopt_adapted_lines(results, rows, profiles, skipped):
         " rad) and its warm verification (the adapted statics of the answer's forces lands"
         " within 1e-6 L0 of its tip). Warm replan = the table above's (kernel, warm statics and"
         " dense check); warm kernel = its `resolve` part alone (the profile below), the"
-        " solve-for-solve comparison.",
+        " solve-for-solve comparison. Paired: the warm kernel (`contact.adapted.resolve`, the"
+        " replanner's own call, bound rounds included) timed just before each IPOPT solve from"
+        " the same start to the same target, so that both meet the same load on the shared"
+        " machine; the last column is the median of the per-solve ratios.",
     ]
     return lines
 
 
-def _ipopt_tol():
+def _ipopt_max_iter():
     sys.path.insert(0, str(HERE))
     import ipopt_adapted
 
-    return ipopt_adapted.TOL
+    return ipopt_adapted.MAX_ITER
 
 
 def main():
@@ -507,9 +538,10 @@ def main():
             print(f"{label}: IPOPT", flush=True)
             ipopt[label] = ipopt_warm(problem, targets[: 40 if args.quick else len(targets)])
             print(f"{label}: IPOPT on the contact-adapted model", flush=True)
-            ipopt_adapted[label] = ipopt_adapted_warm(
-                problem, firsts[label], targets[: 40 if args.quick else len(targets)]
-            )
+            for settings in IPOPT_SETTINGS:
+                ipopt_adapted[label, settings] = ipopt_adapted_warm(
+                    problem, firsts[label], targets[: 40 if args.quick else len(targets)], settings
+                )
     total = time.perf_counter() - t_all
     lines = [
         "# Replanning: warm-started plans along target and obstacle sequences (issue 48)",
