@@ -11,7 +11,6 @@ equilibrium and solves:
 - :mod:`.starts`: every start of a multi-start solved in this model at once.
 """
 
-from ..._core.names import Model
 from ...model.pieces import PIECE_EXTRA_MODES as PIECE_EXTRA_MODES
 from ...model.pieces import Pieces as Pieces
 from ...model.pieces import layout as layout
@@ -47,5 +46,3 @@ from .starts import prefetch_starts as prefetch_starts
 from .starts import refine_starts as refine_starts
 from .starts import refined_of as refined_of
 from .starts import start_layout as start_layout
-
-MODEL = Model.CONTACT_ADAPTED
