@@ -38,6 +38,7 @@ import numpy as np
 from smoothcurve.contact import adapted
 from smoothcurve.model import body
 from smoothcurve.model.pieces import structure
+from smoothcurve.planning.replan import warm_vector
 
 MAX_ITER = 1000
 # IPOPT's stopping rules, two settings: tol is its scaled NLP error (dual infeasibility,
@@ -235,20 +236,9 @@ def warm_start_of(problem, result):
     """(modules, x, idx, fmax, fcmax) of a solved contact-adapted plan, as the replanner
     keeps it (:meth:`smoothcurve.Replanner._remember`): the plan's x, its multipliers mu from
     the warm statics of its own forces."""
+    M = body.n_modules(problem.segment)
+    modules, x, idx, fmax, fcmax = warm_vector(problem, result)
     b = problem.segment
-    M = body.n_modules(b)
-    fmax = np.broadcast_to(np.asarray(problem.force_max, np.float64), (M,)).copy()
-    fcmax = np.asarray(problem.contact_force_max, np.float64)
-    contacts = sorted(result.contacts, key=lambda k: (k.module, k.sigma))
-    modules = adapted.layout([k.module for k in contacts])
-    c = np.asarray([k.sigma for k in contacts], np.float64)
-    f = np.asarray([k.force for k in contacts], np.float64)
-    idx = np.asarray([k.obstacle for k in contacts], np.int32)
-    forces = np.reshape(np.asarray(result.forces, np.float64), (M, 2))
-    if result.pieces is not None:
-        x = adapted.vector(forces, c, f, result.pieces.alpha, np.zeros(len(c)), fmax, fcmax)
-    else:  # a contact-free answer of the global model: its arcs, as pieces
-        x = adapted.global_start(b, modules, result.q, forces, c, f, fmax, fcmax)
     xs, _ = adapted.statics_from(b, modules, x, x[: 2 * M], problem.obstacles, idx, fmax, fcmax)
     return modules, xs, idx, fmax, fcmax
 

@@ -231,18 +231,7 @@ class Replanner:
         statics of its own forces, and the sign of its statics' determinant."""
         b = problem.segment
         M = body.n_modules(b)
-        fmax, fcmax = _bounds(problem)
-        contacts = sorted(result.contacts, key=lambda k: (k.module, k.sigma))
-        modules = _adapted.layout([k.module for k in contacts])
-        c = np.asarray([k.sigma for k in contacts], np.float64)
-        f = np.asarray([k.force for k in contacts], np.float64)
-        idx = np.asarray([k.obstacle for k in contacts], np.int32)
-        forces = np.reshape(np.asarray(result.forces, np.float64), (M, 2))
-        if result.pieces is not None:
-            alpha = result.pieces.alpha
-            x = _adapted.vector(forces, c, f, alpha, np.zeros(len(c)), fmax, fcmax)
-        else:  # a contact-free answer of the global model: its arcs, as pieces
-            x = _adapted.global_start(b, modules, result.q, forces, c, f, fmax, fcmax)
+        modules, x, idx, fmax, fcmax = warm_vector(problem, result)
         obstacles = problem.obstacles
         xs, res = _adapted.statics_from(
             b, modules, x, x[: 2 * M], obstacles, idx, fmax, fcmax, run=self._programs
@@ -416,6 +405,27 @@ class _Clock:
 
 def _built_s() -> float:
     return _cache.seconds["trace"] + _cache.seconds["xla"]
+
+
+def warm_vector(problem, result: PlanResult):
+    """A solved answer as the contact-adapted kernel's unknowns: (modules (the break layout),
+    x, obstacle indices, fmax (M,) [N], fcmax [N]), its contacts as the breaks and its
+    multipliers mu zero (the warm statics of its own forces solves them). A contact-free
+    answer of the global model gives its arcs as pieces."""
+    b = problem.segment
+    M = body.n_modules(b)
+    fmax, fcmax = _bounds(problem)
+    contacts = sorted(result.contacts, key=lambda k: (k.module, k.sigma))
+    modules = _adapted.layout([k.module for k in contacts])
+    c = np.asarray([k.sigma for k in contacts], np.float64)
+    f = np.asarray([k.force for k in contacts], np.float64)
+    idx = np.asarray([k.obstacle for k in contacts], np.int32)
+    forces = np.reshape(np.asarray(result.forces, np.float64), (M, 2))
+    if result.pieces is not None:
+        x = _adapted.vector(forces, c, f, result.pieces.alpha, np.zeros(len(c)), fmax, fcmax)
+    else:  # a contact-free answer of the global model: its arcs, as pieces
+        x = _adapted.global_start(b, modules, result.q, forces, c, f, fmax, fcmax)
+    return modules, x, idx, fmax, fcmax
 
 
 def _bounds(problem):

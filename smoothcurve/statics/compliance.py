@@ -9,10 +9,10 @@ import numpy as np
 
 from .._core.jit import jit, quick
 from .._core.names import Model, model_for
-from ..contact.adapted import compliance_of, refine_statics
+from ..contact.adapted import compliance_of
 from ..model import body
+from .adapted import solve_statics_adapted
 from .derivatives import _kkt_unknowns
-from .describe import locate
 from .kernel import _q_of, kkt_residual
 from .solve import _frictional, check_inputs, solve_statics
 from .status import StaticsStatus
@@ -75,7 +75,10 @@ def compliance(
         )
     if model.splits_at_contacts and loads is not None:
         raise ValueError("loads are taken by the global model's compliance: model='global'")
-    sol = solve_statics(segment, forces, obstacles, loads=loads, q0=Q, n_check=n_check)
+    if model is Model.GLOBAL:
+        sol = solve_statics(segment, forces, obstacles, loads=loads, q0=Q, n_check=n_check)
+    else:  # the global statics finds Q's branch, the adapted one solves it again
+        sol, ref = solve_statics_adapted(segment, forces, obstacles, q0=Q, n_check=n_check)
     Q = np.asarray(Q, dtype=float)
     moved = float(np.max(np.abs(np.asarray(sol.q) - Q.reshape(np.shape(sol.q)))))
     scale = float(body.length_scale(segment))
@@ -95,9 +98,6 @@ def compliance(
             "contact_force": jnp.asarray(sol.contact_force),
         }
         return np.asarray(_compliance_jit(segment, forces, obs, ls, lf, out))
-    contacts = [(*locate(segment, s), f, k) for s, f, k in sol.contacts]
-    F = np.reshape(np.asarray(forces, dtype=float), (body.n_modules(segment), 2))
-    ref = refine_statics(segment, F, obs, sol.q, contacts)
     if not ref.residual <= 1e-9:
         raise ValueError(
             f"the contact-adapted statics of Q's branch did not converge (residual "

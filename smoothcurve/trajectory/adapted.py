@@ -47,7 +47,7 @@ def _inputs(contacts) -> list:
     return [(c.module, c.sigma, c.force, c.obstacle) for c in contacts]
 
 
-def _deviation(b, a, c) -> float:
+def pieces_deviation(b, a, c) -> float:
     """The largest distance [m] between the backbones of two :class:`Pieces`."""
     pa = pieces_points(b, a, BACKBONE_SAMPLES)
     pc = pieces_points(b, c, BACKBONE_SAMPLES)
@@ -148,7 +148,7 @@ def follow_adapted(problem, forces, steps, tolerances: Tolerances, n_check: int 
     dev, solved, stable, names = [], [], [], []
     for k, (sol, ref) in enumerate(_adapted_statics(problem, forces[1:], starts, n_check), 1):
         ok = sol.status == StaticsStatus.SOLVED and ref.residual <= tolerances.equilibrium
-        dev.append(_deviation(seg, ref.pieces, steps[k].pieces) if ok else np.inf)
+        dev.append(pieces_deviation(seg, ref.pieces, steps[k].pieces) if ok else np.inf)
         solved.append(ok)
         stable.append(bool(sol.stable))
         names.append("not_converged" if sol.status == StaticsStatus.SOLVED and not ok

@@ -34,10 +34,10 @@ from .._core.names import Model
 from .._core.results import RESULTS
 from .._core.tolerances import Tolerances
 from ..model import body
-from ..model import pieces as _pieces
 from ..planning.friction import contacts_of, pose_error
 from ..planning.result import PlanResult
 from ..statics.friction import solve_frictional
+from .adapted import pieces_deviation
 from .result import TrajectoryResult
 
 RATE_SLACK = 1e-9  # relative: a step's force change within this above the rate keeps it
@@ -176,12 +176,6 @@ def follow_steps(problem, forces) -> list:
     return eqs
 
 
-def _deviation(b, a, c) -> float:
-    pa = _pieces.points(b, a, 41)
-    pc = _pieces.points(b, c, 41)
-    return float(np.max(np.linalg.norm(pa - pc, axis=-1)))
-
-
 def verify_steps(problem, eqs, plan_result: PlanResult, tolerances: Tolerances):
     """The verdict of the followed steps ``eqs`` (step 0 rest; module docstring)."""
     b = problem.segment
@@ -195,7 +189,7 @@ def verify_steps(problem, eqs, plan_result: PlanResult, tolerances: Tolerances):
     pos, head = pose_error(last.tip_pose, problem.target)
     tip_diff, _ = pose_error(last.tip_pose, plan_result.tip_pose)
     planned = plan_result.pieces
-    dev = _deviation(b, last.pieces, planned) if planned is not None else tip_diff
+    dev = pieces_deviation(b, last.pieces, planned) if planned is not None else tip_diff
     reached = pos <= tolerances.position * L0 and head <= tolerances.heading
     tol_m = tolerances.verify_position * L0
     K = len(followed)
