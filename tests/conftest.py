@@ -9,7 +9,7 @@ import tempfile
 # Set before JAX is imported, so the CLI and notebook processes that tests start inherit it.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES", "none")
 # Every program compiles with XLA's backend optimisation off: compiling is most of the suite's
-# time, and this shortens it by about a quarter. The values are the same up to rounding (LLVM
+# time, and this shortens it. The values are the same up to rounding (LLVM
 # fuses no multiply-add then); test_cache.py's warmup test runs the command line with the options
 # users get and checks that it plans what the suite's options plan, and test_analytic.py checks
 # the sincos kernel's last bits with them too. QUICK_XLA_FLAGS is the flag those tests remove.

@@ -117,9 +117,8 @@ def piece_arm(b, owner):
 
 
 def piece_modes(b) -> int:
-    """Modes per piece: the body's n_modes + PIECE_EXTRA_MODES. Five modes a piece (n_modes 3)
-    keep a planted equilibrium within about 1e-5 L0 of the exact rod, three do not
-    (benchmarks/fidelity.py)."""
+    """Modes per piece: the body's n_modes + PIECE_EXTRA_MODES, the fewest that hold a planted
+    equilibrium close to the exact rod (benchmarks/fidelity.py)."""
     return b.n_modes + PIECE_EXTRA_MODES
 
 
